@@ -1,0 +1,218 @@
+"""Mission metrics, one module used by every solver, planner and benchmark.
+
+Two views of a plan:
+
+- :func:`plan_metrics`: the routes as straight legs flown at ``v_max`` (the MTSP of
+  paper eq. 1, timing included): total distance, completion time (the last UAV
+  back at the depot), per-UAV workload, minimum UAV-UAV separation in time along
+  the paths and UAV-obstacle clearance, collisions.
+- :func:`trajectory_metrics`: the same measures on flown trajectories (the motion
+  layer's output), plus smoothness as log dimensionless jerk.
+
+Separation convention: all UAVs share the depot, so pairs in which either UAV is
+inside the depot zone (``d0`` around the depot: take-off and landing, sequenced
+by the launch controller) are not counted as encounters.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from hgm.errors import InputError
+from hgm.sim.mission import Mission
+
+Routes = Sequence[Sequence[int]]
+
+
+def check_routes(mission: Mission, routes: Routes) -> list[list[int]]:
+    """Validate that ``routes`` (one list of 0-based target indices per UAV) visit
+    every target exactly once; return them as lists of ints."""
+    if not isinstance(routes, list | tuple):
+        raise InputError("plan 'routes' must be a list with one list of target indices per UAV")
+    if len(routes) != mission.uavs:
+        raise InputError(f"plan has {len(routes)} routes but the mission has {mission.uavs} UAVs")
+    out: list[list[int]] = []
+    seen = np.zeros(mission.n_targets, dtype=int)
+    for q, r in enumerate(routes):
+        if not isinstance(r, list | tuple | np.ndarray):
+            raise InputError(f"plan route {q} must be a list of target indices")
+        rr = []
+        for i in r:
+            if isinstance(i, bool) or not isinstance(i, int | np.integer):
+                raise InputError(f"plan route {q} holds a non-integer target index {i!r}")
+            if not 0 <= int(i) < mission.n_targets:
+                raise InputError(f"plan route {q} holds target index {int(i)}, outside 0..{mission.n_targets - 1}")
+            seen[int(i)] += 1
+            rr.append(int(i))
+        out.append(rr)
+    twice = np.flatnonzero(seen > 1)
+    if twice.size:
+        raise InputError(f"plan visits target {int(twice[0])} more than once")
+    missing = np.flatnonzero(seen == 0)
+    if missing.size:
+        raise InputError(f"plan never visits target {int(missing[0])}")
+    return out
+
+
+def route_lengths(mission: Mission, routes: Routes) -> np.ndarray:
+    """Closed tour length depot -> targets -> depot of each UAV, shape (Q,)."""
+    out = np.zeros(len(routes))
+    for q, r in enumerate(routes):
+        if len(r) == 0:
+            continue
+        pts = np.vstack([mission.depot, mission.targets[list(r)], mission.depot])
+        out[q] = np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1))
+    return out
+
+
+def sample_routes(mission: Mission, routes: Routes, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Positions of every UAV flying its straight-leg route at ``v_max``.
+
+    Returns times (T,) and positions (Q, T, 2); a UAV that is back stays at the depot.
+    """
+    lengths = route_lengths(mission, routes)
+    horizon = float(lengths.max()) / mission.v_max if len(routes) else 0.0
+    t = np.arange(0.0, horizon + dt, dt)
+    pos = np.empty((len(routes), t.size, 2))
+    for q, r in enumerate(routes):
+        pts = np.vstack([mission.depot, mission.targets[list(r)], mission.depot])
+        arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+        s = np.minimum(t * mission.v_max, arc[-1])
+        pos[q, :, 0] = np.interp(s, arc, pts[:, 0])
+        pos[q, :, 1] = np.interp(s, arc, pts[:, 1])
+    return t, pos
+
+
+def separations(
+    mission: Mission, t: np.ndarray, pos: np.ndarray
+) -> tuple[float, float, int, int]:
+    """Minimum UAV-UAV separation, minimum obstacle clearance, and the number of
+    UAV pairs and of UAV-obstacle pairs that ever come below ``d_min``.
+
+    ``pos``: (Q, T, 2) at times ``t`` (T,). Obstacle clearance is the distance to
+    the obstacle's boundary (negative inside). Depot-zone samples are excluded
+    from UAV-UAV pairs (module docstring). ``inf`` where there is nothing to measure.
+    """
+    q = pos.shape[0]
+    near_depot = np.linalg.norm(pos - mission.depot, axis=-1) < mission.d0  # (Q, T)
+    min_sep = np.inf
+    pair_collisions = 0
+    for a in range(q):
+        for b in range(a + 1, q):
+            valid = ~(near_depot[a] | near_depot[b])
+            if not np.any(valid):
+                continue
+            d = np.linalg.norm(pos[a, valid] - pos[b, valid], axis=-1)
+            dmin = float(d.min())
+            min_sep = min(min_sep, dmin)
+            if dmin < mission.d_min:
+                pair_collisions += 1
+    min_clear = np.inf
+    obstacle_collisions = 0
+    n_obs = len(mission.static_obstacles) + len(mission.dynamic_obstacles)
+    if n_obs:
+        centres = np.empty((n_obs, t.size, 2))
+        radii = np.empty(n_obs)
+        for k, o in enumerate(mission.static_obstacles):
+            centres[k] = o.center
+            radii[k] = o.radius
+        for j, o in enumerate(mission.dynamic_obstacles):
+            k = len(mission.static_obstacles) + j
+            centres[k] = o.position(t)
+            radii[k] = o.radius
+        clear = (
+            np.linalg.norm(pos[:, None, :, :] - centres[None], axis=-1) - radii[None, :, None]
+        )  # (Q, K, T)
+        min_clear = float(clear.min())
+        obstacle_collisions = int(np.sum(clear.min(axis=-1) < mission.d_min))
+    return float(min_sep), float(min_clear), pair_collisions, obstacle_collisions
+
+
+def log_dimensionless_jerk(t: np.ndarray, pos: np.ndarray) -> float:
+    """Log dimensionless jerk of one trajectory (Balasubramanian et al. 2015),
+    ``-ln(T^3 / v_peak^2 * integral ||d^2 v / dt^2||^2 dt)``; higher is smoother.
+
+    ``pos``: (T, 2) sampled at uniform times ``t``. ``nan`` for fewer than 5 samples
+    or a trajectory that never moves.
+    """
+    if t.size < 5:
+        return float("nan")
+    dt = float(t[1] - t[0])
+    vel = np.gradient(pos, dt, axis=0)
+    speed = np.linalg.norm(vel, axis=-1)
+    v_peak = float(speed.max())
+    if v_peak <= 0:
+        return float("nan")
+    jerk = np.gradient(np.gradient(vel, dt, axis=0), dt, axis=0)
+    duration = float(t[-1] - t[0])
+    integral = float(np.sum(np.sum(jerk * jerk, axis=-1)) * dt)
+    if integral <= 0:
+        return 0.0
+    return float(-np.log(duration**3 / v_peak**2 * integral))
+
+
+def plan_metrics(mission: Mission, routes: Routes, dt: float | None = None) -> dict[str, Any]:
+    """Metrics of a plan flown as straight legs at ``v_max`` (see module docstring).
+
+    ``dt`` is the time step of the separation check; by default the time to fly
+    ``d_min / 2`` (at most 1 s), so no encounter below ``d_min`` can fall between samples
+    by more than half of ``d_min``.
+    """
+    routes = check_routes(mission, routes)
+    lengths = route_lengths(mission, routes)
+    if dt is None:
+        dt = min(1.0, max(mission.d_min, 1.0) / (2 * mission.v_max))
+    t, pos = sample_routes(mission, routes, dt)
+    min_sep, min_clear, pair_coll, obs_coll = separations(mission, t, pos)
+    return {
+        "total_distance": float(lengths.sum()),
+        "max_tour_length": float(lengths.max()),
+        "completion_time": float(lengths.max() / mission.v_max),
+        "workload": {
+            "distance": lengths.tolist(),
+            "targets": [len(r) for r in routes],
+        },
+        "min_separation": _finite_or_none(min_sep),
+        "min_obstacle_clearance": _finite_or_none(min_clear),
+        "collisions": pair_coll + obs_coll,
+        "uav_collisions": pair_coll,
+        "obstacle_collisions": obs_coll,
+    }
+
+
+def trajectory_metrics(mission: Mission, t: np.ndarray, pos: np.ndarray,
+                       done: np.ndarray | None = None) -> dict[str, Any]:
+    """Metrics of flown trajectories ``pos`` (Q, T, 2) at uniform times ``t``.
+
+    ``done``: optional (Q,) time each UAV landed (else the last sample). Path length,
+    completion time, separations and collisions as in :func:`plan_metrics`, and the
+    median log dimensionless jerk over UAVs.
+    """
+    steps = np.linalg.norm(np.diff(pos, axis=1), axis=-1)
+    lengths = steps.sum(axis=1)
+    completion = float(np.max(done)) if done is not None else float(t[-1])
+    min_sep, min_clear, pair_coll, obs_coll = separations(mission, t, pos)
+    ldlj = []
+    for q in range(pos.shape[0]):
+        end = t.size if done is None else int(np.searchsorted(t, done[q], side="right"))
+        v = log_dimensionless_jerk(t[:end], pos[q, :end])
+        if np.isfinite(v):
+            ldlj.append(v)
+    return {
+        "total_distance": float(lengths.sum()),
+        "completion_time": completion,
+        "workload": {"distance": lengths.tolist()},
+        "min_separation": _finite_or_none(min_sep),
+        "min_obstacle_clearance": _finite_or_none(min_clear),
+        "collisions": pair_coll + obs_coll,
+        "uav_collisions": pair_coll,
+        "obstacle_collisions": obs_coll,
+        "log_dimensionless_jerk": float(np.median(ldlj)) if ldlj else None,
+    }
+
+
+def _finite_or_none(x: float) -> float | None:
+    return float(x) if np.isfinite(x) else None
