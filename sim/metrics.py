@@ -44,7 +44,9 @@ def check_routes(mission: Mission, routes: Routes) -> list[list[int]]:
             if isinstance(i, bool) or not isinstance(i, int | np.integer):
                 raise InputError(f"plan route {q} holds a non-integer target index {i!r}")
             if not 0 <= int(i) < mission.n_targets:
-                raise InputError(f"plan route {q} holds target index {int(i)}, outside 0..{mission.n_targets - 1}")
+                raise InputError(
+                    f"plan route {q} holds target index {int(i)}, outside 0..{mission.n_targets - 1}"
+                )
             seen[int(i)] += 1
             rr.append(int(i))
         out.append(rr)

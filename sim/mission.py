@@ -228,7 +228,8 @@ def _dynamic(value: Any) -> tuple[DynamicObstacle, ...]:
         for w in wps:
             if not isinstance(w, list | tuple) or len(w) != 3:
                 raise InputError(f"dynamic obstacle {i}: each waypoint must be [t, x, y]")
-            rows.append(tuple(_number(c, "dynamic_obstacles.waypoints") for c in w))
+            t_, x_, y_ = (_number(c, "dynamic_obstacles.waypoints") for c in w)
+            rows.append((t_, x_, y_))
         out.append(DynamicObstacle(_number(o["radius"], "dynamic_obstacles.radius"), tuple(rows)))
     return tuple(out)
 
@@ -283,13 +284,13 @@ def _validate(m: Mission) -> None:
         dup = m.targets[first[np.argmax(counts > 1)]]
         idx = np.flatnonzero(np.all(m.targets == dup, axis=1))
         raise InputError(f"mission targets {int(idx[0])} and {int(idx[1])} are duplicates")
-    for i, o in enumerate(m.static_obstacles):
-        if not (o.radius > 0 and math.isfinite(o.radius)):
+    for i, so in enumerate(m.static_obstacles):
+        if not (so.radius > 0 and math.isfinite(so.radius)):
             raise InputError(f"static obstacle {i} must have a positive radius")
-        c = np.asarray(o.center)
-        if np.linalg.norm(m.depot - c) <= o.radius:
+        c = np.asarray(so.center)
+        if np.linalg.norm(m.depot - c) <= so.radius:
             raise InputError(f"static obstacle {i} covers the depot")
-        inside = np.flatnonzero(np.linalg.norm(m.targets - c, axis=1) <= o.radius)
+        inside = np.flatnonzero(np.linalg.norm(m.targets - c, axis=1) <= so.radius)
         if inside.size:
             raise InputError(f"static obstacle {i} covers target {int(inside[0])}")
     for i, o in enumerate(m.dynamic_obstacles):
@@ -423,9 +424,9 @@ def random_mission(
         t1 = max(length / speed, 1.0)
         if np.linalg.norm(a - dep) <= r + d0:
             continue
-        dynamics.append(
-            DynamicObstacle(float(r), ((0.0, *map(float, a)), (min(t1, horizon), *map(float, b))))
-        )
+        start = (0.0, float(a[0]), float(a[1]))
+        end = (float(min(t1, horizon)), float(b[0]), float(b[1]))
+        dynamics.append(DynamicObstacle(float(r), (start, end)))
     return Mission(
         depot=dep,
         targets=targets,

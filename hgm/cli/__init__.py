@@ -59,7 +59,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except Exception as exc:  # noqa: BLE001 - last-resort guard, never a traceback
         if os.environ.get("HGM_DEBUG"):
             raise
-        sys.stderr.write(f"hgm: internal error: {type(exc).__name__}: {exc} (HGM_DEBUG=1 shows the traceback)\n")
+        sys.stderr.write(
+            f"hgm: internal error: {type(exc).__name__}: {exc} (HGM_DEBUG=1 shows the traceback)\n"
+        )
         return 1
 
 
