@@ -36,7 +36,7 @@ DEFAULTS: dict[str, Any] = {
     "d_min": 10.0,
     "d0": 50.0,
     "k_att": 1.0,
-    "k_rep": 5.0e6,
+    "k_rep": 3.0e7,  # retuned for the motion layer: UAVs keep >= d_min head-on (sim/motion.py)
     "static_obstacles": (),
     "dynamic_obstacles": (),
 }

@@ -20,7 +20,9 @@ from hgm import __version__
 from hgm.errors import InputError
 
 #: Subcommand modules, in the order ``hgm --help`` lists them.
-COMMANDS: list[str] = []
+COMMANDS: list[str] = [
+    "quickstart", "demos", "expert", "evaluate", "fit", "diagnose", "plan", "simulate", "bench",
+]
 
 
 class _Parser(argparse.ArgumentParser):
@@ -33,7 +35,7 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     """The top-level parser with every registered subcommand."""
-    parser = _Parser(prog="hgm", description=__doc__.splitlines()[0])
+    parser = _Parser(prog="hgm", description="Adaptive UAV-swarm trajectory design by active inference.")
     parser.add_argument("--version", action="version", version=f"hgm {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name in COMMANDS:

@@ -1,0 +1,251 @@
+"""Benchmark: potential field alone against potential field plus GTSAM smoothing.
+
+Scenarios are ``random_mission(seed, n_targets, uavs=Q, n_static_obstacles=10,
+n_dynamic_obstacles=5)`` flown in closed loop (:func:`hgm.inference.guarded_motion.run_guarded`)
+on noisy measurements; a draw that :func:`~hgm.inference.guarded_motion.check_scenario`
+rejects (a dynamic obstacle parking on a target or the depot: infeasible) is replaced by
+the next seed of its stream, and the number of replacements is reported. Routes come
+from the simple sector allocation, or from GA-RF (``--routes garf``).
+
+Modes: ``raw`` (potential field acting on raw measurements: the baseline),
+``smoothed`` (fixed-lag smoother estimates, collision prediction, the smoother's
+corrected command and the safety filter), optionally ``truth`` (oracle states) and the
+ablations ``smoothed-nofilter`` (no safety filter), ``smoothed-noplan`` (no plan step)
+and ``smoothed-estonly`` (the smoother only estimates).
+
+Reported per (Q, mode): collisions (UAV-UAV and UAV-obstacle below d_min, airborne),
+minimum separation and clearance, total path length, log dimensionless jerk, position
+RMSE of the controller's states over the measurement RMSE, smoothing-step time
+(update + plan; median and max) and whole-step time, targets reached, GTSAM failures;
+then the smoothed/raw ratios measured in the same run.
+
+    python experiments/bench_motion.py                 # quick: Q = 5, 10, 2 scenarios each
+    python experiments/bench_motion.py --uavs 5,10,20,50 --scenarios 2 --dynamic exit
+    python experiments/bench_motion.py --acceptance --workers 2 -o accept.json
+        # the issue's target: 200 scenarios, Q = 10, 25 targets
+"""
+
+from __future__ import annotations
+
+import argparse
+import multiprocessing as mp
+import sys
+import time
+from typing import Any
+
+import numpy as np
+
+from hgm.errors import InputError
+from hgm.fileio import check_writable, write_json_atomic
+from hgm.inference.estimator import EstimatorConfig
+from hgm.inference.guarded_motion import (
+    GuardConfig,
+    check_scenario,
+    flight_metrics,
+    run_guarded,
+    sector_routes,
+)
+from hgm.inference.sensing import SensorConfig
+from hgm.sim.mission import DynamicObstacle, Mission, random_mission
+
+
+def _exit_area(o: DynamicObstacle, mission: Mission) -> DynamicObstacle:
+    """The same obstacle, its course continued at the same speed until it is ``d0``
+    beyond the area's border (it leaves instead of parking)."""
+    (t0, x0, y0), (t1, x1, y1) = o.waypoints[-2], o.waypoints[-1]
+    a, b = np.array([x0, y0]), np.array([x1, y1])
+    step = b - a
+    dur = t1 - t0
+    if np.linalg.norm(step) == 0 or dur <= 0:
+        return o
+    w, h = mission.area
+    pad = o.radius + mission.d0 + 1.0
+    s_hi = []
+    for k, (lo, hi) in enumerate(((-pad, w + pad), (-pad, h + pad))):
+        if step[k] > 0:
+            s_hi.append((hi - b[k]) / step[k])
+        elif step[k] < 0:
+            s_hi.append((lo - b[k]) / step[k])
+    s = max(min(s_hi), 0.0)
+    end = b + s * step
+    return DynamicObstacle(o.radius, (*o.waypoints,
+                                      (t1 + s * dur, float(end[0]), float(end[1]))))
+
+
+def make_scenario(seed: int, uavs: int, n_targets: int,
+                  dynamic: str = "reject") -> tuple[Mission, int, int]:
+    """A feasible mission of seed stream ``seed``: (mission, seed used, rejected draws).
+
+    ``dynamic="reject"``: the first draw that :func:`check_scenario` accepts;
+    ``"exit"``: the first draw, with every dynamic obstacle continuing its course out of
+    the area instead of parking (needed for many targets, where a parked obstacle
+    almost always lands within ``d0`` of one).
+    """
+    for j in range(1000):
+        s = seed + 1_000_003 * j
+        m = random_mission(s, n_targets=n_targets, uavs=uavs, n_static_obstacles=10,
+                           n_dynamic_obstacles=5)
+        if dynamic == "exit":
+            m = m.replace(dynamic_obstacles=tuple(_exit_area(o, m)
+                                                  for o in m.dynamic_obstacles))
+        try:
+            check_scenario(m)
+        except InputError:
+            continue
+        return m, s, j
+    raise InputError(f"no feasible scenario in seed stream {seed}")
+
+
+def run_scenario(job: dict[str, Any]) -> list[dict[str, Any]]:
+    """Fly one scenario in every requested mode; one row of metrics per mode."""
+    m, used, rejected = make_scenario(job["seed"], job["uavs"], job["targets"], job["dynamic"])
+    if job["routes"] == "garf":
+        from hgm.sim.garf import GARFConfig, solve
+
+        routes = solve(m, GARFConfig(), seed=job["seed"]).routes
+    else:
+        routes = sector_routes(m)
+    rows = []
+    for mode in job["modes"]:
+        base, _, variant = mode.partition("-")
+        extra = {"": {}, "nofilter": {"safety_filter": False}, "noplan": {"use_plan": False},
+                 "estonly": {"use_plan": False, "safety_filter": False}}
+        if variant not in extra:
+            raise InputError(f"unknown mode variant {variant!r} in {mode!r}")
+        cfg = GuardConfig(mode=base, max_time=job["max_time"], **extra[variant],
+                          sensor=SensorConfig(sigma=job["sigma"]),
+                          estimator=EstimatorConfig(sigma_meas=job["sigma"]))
+        t0 = time.perf_counter()
+        f = run_guarded(m, routes, cfg, seed=job["seed"])
+        met = flight_metrics(m, f)
+        met.update(mode=mode, uavs=job["uavs"], seed=job["seed"], mission_seed=used,
+                   rejected=rejected, wall_seconds=time.perf_counter() - t0,
+                   step_ms_median=float(np.median(f.step_seconds) * 1e3),
+                   step_ms_max=float(f.step_seconds.max() * 1e3),
+                   detours=int(f.extra["detours"]), filtered=int(f.extra["filtered"]),
+                   flight_time=float(f.t[-1]))
+        rows.append(met)
+    return rows
+
+
+def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """One summary row per (Q, mode)."""
+    out = []
+    keys = sorted({(r["uavs"], r["mode"]) for r in rows})
+    for q, mode in keys:
+        rs = [r for r in rows if r["uavs"] == q and r["mode"] == mode]
+        reached = sum(r["targets_reached"] for r in rs)
+        total = sum(r["n_targets"] for r in rs)
+        out.append({
+            "uavs": q, "mode": mode, "scenarios": len(rs),
+            "rejected_draws": sum(r["rejected"] for r in rs),
+            "uav_collisions": sum(r["uav_collisions"] for r in rs),
+            "obstacle_collisions": sum(r["obstacle_collisions"] for r in rs),
+            "scenarios_with_collision": sum(r["collisions"] > 0 for r in rs),
+            "min_separation": min(r["min_separation"] for r in rs),
+            "min_obstacle_clearance": min(r["min_obstacle_clearance"] for r in rs),
+            "path_length_median": float(np.median([r["total_distance"] for r in rs])),
+            "ldlj_median": float(np.nanmedian([r["log_dimensionless_jerk"] for r in rs])),
+            "rmse_over_meas": float(np.mean([r["position_rmse"] / r["measurement_rmse"]
+                                             for r in rs])),
+            "smoothing_ms_median": float(np.median([r["estimator_ms_median"] for r in rs])),
+            "smoothing_ms_max": float(max(r["estimator_ms_max"] for r in rs)),
+            "step_ms_median": float(np.median([r["step_ms_median"] for r in rs])),
+            "targets_reached": reached / total,
+            "failures": sum(r["failures"] for r in rs),
+            "detours": sum(r["detours"] for r in rs),
+            "filtered": sum(r["filtered"] for r in rs),
+            "flight_time_median": float(np.median([r["flight_time"] for r in rs])),
+        })
+    return out
+
+
+def _print(summary: list[dict[str, Any]]) -> None:
+    cols = [("uavs", "Q", "{:>3}"), ("mode", "mode", "{:>17}"), ("scenarios", "n", "{:>4}"),
+            ("uav_collisions", "c_uav", "{:>5}"), ("obstacle_collisions", "c_obs", "{:>5}"),
+            ("min_separation", "min_sep", "{:>7.1f}"),
+            ("min_obstacle_clearance", "min_clr", "{:>7.1f}"),
+            ("path_length_median", "path_m", "{:>8.0f}"), ("ldlj_median", "ldlj", "{:>6.2f}"),
+            ("rmse_over_meas", "rmse/z", "{:>6.3f}"),
+            ("smoothing_ms_median", "sm_ms", "{:>6.1f}"), ("smoothing_ms_max", "sm_max", "{:>7.1f}"),
+            ("step_ms_median", "step_ms", "{:>7.1f}"), ("targets_reached", "reached", "{:>8.4f}"),
+            ("failures", "fail", "{:>4}"), ("detours", "detour", "{:>6}"),
+            ("filtered", "filter", "{:>6}"), ("flight_time_median", "t_fly", "{:>6.0f}")]
+    print(" ".join(f"{h:>{len(fmt.format(summary[0][k]))}}" for k, h, fmt in cols))
+    for row in summary:
+        print(" ".join(fmt.format(row[k]) for k, _, fmt in cols))
+    by = {(r["uavs"], r["mode"]): r for r in summary}
+    for q in sorted({r["uavs"] for r in summary}):
+        a, b = by.get((q, "smoothed")), by.get((q, "raw"))
+        if a and b:
+            print(f"Q={q}: smoothed/raw path length {a['path_length_median'] / b['path_length_median']:.3f}, "
+                  f"rmse {a['rmse_over_meas'] / b['rmse_over_meas']:.3f}, "
+                  f"collisions {a['uav_collisions'] + a['obstacle_collisions']} vs "
+                  f"{b['uav_collisions'] + b['obstacle_collisions']}, "
+                  f"ldlj {a['ldlj_median'] - b['ldlj_median']:+.2f}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--uavs", default="5,10", help="comma-separated swarm sizes Q")
+    p.add_argument("--scenarios", type=int, default=2, help="scenarios per Q")
+    p.add_argument("--targets", type=int, default=0,
+                   help="targets per mission (0: max(25, 2 Q))")
+    p.add_argument("--modes", default="smoothed,raw")
+    p.add_argument("--routes", choices=("sector", "garf"), default="sector")
+    p.add_argument("--sigma", type=float, default=2.0, help="measurement noise (m)")
+    p.add_argument("--max-time", type=float, default=None, help="cap of each flight (s)")
+    p.add_argument("--dynamic", choices=("reject", "exit"), default="reject",
+                   help="infeasible draws (an obstacle parking near a target): reject the "
+                        "draw, or let every dynamic obstacle leave the area")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--acceptance", action="store_true",
+                   help="the issue's target run: 200 scenarios, Q = 10, 25 targets")
+    p.add_argument("-o", "--output", default=None, help="write rows and summary as JSON")
+    p.add_argument("--force", action="store_true")
+    a = p.parse_args(argv)
+    try:
+        if a.acceptance:
+            a.uavs, a.scenarios, a.targets = "10", 200, 25
+        if a.output:
+            check_writable(a.output, a.force)
+        sizes = [int(x) for x in a.uavs.split(",")]
+        modes = a.modes.split(",")
+        if a.scenarios < 1 or a.workers < 1 or any(q < 1 for q in sizes):
+            raise InputError("--scenarios, --workers and --uavs must be positive")
+        jobs = [{"seed": a.seed + i, "uavs": q, "targets": a.targets or max(25, 2 * q),
+                 "modes": modes, "routes": a.routes, "sigma": a.sigma, "max_time": a.max_time,
+                 "dynamic": a.dynamic}
+                for q in sizes for i in range(a.scenarios)]
+        rows: list[dict[str, Any]] = []
+        t0 = time.perf_counter()
+        if a.workers > 1:
+            with mp.get_context("spawn").Pool(a.workers) as pool:
+                for i, rs in enumerate(pool.imap_unordered(run_scenario, jobs)):
+                    rows.extend(rs)
+                    _progress(i + 1, len(jobs), rs, t0)
+        else:
+            for i, job in enumerate(jobs):
+                rs = run_scenario(job)
+                rows.extend(rs)
+                _progress(i + 1, len(jobs), rs, t0)
+    except InputError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    summary = summarise(rows)
+    _print(summary)
+    if a.output:
+        write_json_atomic(a.output, {"args": vars(a), "summary": summary, "rows": rows})
+    return 0
+
+
+def _progress(i: int, n: int, rows: list[dict[str, Any]], t0: float) -> None:
+    brief = ", ".join(f"{r['mode']}: c={r['collisions']} reached={r['targets_reached']}/"
+                      f"{r['n_targets']}" for r in rows)
+    print(f"[{i}/{n} {time.perf_counter() - t0:.0f}s] Q={rows[0]['uavs']} seed={rows[0]['seed']} "
+          f"{brief}", file=sys.stderr, flush=True)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

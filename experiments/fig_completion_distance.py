@@ -1,0 +1,39 @@
+"""Paper Fig. 5: completion time and covered distance, active inference vs GA-RF and
+Q-learning (medians with 95 % intervals over held-out missions at 40 and 50 towns).
+
+A small version of ``hgm bench`` (no OR-Tools, no ablations): ``--seeds`` missions per size.
+
+    python experiments/fig_completion_distance.py [--seeds 10] [--paper]
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from _aif_common import add_args, setup
+
+from hgm.inference import qlearning as ql
+from hgm.inference.bench import BenchConfig, markdown, run_bench
+from hgm.inference.figures import bar_chart
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    add_args(p)
+    p.add_argument("--seeds", type=int, default=8)
+    args = p.parse_args()
+    wm, demos, work = setup(args)
+    cfg = BenchConfig(seeds=20 if args.paper else args.seeds, ortools_seconds=0.0,
+                      ablations=False, replan=False, seed=args.seed)
+    _, summary = run_bench(wm, ql.demos_from_file(demos), cfg, progress=print)
+    print(markdown(summary))
+    for metric, label in (("completion_time", "completion time (s)"),
+                          ("total_distance", "total distance (m)")):
+        table = {g: {p: tab[p][metric] for p in tab if not p.startswith("_")}
+                 for g, tab in summary.items()}
+        bar_chart(table, metric, work / f"fig_{metric}.png", label)
+    print(f"wrote {work}/fig_completion_time.png, fig_total_distance.png")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,45 @@
+"""Paper Fig. 4: trajectories, active inference vs the modified Q-learning baseline,
+(a) 40 towns and (b) 50 towns (held-out missions; plans flown with the motion layer).
+
+    python experiments/fig_trajectories_ql.py [--paper]
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from _aif_common import add_args, setup
+
+from hgm.inference import qlearning as ql
+from hgm.inference.figures import _plt, save_fig
+from hgm.inference.planner import plan
+from hgm.sim.metrics import plan_metrics
+from hgm.sim.mission import random_mission
+from hgm.sim.motion import fly
+from hgm.sim.plot import plot_plan
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    add_args(p)
+    args = p.parse_args()
+    wm, demos, work = setup(args)
+    table = ql.train(wm, ql.demos_from_file(demos), ql.QLConfig(seed=args.seed))
+    plt = _plt()
+    fig, axes = plt.subplots(2, 2, figsize=(11, 11))
+    for col, n in enumerate((40, 50)):
+        m = random_mission(900_700 + n + args.seed, n, 5)
+        for row, (name, routes) in enumerate((("active inference", plan(m, wm).routes),
+                                              ("Q-learning", ql.plan(m, wm, table)))):
+            pm = plan_metrics(m, routes)
+            plot_plan(m, routes, flight=fly(m, routes), ax=axes[row, col],
+                      title=f"{name}, {n} towns: {pm['completion_time']:.0f} s, "
+                            f"{pm['total_distance']:.0f} m")
+            print(f"N={n} {name}: completion {pm['completion_time']:.1f} s, "
+                  f"distance {pm['total_distance']:.0f} m")
+    save_fig(fig, work / "fig_trajectories_ql.png")
+    print(f"wrote {work / 'fig_trajectories_ql.png'}")
+
+
+if __name__ == "__main__":
+    main()

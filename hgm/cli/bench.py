@@ -1,0 +1,94 @@
+"""``hgm bench --model model.nc --demos demos.nc -o DIR``: planners on held-out missions.
+
+Active inference (with ablations: uniform operators, KL only, lambda = 0 and -1,
+proposals only without local search and a move-capped local search, each with
+learned and with uniform operators),
+GA-RF, the Q-learning baseline and OR-Tools (when installed) plan the same
+held-out random missions (``--seeds`` per size in ``--sizes``) and, with
+``--mtsplib DIR``, the public min-max MTSP instances (gap to the best known
+longest tour). DIR receives ``bench.md`` and ``bench.csv`` (medians with 95 %
+bootstrap intervals), ``raw.json`` (every plan's metrics) and bar charts
+``completion_time.png`` and ``total_distance.png``. See :mod:`hgm.inference.bench`.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from hgm.cli.common import add_seed, positive_int
+from hgm.errors import InputError
+from hgm.fileio import write_json_atomic, write_text_atomic
+
+OUTPUTS = ("bench.md", "bench.csv", "raw.json", "completion_time.png", "total_distance.png")
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("bench", help="benchmark planners on held-out missions",
+                              description=__doc__.splitlines()[0])
+    p.add_argument("--model", required=True, help="world model file (hgm fit)")
+    p.add_argument("--demos", required=True, help="demonstrations (trains the Q-learning baseline)")
+    p.add_argument("-o", "--output", required=True, help="output directory")
+    p.add_argument("--force", action="store_true", help="overwrite existing outputs")
+    add_seed(p)
+    p.add_argument("--sizes", type=positive_int, nargs="+", default=[40, 50],
+                   help="numbers of targets (default 40 50)")
+    p.add_argument("--seeds", type=positive_int, default=20, help="missions per size (default 20)")
+    p.add_argument("--uavs", type=positive_int, default=5, help="UAVs (default 5)")
+    p.add_argument("--ortools-seconds", type=float, default=10.0,
+                   help="OR-Tools time limit per mission, 0 to skip (default 10)")
+    p.add_argument("--no-ablations", action="store_true", help="skip the ablation variants")
+    p.add_argument("--budget-moves", type=positive_int, default=10,
+                   help="improving-move cap of the budget-limited ablation (default 10)")
+    p.add_argument("--no-replan", action="store_true", help="skip the new-target trial")
+    p.add_argument("--mtsplib", default=None, help="directory of the public MTSP instances")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    import sys
+
+    from hgm.inference.bench import BenchConfig, csv_text, markdown, run_bench
+
+    out = Path(args.output)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"{out} exists and is not a directory")
+    if not out.parent.exists():
+        raise InputError(f"directory {out.parent} does not exist")
+    if out.exists() and not args.force:
+        for name in OUTPUTS:
+            if (out / name).exists():
+                raise InputError(f"{out / name} exists; pass --force to overwrite it")
+    config = BenchConfig(sizes=tuple(args.sizes), seeds=args.seeds, uavs=args.uavs,
+                         ortools_seconds=args.ortools_seconds, ablations=not args.no_ablations,
+                         replan=not args.no_replan, budget_moves=args.budget_moves,
+                         seed=args.seed)
+    from hgm import load_model
+    from hgm.inference import qlearning as ql
+
+    wm = load_model(args.model)
+    demos = ql.demos_from_file(args.demos)
+
+    def say(msg: str) -> None:
+        if not args.quiet:
+            sys.stderr.write(msg + "\n")
+
+    rows, summary = run_bench(wm, demos, config, mtsplib=args.mtsplib, progress=say)
+    out.mkdir(exist_ok=True)
+    for r in rows:
+        for p in r["planners"].values():
+            p.pop("routes", None)
+    write_json_atomic(out / "raw.json", {"config": vars(config) if hasattr(config, "__dict__")
+                                         else {}, "rows": rows, "summary": summary})
+    write_text_atomic(out / "bench.md", markdown(summary))
+    write_text_atomic(out / "bench.csv", csv_text(summary))
+    from hgm.inference.figures import bar_chart
+
+    for metric, label in (("completion_time", "completion time (s)"),
+                          ("total_distance", "total distance (m)")):
+        table = {g: {p: tab[p][metric] for p in tab if not p.startswith("_")}
+                 for g, tab in summary.items() if g != "mtsplib"}
+        if table:
+            bar_chart(table, metric, out / f"{metric}.png", label)
+    return 0

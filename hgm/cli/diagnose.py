@@ -1,0 +1,47 @@
+"""``hgm diagnose``: convergence table, plots and held-out scores of a model file."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from hgm.cli.common import add_seed
+
+
+def add_parser(sub: Any) -> None:
+    """Register ``hgm diagnose``."""
+    p = sub.add_parser(
+        "diagnose", help="diagnose a fitted world model (r_hat/ESS, plots, held-out score)",
+        description="Write r_hat and ESS of every hyperparameter (diagnostics.csv), trace and "
+                    "posterior plots, heatmaps of the transition operators and the held-out "
+                    "log predictive of route and motion words against a uniform model and "
+                    "the counts-only plug-in (summary.json) into a directory.")
+    p.add_argument("model", help="model file written by hgm fit")
+    p.add_argument("-o", "--output", required=True, help="output directory (created)")
+    p.add_argument("--force", action="store_true", help="write into an existing directory")
+    add_seed(p)
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the diagnostics and print the table and held-out scores."""
+    from hgm.errors import InputError
+
+    out = Path(args.output)
+    if out.exists() and not args.force:
+        raise InputError(f"{out} exists; pass --force to write into it")
+    if out.exists() and not out.is_dir():
+        raise InputError(f"{out} is not a directory")
+    parent = out.parent if str(out.parent) else Path(".")
+    if not parent.exists():
+        raise InputError(f"directory {parent} does not exist")
+    from hgm.diagnose import diagnose, format_summary
+    from hgm.model_file import read_idata
+
+    read_idata(args.model)  # validate before creating anything
+    out.mkdir(exist_ok=True)
+    summary = diagnose(args.model, out, seed=args.seed)
+    print(format_summary(summary))
+    print(f"wrote {out}/diagnostics.csv, summary.json, trace.png, posterior.png, operator_*.png")
+    return 0

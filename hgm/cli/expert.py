@@ -1,0 +1,84 @@
+"""``hgm expert MISSION.json -o PLAN.json``: the GA-RF expert plan of one mission.
+
+The plan file holds ``routes`` (one list of 0-based target indices per UAV), the
+metrics of :func:`hgm.sim.metrics.plan_metrics` (``total_distance``,
+``completion_time``, ``min_separation``, ...) and the solver's record (``solver``,
+``seed``, ``generations``, ``objective``, ``cost``, ``penalty``, ``history``: best
+cost at a few generations, ``config``). Without ``--time-limit`` the file is a
+deterministic function of the mission, the options and ``--seed`` (byte-identical
+across runs); wall-clock time is written only with ``--timing`` (field ``seconds``).
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from hgm.cli.common import add_output, add_seed
+from hgm.fileio import check_writable, write_json_atomic
+from hgm.sim.garf import OBJECTIVES, GARFConfig, GARFResult, solve
+from hgm.sim.metrics import plan_metrics
+from hgm.sim.mission import Mission, load_mission
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("expert", help="GA-RF expert plan of one mission",
+                              description=__doc__.splitlines()[0])
+    p.add_argument("mission", help="mission JSON file")
+    add_output(p, help="plan JSON file to write")
+    add_seed(p)
+    p.add_argument("--time-limit", type=float, default=None, metavar="SECONDS",
+                   help="stop after this many seconds (makes the run machine-dependent)")
+    d = GARFConfig()
+    p.add_argument("--generations", type=int, default=d.generations,
+                   help=f"generation budget (default {d.generations})")
+    p.add_argument("--population", type=int, default=d.population,
+                   help=f"population size (default {d.population})")
+    p.add_argument("--objective", choices=OBJECTIVES, default=d.objective,
+                   help="makespan (default: the last UAV back), total distance, or mixed")
+    p.add_argument("--mix-weight", type=float, default=d.mix_weight,
+                   help=f"weight of the total distance in 'mixed' (default {d.mix_weight})")
+    p.add_argument("--repulsion-weight", type=float, default=d.repulsion_weight,
+                   help=f"weight of the separation penalty (default {d.repulsion_weight})")
+    p.add_argument("--allow-idle", action="store_true",
+                   help="let some UAVs stay at the depot (default: every UAV flies)")
+    p.add_argument("--timing", action="store_true",
+                   help="also write the wall-clock 'seconds' (the file then differs per run)")
+    p.set_defaults(run=run)
+
+
+def plan_record(mission: Mission, result: GARFResult, config: GARFConfig, seed: int,
+                timing: bool = False) -> dict:
+    """The plan file's content for a GA-RF result (module docstring)."""
+    plan: dict = {"routes": result.routes}
+    plan.update(plan_metrics(mission, result.routes))
+    plan.update(
+        solver="ga-rf",
+        seed=seed,
+        objective=config.objective,
+        cost=result.cost,
+        penalty=result.penalty,
+        generations=result.generations,
+        history=result.history_summary(),
+        config=config.to_json(),
+    )
+    if timing:
+        plan["seconds"] = result.seconds
+    return plan
+
+
+def run(args: argparse.Namespace) -> int:
+    mission = load_mission(args.mission)
+    out = check_writable(args.output, args.force)
+    config = GARFConfig(
+        objective=args.objective,
+        mix_weight=args.mix_weight,
+        population=args.population,
+        offspring=args.population,
+        generations=args.generations,
+        time_limit=args.time_limit,
+        use_all_uavs=not args.allow_idle,
+        repulsion_weight=args.repulsion_weight,
+    )
+    result = solve(mission, config, seed=args.seed)
+    write_json_atomic(out, plan_record(mission, result, config, args.seed, args.timing))
+    return 0

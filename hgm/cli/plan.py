@@ -1,0 +1,128 @@
+"""``hgm plan MISSION.json --model model.nc -o PLAN.json``: one-shot hierarchical plan.
+
+The plan file has the same fields as ``hgm expert``'s (``routes``: 0-based target
+indices per UAV, and the metrics of :func:`hgm.sim.metrics.plan_metrics`), plus
+``planner``, ``seed``, ``timing_seconds`` (time per level: mission, refine, route,
+motion, total) and, for the active-inference planner, ``scores`` (risk,
+information term and abnormality per level, eq. 11's total, the preference) and
+``levels`` (each level's choice with the scores of its best alternatives), and
+``context_extrapolated``: true when the mission has more UAVs than the model's
+largest mission context and was planned in the nearest one (``context_uavs``,
+``context_note``; one warning line on stderr). ``--no-refine`` and
+``--refine-moves K`` are the proposal-only and move-capped ablations.
+
+``--planner qlearning`` is the modified Q-learning baseline: its Q-table is trained
+on the fly from ``--demos`` (the demonstrations the model was fitted on) with
+``--seed``, so the same files and seed give the same plan.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from hgm.cli.common import add_output, add_seed, positive_int
+from hgm.errors import InputError
+from hgm.fileio import check_writable, write_json_atomic
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("plan", help="active-inference plan of one mission",
+                              description=__doc__.splitlines()[0])
+    p.add_argument("mission", help="mission JSON file")
+    p.add_argument("--model", required=True, help="world model file (hgm fit)")
+    add_output(p, help="plan JSON file to write")
+    add_seed(p)
+    p.add_argument("--png", default=None, help="also draw the plan into this PNG file")
+    p.add_argument("--planner", choices=("aif", "qlearning"), default="aif",
+                   help="active inference (default) or the Q-learning baseline")
+    p.add_argument("--demos", default=None,
+                   help="demonstrations to train the Q-learning baseline on (--planner qlearning)")
+    p.add_argument("--episodes", type=int, default=60,
+                   help="online Q-learning episodes (default 60)")
+    p.add_argument("--lambda", dest="lam", type=float, default=1.0,
+                   help="information weight: +1 expected abnormality (default), -1 expected "
+                        "free energy, 0 plug-in")
+    p.add_argument("--beta", type=float, default=None,
+                   help="weight of the abnormality against the outcome preference")
+    p.add_argument("--proposals", type=positive_int, default=32,
+                   help="divisions sampled from the mission operator (default 32)")
+    p.add_argument("--iterations", type=int, default=None,
+                   help="local-search perturbation rounds per refined proposal")
+    p.add_argument("--no-refine", action="store_true",
+                   help="ablation: no local search; the best of the model's proposals")
+    p.add_argument("--refine-moves", type=positive_int, default=None,
+                   help="cap on the local search's improving moves per refined proposal")
+    p.add_argument("--uniform", action="store_true",
+                   help="ablation: uniform operators in place of the learned ones")
+    p.add_argument("--allow-unseen", action="store_true",
+                   help="plan missions whose context no demonstration had (prior only)")
+    p.set_defaults(run=run)
+
+
+def planner_config(args: argparse.Namespace) -> object:
+    """The PlannerConfig of the options."""
+    from hgm.inference.planner import PlannerConfig
+    from hgm.inference.scoring import Weights
+
+    w = Weights(lam=args.lam) if args.beta is None else Weights(lam=args.lam, beta=args.beta)
+    kw = {"weights": w, "proposals": args.proposals, "seed": args.seed,
+          "refine": not args.no_refine, "refine_moves": args.refine_moves}
+    if args.iterations is not None:
+        kw["iterations"] = args.iterations
+    return PlannerConfig(**kw)
+
+
+def run(args: argparse.Namespace) -> int:
+    from hgm.sim.metrics import plan_metrics
+    from hgm.sim.mission import load_mission
+
+    mission = load_mission(args.mission)
+    out = check_writable(args.output, args.force)
+    png = check_writable(args.png, args.force) if args.png else None
+    if args.seed < 0:
+        raise InputError("--seed must be >= 0")
+    if args.planner == "qlearning" and not args.demos:
+        raise InputError("--planner qlearning needs --demos DEMOS.nc to train its Q-table on")
+    config = planner_config(args) if args.planner == "aif" else None
+    from hgm import load_model
+    from hgm.inference.planner import check_fits, model_geometry
+
+    wm = load_model(args.model)
+    if args.uniform:
+        wm = wm.uniform_like()
+    check_fits(mission, wm, allow_unseen=args.allow_unseen)
+    _, context_note = model_geometry(mission, wm)
+    if context_note["context_extrapolated"]:
+        import sys
+
+        sys.stderr.write(f"hgm: warning: {context_note['context_note']}\n")
+    record: dict = {}
+    if args.planner == "aif":
+        from hgm.inference.planner import plan
+
+        result = plan(mission, wm, config)  # type: ignore[arg-type]
+        routes = result.routes
+        record = {"routes": routes, **plan_metrics(mission, routes), "planner": "aif",
+                  "seed": args.seed, **result.to_json()}
+    else:
+        from hgm.inference import qlearning as ql
+
+        if args.episodes < 0:
+            raise InputError("--episodes must be >= 0")
+        t0 = time.perf_counter()
+        table = ql.train(wm, ql.demos_from_file(args.demos),
+                         ql.QLConfig(episodes=args.episodes, seed=args.seed))
+        t1 = time.perf_counter()
+        routes = ql.plan(mission, wm, table, seed=args.seed)
+        t2 = time.perf_counter()
+        record = {"routes": routes, **plan_metrics(mission, routes), "planner": "qlearning",
+                  "seed": args.seed, "timing_seconds": {"train": t1 - t0, "total": t2 - t1},
+                  **context_note}
+    if png is not None:
+        from hgm.inference.figures import save_plan_png
+
+        save_plan_png(mission, routes, png, title=f"{args.planner}: completion "
+                      f"{record['completion_time']:.0f} s, distance {record['total_distance']:.0f} m")
+    write_json_atomic(out, record)
+    return 0

@@ -1,0 +1,98 @@
+"""``hgm simulate SCENARIO.toml --model model.nc -o DIR``: online flight with events.
+
+The swarm flies its active-inference plan with the motion layer in the loop, senses,
+and handles the scenario's events (new targets, obstacles appearing, a UAV lost):
+the surprise is measured and the plan revised through eqs. 6 and 8 without
+rerunning the expert (see :mod:`hgm.inference.simulator`; scenario format in
+:mod:`hgm.sim.scenario`). DIR receives ``metrics.json`` (trajectory metrics,
+events with their decisions, surprise and replanning time), ``trajectories.npz``
+(t, pos, airborne, repulsive, estimates), ``abnormality.csv`` (per-step
+abnormality per level and surprise), ``trajectories.png``, ``abnormality.png`` and
+``animation.gif``. Nothing in DIR is overwritten without ``--force``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+from pathlib import Path
+
+import numpy as np
+
+from hgm.cli.common import add_seed
+from hgm.errors import InputError
+from hgm.fileio import atomic_path, write_json_atomic, write_text_atomic
+
+OUTPUTS = ("metrics.json", "trajectories.npz", "abnormality.csv", "trajectories.png",
+           "abnormality.png", "animation.gif")
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("simulate", help="online simulation of a scenario with events",
+                              description=__doc__.splitlines()[0])
+    p.add_argument("scenario", help="scenario TOML file")
+    p.add_argument("--model", required=True, help="world model file (hgm fit)")
+    p.add_argument("-o", "--output", required=True, help="output directory")
+    p.add_argument("--force", action="store_true", help="overwrite existing outputs")
+    add_seed(p, default=-1)
+    p.add_argument("--estimator", choices=("none", "kalman", "gtsam"), default=None,
+                   help="override the scenario's estimator")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG and GIF outputs")
+    p.set_defaults(run=run)
+
+
+def check_outputs(out: Path, force: bool, figures: bool) -> None:
+    """The output directory exists or can be made; no output exists unless ``force``."""
+    if out.exists() and not out.is_dir():
+        raise InputError(f"{out} exists and is not a directory")
+    if not out.parent.exists():
+        raise InputError(f"directory {out.parent} does not exist")
+    if out.exists() and not force:
+        for name in OUTPUTS if figures else OUTPUTS[:3]:
+            if (out / name).exists():
+                raise InputError(f"{out / name} exists; pass --force to overwrite it")
+
+
+def run(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from hgm.sim.scenario import load_scenario
+
+    scn = load_scenario(args.scenario)
+    out = Path(args.output)
+    check_outputs(out, args.force, not args.no_figures)
+    if args.seed >= 0:
+        scn = replace(scn, seed=args.seed)
+    if args.estimator is not None:
+        scn = replace(scn, estimator=args.estimator)
+    from hgm import load_model
+    from hgm.inference.planner import PlannerConfig, check_fits
+    from hgm.inference.simulator import simulate
+
+    wm = load_model(args.model)
+    check_fits(scn.mission, wm)
+    res = simulate(scn, wm, PlannerConfig(seed=scn.seed))
+    out.mkdir(exist_ok=True)
+    metrics = res.metrics()
+    metrics.update(scenario=str(args.scenario), seed=scn.seed, estimator=scn.estimator,
+                   routes_initial=res.routes_initial, routes=res.routes,
+                   mission=res.mission.to_json())
+    write_json_atomic(out / "metrics.json", metrics)
+    buf = io.BytesIO()
+    arrays = {"t": res.t, "pos": res.pos, "airborne": res.airborne, "repulsive": res.repulsive}
+    if res.est is not None:
+        arrays["est"] = res.est
+    np.savez_compressed(buf, **arrays)
+    with atomic_path(out / "trajectories.npz", suffix=".npz") as tmp:
+        tmp.write_bytes(buf.getvalue())
+    lines = ["t,mission,route,motion,surprise"]
+    for i in range(res.t.size):
+        lines.append(f"{res.t[i]:.2f},{res.abnormality['mission'][i]:.6g},"
+                     f"{res.abnormality['route'][i]:.6g},{res.abnormality['motion'][i]:.6g},"
+                     f"{res.surprise[i]:.6g}")
+    write_text_atomic(out / "abnormality.csv", "\n".join(lines) + "\n")
+    if not args.no_figures:
+        from hgm.inference.figures import save_run_figures
+
+        save_run_figures(res, out)
+    return 0

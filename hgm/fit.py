@@ -1,0 +1,232 @@
+"""Fitting the world model: symbolize, count, NUTS on the hyperparameters, draw operators.
+
+:func:`fit_counts` is the core on count tensors (used by the synthetic tests);
+:func:`fit_world_model` runs the whole pipeline on a demonstrations Dataset:
+symbolizer fitted on all demonstrations, counts split into a training part and a
+held-out part (for ``hgm diagnose``'s held-out log predictive), hyperparameters
+fitted on all counts, ``S`` posterior samples of every operator row.
+
+Chains: NUTS runs ``chains`` chains; with ``numpyro.set_host_device_count(chains)``
+called before JAX starts (the CLI does), ``chain_method="parallel"`` runs one chain per
+host device; with fewer devices the chains are vectorised on one device.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from hgm.errors import InputError
+from hgm.symbolizer import Symbolizer, SymbolizerConfig
+
+LEVELS = ("mission", "route", "motion")
+
+
+@dataclass(frozen=True)
+class FitConfig:
+    """NUTS and sampling settings.
+
+    samples: S operator samples kept; chains, warmup, draws: NUTS; holdout: fraction of
+    missions whose counts are kept apart for the held-out check (the model itself is
+    fitted on all of them); chain_method: "parallel", "vectorized" or "sequential".
+    """
+
+    samples: int = 200
+    chains: int = 4
+    warmup: int = 400
+    draws: int = 400
+    holdout: float = 0.2
+    chain_method: str = "parallel"
+    target_accept: float = 0.85
+
+    def __post_init__(self) -> None:
+        for key in ("samples", "chains", "warmup", "draws"):
+            v = getattr(self, key)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise InputError(f"fit config {key!r} must be an integer >= 1, got {v!r}")
+        if not (0.0 <= self.holdout < 1.0):
+            raise InputError(f"fit config 'holdout' must be in [0, 1), got {self.holdout}")
+        if self.chain_method not in ("parallel", "vectorized", "sequential"):
+            raise InputError(f"fit config 'chain_method' must be parallel, vectorized or "
+                             f"sequential, got {self.chain_method!r}")
+        if not (0.5 <= self.target_accept < 1.0):
+            raise InputError("fit config 'target_accept' must be in [0.5, 1)")
+
+    def to_json(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+class HyperPosterior(NamedTuple):
+    """NUTS draws: ``draws[name]`` (chains, draws), sample stats (chains, draws), and the
+    empirical base measures ``base[level]`` (K,) the hyperparameters refer to."""
+
+    draws: dict[str, np.ndarray]
+    stats: dict[str, np.ndarray]
+    seconds: float
+    base: dict[str, np.ndarray]
+
+
+class FitResult(NamedTuple):
+    """Everything the model file holds.
+
+    counts / counts_train / counts_holdout: dict level -> (C, K); hyper: NUTS posterior;
+    prior: dict level -> (K,) posterior-mean ``alpha * beta``; samples: dict level ->
+    (S, C, K) float32; symbolizer; dictionaries (hgm.dictionaries.Dictionaries or None);
+    info: dict of timings and sizes.
+    """
+
+    counts: dict[str, np.ndarray]
+    counts_train: dict[str, np.ndarray]
+    counts_holdout: dict[str, np.ndarray]
+    hyper: HyperPosterior
+    prior: dict[str, np.ndarray]
+    samples: dict[str, np.ndarray]
+    symbolizer: Symbolizer | None
+    dictionaries: Any
+    config: FitConfig
+    info: dict[str, Any]
+
+
+def parent_groups(context_shapes: dict[str, tuple[int, ...]]) -> dict[str, np.ndarray]:
+    """Parent group of every context (the base measure it shares), per level.
+
+    route: (remaining-count bin, previous symbol), pooling the span bins; motion: (threat,
+    previous letter), pooling the leg symbols; mission: one group. (Chosen on held-out
+    log predictive: better than grouping by the remaining bin or threat flag alone.)
+    """
+    out = {}
+    for lvl, shape in context_shapes.items():
+        grid = np.indices(shape).reshape(len(shape), -1)
+        if lvl in ("route", "motion"):
+            out[lvl] = grid[1] * shape[2] + grid[2]
+        else:
+            out[lvl] = np.zeros(grid.shape[1], dtype=int)
+    return out
+
+
+def run_nuts(counts: dict[str, np.ndarray], config: FitConfig, seed: int,
+             groups: dict[str, np.ndarray] | None = None) -> HyperPosterior:
+    """NUTS on the hyperparameters of :func:`hgm.generative.model` given count tensors."""
+    import jax
+    from numpyro.infer import MCMC, NUTS
+
+    from hgm.generative import level_stats, model
+
+    groups = groups or {}
+    rows = {lvl: level_stats(n, groups.get(lvl)) for lvl, n in counts.items()}
+    empty = [lvl for lvl, r in rows.items() if r.total.shape[0] == 0]
+    if empty:
+        raise InputError(f"no {empty[0]} events in the demonstrations: nothing to fit")
+    method = config.chain_method
+    if method == "parallel" and jax.local_device_count() < config.chains:
+        method = "vectorized"
+    t0 = time.perf_counter()
+    # float64 inside: lgamma(a0) - lgamma(a0 + N) cancels badly in float32 at large alpha
+    with jax.enable_x64(True):
+        mcmc = MCMC(NUTS(model, target_accept_prob=config.target_accept),
+                    num_warmup=config.warmup, num_samples=config.draws,
+                    num_chains=config.chains, chain_method=method, progress_bar=False)
+        mcmc.run(jax.random.PRNGKey(seed), rows, extra_fields=("diverging", "num_steps",
+                                                                "accept_prob", "energy"))
+        draws = {k: np.asarray(v) for k, v in mcmc.get_samples(group_by_chain=True).items()}
+        extra = mcmc.get_extra_fields(group_by_chain=True)
+        stats = {"diverging": np.asarray(extra["diverging"]),
+                 "n_steps": np.asarray(extra["num_steps"]),
+                 "acceptance_rate": np.asarray(extra["accept_prob"]),
+                 "energy": np.asarray(extra["energy"])}
+    base = {lvl: np.asarray(r.base)[r.group] for lvl, r in rows.items()}
+    return HyperPosterior(draws, stats, time.perf_counter() - t0, base)
+
+
+def alpha_draws(hyper: HyperPosterior, level: str) -> np.ndarray:
+    """Concentration ``alpha`` of every NUTS draw, flattened over chains: (chains*draws,)."""
+    return np.exp(hyper.draws[f"log_alpha_{level}"].reshape(-1).astype(np.float64))
+
+
+def draw_operators(counts: dict[str, np.ndarray], hyper: HyperPosterior, n_samples: int,
+                   seed: int) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """``S`` exact conjugate draws ``theta_s ~ Dir(alpha_s beta + n)`` per level.
+
+    Returns (samples level -> (S, C, K) float32, prior level -> (C, K) = E[alpha] beta).
+    The hyper-draw ``s`` is taken evenly over all chains' draws.
+    """
+    rng = np.random.default_rng(seed)
+    samples, prior = {}, {}
+    for lvl, n in counts.items():
+        alpha = alpha_draws(hyper, lvl)
+        base = hyper.base[lvl]
+        idx = np.linspace(0, alpha.shape[0] - 1, n_samples).round().astype(int)
+        out = np.empty((n_samples, *n.shape), dtype=np.float32)
+        for i, s in enumerate(idx):
+            g = np.maximum(rng.standard_gamma(alpha[s] * base + n), 1e-30)
+            out[i] = g / g.sum(-1, keepdims=True)
+        samples[lvl] = out
+        prior[lvl] = alpha.mean() * base
+    return samples, prior
+
+
+def fit_counts(counts: dict[str, np.ndarray], config: FitConfig | None = None,
+               seed: int = 0, groups: dict[str, np.ndarray] | None = None
+               ) -> tuple[HyperPosterior, dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """Fit the hyperparameters on count tensors and draw operator samples."""
+    config = config or FitConfig()
+    hyper = run_nuts(counts, config, seed, groups)
+    samples, prior = draw_operators(counts, hyper, config.samples, seed + 1)
+    return hyper, samples, prior
+
+
+def split_missions(n_missions: int, holdout: float, seed: int) -> np.ndarray:
+    """Boolean mask (M,) of held-out missions (seeded, ``round(holdout * M)`` of them)."""
+    rng = np.random.default_rng(seed)
+    mask = np.zeros(n_missions, dtype=bool)
+    k = int(round(holdout * n_missions))
+    if 0 < k < n_missions:
+        mask[rng.choice(n_missions, k, replace=False)] = True
+    return mask
+
+
+def fit_world_model(ds: Any, symbolizer_config: SymbolizerConfig | None = None,
+                    config: FitConfig | None = None, seed: int = 0,
+                    progress: Callable[[str], None] | None = None) -> FitResult:
+    """The whole fit on a demonstrations Dataset (see module docstring)."""
+    from hgm.demo_words import encode, extract, fit_symbolizer
+    from hgm.dictionaries import build_dictionaries
+
+    config = config or FitConfig()
+    sc = symbolizer_config or SymbolizerConfig()
+    say = progress or (lambda _msg: None)
+    t0 = time.perf_counter()
+    raw = extract(ds, sc)
+    t1 = time.perf_counter()
+    say(f"extracted {raw.mission_ctx.shape[0]} demonstrations in {t1 - t0:.1f} s")
+    sym = fit_symbolizer(raw, sc, seed)
+    words = encode(raw, sym)
+    t2 = time.perf_counter()
+    shapes = sym.context_shapes()
+    ks = {"mission": sc.k_mission, "route": sc.k_route, "motion": sc.k_motion}
+    from hgm.operators import count_matrix
+
+    held = split_missions(raw.mission_ctx.shape[0], config.holdout, seed)
+    counts, c_train, c_hold = {}, {}, {}
+    for lvl in LEVELS:
+        ctx, s, mi = words.levels[lvl]
+        c = math.prod(shapes[lvl])
+        h = held[mi]
+        c_train[lvl] = count_matrix(ctx[~h], s[~h], c, ks[lvl])
+        c_hold[lvl] = count_matrix(ctx[h], s[h], c, ks[lvl])
+        counts[lvl] = c_train[lvl] + c_hold[lvl]
+    say(f"symbolized in {t2 - t1:.1f} s; running NUTS ({config.chains} chains)")
+    hyper, samples, prior = fit_counts(counts, config, seed, parent_groups(shapes))
+    t3 = time.perf_counter()
+    dictionaries = build_dictionaries(words, sym)
+    info = {"n_missions": int(raw.mission_ctx.shape[0]), "seconds_symbolize": t2 - t0,
+            "seconds_nuts": hyper.seconds, "seconds_total": t3 - t0,
+            "n_holdout": int(held.sum())}
+    say(f"NUTS done in {hyper.seconds:.1f} s")
+    return FitResult(counts, c_train, c_hold, hyper, prior, samples, sym, dictionaries, config,
+                     info)

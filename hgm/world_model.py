@@ -1,0 +1,282 @@
+"""The learned hierarchical world model the planner queries (paper eq. 10, p_ref of eq. 4).
+
+:class:`WorldModel` bundles the fitted :class:`~hgm.symbolizer.Symbolizer` (to encode
+a new mission and candidate actions into (context, symbol) events) and one
+:class:`Level` per dictionary (rows ``p(symbol | context)`` as posterior samples and
+as closed-form Dirichlet posteriors). The planner's interface is documented in
+/work/worldmodel-api.md; every encoder is vectorised over candidates.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from hgm.errors import InputError
+from hgm.letters import MissionGeometry, city_letters, mission_geometry
+from hgm.symbolizer import RouteState, Segments, Symbolizer, motion_segments, step_clearance
+
+LEVELS = ("mission", "route", "motion")
+
+
+@dataclass(frozen=True, eq=False)
+class Level:
+    """One transition operator: C contexts x K symbols.
+
+    counts (C, K); prior (C, K) posterior-mean pseudo-counts ``E[alpha] beta_c``;
+    samples (S, C, K) float32.
+    ``concentration = prior + counts`` is the closed-form Dirichlet posterior of each row.
+    """
+
+    name: str
+    context_names: tuple[str, ...]
+    context_shape: tuple[int, ...]
+    symbols: tuple[str, ...]
+    counts: np.ndarray
+    prior: np.ndarray
+    samples: np.ndarray
+    _cache: dict[str, np.ndarray] = field(default_factory=dict, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        c, k = math.prod(self.context_shape), len(self.symbols)
+        if self.counts.shape != (c, k):
+            raise InputError(f"{self.name} counts have shape {self.counts.shape}, expected {(c, k)}")
+        if self.prior.shape != (c, k) or not np.all(self.prior > 0):
+            raise InputError(f"{self.name} prior must be ({c}, {k}) positive pseudo-counts")
+        if self.samples.ndim != 3 or self.samples.shape[1:] != (c, k):
+            raise InputError(f"{self.name} samples have shape {self.samples.shape}, "
+                             f"expected (S, {c}, {k})")
+
+    @property
+    def n_contexts(self) -> int:
+        return int(math.prod(self.context_shape))
+
+    @property
+    def n_symbols(self) -> int:
+        return len(self.symbols)
+
+    def _cached(self, key: str, fn: Any) -> np.ndarray:
+        if key not in self._cache:
+            self._cache[key] = np.asarray(fn(), dtype=np.float32)
+        return self._cache[key]
+
+    @property
+    def concentration(self) -> np.ndarray:
+        """(C, K) Dirichlet posterior ``prior + counts``."""
+        return self._cached("conc", lambda: self.prior + self.counts)
+
+    @property
+    def mean(self) -> np.ndarray:
+        """(C, K) closed-form posterior mean of every row."""
+        a = self.concentration.astype(np.float64)
+        return self._cached("mean", lambda: a / a.sum(-1, keepdims=True))
+
+    @property
+    def log_mean(self) -> np.ndarray:
+        """(C, K) log posterior-predictive probabilities."""
+        return self._cached("log_mean", lambda: np.log(self.mean.astype(np.float64)))
+
+    @property
+    def expected_log(self) -> np.ndarray:
+        """(C, K) ``E log theta_ck = digamma(a_ck) - digamma(a_c0)``."""
+        from scipy.special import digamma
+
+        a = self.concentration.astype(np.float64)
+        return self._cached("elog", lambda: digamma(a) - digamma(a.sum(-1, keepdims=True)))
+
+    @property
+    def information(self) -> np.ndarray:
+        """(C,) mutual information between the next symbol and the row (closed form)."""
+        from scipy.special import digamma
+
+        def f() -> np.ndarray:
+            a = self.concentration.astype(np.float64)
+            a0 = a.sum(-1, keepdims=True)
+            m = a / a0
+            eh = digamma(a0[:, 0] + 1) - (m * digamma(a + 1)).sum(-1)
+            return np.maximum(-(m * np.log(m)).sum(-1) - eh, 0.0)
+
+        return self._cached("info", f)
+
+    def context_index(self, *factors: Any) -> np.ndarray:
+        """Flat context index of the factor arrays (broadcast), see ``context_names``."""
+        return np.ravel_multi_index(tuple(np.asarray(f) for f in factors), self.context_shape)
+
+    def uniform(self) -> Level:
+        """The same level with every row uniform (ablation)."""
+        k = self.n_symbols
+        s = np.full((1, self.n_contexts, k), 1.0 / k, dtype=np.float32)
+        return Level(self.name, self.context_names, self.context_shape, self.symbols,
+                     np.zeros_like(self.counts), np.ones((self.n_contexts, k)), s)
+
+
+@dataclass(frozen=True, eq=False)
+class WorldModel:
+    """Symbolizer + the three levels ``mission``, ``route``, ``motion`` (+ file metadata)."""
+
+    symbolizer: Symbolizer
+    levels: Mapping[str, Level]
+    metadata: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        missing = [lvl for lvl in LEVELS if lvl not in self.levels]
+        if missing:
+            raise InputError(f"world model lacks level {missing[0]!r}")
+        shapes = self.symbolizer.context_shapes()
+        ks = {"mission": self.symbolizer.config.k_mission,
+              "route": self.symbolizer.config.k_route, "motion": self.symbolizer.config.k_motion}
+        for lvl in LEVELS:
+            L = self.levels[lvl]
+            if tuple(L.context_shape) != tuple(shapes[lvl]) or L.n_symbols != ks[lvl]:
+                raise InputError(f"world model level {lvl!r} does not match its symbolizer's "
+                                 f"vocabulary ({L.context_shape} x {L.n_symbols} vs "
+                                 f"{shapes[lvl]} x {ks[lvl]})")
+
+    # ------------------------------------------------------------------ rows
+    def p_ref(self, level: str, ctx: Any, samples: bool = False) -> np.ndarray:
+        """Rows of ``level`` for contexts ``ctx``: (..., K) means or (S, ..., K) samples."""
+        L = self._level(level)
+        ctx = np.asarray(ctx)
+        return L.samples[:, ctx] if samples else L.mean[ctx]
+
+    def _level(self, level: str) -> Level:
+        if level not in self.levels:
+            raise InputError(f"unknown level {level!r}; expected one of {', '.join(LEVELS)}")
+        return self.levels[level]
+
+    def uniform_like(self) -> WorldModel:
+        """A world model with the same symbolizer and uniform operators (the ablation)."""
+        return replace(self, levels={k: v.uniform() for k, v in self.levels.items()},
+                       metadata={**self.metadata, "uniform": True})
+
+    def log_prob(self, events: Mapping[str, tuple[np.ndarray, np.ndarray]],
+                 samples: bool = False) -> np.ndarray | float:
+        """Sum of log p_ref over events ``{level: (ctx, sym)}``; (S,) per sample if ``samples``."""
+        total: Any = 0.0
+        for lvl, (ctx, sym) in events.items():
+            L = self._level(lvl)
+            ctx = np.asarray(ctx).ravel()
+            sym = np.asarray(sym).ravel()
+            if samples:
+                total = total + np.log(np.maximum(L.samples[:, ctx, sym], 1e-30)).sum(-1)
+            else:
+                total = total + float(L.log_mean[ctx, sym].sum())
+        return total
+
+    # ------------------------------------------------------------------ encoders
+    def geometry(self, mission: Any) -> MissionGeometry:
+        """Per-mission precomputation for the encoders (cheap; reuse across candidates)."""
+        return mission_geometry(mission)
+
+    def letters(self, g: MissionGeometry) -> np.ndarray:
+        """City letters (N,) of a single-mission geometry."""
+        c = self.symbolizer.config
+        return city_letters(g, c.n_sectors, c.ring_edges)[0]
+
+    def mission_features(self, g: MissionGeometry, assignment: Any) -> np.ndarray:
+        """(B, Q, 3) share, span, radial of each UAV's subset under ``assignment`` (B, N)."""
+        from hgm.symbolizer import mission_features
+
+        a = np.atleast_2d(np.asarray(assignment))
+        f, _ = mission_features(g, np.zeros(a.shape[0], dtype=int), a, int(g.n_uavs[0]))
+        return f
+
+    def mission_events(self, g: MissionGeometry, assignment: Any
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(ctx, sym, valid) each (B, Q) for divisions ``assignment`` (B, N) int in [0, Q)."""
+        from hgm.symbolizer import mission_features
+
+        a = np.atleast_2d(np.asarray(assignment))
+        q = int(g.n_uavs[0])
+        f, empty = mission_features(g, np.zeros(a.shape[0], dtype=int), a, q)
+        sym = self.symbolizer.mission_words(f, empty)
+        ctx = np.full(sym.shape, g.mission_context, dtype=np.int32)
+        return ctx, sym, np.ones(sym.shape, dtype=bool)
+
+    def route_events(self, g: MissionGeometry, orders: Any
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(ctx, sym, valid) each (B, L) for visiting orders (B, L) (-1 padded, one UAV a row)."""
+        o = np.atleast_2d(np.asarray(orders))
+        return self.symbolizer.route_events(g, np.zeros(o.shape[0], dtype=int), o)
+
+    def route_start(self, g: MissionGeometry, member: Any) -> RouteState:
+        return self.symbolizer.route_start(g, np.atleast_2d(np.asarray(member, dtype=bool)))
+
+    def next_symbols(self, g: MissionGeometry, st: RouteState) -> np.ndarray:
+        return self.symbolizer.next_symbols(g, st)
+
+    def route_context_of(self, st: RouteState) -> np.ndarray:
+        return self.symbolizer.route_context_of(st)
+
+    def route_advance(self, g: MissionGeometry, st: RouteState, city: Any, sym: Any) -> RouteState:
+        return self.symbolizer.route_advance(g, st, np.asarray(city), np.asarray(sym))
+
+    def motion_context(self, leg_symbol: Any, threat: Any, prev_letter: Any) -> np.ndarray:
+        return self.symbolizer.motion_context(leg_symbol, threat, prev_letter)
+
+    @property
+    def letter_repulsive(self) -> np.ndarray:
+        return self.symbolizer.letter_repulsive
+
+    @property
+    def letter_centroids(self) -> np.ndarray:
+        return self.symbolizer.letter_centroids
+
+    def plan_events(self, mission: Any, routes: Sequence[Sequence[int]]
+                    ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """Mission- and route-level (ctx, sym) 1-D events of a complete plan."""
+        g = self.geometry(mission)
+        n = g.targets.shape[1]
+        assign = np.full((1, n), -1)
+        for q, r in enumerate(routes):
+            assign[0, list(r)] = q
+        mc, ms, _ = self.mission_events(g, assign)
+        width = max([len(r) for r in routes] + [1])
+        orders = np.full((len(routes), width), -1)
+        for q, r in enumerate(routes):
+            orders[q, : len(r)] = r
+        rc, rs, ok = self.route_events(g, orders)
+        return {"mission": (mc.ravel(), ms.ravel()), "route": (rc[ok], rs[ok])}
+
+    def flight_segments(self, mission: Any, flight: Any) -> Segments:
+        """Motion segments of a :class:`hgm.sim.motion.Flight` (row = UAV)."""
+        dt = float(flight.t[1] - flight.t[0]) if len(flight.t) > 1 else 1.0
+        circles = mission.obstacle_circles(0.0)[: len(mission.static_obstacles)]
+        pos = np.asarray(flight.pos, dtype=float)
+        leg = np.asarray(flight.leg)
+        clear = step_clearance(pos[None], leg[None], circles[None])[0]
+        q = pos.shape[0]
+        one = np.ones(q)
+        return motion_segments(pos, np.asarray(flight.vel, dtype=float), np.asarray(flight.u_att),
+                               np.asarray(flight.u_rep), leg, clear, dt, mission.v_max * one,
+                               mission.phi_max * one, mission.d0 * one,
+                               self.symbolizer.config.segment_steps)
+
+    def flight_events(self, mission: Any, routes: Sequence[Sequence[int]], flight: Any
+                      ) -> tuple[np.ndarray, np.ndarray]:
+        """Motion-level (ctx, sym) 1-D events of a flown plan."""
+        k_route = self.symbolizer.config.k_route
+        g = self.geometry(mission)
+        width = max([len(r) for r in routes] + [1])
+        orders = np.full((len(routes), width), -1)
+        for q, r in enumerate(routes):
+            orders[q, : len(r)] = r
+        _, rs, ok = self.route_events(g, orders)
+        rs = np.where(ok, rs, k_route)
+        seg = self.flight_segments(mission, flight)
+        lens = np.array([len(r) for r in routes])
+        inner = seg.leg < lens[seg.row]
+        leg_sym = np.where(inner, rs[seg.row, np.minimum(seg.leg, width - 1)], k_route)
+        return self.symbolizer.motion_events(seg, leg_sym)
+
+    @functools.cached_property
+    def summary(self) -> dict[str, Any]:
+        """Sizes of every level (for printing)."""
+        return {k: {"contexts": v.n_contexts, "symbols": v.n_symbols,
+                    "samples": int(v.samples.shape[0]), "events": int(v.counts.sum())}
+                for k, v in self.levels.items()}

@@ -1,0 +1,84 @@
+"""A plain (extended) Kalman filter for the swarm, the comparison baseline of the
+smoother (paper section 4 names an EKF).
+
+The motion model is the shared linear-Gaussian one
+(:func:`hgm.inference.estimator.transition`) and the sensor measures positions, so
+the EKF's linearisation is exact and it reduces to the Kalman filter, vectorised over
+UAVs (independent per UAV). A delayed measurement taken ``delta`` seconds before the
+current time is treated as ``z = p - delta v + noise`` (back-extrapolation along the
+current velocity, a standard delayed-measurement approximation) with the position
+random walk over ``delta`` added to its noise.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hgm.errors import InputError
+from hgm.inference.estimator import (
+    Estimate,
+    EstimatorConfig,
+    check_positions,
+    check_start,
+    transition,
+)
+from hgm.sim.mission import Mission
+
+
+class KalmanFilter:
+    """Vectorised Kalman filter; implements :class:`hgm.inference.estimator.Estimator`."""
+
+    def __init__(self, config: EstimatorConfig | None = None) -> None:
+        self.config = config or EstimatorConfig()
+        self._est: Estimate | None = None
+
+    def init(self, mission: Mission, pos0: np.ndarray, t0: float = 0.0,
+             vel0: np.ndarray | None = None) -> Estimate:
+        """Start at ``pos0`` with the configured prior."""
+        q = mission.uavs
+        p = check_start(mission, pos0)
+        v = np.zeros_like(p) if vel0 is None else check_positions(vel0, q, "start velocities")
+        c = self.config
+        cov = np.diag([c.init_sigma_pos**2] * 2 + [c.init_sigma_vel**2] * 2)
+        self._q = q
+        self._est = Estimate(np.hstack([p, v]), np.broadcast_to(cov, (q, 4, 4)).copy(), float(t0))
+        return self._est
+
+    def update(self, meas: np.ndarray, t: float, command: np.ndarray | None = None,
+               meas_time: float | None = None) -> Estimate:
+        """Predict to ``t`` (with the command if given) and correct with ``meas``."""
+        if self._est is None:
+            raise InputError("filter.update called before init")
+        z = check_positions(meas, self._q, "measurements", allow_nan=True)
+        u = None if command is None else check_positions(command, self._q, "command")
+        est = self._est
+        dt = float(t) - est.t
+        if not dt > 0:
+            raise InputError(f"update time {t} must be after the previous one ({est.t})")
+        f, g, qc = transition(dt, self.config, commanded=u is not None)
+        mean = est.mean @ f.T
+        if u is not None:
+            mean = mean + u @ g.T
+        cov = f @ est.cov @ f.T + qc
+        delta = 0.0 if meas_time is None else max(float(t) - float(meas_time), 0.0)
+        h = np.hstack([np.eye(2), -delta * np.eye(2)])
+        r = np.eye(2) * (self.config.sigma_meas**2 + self.config.sigma_w**2 * delta)
+        ok = ~np.isnan(z[:, 0])
+        if np.any(ok):
+            m, p = mean[ok], cov[ok]
+            innov = z[ok] - m @ h.T
+            s = h @ p @ h.T + r
+            gain = p @ h.T @ np.linalg.inv(s)
+            mean[ok] = m + np.einsum("qij,qj->qi", gain, innov)
+            ikh = np.eye(4) - gain @ h
+            # Joseph form keeps the covariance symmetric positive definite.
+            cov[ok] = ikh @ p @ np.swapaxes(ikh, -1, -2) + gain @ r @ np.swapaxes(gain, -1, -2)
+        self._est = Estimate(mean, cov, float(t))
+        return self._est
+
+    @property
+    def estimate(self) -> Estimate:
+        """The last estimate."""
+        if self._est is None:
+            raise InputError("filter has no estimate before init")
+        return self._est

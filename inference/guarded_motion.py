@@ -1,0 +1,583 @@
+"""Closed-loop flight with estimation in the loop: potential field plus GTSAM smoothing.
+
+The controller never sees the true states. Each control step (``dt``):
+
+1. the :class:`~hgm.inference.sensing.Sensor` measures the true positions (noise,
+   dropouts, latency);
+2. the estimator turns measurements and the last applied command into an estimate
+   (mode ``"smoothed"``: :class:`~hgm.inference.smoother.FactorGraphSmoother`;
+   ``"raw"``: the last measurement, dead-reckoned with the command through dropouts,
+   i.e. the potential field alone; ``"truth"``: the true state, an oracle);
+3. goals switch on the *estimated* positions (acceptance radius of
+   :class:`~hgm.sim.motion.MotionConfig`);
+4. the potential-field command is one :func:`hgm.sim.motion.step` from the estimate
+   (gradient flow of eq. 3 with the eq. 2 limits);
+5. in mode ``"smoothed"`` the collision prediction
+   (:func:`~hgm.inference.collision.collision_risk`) switches UAVs whose conflict
+   probability exceeds ``risk_threshold`` to a repulsive motion word (paper eq. 9):
+   weaker attraction in the potential field, stronger repulsion factors; the
+   smoother's prediction step
+   (:meth:`~hgm.inference.smoother.FactorGraphSmoother.plan`) corrects the command
+   jointly for the swarm; on a GTSAM failure the potential-field command is used;
+6. the command is clipped to the hard limits (speed ``v_max``, heading change
+   ``phi_max dt``) and, in mode ``"smoothed"``, passed through a safety filter
+   (:func:`_safety_filter`: the least-changed command whose next positions keep
+   ``d_min`` plus two standard deviations from obstacles and UAVs);
+7. it is applied to the true UAVs with actuation noise and wind, the same model the
+   estimators assume (:mod:`hgm.inference.estimator`).
+
+Two local-minimum remedies act in every mode: near its goal a UAV feels the repulsion
+of fixed obstacles and other UAVs scaled down (``goal_relief``), and a UAV that stops
+making progress gets a detour path (:mod:`hgm.inference.detour`).
+
+A target counts as reached when the controller switches past it while the true
+position is within ``acceptance_radius + reach_slack``.
+
+:func:`sector_routes` is the simple allocation used when no GA-RF plan is given.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from hgm.errors import InputError
+from hgm.inference.collision import collision_risk, obstacle_tracks
+from hgm.inference.detour import detour_path, fixed_circles
+from hgm.inference.estimator import Estimate, EstimatorConfig
+from hgm.inference.sensing import Sensor, SensorConfig
+from hgm.inference.smoother import FactorGraphSmoother, PlanConfig
+from hgm.sim.metrics import check_routes, log_dimensionless_jerk
+from hgm.sim.mission import Mission
+from hgm.sim.motion import MotionConfig, SwarmState, step
+from hgm.sim.potential import obstacle_potential, uav_potential
+
+log = logging.getLogger(__name__)
+
+MODES = ("smoothed", "raw", "truth")
+#: Below this speed (m/s) a UAV's heading is free (it can turn on the spot).
+REST_SPEED = 0.5
+
+
+@dataclass(frozen=True)
+class GuardConfig:
+    """Settings of the closed loop (module docstring).
+
+    ``dt`` control step (s); ``mode`` one of :data:`MODES`; ``use_plan``: the smoother's
+    prediction step corrects the command (else the smoother only estimates);
+    ``risk_horizon`` (s), ``risk_threshold`` (probability), ``risk_gain`` (repulsion
+    multiplier of the plan's factors) and ``attraction_scale`` (multiplier of the
+    potential field's attraction) of the repulsive-word switch; ``reach_slack`` (m);
+    ``depot_zone`` (m): radius around the depot inside which the smoother adds no
+    UAV-UAV repulsion (take-off and landing; the potential field's zone is ``d0``);
+    ``launch_clearance`` (m): a UAV takes off (in order, ``motion.launch_interval``
+    apart) only while every obstacle keeps this clearance from the depot over the next
+    ``risk_horizon`` seconds; ``goal_relief``: the potential field's repulsion
+    (obstacles and UAVs) is scaled by ``min(1, (rho / d0)^2)`` with ``rho`` the distance
+    to the goal (the classical fix of goals non-reachable with obstacles nearby, Ge and
+    Cui 2000; it also lets two UAVs serve targets closer than ``d0`` apart); a UAV that has
+    not come ``stall_progress`` m closer to its goal for ``stall_time`` s gets a detour
+    path (:func:`hgm.inference.detour.detour_path`) whose waypoints it follows,
+    switching within ``waypoint_radius`` m. ``safety_filter``: a command whose next
+    position would come closer than ``d_min + margin_sigmas * sd`` (``sd`` the
+    estimate's position standard deviation) to an obstacle or another UAV is replaced by
+    the least-changed admissible alternative (slower, turned by up to the heading-rate
+    limit, or a stop), see :func:`_safety_filter`.
+    ``motion.dt`` is replaced by ``dt``.
+    """
+
+    dt: float = 0.25
+    mode: str = "smoothed"
+    use_plan: bool = True
+    sensor: SensorConfig = field(default_factory=SensorConfig)
+    estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
+    plan: PlanConfig = field(default_factory=PlanConfig)
+    motion: MotionConfig = field(default_factory=MotionConfig)
+    risk_horizon: float = 5.0
+    risk_threshold: float = 0.01
+    risk_gain: float = 5.0
+    attraction_scale: float = 0.3
+    reach_slack: float = 5.0
+    depot_zone: float = 20.0
+    launch_clearance: float = 30.0
+    goal_relief: bool = True
+    stall_time: float = 20.0
+    stall_progress: float = 5.0
+    waypoint_radius: float = 20.0
+    safety_filter: bool = True
+    margin_sigmas: float = 2.0
+    max_time: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise InputError(f"guard mode must be one of {', '.join(MODES)}, got {self.mode!r}")
+        for key in ("dt", "risk_horizon", "risk_gain", "depot_zone", "launch_clearance",
+                    "stall_time", "stall_progress", "waypoint_radius"):
+            v = getattr(self, key)
+            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+                raise InputError(f"guard {key} must be a positive finite number, got {v!r}")
+        if not (isinstance(self.attraction_scale, int | float) and 0 < self.attraction_scale <= 1):
+            raise InputError(f"guard attraction_scale must be in (0, 1], got "
+                             f"{self.attraction_scale!r}")
+        if not (isinstance(self.risk_threshold, int | float) and 0 < self.risk_threshold < 1):
+            raise InputError(f"guard risk_threshold must be in (0, 1), got {self.risk_threshold!r}")
+        if not (isinstance(self.margin_sigmas, int | float) and 0 <= self.margin_sigmas < 100):
+            raise InputError(f"guard margin_sigmas must be in [0, 100), got {self.margin_sigmas!r}")
+        if not (isinstance(self.reach_slack, int | float) and self.reach_slack >= 0):
+            raise InputError(f"guard reach_slack must be non-negative, got {self.reach_slack!r}")
+        if self.max_time is not None and not (self.max_time > 0 and math.isfinite(self.max_time)):
+            raise InputError(f"guard max_time must be positive or None, got {self.max_time!r}")
+        if not math.isclose(self.sensor.sigma, self.estimator.sigma_meas):
+            raise InputError(
+                f"sensor sigma ({self.sensor.sigma}) and estimator sigma_meas "
+                f"({self.estimator.sigma_meas}) differ; set both"
+            )
+
+
+@dataclass(frozen=True)
+class GuardedFlight:
+    """A closed-loop flight. Per control step ``t`` (T,): true ``pos``, ``vel``
+    (Q, T, 2); measurements ``meas`` (Q, T, 2) filed under the step they were taken at
+    (NaN: dropped or never arrived); estimates
+    ``est`` (Q, T, 4) and position standard deviations ``est_sd`` (Q, T);
+    ``pred`` (Q, T, 2): the position predicted for the step from the previous one
+    (NaN where no plan); ``risk`` (Q, T): predicted conflict probability;
+    ``step_seconds`` / ``estimator_seconds`` (T,): wall time of the whole step and of
+    the estimator (update + plan); ``done`` (Q,) landing times (NaN: not landed);
+    ``reached`` (N,) and ``arrival`` (N,); ``failures``: GTSAM failures caught
+    (each fell back to the potential-field command); ``factors`` (T,) repulsion
+    factors in the graph."""
+
+    t: np.ndarray
+    pos: np.ndarray
+    vel: np.ndarray
+    meas: np.ndarray
+    est: np.ndarray
+    est_sd: np.ndarray
+    pred: np.ndarray
+    risk: np.ndarray
+    step_seconds: np.ndarray
+    estimator_seconds: np.ndarray
+    done: np.ndarray
+    reached: np.ndarray
+    arrival: np.ndarray
+    failures: int
+    factors: np.ndarray
+    mode: str = "smoothed"
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def position_rmse(self) -> float:
+        """RMSE of the estimated positions of airborne UAVs (m, Euclidean)."""
+        e = self.est[..., :2] - self.pos
+        fly = self.airborne
+        return float(np.sqrt(np.mean(np.sum(e[fly] ** 2, axis=-1))))
+
+    def measurement_rmse(self) -> float:
+        """RMSE of the measurements against the truth when they were taken (m); NaN if
+        none arrived."""
+        e = self.meas - self.pos
+        ok = self.airborne & ~np.isnan(e[..., 0])
+        if not np.any(ok):
+            return float("nan")
+        return float(np.sqrt(np.mean(np.sum(e[ok] ** 2, axis=-1))))
+
+    @property
+    def airborne(self) -> np.ndarray:
+        """(Q, T) mask of samples at which a UAV was flying."""
+        return self.extra["airborne"]
+
+
+def check_scenario(mission: Mission) -> None:
+    """Reject a mission the closed loop cannot fly safely: a dynamic obstacle that ends
+    its course (and stays there, a static obstacle from then on) closer than ``d0`` to a
+    target or to the depot. That is the clearance :func:`hgm.sim.mission.random_mission`
+    keeps for static obstacles; closer, a target can only be reached by coming near
+    ``d_min`` of the obstacle. Other overlaps are rejected by
+    :class:`hgm.sim.mission.Mission`."""
+    for i, o in enumerate(mission.dynamic_obstacles):
+        end = np.asarray(o.waypoints[-1][1:], dtype=float)
+        if np.linalg.norm(end - mission.depot) <= o.radius + mission.d0:
+            raise InputError(f"dynamic obstacle {i} parks on the depot")
+        inside = np.flatnonzero(np.linalg.norm(mission.targets - end, axis=1)
+                                <= o.radius + mission.d0)
+        if inside.size:
+            raise InputError(f"dynamic obstacle {i} parks on target {int(inside[0])}")
+
+
+def sector_routes(mission: Mission) -> list[list[int]]:
+    """A simple allocation: targets sorted by bearing from the depot, cut into ``Q``
+    contiguous sectors of equal count, each visited in nearest-neighbour order."""
+    rel = mission.targets - mission.depot
+    order = np.argsort(np.arctan2(rel[:, 1], rel[:, 0]), kind="stable")
+    routes = []
+    for chunk in np.array_split(order, mission.uavs):
+        left = [int(i) for i in chunk]
+        here = mission.depot
+        route: list[int] = []
+        while left:
+            j = min(left, key=lambda i: float(np.linalg.norm(mission.targets[i] - here)))
+            route.append(j)
+            left.remove(j)
+            here = mission.targets[j]
+        routes.append(route)
+    return routes
+
+
+def _limit(v_cmd: np.ndarray, v_prev: np.ndarray, v_max: float, max_turn: float) -> np.ndarray:
+    """Hard limits: heading change <= ``max_turn`` from ``v_prev`` (when moving), speed
+    <= ``v_max``."""
+    speed = np.linalg.norm(v_cmd, axis=1)
+    h_cmd = np.arctan2(v_cmd[:, 1], v_cmd[:, 0])
+    moving = np.linalg.norm(v_prev, axis=1) >= REST_SPEED
+    h_old = np.arctan2(v_prev[:, 1], v_prev[:, 0])
+    dh = np.clip(np.mod(h_cmd - h_old + np.pi, 2 * np.pi) - np.pi, -max_turn, max_turn)
+    h = np.where(moving, h_old + dh, h_cmd)
+    # Speed along the allowed heading (no faster than commanded in that direction).
+    along = np.where(moving, speed * np.cos(h - h_cmd), speed)
+    s = np.clip(along, 0.0, v_max)
+    return s[:, None] * np.stack([np.cos(h), np.sin(h)], axis=1)
+
+
+def run_guarded(mission: Mission, routes: Sequence[Sequence[int]],
+                config: GuardConfig | None = None, seed: int = 0,
+                smoother: FactorGraphSmoother | None = None) -> GuardedFlight:
+    """Fly ``routes`` on ``mission`` in closed loop (module docstring); seeded."""
+    cfg = config or GuardConfig()
+    routes = check_routes(mission, list(routes))
+    check_scenario(mission)
+    mcfg = replace(cfg.motion, dt=cfg.dt)
+    rng = np.random.default_rng(seed)
+    sensor = Sensor(cfg.sensor, rng.spawn(1)[0])
+    q = mission.uavs
+    dt = cfg.dt
+    ec = cfg.estimator
+    horizon = cfg.max_time if cfg.max_time is not None else mcfg.horizon(mission, routes)
+    n_steps = int(math.ceil(horizon / dt))
+    lens = np.array([len(r) for r in routes])
+    width = int(lens.max()) + 1
+    table = np.empty((q, width, 2))
+    for i, r in enumerate(routes):
+        table[i, : len(r)] = mission.targets[r]
+        table[i, len(r):] = mission.depot
+    launched = lens == 0
+    last_launch = -np.inf
+    best_d = np.full(q, np.inf)
+    best_t = np.zeros(q)
+    detours: list[list[np.ndarray]] = [[] for _ in range(q)]
+    n_detours = 0
+    n_filtered = 0
+    rows = np.arange(q)
+
+    pos = np.repeat(mission.depot[None, :], q, axis=0)
+    vel = np.zeros((q, 2))
+    leg = np.zeros(q, dtype=int)
+    landed = lens == 0
+    done = np.where(landed, 0.0, np.nan)
+    reached = np.zeros(mission.n_targets, dtype=bool)
+    arrival = np.full(mission.n_targets, np.nan)
+    acc = mcfg.acceptance_radius
+
+    sm = None
+    if cfg.mode == "smoothed":
+        sm = smoother or FactorGraphSmoother(ec, cfg.plan)
+        est = sm.init(mission, pos, 0.0)
+    else:
+        cov0 = np.diag([ec.init_sigma_pos**2] * 2 + [ec.init_sigma_vel**2] * 2)
+        est = Estimate(np.hstack([pos, vel]), np.broadcast_to(cov0, (q, 4, 4)).copy(), 0.0)
+    v_applied = np.zeros((q, 2))
+    pred_next = np.full((q, 2), np.nan)
+    rec: dict[str, list[np.ndarray]] = {k: [] for k in
+                                        ("t", "pos", "vel", "meas", "est", "sd", "pred", "risk",
+                                         "air", "fac")}
+    step_s: list[float] = []
+    est_s: list[float] = []
+    failures_before = 0
+    for k in range(n_steps + 1):
+        t0 = time.perf_counter()
+        t = k * dt
+        nxt = np.flatnonzero(~launched)
+        if nxt.size and t >= last_launch + mcfg.launch_interval - 1e-9 \
+                and _depot_clear(mission, t, cfg.launch_clearance):
+            launched[nxt[0]] = True
+            last_launch = t
+        flying = launched & ~landed
+        meas = sensor.measure(pos, t)
+        te = time.perf_counter()
+        if k > 0:
+            if cfg.mode == "smoothed":
+                assert sm is not None
+                est = sm.update(meas.z, t, command=v_applied, meas_time=meas.t_meas)
+            elif cfg.mode == "raw":
+                dead = est.pos + dt * v_applied
+                have = ~np.isnan(meas.z[:, 0])
+                p_hat = np.where(have[:, None], meas.z, dead)
+                est = Estimate(np.hstack([p_hat, v_applied]), est.cov, t)
+            else:
+                est = Estimate(np.hstack([pos, vel]), est.cov, t)
+        t_est = time.perf_counter() - te
+        # Goal switching on the estimated positions.
+        goals = table[rows, leg]
+        near = flying & (np.linalg.norm(est.pos - goals, axis=1) <= acc)
+        for i in np.flatnonzero(near).tolist():
+            if leg[i] < lens[i]:
+                tgt = routes[i][leg[i]]
+                if np.linalg.norm(pos[i] - mission.targets[tgt]) <= acc + cfg.reach_slack:
+                    reached[tgt] = True
+                    arrival[tgt] = t
+                leg[i] += 1
+            else:
+                landed[i] = True
+                done[i] = t
+                flying[i] = False
+            best_d[i], best_t[i], detours[i] = np.inf, t, []
+        goals = table[rows, leg]
+        # Stall watch: no progress toward the goal for stall_time -> detour path.
+        dist = np.linalg.norm(est.pos - goals, axis=1)
+        better = dist < best_d - cfg.stall_progress
+        best_d[better] = dist[better]
+        best_t[better | ~flying] = t
+        for i in np.flatnonzero(flying & (t - best_t > cfg.stall_time)).tolist():
+            if not detours[i]:
+                path = detour_path(mission, est.pos[i], goals[i], t=t)
+                if path is not None and len(path) > 1:
+                    detours[i] = path[:-1]
+                    n_detours += 1
+            best_t[i] = t
+        for i in np.flatnonzero(flying).tolist():
+            while detours[i] and np.linalg.norm(est.pos[i] - detours[i][0]) < cfg.waypoint_radius:
+                detours[i].pop(0)
+                best_d[i], best_t[i] = np.inf, t
+            if detours[i]:
+                goals[i] = detours[i][0]
+        risk = np.zeros(q)
+        if sm is not None:
+            cr = collision_risk(est, mission, t, cfg.risk_horizon, n_times=11, active=flying)
+            risk = cr.probability
+        repulsive = risk > cfg.risk_threshold
+        extra = _goal_relief(est.pos, goals, mission, t, cfg.goal_relief, flying)
+        if np.any(repulsive):
+            # Repulsive motion word (the eq. 9 switch): attraction scaled by
+            # attraction_scale, repulsion gain raised in the plan below.
+            damp = np.where(repulsive, cfg.attraction_scale - 1.0, 0.0)[:, None] \
+                * mission.k_att * (est.pos - goals)
+            extra = damp if extra is None else extra + damp
+        new, _, _ = step(SwarmState(est.pos, est.vel, t), goals, mission, mcfg, flying, extra)
+        u_pf = new.vel
+        n_fac = 0
+        v_cmd = u_pf
+        plan_pos = np.full((q, 2), np.nan)
+        if sm is not None:
+            if cfg.use_plan:
+                te = time.perf_counter()
+                away = np.linalg.norm(est.pos - mission.depot, axis=1) >= cfg.depot_zone
+                gain = np.where(repulsive, cfg.risk_gain, 1.0)
+                turn = np.linalg.norm(v_applied, axis=1) >= mcfg.min_speed
+                v_plan = sm.plan(u_pf, t + dt, active=flying, repel=flying & away, gain=gain,
+                                 turn=turn)
+                t_est += time.perf_counter() - te
+                n_fac = sum(sm.factor_counts.values())
+                if v_plan is not None:
+                    v_cmd = np.where(flying[:, None], v_plan, 0.0)
+                    plan_pos = est.pos + dt * v_cmd
+        v_cmd = _limit(v_cmd, vel, mission.v_max, mission.phi_max * dt)
+        v_cmd[~flying] = 0.0
+        if sm is not None and cfg.safety_filter:
+            sd = np.sqrt((est.cov[:, 0, 0] + est.cov[:, 1, 1]) / 2)
+            v_cmd, n_safe = _safety_filter(est.pos, v_cmd, vel, flying, mission, t + dt, dt,
+                                           cfg.margin_sigmas * sd, cfg.depot_zone)
+            n_filtered += n_safe
+        rec["t"].append(np.asarray(t))
+        rec["pos"].append(pos.copy())
+        rec["vel"].append(vel.copy())
+        rec["meas"].append(np.full((q, 2), np.nan))
+        j = int(round(meas.t_meas / dt))
+        if 0 <= j < len(rec["meas"]):
+            rec["meas"][j] = meas.z.copy()  # filed under the time it was taken
+        rec["est"].append(est.mean.copy())
+        rec["sd"].append(np.sqrt((est.cov[:, 0, 0] + est.cov[:, 1, 1]) / 2))
+        rec["pred"].append(pred_next.copy())
+        rec["risk"].append(risk)
+        rec["air"].append(flying.copy())
+        rec["fac"].append(np.asarray(n_fac))
+        est_s.append(t_est)
+        pred_next = plan_pos
+        if bool(landed.all()):
+            step_s.append(time.perf_counter() - t0)
+            break
+        # Truth: actuation noise and wind, the estimators' model.
+        noise_v = rng.normal(0.0, ec.sigma_u, (q, 2))
+        noise_p = rng.normal(0.0, ec.sigma_w * math.sqrt(dt), (q, 2))
+        vel = np.where(flying[:, None], v_cmd + noise_v, 0.0)
+        pos = pos + np.where(flying[:, None], dt * vel + noise_p, 0.0)
+        v_applied = v_cmd
+        step_s.append(time.perf_counter() - t0)
+    failures = (sm.failures if sm is not None else 0) - failures_before
+    st = lambda key: np.stack(rec[key], axis=1)  # noqa: E731
+    return GuardedFlight(
+        t=np.asarray(rec["t"]), pos=st("pos"), vel=st("vel"), meas=st("meas"), est=st("est"),
+        est_sd=st("sd"), pred=st("pred"), risk=st("risk"), step_seconds=np.asarray(step_s),
+        estimator_seconds=np.asarray(est_s), done=done, reached=reached, arrival=arrival,
+        failures=failures, factors=np.asarray(rec["fac"]), mode=cfg.mode,
+        extra={"airborne": st("air"), "detours": n_detours, "filtered": n_filtered},
+    )
+
+
+def _safety_filter(pos: np.ndarray, v_cmd: np.ndarray, v_prev: np.ndarray, flying: np.ndarray,
+                   mission: Mission, t_next: float, dt: float, margin: np.ndarray,
+                   depot_zone: float, steps: int = 3) -> tuple[np.ndarray, int]:
+    """Last guard on the commands, ``steps`` control steps ahead from the estimates.
+
+    For each flying UAV (in order; earlier UAVs' filtered commands are used for the
+    later ones) the positions ``p + j dt v`` (``j = 1..steps``) must keep
+    ``d_min + margin`` from the obstacles at those times and from the other flying
+    UAVs' extrapolated positions (UAV pairs outside the depot zone only). If the command
+    fails, candidates are tried in order of preference: the command scaled by 0.5 and
+    0.25; turned by +-phi_max dt at full and half speed; a stop; and, for a UAV at rest
+    (heading free), full and half speed in 8 directions. The first admissible one is
+    taken, else the one with the largest clearance. Returns the commands and the number
+    of UAVs changed.
+    """
+    v = v_cmd.copy()
+    ahead = t_next + dt * np.arange(steps)
+    tracks = obstacle_tracks(mission, ahead)  # (K, S, 3)
+    d_min = mission.d_min
+    q = pos.shape[0]
+    away = np.linalg.norm(pos - mission.depot, axis=1) >= depot_zone
+    mult = dt * np.arange(1, steps + 1)  # (S,)
+    max_turn = mission.phi_max * dt
+    changed = 0
+
+    def clearance(i: int, cand: np.ndarray) -> np.ndarray:
+        p = pos[i] + mult[None, :, None] * cand[:, None, :]  # (C, S, 2)
+        c = np.full(cand.shape[0], np.inf)
+        if tracks.shape[0]:
+            d = (np.linalg.norm(p[:, None] - tracks[None, :, :, :2], axis=-1)
+                 - tracks[None, :, :, 2])  # (C, K, S)
+            c = np.minimum(c, d.min(axis=(1, 2)) - d_min - margin[i])
+        if away[i]:
+            others = np.flatnonzero(flying & away & (np.arange(q) != i))
+            if others.size:
+                po = pos[others][:, None] + mult[None, :, None] * v[others][:, None]  # (O,S,2)
+                d = np.linalg.norm(p[:, None] - po[None], axis=-1).min(axis=2)  # (C, O)
+                c = np.minimum(c, (d - d_min - np.hypot(margin[i], margin[others])).min(axis=1))
+        return c
+
+    dirs = np.stack([np.cos(np.arange(8) * np.pi / 4), np.sin(np.arange(8) * np.pi / 4)], 1)
+    for i in np.flatnonzero(flying).tolist():
+        now = clearance(i, v[i][None])[0]
+        if now >= 0:
+            continue
+        cands = [0.5 * v[i], 0.25 * v[i]]
+        for ang in (max_turn, -max_turn):
+            c, s_ = np.cos(ang), np.sin(ang)
+            rot = np.array([c * v[i][0] - s_ * v[i][1], s_ * v[i][0] + c * v[i][1]])
+            cands += [rot, 0.5 * rot]
+        cands.append(np.zeros(2))
+        if np.linalg.norm(v_prev[i]) < REST_SPEED:
+            cands += list(mission.v_max * dirs) + list(0.5 * mission.v_max * dirs)
+        cand = np.asarray(cands)
+        cl = clearance(i, cand)
+        ok = np.flatnonzero(cl >= 0)
+        pick = int(ok[0]) if ok.size else int(np.argmax(cl))
+        if cl[pick] > now:
+            v[i] = cand[pick]
+            changed += 1
+    return v, changed
+
+
+def _depot_clear(mission: Mission, t: float, clearance: float, ahead: float = 5.0) -> bool:
+    """No obstacle within ``clearance`` of the depot over ``[t, t + ahead]``."""
+    c = obstacle_tracks(mission, np.linspace(t, t + ahead, 6))
+    if c.shape[0] == 0:
+        return True
+    return bool(np.min(np.linalg.norm(c[..., :2] - mission.depot, axis=-1) - c[..., 2])
+                >= clearance)
+
+
+def _goal_relief(pos: np.ndarray, goals: np.ndarray, mission: Mission, t: float,
+                 on: bool, active: np.ndarray) -> np.ndarray | None:
+    """Extra gradient that scales the repulsion (fixed obstacles and other UAVs, eq. 3)
+    felt by a UAV by ``min(1, (rho/d0)^2)``, ``rho`` its distance to its goal, so that
+    goals near obstacles or near other UAVs' goals stay reachable (the smoother's
+    repulsion factors and the safety filter still keep ``d_min``). Moving obstacles
+    keep their full repulsion."""
+    if not on:
+        return None
+    grad = np.zeros_like(pos)
+    circles = fixed_circles(mission, t)  # moving obstacles keep their full repulsion
+    if circles.shape[0]:
+        grad += obstacle_potential(pos, circles, mission.d0, mission.k_rep)[1]
+    away = active & (np.linalg.norm(pos - mission.depot, axis=1) >= mission.d0)
+    grad += uav_potential(pos, mission.d0, mission.k_rep, away)[1]
+    rho = np.linalg.norm(pos - goals, axis=1)
+    lam = np.minimum(1.0, (rho / mission.d0) ** 2)
+    return -(1.0 - lam)[:, None] * grad
+
+
+def flight_metrics(mission: Mission, flight: GuardedFlight) -> dict[str, Any]:
+    """Metrics of a closed-loop flight on the *true* trajectories, airborne samples only
+    (a UAV on the ground before take-off or after landing is not in the airspace).
+
+    Separation convention of :mod:`hgm.sim.metrics`: UAV-UAV pairs with either UAV
+    inside the depot zone (``d0``) are not counted. Path length and the median log
+    dimensionless jerk (:func:`hgm.sim.metrics.log_dimensionless_jerk`) over each UAV's
+    airborne interval; position RMSE of the estimates and of the measurements.
+    """
+    pos = flight.pos
+    air = flight.airborne
+    q = pos.shape[0]
+    near_depot = np.linalg.norm(pos - mission.depot, axis=-1) < mission.d0
+    ok = air & ~near_depot
+    min_sep = np.inf
+    uav_coll = 0
+    for a in range(q):
+        for b in range(a + 1, q):
+            both = ok[a] & ok[b]
+            if not np.any(both):
+                continue
+            d = float(np.linalg.norm(pos[a, both] - pos[b, both], axis=-1).min())
+            min_sep = min(min_sep, d)
+            uav_coll += int(d < mission.d_min)
+    circ = obstacle_tracks(mission, flight.t)  # (K, T, 3)
+    min_clear = np.inf
+    obs_coll = 0
+    if circ.shape[0]:
+        clear = np.linalg.norm(pos[:, None] - circ[None, :, :, :2], axis=-1) - circ[None, :, :, 2]
+        clear = np.where(air[:, None, :], clear, np.inf)
+        min_clear = float(clear.min())
+        obs_coll = int(np.sum(clear.min(axis=-1) < mission.d_min))
+    lengths = np.zeros(q)
+    ldlj = []
+    for i in range(q):
+        idx = np.flatnonzero(air[i])
+        if idx.size < 2:
+            continue
+        seg = pos[i, idx[0]: idx[-1] + 1]
+        lengths[i] = float(np.sum(np.linalg.norm(np.diff(seg, axis=0), axis=1)))
+        v = log_dimensionless_jerk(flight.t[idx[0]: idx[-1] + 1], seg)
+        if np.isfinite(v):
+            ldlj.append(v)
+    est_ms = 1e3 * flight.estimator_seconds
+    return {
+        "uav_collisions": uav_coll,
+        "obstacle_collisions": obs_coll,
+        "collisions": uav_coll + obs_coll,
+        "min_separation": float(min_sep),
+        "min_obstacle_clearance": float(min_clear),
+        "total_distance": float(lengths.sum()),
+        "log_dimensionless_jerk": float(np.median(ldlj)) if ldlj else float("nan"),
+        "targets_reached": int(flight.reached.sum()),
+        "n_targets": int(flight.reached.size),
+        "landed": int(np.sum(np.isfinite(flight.done))),
+        "position_rmse": flight.position_rmse(),
+        "measurement_rmse": flight.measurement_rmse(),
+        "estimator_ms_median": float(np.median(est_ms)),
+        "estimator_ms_max": float(est_ms.max()),
+        "failures": flight.failures,
+    }

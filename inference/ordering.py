@@ -1,0 +1,330 @@
+"""Route level: a UAV's visiting order (paper eq. 7) and a new city's insertion position (eq. 8).
+
+Route words come from the world model's route encoder (``wm.route_events``: one
+transition symbol per visited city, in a context of the UAV's mission word, the
+remaining count and the previous symbol). Candidates are
+
+- *proposed* by the learned operator: orders are built city by city, the next city
+  drawn from the posterior predictive ``theta_s[ctx]`` over the symbols the
+  remaining cities would emit (each symbol's mass shared among the cities that
+  emit it), or taken greedily by the per-event score plus the leg's preference;
+- *scored* by the route abnormality (:class:`~hgm.inference.scoring.LevelTables`:
+  risk + lambda * I summed over the word's events) plus the outcome preference
+  (tour length), and the argmin is chosen (eq. 7);
+
+and a new city is inserted at the position ``j*`` that minimises the same score
+of the extended word (eq. 8), scanning every position in one batch.
+Each chooser returns its choice together with the scores of all alternatives.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from hgm.errors import InputError
+from hgm.inference.scoring import LevelScore, LevelTables, Weights, preference
+
+
+@dataclass(frozen=True)
+class Choice:
+    """A level decision: the chosen alternative and the scores of every alternative.
+
+    ``alternatives`` are the candidate actions (orders, positions, UAVs, words, ...),
+    ``risk``/``info``/``abnormality``/``preference``/``total`` (A,) their scores
+    (``total = preference + beta * abnormality``), ``index`` the argmin of ``total``.
+    """
+
+    alternatives: list[Any]
+    risk: np.ndarray
+    info: np.ndarray
+    abnormality: np.ndarray
+    preference: np.ndarray
+    total: np.ndarray
+    index: int
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def chosen(self) -> Any:
+        """The chosen alternative."""
+        return self.alternatives[self.index]
+
+    def to_json(self, limit: int = 8) -> dict[str, Any]:
+        """The choice and up to ``limit`` best alternatives with their scores."""
+        order = np.argsort(self.total, kind="stable")[:limit]
+
+        def plain(a: Any) -> Any:
+            if isinstance(a, np.ndarray):
+                return a.tolist()
+            if isinstance(a, np.integer):
+                return int(a)
+            return a
+
+        return {
+            "chosen": plain(self.chosen),
+            "n_alternatives": len(self.alternatives),
+            "alternatives": [
+                {"action": plain(self.alternatives[i]), "risk": float(self.risk[i]),
+                 "info": float(self.info[i]), "abnormality": float(self.abnormality[i]),
+                 "preference": float(self.preference[i]), "total": float(self.total[i])}
+                for i in order
+            ],
+        }
+
+
+def make_choice(alternatives: list[Any], score: LevelScore, preference: np.ndarray,
+                weights: Weights, **extra: Any) -> Choice:
+    """Combine a level score and a preference into a :class:`Choice` (argmin of the total)."""
+    pref = np.asarray(preference, dtype=float)
+    total = pref + weights.beta * score.abnormality
+    return Choice(alternatives, score.risk, score.info, score.abnormality, pref, total,
+                  int(np.argmin(total)), dict(extra))
+
+
+def tour_lengths(points: np.ndarray, depot: np.ndarray, orders: np.ndarray) -> np.ndarray:
+    """Closed tour length of each order (R, L) (target indices, -1 padded), (R,)."""
+    orders = np.asarray(orders)
+    ok = orders >= 0
+    p = points[np.where(ok, orders, 0)]  # (R, L, 2)
+    p = np.where(ok[..., None], p, np.nan)
+    n = ok.sum(1)
+    r = orders.shape[0]
+    out = np.zeros(r)
+    if orders.shape[1] == 0:
+        return out
+    first = p[:, 0]
+    last = p[np.arange(r), np.maximum(n - 1, 0)]
+    legs = np.sqrt(((p[:, 1:] - p[:, :-1]) ** 2).sum(-1))
+    inner = np.where(ok[:, 1:], legs, 0.0).sum(1)
+    ends = np.sqrt(((first - depot) ** 2).sum(-1)) + np.sqrt(((last - depot) ** 2).sum(-1))
+    return np.where(n > 0, inner + ends, 0.0)
+
+
+def construct_orders(wm: Any, g: Any, members: np.ndarray, *, tables: LevelTables | None,
+                     weights: Weights, scale: float, mode: str = "greedy",
+                     rng: np.random.Generator | None = None) -> np.ndarray:
+    """Visiting orders (R, L) of subsets ``members`` (R, N) bool, -1 padded.
+
+    ``mode="greedy"``: next city = argmin of ``beta * cost[ctx, sym] + distance *
+    leg / scale`` (the per-step score). ``mode="sample"``: next city drawn from the
+    posterior predictive of a posterior sample of the route operator (one sample per
+    row), the probability of a symbol shared equally among the cities emitting it.
+    """
+    members = np.asarray(members, dtype=bool)
+    r, n = members.shape
+    length = int(members.sum(1).max()) if r else 0
+    orders = np.full((r, max(length, 0)), -1, dtype=np.int64)
+    if r == 0 or length == 0:
+        return orders
+    level = wm.levels["route"]
+    st = wm.route_start(g, members)
+    targets = np.asarray(g.targets[0])
+    rows = np.arange(r)
+    if mode == "sample":
+        if rng is None:
+            raise InputError("sampling orders needs a random generator")
+        s = np.asarray(level.samples)
+        theta = s[rng.integers(0, s.shape[0], size=r)]  # (R, C, K)
+    elif mode == "greedy":
+        if tables is None:
+            raise InputError("greedy orders need the route level's tables")
+        cost = tables.cost(weights.lam)
+    else:
+        raise InputError(f"order mode must be 'greedy' or 'sample', got {mode!r}")
+    for t in range(length):
+        active = st.remaining.any(1)
+        if not active.any():
+            break
+        sym = wm.next_symbols(g, st)  # (R, N), -1 where not remaining
+        ctx = wm.route_context_of(st)  # (R,)
+        ok = sym >= 0
+        s_safe = np.where(ok, sym, 0)
+        if mode == "greedy":
+            leg = np.sqrt(((targets[None] - st.pos[:, None]) ** 2).sum(-1))
+            step = weights.beta * cost[ctx[:, None], s_safe] + weights.distance * leg / scale
+            step = np.where(ok, step, np.inf)
+            city = np.argmin(step, axis=1)
+        else:
+            prob = theta[rows[:, None], ctx[:, None], s_safe]  # (R, N)
+            k = level.concentration.shape[1]
+            counts = np.zeros((r, k))
+            np.add.at(counts, (np.repeat(rows, n)[ok.ravel()], sym[ok]), 1.0)
+            share = prob / np.maximum(counts[rows[:, None], s_safe], 1.0)
+            share = np.where(ok, share, 0.0)
+            tot = share.sum(1, keepdims=True)
+            fallback = ok / np.maximum(ok.sum(1, keepdims=True), 1)
+            share = np.where(tot > 0, share / np.where(tot > 0, tot, 1.0), fallback)
+            u = rng.random((r, 1))  # type: ignore[union-attr]
+            city = np.minimum((np.cumsum(share, 1) < u).sum(1), n - 1)
+            city = np.where(ok[rows, city], city, np.argmax(ok, axis=1))
+        chosen_sym = sym[rows, city]
+        city = np.where(active, city, 0)
+        orders[:, t] = np.where(active, city, -1)
+        new = wm.route_advance(g, st, city, np.where(active, chosen_sym, st.prev))
+        # rows already finished keep their state
+        st = type(st)(*(np.where(_bcast(active, a), a, b) for a, b in zip(new, st, strict=True)))
+    return orders
+
+
+def _bcast(mask: np.ndarray, a: np.ndarray) -> np.ndarray:
+    return mask.reshape(mask.shape + (1,) * (np.ndim(a) - 1))
+
+
+def route_score(wm: Any, g: Any, orders: np.ndarray, tables: LevelTables, lam: float) -> LevelScore:
+    """Route-level abnormality (risk, info, risk + lam * info) of each order (R, L)."""
+    orders = np.asarray(orders, dtype=np.int64)
+    if orders.shape[1] == 0:
+        z = np.zeros(orders.shape[0])
+        return LevelScore(z, z, z)
+    ctx, sym, valid = wm.route_events(g, orders)
+    return tables.score(ctx, sym, valid, lam)
+
+
+def choose_order(wm: Any, g: Any, mission: Any, subset: np.ndarray, *, tables: LevelTables,
+                 weights: Weights, scale: float, n_samples: int = 8,
+                 rng: np.random.Generator | None = None,
+                 extra: list[list[int]] | None = None,
+                 other_lengths: np.ndarray | None = None) -> Choice:
+    """Eq. 7 for one UAV: candidates (the greedy order, ``n_samples`` orders sampled from
+    the route operator, and any ``extra`` orders) scored by route abnormality + the
+    swarm's preference (``other_lengths``: the other UAVs' tour lengths)."""
+    subset = np.asarray(subset, dtype=np.int64)
+    n = mission.n_targets
+    if subset.size == 0:
+        z = np.zeros(1)
+        return Choice([[]], z, z, z, z, z, 0)
+    member = np.zeros((1, n), dtype=bool)
+    member[0, subset] = True
+    rng = rng if rng is not None else np.random.default_rng(0)
+    cands = [construct_orders(wm, g, member, tables=tables, weights=weights, scale=scale)]
+    if n_samples > 0:
+        cands.append(construct_orders(wm, g, np.repeat(member, n_samples, 0), tables=tables,
+                                      weights=weights, scale=scale, mode="sample", rng=rng))
+    if extra:
+        for e in extra:
+            if sorted(e) != sorted(subset.tolist()):
+                raise InputError("an extra order must visit exactly the UAV's subset")
+        cands.append(np.asarray(extra, dtype=np.int64).reshape(len(extra), -1))
+    orders = np.concatenate(cands, 0)
+    orders, first = np.unique(orders, axis=0, return_index=True)
+    orders = orders[np.argsort(first)]
+    score = route_score(wm, g, orders, tables, weights.lam)
+    lengths = tour_lengths(mission.targets, mission.depot, orders)
+    pref = swarm_preference(lengths, other_lengths, scale, weights)
+    return make_choice([[int(c) for c in o if c >= 0] for o in orders], score, pref, weights)
+
+
+def swarm_preference(lengths: np.ndarray, other_lengths: np.ndarray | None, scale: float,
+                     weights: Weights) -> np.ndarray:
+    """Preference of alternatives that change one UAV's tour to ``lengths`` (A,), the
+    others keeping ``other_lengths`` (Q-1,)."""
+    lengths = np.asarray(lengths, dtype=float)
+    others = np.zeros(0) if other_lengths is None else np.asarray(other_lengths, dtype=float)
+    full = np.concatenate([lengths[:, None], np.broadcast_to(others, (lengths.size, others.size))], 1)
+    return preference(full, scale, weights)
+
+
+def insertion_position(wm: Any, g: Any, mission: Any, order: list[int], city: int, *,
+                       tables: LevelTables, weights: Weights, scale: float,
+                       fixed_prefix: int = 0, other_lengths: np.ndarray | None = None,
+                       start: np.ndarray | None = None) -> Choice:
+    """Eq. 8: insert ``city`` into ``order`` at the position ``j*`` minimising route
+    abnormality + preference of the extended word; positions before ``fixed_prefix``
+    (cities already visited) are not offered and their events are history.
+    ``other_lengths`` are the other UAVs' (remaining) tour lengths, so the
+    completion-time preference sees the swarm's makespan; ``start`` the UAV's current
+    position (default: the depot, i.e. the whole tour is measured)."""
+    order = [int(c) for c in order]
+    if city in order:
+        raise InputError(f"city {city} is already in the route")
+    positions = list(range(fixed_prefix, len(order) + 1))
+    if not positions:
+        raise InputError("no insertion position left in the route")
+    orders = np.array([order[:j] + [city] + order[j:] for j in positions], dtype=np.int64)
+    ctx, sym, valid = wm.route_events(g, orders)
+    valid = np.asarray(valid, dtype=bool).copy()
+    valid[:, :fixed_prefix] = False  # events already flown are history, not choices
+    score = tables.score(ctx, sym, valid, weights.lam)
+    lengths = remaining_lengths(mission, orders, fixed_prefix, start)
+    pref = swarm_preference(lengths, other_lengths, scale, weights)
+    return make_choice(positions, score, pref, weights, orders=orders, lengths=lengths)
+
+
+def remaining_lengths(mission: Any, orders: np.ndarray, fixed_prefix: int,
+                      start: np.ndarray | None) -> np.ndarray:
+    """Length still to fly of each order (R, L): from ``start`` (or the last visited city,
+    or the depot) through ``orders[:, fixed_prefix:]`` back to the depot."""
+    orders = np.asarray(orders, dtype=np.int64)
+    if start is None and fixed_prefix == 0:
+        return tour_lengths(mission.targets, mission.depot, orders)
+    if start is None:
+        start = mission.targets[orders[0, fixed_prefix - 1]]
+    rest = orders[:, fixed_prefix:]
+    pts = mission.targets
+    out = np.zeros(orders.shape[0])
+    for i, o in enumerate(rest):
+        seq = np.vstack([np.asarray(start)[None], pts[o[o >= 0]], mission.depot[None]])
+        out[i] = np.linalg.norm(np.diff(seq, axis=0), axis=1).sum()
+    return out
+
+
+def choose_orders(wm: Any, g: Any, mission: Any, routes: list[list[int]], *,
+                  tables: LevelTables, weights: Weights, scale: float, n_samples: int = 4,
+                  rng: np.random.Generator | None = None) -> list[Choice]:
+    """Eq. 7 for every UAV at once: each UAV's candidates are its current order, the
+    reverse, and ``n_samples`` orders sampled from the route operator (in one batch);
+    each is scored by route abnormality + the swarm's preference."""
+    from hgm.inference.route_kernel import build_orders
+
+    q = len(routes)
+    n = mission.n_targets
+    rng = rng if rng is not None else np.random.default_rng(0)
+    lens = tour_lengths(mission.targets, mission.depot, pad_routes(routes))
+    cand: list[list[list[int]]] = []
+    for r in routes:
+        cand.append([list(r), list(r)[::-1]] if r else [[]])
+    if n_samples > 0:
+        member = np.zeros((q, n), dtype=bool)
+        for u, r in enumerate(routes):
+            member[u, r] = True
+        rows = np.repeat(np.arange(q), n_samples)
+        rows = rows[member[rows].any(1)]
+        if rows.size:
+            orders, _, _ = build_orders(wm, g, member[rows], tables=tables, weights=weights,
+                                        scale=scale, mode="sample", rng=rng)
+            for u_row, o in zip(rows, orders, strict=True):
+                cand[int(u_row)].append([int(c) for c in o if c >= 0])
+    flat: list[list[int]] = []
+    owner: list[int] = []
+    for u in range(q):
+        seen = set()
+        for o in cand[u]:
+            key = tuple(o)
+            if key not in seen:
+                seen.add(key)
+                flat.append(o)
+                owner.append(u)
+    padded = pad_routes(flat)
+    score = route_score(wm, g, padded, tables, weights.lam)
+    lengths = tour_lengths(mission.targets, mission.depot, padded)
+    own = np.asarray(owner)
+    full = np.repeat(lens[None], len(flat), 0)
+    full[np.arange(len(flat)), own] = lengths
+    pref = preference(full, scale, weights)
+    out = []
+    for u in range(q):
+        sel = np.flatnonzero(own == u)
+        sc = LevelScore(score.risk[sel], score.info[sel], score.abnormality[sel])
+        out.append(make_choice([flat[i] for i in sel], sc, pref[sel], weights))
+    return out
+
+
+def pad_routes(routes: list[list[int]]) -> np.ndarray:
+    """Routes as a (R, L) int array, -1 padded (L >= 1)."""
+    length = max((len(r) for r in routes), default=0)
+    out = np.full((len(routes), max(length, 1)), -1, dtype=np.int64)
+    for u, r in enumerate(routes):
+        out[u, : len(r)] = r
+    return out

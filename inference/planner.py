@@ -1,0 +1,394 @@
+"""The hierarchical active-inference planner: eqs. 5, 7 and 9 combined by eq. 11.
+
+``plan(mission, wm, config)`` runs the levels top-down and returns a :class:`Plan`:
+
+1. **Division (eq. 5).** ``proposals`` divisions are sampled from the mission
+   operator (:func:`~hgm.inference.division.propose_divisions`); each UAV's subset
+   gets a greedy route-level order (:func:`~hgm.inference.ordering.construct_orders`),
+   and every proposal is scored by ``preference + beta * (A_msn + A_rte)``.
+2. **Refinement.** The ``refine_top`` best proposals are improved by local moves
+   that lower the same score (:mod:`hgm.inference.refine`; the route abnormality
+   enters the moves linearised per edge, :func:`edge_costs`), and rescored exactly.
+3. **Order (eq. 7).** For the chosen division each UAV chooses its order among the
+   refined one, the greedy one and orders sampled from the route operator.
+4. **Motion (eq. 9).** Each leg chooses its motion word, with the threat predicted
+   from the planned straight-leg separations.
+5. **Total (eq. 11).** ``A_total = A_msn + A_rte + A_mot``, reported with its risk /
+   information split and the preference beside it.
+
+Each level's :class:`~hgm.inference.ordering.Choice` keeps the scores of its
+alternatives; ``timing`` holds the seconds spent per level.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from hgm.errors import InputError
+from hgm.inference.division import choose_division, mission_score, propose_divisions
+from hgm.inference.motion_words import choose_motion_words, is_repulsive
+from hgm.inference.ordering import Choice, choose_orders, route_score, tour_lengths
+from hgm.inference.refine import refine
+from hgm.inference.route_kernel import build_orders
+from hgm.inference.scoring import LevelTables, Weights, level_tables, preference
+
+LEVELS = ("mission", "route", "motion")
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Planner settings (validated).
+
+    ``weights``: scoring weights (lambda, beta, outcome weights); ``proposals``:
+    divisions sampled from the mission operator; ``refine_top``: proposals refined by
+    local search (0: none, the best proposal with its model-built orders is kept);
+    ``iterations``: perturbation rounds of the local search per refined
+    proposal; ``order_samples``: orders sampled per UAV at the order level;
+    ``edge_abnormality``: route abnormality inside the local search; ``motion``: run
+    the motion level; ``seed``: all randomness.
+
+    ``refine``: run the local search at all (False: the plan is the best of the
+    model's proposals as sampled and scored, the ablation isolating the world model
+    as a proposal distribution); ``refine_moves``: cap on the improving moves of each
+    refined proposal's local search, perturbation rounds included (None: run to a
+    local optimum and all ``iterations`` rounds).
+    """
+
+    weights: Weights = field(default_factory=Weights)
+    proposals: int = 32
+    refine_top: int = 2
+    iterations: int = 15
+    order_samples: int = 4
+    edge_abnormality: bool = True
+    motion: bool = True
+    seed: int = 0
+    refine: bool = True
+    refine_moves: int | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.weights, Weights):
+            raise InputError("planner weights must be a Weights")
+        if not isinstance(self.refine, bool | np.bool_):
+            raise InputError(f"planner refine must be true or false, got {self.refine!r}")
+        m = self.refine_moves
+        if m is not None and (isinstance(m, bool) or not isinstance(m, int | np.integer) or m < 1):
+            raise InputError(f"planner refine_moves must be None or an integer >= 1, got {m!r}")
+        for key, lo in (("proposals", 1), ("refine_top", 0), ("iterations", 0),
+                        ("order_samples", 0), ("seed", 0)):
+            v = getattr(self, key)
+            if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < lo:
+                raise InputError(f"planner {key} must be an integer >= {lo}, got {v!r}")
+
+
+@dataclass
+class Plan:
+    """A plan: routes (0-based targets per UAV), the level choices, scores and timing."""
+
+    routes: list[list[int]]
+    division: Choice
+    orders: list[Choice]
+    motion: list[list[Choice]]
+    scores: dict[str, dict[str, float]]
+    timing: dict[str, float]
+    info: dict[str, Any] = field(default_factory=dict)
+
+    def to_json(self, limit: int = 5) -> dict[str, Any]:
+        """Per-level choices (with up to ``limit`` alternatives), scores and timing."""
+        words = [[{"word": np.asarray(c.chosen).tolist(), "repulsive_fraction":
+                   float(np.asarray(c.extra["repulsive_fraction"])[c.index]),
+                   "p_threat": c.extra["p_threat"]} for c in legs] for legs in self.motion]
+        div = self.division.to_json(limit)
+        for alt in div["alternatives"]:
+            alt.pop("action", None)  # assignments are long; the chosen routes say it
+        div.pop("chosen", None)
+        return {
+            "scores": self.scores,
+            "timing_seconds": self.timing,
+            "levels": {
+                "mission": div,
+                "route": [c.to_json(limit) for c in self.orders],
+                "motion": words,
+            },
+            **self.info,
+        }
+
+
+_TABLES: dict[tuple[int, float], dict[str, LevelTables]] = {}
+
+
+def tables_for(wm: Any, eps: float) -> dict[str, LevelTables]:
+    """Closed-form per-event tables of every level (cached per model object)."""
+    key = (id(wm), float(eps))
+    if key not in _TABLES:
+        _TABLES[key] = {lvl: level_tables(np.asarray(wm.levels[lvl].concentration, float), eps)
+                        for lvl in LEVELS}
+        _TABLES[key]["_model"] = wm  # type: ignore[assignment]  # keep id() valid
+    return _TABLES[key]
+
+
+def mission_scale(mission: Any) -> float:
+    """Length scale of a mission: twice the mean depot-target distance."""
+    return float(2 * np.linalg.norm(mission.targets - mission.depot, axis=1).mean()) or 1.0
+
+
+def model_geometry(mission: Any, wm: Any) -> tuple[Any, dict[str, Any]]:
+    """The mission's geometry with a mission context the model has, and a note.
+
+    A mission with more UAVs than the model's largest ``q`` context is mapped to the
+    nearest context (the encoder clips ``q``; if the clipped context has no
+    demonstration, the nearest one that has, by ``|dq|`` then the other factors);
+    the note says ``context_extrapolated`` and the UAV count the context stands for.
+    """
+    g = wm.geometry(mission)
+    level = wm.levels["mission"]
+    shape = tuple(int(x) for x in level.context_shape)
+    max_q = shape[0]
+    note: dict[str, Any] = {"context_extrapolated": False}
+    if mission.uavs <= max_q:
+        return g, note
+    ctx = int(g.mission_context)
+    counts = np.asarray(level.counts, float).sum(1)
+    if counts[ctx] == 0.0 and counts.sum() > 0.0:
+        here = np.array(np.unravel_index(ctx, shape))
+        seen = np.flatnonzero(counts > 0)
+        there = np.array(np.unravel_index(seen, shape)).T  # (S, factors)
+        gap = np.abs(there - here[None])
+        key = np.lexsort(tuple(gap[:, k] for k in range(gap.shape[1] - 1, -1, -1)))
+        ctx = int(seen[key[0]])
+        g = g._replace(context=np.full_like(g.context, ctx))
+    q_ctx = int(np.unravel_index(ctx, shape)[0]) + 1
+    note = {"context_extrapolated": True, "context_uavs": q_ctx,
+            "context_note": f"{mission.uavs} UAVs exceed the model's largest context "
+                            f"({max_q} UAVs): planned with the {q_ctx}-UAV mission context"}
+    return g, note
+
+
+def check_fits(mission: Any, wm: Any, allow_unseen: bool = True) -> None:
+    """InputError when the mission cannot be encoded (no target or no UAV) or, unless
+    ``allow_unseen``, its mission context ``D`` (Q, N/Q, spread), after the mapping of
+    :func:`model_geometry`, has no example in the demonstrations."""
+    if mission.uavs < 1 or mission.n_targets < 1:
+        raise InputError(f"cannot plan a mission with {mission.uavs} UAVs and "
+                         f"{mission.n_targets} targets: it needs at least one of each")
+    if not allow_unseen:
+        g, _ = model_geometry(mission, wm)
+        if float(np.asarray(wm.levels["mission"].counts)[g.mission_context].sum()) == 0.0:
+            raise InputError(
+                f"the model was not built for missions like this one ({mission.uavs} UAVs, "
+                f"{mission.n_targets} targets): no demonstration has its mission context; "
+                f"pass --allow-unseen to plan with the prior alone")
+
+
+def edge_costs(wm: Any, g: Any, mission: Any, tables: LevelTables, lam: float) -> np.ndarray:
+    """Route abnormality linearised per edge, (N+1, N+1) over nodes (0 = depot).
+
+    The transition ``i -> j`` emits ``(rank, turn, radial)``: radial is exact, the
+    rank is approximated by the rank of ``d_ij`` among all targets divided by ``Q``
+    (the UAV's remaining cities are about a ``1/Q`` share), the turn is marginalised
+    with the demonstrations' frequencies, and the context is pooled over contexts
+    by their frequency. Returns to the depot emit no symbol (cost 0).
+    """
+    cfg = wm.symbolizer.config
+    level = wm.levels["route"]
+    counts = np.asarray(level.counts, float)
+    w = counts.sum(1) + 1e-9
+    w = w / w.sum()
+    cost = tables.cost(lam)  # (C, K)
+    pooled = (w[:, None] * cost).sum(0)  # (K,)
+    freq = counts.sum(0) + 1e-3
+    n_turn = cfg.n_turn
+    rb = cfg.rank_bins
+    pooled = pooled.reshape(rb, n_turn, 2)
+    f = freq.reshape(rb, n_turn, 2)
+    marg = (pooled * f).sum(1) / f.sum(1)  # (rank, radial)
+    pts = mission.points
+    d = mission.distance_matrix()
+    n = pts.shape[0]
+    big = d[:, 1:] + np.where(np.eye(n)[:, 1:] > 0, np.inf, 0.0)  # distances to targets
+    rank = (big[:, None, :] < d[:, 1:, None]).sum(-1)  # (n, N): rank of target j from node i
+    rank = np.minimum(rank // max(mission.uavs, 1), rb - 1)
+    r = np.linalg.norm(pts - mission.depot, axis=1)
+    out = (r[None, 1:] > r[:, None] + 1e-9).astype(int)
+    e = np.zeros((n, n))
+    e[:, 1:] = marg[rank, out]
+    e[:, 1:] -= marg.min()
+    np.fill_diagonal(e, 0.0)
+    return e
+
+
+def plan_straight_threat(mission: Any, routes: list[list[int]], radius: float | tuple[float, ...],
+                         dt: float = 1.0) -> list[np.ndarray] | list[list[np.ndarray]]:
+    """Per UAV, per leg (targets then the return): 1.0 when another UAV (flying its
+    straight legs at v_max) or an obstacle comes within ``radius`` during the leg.
+    With a tuple of radii, one such list per radius (the positions are sampled once)."""
+    from hgm.sim.metrics import sample_routes
+
+    radii = radius if isinstance(radius, tuple) else (radius,)
+    t, pos = sample_routes(mission, routes, dt)
+    q = len(routes)
+    near_depot = np.linalg.norm(pos - mission.depot, axis=-1) < mission.d0
+    sep = np.linalg.norm(pos[:, None] - pos[None], axis=-1)  # (Q, Q, T)
+    sep = np.where(near_depot[:, None] | near_depot[None, :], np.inf, sep)
+    sep[np.arange(q), np.arange(q)] = np.inf
+    nearest = sep.min(1)  # (Q, T)
+    circles = mission.obstacle_circles(0.0)
+    if circles.shape[0]:
+        clear = (np.linalg.norm(pos[:, None] - circles[None, :, None, :2], axis=-1)
+                 - circles[None, :, None, 2]).min(1)
+        nearest = np.minimum(nearest, clear)
+    legs_of = []
+    for r in routes:
+        pts = np.vstack([mission.depot, mission.targets[list(r)], mission.depot])
+        arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+        leg = np.searchsorted(arc, np.minimum(t * mission.v_max, arc[-1]), side="right") - 1
+        legs_of.append(np.clip(leg, 0, len(r)))
+    outs = []
+    for rad in radii:
+        out = []
+        for a, r in enumerate(routes):
+            hit = nearest[a] < rad
+            legs = np.zeros(len(r) + 1)
+            np.maximum.at(legs, legs_of[a], hit.astype(float))
+            out.append(legs)
+        outs.append(out)
+    return outs if isinstance(radius, tuple) else outs[0]
+
+
+def plan(mission: Any, wm: Any, config: PlannerConfig | None = None) -> Plan:
+    """Plan ``mission`` with world model ``wm`` (module docstring)."""
+    config = config or PlannerConfig()
+    check_fits(mission, wm)
+    w = config.weights
+    rng = np.random.default_rng(config.seed)
+    timing: dict[str, float] = {}
+    t0 = time.perf_counter()
+    tabs = tables_for(wm, w.eps)
+    g, context_note = model_geometry(mission, wm)
+    q, n = mission.uavs, mission.n_targets
+    scale = mission_scale(mission)
+    # ---- mission level (eq. 5): proposals from the operator, greedy orders, scores
+    assign = propose_divisions(wm, g, mission, config.proposals, rng)
+    members = (assign[:, None, :] == np.arange(q)[None, :, None]).reshape(-1, n)
+    orders, octx, osym = build_orders(wm, g, members, tables=tabs["route"], weights=w,
+                                      scale=scale)
+    lengths = tour_lengths(mission.targets, mission.depot, orders).reshape(-1, q)
+    a_rte = tabs["route"].score(octx, osym, orders >= 0, w.lam).abnormality.reshape(-1, q).sum(1)
+    pref = preference(lengths, scale, w)
+    division = choose_division(wm, g, assign, pref + w.beta * a_rte, tables=tabs["mission"],
+                               weights=w)
+    timing["mission"] = time.perf_counter() - t0
+    # ---- refinement of the best proposals by local moves on the same score
+    t1 = time.perf_counter()
+    d = mission.distance_matrix()
+    e = (edge_costs(wm, g, mission, tabs["route"], w.lam) if config.edge_abnormality
+         else np.zeros_like(d))
+    gcost = np.zeros((q, n + 1))
+    best: tuple[float, list[list[int]]] | None = None
+    refined = []
+    n_refine = config.refine_top if config.refine else 0
+    for rank, b in enumerate(np.argsort(division.total, kind="stable")[:n_refine]):
+        rows = orders[b * q:(b + 1) * q]
+        start = [[int(c) for c in row if c >= 0] for row in rows]
+        routes, _ = refine(d, e, gcost, start, time_w=w.time, distance_w=w.distance,
+                           beta=w.beta, scale=scale, iterations=config.iterations,
+                           seed=config.seed + rank, max_moves=config.refine_moves)
+        total = _plan_total(wm, g, mission, routes, tabs, w, scale)
+        refined.append({"proposal": int(b), "total_before": float(division.total[b]),
+                        "total_after": total})
+        if best is None or total < best[0]:
+            best = (total, routes)
+    if best is None:  # no refinement: the best proposal as the world model built it
+        b = int(division.index)
+        rows = orders[b * q:(b + 1) * q]
+        routes = [[int(c) for c in row if c >= 0] for row in rows]
+    else:
+        routes = best[1]
+    timing["refine"] = time.perf_counter() - t1
+    # ---- route level (eq. 7) per UAV
+    t2 = time.perf_counter()
+    order_choices = choose_orders(wm, g, mission, routes, tables=tabs["route"], weights=w,
+                                  scale=scale, n_samples=config.order_samples, rng=rng)
+    routes = [[int(x) for x in c.chosen] for c in order_choices]
+    timing["route"] = time.perf_counter() - t2
+    # ---- motion level (eq. 9)
+    t3 = time.perf_counter()
+    motion_choices: list[list[Choice]] = []
+    a_mot = np.zeros(3)
+    if config.motion:
+        threat, conflict = plan_straight_threat(
+            mission, routes, (wm.symbolizer.config.threat_radius * mission.d0, mission.d0))
+        _, sym, _ = wm.route_events(g, _pad(routes))
+        k_rte = wm.symbolizer.config.k_route
+        leg_sym: list[int] = []
+        p_thr: list[float] = []
+        p_col: list[float] = []
+        leg_t: list[float] = []
+        owner: list[int] = []
+        for u, r in enumerate(routes):
+            if not r:
+                continue
+            pts = np.vstack([mission.depot, mission.targets[r], mission.depot])
+            leg_t.extend(np.linalg.norm(np.diff(pts, axis=0), axis=1) / mission.v_max)
+            leg_sym.extend([int(x) for x in sym[u, : len(r)]] + [k_rte])
+            p_thr.extend(threat[u])
+            p_col.extend(conflict[u])
+            owner.extend([u] * (len(r) + 1))
+        chosen = choose_motion_words(wm, np.asarray(leg_sym), np.asarray(p_thr),
+                                     tables=tabs["motion"], weights=w,
+                                     leg_time=np.asarray(leg_t), time_scale=scale / mission.v_max,
+                                     p_collision=np.asarray(p_col))
+        motion_choices = [[] for _ in range(q)]
+        for u, c in zip(owner, chosen, strict=True):
+            motion_choices[u].append(c)
+            i = c.index
+            a_mot += [c.risk[i], c.info[i], c.abnormality[i]]
+    timing["motion"] = time.perf_counter() - t3
+    timing["total"] = time.perf_counter() - t0
+    # ---- eq. 11
+    assignment = np.full(n, -1, dtype=np.int64)
+    for u, r in enumerate(routes):
+        assignment[r] = u
+    ms = mission_score(wm, g, assignment[None], tabs["mission"], w.lam)
+    rs = route_score(wm, g, _pad(routes), tabs["route"], w.lam)
+    final_len = tour_lengths(mission.targets, mission.depot, _pad(routes))
+    pref_final = float(preference(final_len[None], scale, w)[0])
+    scores = {
+        "mission": {"risk": float(ms.risk[0]), "info": float(ms.info[0]),
+                    "abnormality": float(ms.abnormality[0])},
+        "route": {"risk": float(rs.risk.sum()), "info": float(rs.info.sum()),
+                  "abnormality": float(rs.abnormality.sum())},
+        "motion": {"risk": float(a_mot[0]), "info": float(a_mot[1]), "abnormality": float(a_mot[2])},
+    }
+    a_total = sum(v["abnormality"] for v in scores.values())
+    scores["total"] = {"abnormality": a_total, "preference": pref_final,
+                       "score": pref_final + w.beta * a_total,
+                       "lambda": w.lam, "beta": w.beta}
+    n_rep = sum(is_repulsive(wm, c.chosen) for legs in motion_choices for c in legs)
+    info = {"refined": refined, "repulsive_legs": int(n_rep), **context_note}
+    return Plan(routes, division, order_choices, motion_choices, scores, timing, info)
+
+
+def _pad(routes: list[list[int]]) -> np.ndarray:
+    length = max((len(r) for r in routes), default=0)
+    out = np.full((len(routes), max(length, 1)), -1, dtype=np.int64)
+    for u, r in enumerate(routes):
+        out[u, : len(r)] = r
+    return out
+
+
+def _plan_total(wm: Any, g: Any, mission: Any, routes: list[list[int]],
+                tabs: dict[str, LevelTables], w: Weights, scale: float) -> float:
+    """Exact ``preference + beta * (A_msn + A_rte)`` of a complete plan."""
+    n = mission.n_targets
+    assignment = np.full(n, -1, dtype=np.int64)
+    for u, r in enumerate(routes):
+        assignment[r] = u
+    a = mission_score(wm, g, assignment[None], tabs["mission"], w.lam).abnormality[0]
+    padded = _pad(routes)
+    a += route_score(wm, g, padded, tabs["route"], w.lam).abnormality.sum()
+    lengths = tour_lengths(mission.targets, mission.depot, padded)
+    return float(preference(lengths[None], scale, w)[0] + w.beta * a)

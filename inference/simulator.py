@@ -1,0 +1,407 @@
+"""Online active inference in the loop (``hgm simulate``): fly, sense, be surprised, revise.
+
+The swarm starts from the hierarchical plan (:func:`hgm.inference.planner.plan`)
+and flies with the motion layer (:func:`hgm.sim.motion.step`, potential fields,
+eq. 2 limits). Inference is distributed as in the paper:
+
+- **motion level (eq. 9), per UAV, on its own beliefs**: every ``decide_every``
+  seconds each UAV predicts the threat of its next seconds from what it senses
+  (obstacles within the sensing range) and what the others broadcast (their
+  positions; with an estimator, the estimated swarm state and its collision
+  prediction, owner C's :mod:`hgm.inference.collision`), and chooses its motion word.
+  A repulsive word strengthens the UAV's repulsive field (``extra_grad``);
+- **route level (eq. 8), per UAV**: a UAV given a new city inserts it into its own
+  remaining route;
+- **mission level (eq. 6), across UAVs**: a new city goes to the UAV whose own
+  score is the minimum; the targets of a lost UAV are handed out one by one the same way.
+
+Events come from the scenario (:mod:`hgm.sim.scenario`). The *surprise* of an event
+is the abnormality increase the swarm must accept to absorb it (eq. 6 + eq. 8 for a
+new target or a lost UAV); for an obstacle the motion level's abnormality spikes
+until the UAVs switch words. The per-step abnormality of each level is recorded:
+mission (the current division's phrase), route (the remaining route words), motion
+(the words in force, scored with the current threat beliefs).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from hgm.errors import InputError
+from hgm.inference.division import assignments_from_routes, lengths_without, mission_score, new_city_uav
+from hgm.inference.motion_words import choose_motion_words
+from hgm.inference.ordering import insertion_position, pad_routes
+from hgm.inference.planner import PlannerConfig, mission_scale, plan, tables_for
+from hgm.inference.scoring import LevelTables
+from hgm.sim.metrics import trajectory_metrics
+from hgm.sim.mission import StaticObstacle
+from hgm.sim.motion import MotionConfig, SwarmState, step
+from hgm.sim.potential import obstacle_potential, uav_potential
+from hgm.sim.scenario import Scenario
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Loop settings: seconds between motion decisions, repulsive gain of a repulsive
+    word, sensing range (in ``d0``), launch interval, acceptance radius."""
+
+    decide_every: float = 1.0
+    repulsive_gain: float = 2.0
+    sensing_range: float = 4.0
+    launch_interval: float = 3.0
+    acceptance_radius: float = 10.0
+
+    def __post_init__(self) -> None:
+        for key in ("decide_every", "repulsive_gain", "sensing_range", "acceptance_radius"):
+            v = getattr(self, key)
+            if not (isinstance(v, int | float) and v > 0):
+                raise InputError(f"simulation {key} must be positive, got {v!r}")
+        if self.launch_interval < 0:
+            raise InputError("simulation launch_interval must be >= 0")
+
+
+@dataclass
+class SimResult:
+    """What a run produced (arrays over recorded samples ``T``)."""
+
+    t: np.ndarray
+    pos: np.ndarray  #: (Q, T, 2) true positions
+    est: np.ndarray | None  #: (Q, T, 2) estimated positions (with an estimator)
+    airborne: np.ndarray  #: (Q, T) bool
+    repulsive: np.ndarray  #: (Q, T) bool: a repulsive motion word in force
+    abnormality: dict[str, np.ndarray]  #: level -> (T,)
+    surprise: np.ndarray  #: (T,) abnormality increase absorbed at events
+    events: list[dict[str, Any]]
+    routes_initial: list[list[int]]
+    routes: list[list[int]]
+    mission: Any  #: the final mission (with new targets and obstacles)
+    done: np.ndarray  #: (Q,) landing time (NaN: not landed / lost)
+    arrival: np.ndarray  #: (N_final,) arrival time per target (NaN: never)
+    plan_timing: dict[str, float] = field(default_factory=dict)
+
+    def metrics(self) -> dict[str, Any]:
+        """Trajectory metrics plus targets reached, events and replanning times."""
+        done = np.where(np.isfinite(self.done), self.done, self.t[-1])
+        pos = self.pos.copy()
+        for e in self.events:
+            if e["kind"] == "uav_lost":  # a lost UAV is gone: it no longer meets anyone
+                gone = self.t >= e["time"]
+                pos[e["uav"], gone] = self.mission.depot
+                done[e["uav"]] = e["time"]
+        m = trajectory_metrics(self.mission, self.t, pos, done)
+        flown = np.linalg.norm(np.diff(self.pos, axis=1), axis=-1).sum(1)  # without the jump
+        m["total_distance"] = float(flown.sum())
+        m["workload"] = {"distance": flown.tolist()}
+        m["targets"] = int(self.mission.n_targets)
+        m["targets_reached"] = int(np.isfinite(self.arrival).sum())
+        m["all_reached"] = bool(np.isfinite(self.arrival).all())
+        m["events"] = self.events
+        rt = [e["replan_seconds"] for e in self.events if "replan_seconds" in e]
+        m["replan_seconds_max"] = max(rt) if rt else None
+        m["plan_timing_seconds"] = self.plan_timing
+        m["abnormality_mean"] = {k: float(np.mean(v)) for k, v in self.abnormality.items()}
+        m["abnormality_max"] = {k: float(np.max(v)) for k, v in self.abnormality.items()}
+        m["repulsive_fraction"] = float(self.repulsive[self.airborne].mean()) \
+            if self.airborne.any() else 0.0
+        return m
+
+
+def _estimator(kind: str) -> Any:
+    if kind == "kalman":
+        from hgm.inference.ekf import KalmanFilter
+
+        return KalmanFilter()
+    if kind == "gtsam":
+        from hgm.inference.smoother import FactorGraphSmoother
+
+        return FactorGraphSmoother()
+    return None
+
+
+def _route_abnormality(wm: Any, g: Any, routes: list[list[int]], ptr: list[int],
+                       tab: LevelTables, lam: float) -> float:
+    """Abnormality of the remaining parts of the route words."""
+    if not any(routes):
+        return 0.0
+    ctx, sym, valid = wm.route_events(g, pad_routes(routes))
+    valid = np.asarray(valid, bool).copy()
+    for u, p in enumerate(ptr):
+        valid[u, :p] = False
+    return float(tab.score(ctx, sym, valid, lam).abnormality.sum())
+
+
+def simulate(scn: Scenario, wm: Any, planner: PlannerConfig | None = None,
+             config: SimConfig | None = None,
+             callback: Callable[[float, float], None] | None = None) -> SimResult:
+    """Run the scenario (module docstring); ``callback(t, horizon)`` after each sample."""
+    planner = planner or PlannerConfig(seed=scn.seed)
+    config = config or SimConfig()
+    w = planner.weights
+    tabs = tables_for(wm, w.eps)
+    mission = scn.mission
+    q = mission.uavs
+    t_plan = time.perf_counter()
+    p0 = plan(mission, wm, planner)
+    del t_plan
+    routes = [list(r) for r in p0.routes]
+    routes_initial = [list(r) for r in routes]
+    g = wm.geometry(mission)
+    mcfg = MotionConfig(dt=scn.dt, record_every=1, acceptance_radius=config.acceptance_radius)
+    pos = np.repeat(mission.depot[None], q, 0).astype(float)
+    state = SwarmState(pos, np.zeros((q, 2)), 0.0)
+    launch = np.arange(q) * config.launch_interval
+    ptr = [0] * q
+    landed = np.zeros(q, bool)
+    lost = np.zeros(q, bool)
+    done = np.full(q, np.nan)
+    arrival = np.full(mission.n_targets, np.nan)
+    k_mot = len(wm.levels["motion"].symbols)
+    k_rte = wm.symbolizer.config.k_route
+    words = np.full((q, 4), 0, dtype=np.int64)
+    word_rep = np.zeros(q, bool)
+    word_abn = np.zeros(q)
+    rep_letter = np.asarray(wm.letter_repulsive, bool)
+    threat_r = wm.symbolizer.config.threat_radius * mission.d0
+    sense_r = config.sensing_range * mission.d0
+    est_obj = _estimator(scn.estimator)
+    sensor = None
+    est = None
+    if est_obj is not None:
+        from hgm.inference.sensing import Sensor, SensorConfig
+
+        sensor = Sensor(SensorConfig(), seed=scn.seed)
+        est = est_obj.init(mission, pos)
+    rec: dict[str, list[Any]] = {k: [] for k in ("t", "pos", "est", "air", "rep", "msn", "rte",
+                                                 "mot", "surprise")}
+    events = list(scn.events)
+    log: list[dict[str, Any]] = []
+    pending_surprise = 0.0
+    leg_syms = _leg_symbols(wm, g, routes)
+    a_msn = float(mission_score(wm, g, assignments_from_routes(routes, mission.n_targets)[None],
+                                tabs["mission"], w.lam).abnormality[0])
+    a_rte = _route_abnormality(wm, g, routes, ptr, tabs["route"], w.lam)
+    steps_per_decision = max(1, int(round(config.decide_every / scn.dt)))
+    n_steps = int(np.ceil(scn.horizon / scn.dt))
+    for k in range(n_steps + 1):
+        t = k * scn.dt
+        # ---------------------------------------------------------------- events
+        while events and events[0].time <= t + 1e-9:
+            ev = events.pop(0)
+            entry: dict[str, Any] = ev.to_json()
+            t0 = time.perf_counter()
+            if ev.kind == "new_target":
+                mission = mission.replace(targets=np.vstack([mission.targets, [ev.position]]))
+                arrival = np.append(arrival, np.nan)
+                g = wm.geometry(mission)
+                entry["encode_seconds"] = time.perf_counter() - t0
+                city = mission.n_targets - 1
+                inc = _absorb(wm, g, mission, routes, ptr, city, ~lost, state.pos, tabs, w,
+                              entry)
+                landed_uav = entry["uav"]
+                if landed[landed_uav]:
+                    landed[landed_uav] = False
+                    done[landed_uav] = np.nan
+                pending_surprise += inc
+            elif ev.kind == "obstacle":
+                obs = StaticObstacle(ev.position, float(ev.radius))  # type: ignore[arg-type]
+                mission = mission.replace(static_obstacles=(*mission.static_obstacles, obs))
+            else:
+                u = int(ev.uav)  # type: ignore[arg-type]
+                lost[u] = True
+                orphans = routes[u][ptr[u]:]
+                routes[u] = routes[u][:ptr[u]]
+                inc = 0.0
+                given = []
+                for city in orphans:
+                    sub: dict[str, Any] = {}
+                    inc += _absorb(wm, g, mission, routes, ptr, city, ~lost, state.pos, tabs, w,
+                                   sub)
+                    given.append([int(city), sub["uav"]])
+                    entry["decision_seconds"] = (entry.get("decision_seconds", 0.0)
+                                                 + sub["decision_seconds"])
+                entry["reassigned"] = given
+                entry["surprise"] = inc
+                pending_surprise += inc
+            if "decision_seconds" in entry:  # eqs. 6 + 8 (+ encoding the new city)
+                entry["replan_seconds"] = entry["decision_seconds"] + entry.get("encode_seconds", 0.0)
+            else:
+                entry["replan_seconds"] = time.perf_counter() - t0
+            leg_syms = _leg_symbols(wm, g, routes)
+            new_msn = float(mission_score(
+                wm, g, assignments_from_routes(routes, mission.n_targets)[None], tabs["mission"],
+                w.lam).abnormality[0])
+            new_rte = _route_abnormality(wm, g, routes, ptr, tabs["route"], w.lam)
+            entry["abnormality_before"] = {"mission": a_msn, "route": a_rte}
+            entry["abnormality_after"] = {"mission": new_msn, "route": new_rte}
+            a_msn, a_rte = new_msn, new_rte
+            log.append(entry)
+        # ---------------------------------------------------------------- who flies
+        airborne = (t >= launch) & ~landed & ~lost
+        goals = np.empty((q, 2))
+        for u in range(q):
+            goals[u] = mission.targets[routes[u][ptr[u]]] if ptr[u] < len(routes[u]) \
+                else mission.depot
+        # ---------------------------------------------------------------- beliefs + eq. 9
+        if k % steps_per_decision == 0:
+            believed = state.pos.copy()
+            p_col = np.zeros(q)
+            if est_obj is not None:
+                meas = sensor.measure(state.pos, t).z  # type: ignore[union-attr]
+                est = est_obj.update(meas, t, command=state.vel) if t > 0 else est
+                from hgm.inference.collision import collision_risk
+
+                believed = np.asarray(est.mean[:, :2])  # type: ignore[union-attr]
+                risk = collision_risk(est, mission, horizon=10.0, active=airborne)
+                p_col = np.nan_to_num(np.asarray(risk.probability, float))
+            p_thr = np.zeros(q)
+            p_conf = np.zeros(q)
+            circles = mission.obstacle_circles(t)
+            for u in range(q):
+                if not airborne[u]:
+                    continue
+                near = 0.0
+                conf = 0.0
+                others = [v for v in range(q) if v != u and airborne[v]]
+                if others:
+                    d = np.linalg.norm(believed[others] - state.pos[u], axis=1)
+                    near = float((d < threat_r).any())
+                    conf = float((d < mission.d0).any())
+                if circles.shape[0]:
+                    dc = np.linalg.norm(circles[:, :2] - state.pos[u], axis=1) - circles[:, 2]
+                    near = max(near, float(((dc < threat_r) & (dc < sense_r)).any()))
+                    conf = max(conf, float((dc < mission.d0).any()))
+                if np.linalg.norm(state.pos[u] - mission.depot) < mission.d0:
+                    near = conf = 0.0  # take-off / landing zone is sequenced, not a threat
+                p_thr[u] = max(near, float(p_col[u]))
+                p_conf[u] = max(conf, float(p_col[u]))
+            legs = np.array([leg_syms[u][ptr[u]] if ptr[u] < len(routes[u]) else k_rte
+                             for u in range(q)])
+            leg_time = np.linalg.norm(goals - state.pos, axis=1) / mission.v_max
+            # the word in force, scored with the new beliefs (the prediction error) ...
+            old = _word_abnormality(wm, words, legs, p_thr, tabs["motion"], w.lam, k_mot)
+            choices = choose_motion_words(wm, legs, p_thr, tables=tabs["motion"], weights=w,
+                                          leg_time=leg_time, time_scale=mission_scale(mission)
+                                          / mission.v_max, p_collision=p_conf)
+            for u, c in enumerate(choices):
+                words[u] = c.chosen
+                word_rep[u] = bool(rep_letter[words[u]].mean() > 0.5)
+            word_abn = np.where(airborne, old, 0.0)
+            new_abn = np.array([c.abnormality[c.index] for c in choices])
+        else:
+            new_abn = word_abn
+        # ---------------------------------------------------------------- motion
+        extra = None
+        if word_rep.any():
+            circles = mission.obstacle_circles(t)
+            _, g_obs = obstacle_potential(state.pos, circles, mission.d0, mission.k_rep)
+            _, g_uav = uav_potential(state.pos, mission.d0, mission.k_rep, airborne)
+            # a repulsive word strengthens the field, except on the final approach to the
+            # goal (a target close to an obstacle must stay reachable)
+            far = np.linalg.norm(goals - state.pos, axis=1) > 2 * mission.d0
+            extra = (config.repulsive_gain - 1.0) * (g_obs + g_uav) * (word_rep & far)[:, None]
+        # record before stepping
+        if k % scn.record_every == 0:
+            rec["t"].append(t)
+            rec["pos"].append(state.pos.copy())
+            rec["est"].append(None if est is None else np.asarray(est.mean[:, :2]).copy())
+            rec["air"].append(airborne.copy())
+            rec["rep"].append(word_rep & airborne)
+            rec["msn"].append(a_msn)
+            rec["rte"].append(_route_abnormality(wm, g, routes, ptr, tabs["route"], w.lam)
+                              if k % (scn.record_every * 10) == 0 or not rec["rte"] else rec["rte"][-1])
+            rec["mot"].append(float(np.where(airborne, word_abn, 0.0).sum()))
+            rec["surprise"].append(pending_surprise)
+            pending_surprise = 0.0
+            if callback is not None:
+                callback(t, scn.horizon)
+        word_abn = np.where(airborne, new_abn, 0.0)
+        state, _, _ = step(state, goals, mission, mcfg, airborne, extra)
+        # ---------------------------------------------------------------- arrivals
+        for u in range(q):
+            if not airborne[u]:
+                continue
+            if np.linalg.norm(state.pos[u] - goals[u]) <= config.acceptance_radius:
+                if ptr[u] < len(routes[u]):
+                    arrival[routes[u][ptr[u]]] = state.t
+                    ptr[u] += 1
+                else:
+                    landed[u] = True
+                    done[u] = state.t
+                    state.pos[u] = mission.depot
+        if (landed | lost).all() and not events:
+            break
+    t_arr = np.asarray(rec["t"])
+    est_arr = None if est is None else np.stack(rec["est"], 1)
+    return SimResult(
+        t=t_arr, pos=np.stack(rec["pos"], 1), est=est_arr, airborne=np.stack(rec["air"], 1),
+        repulsive=np.stack(rec["rep"], 1),
+        abnormality={"mission": np.asarray(rec["msn"]), "route": np.asarray(rec["rte"]),
+                     "motion": np.asarray(rec["mot"])},
+        surprise=np.asarray(rec["surprise"]), events=log, routes_initial=routes_initial,
+        routes=routes, mission=mission, done=done, arrival=arrival, plan_timing=p0.timing)
+
+
+def _leg_symbols(wm: Any, g: Any, routes: list[list[int]]) -> list[list[int]]:
+    """Route transition symbol of each leg toward a target, per UAV."""
+    if not any(routes):
+        return [[] for _ in routes]
+    _, sym, _ = wm.route_events(g, pad_routes(routes))
+    return [[int(s) for s in sym[u, : len(r)]] for u, r in enumerate(routes)]
+
+
+def _word_abnormality(wm: Any, words: np.ndarray, legs: np.ndarray, p_thr: np.ndarray,
+                      tab: LevelTables, lam: float, k_mot: int) -> np.ndarray:
+    """Expected abnormality (over the threat belief) of each UAV's word in force."""
+    prev = np.concatenate([np.full((words.shape[0], 1), k_mot), words[:, :-1]], axis=1)
+    lg = np.broadcast_to(legs[:, None], words.shape)
+    valid = np.ones(words.shape, bool)
+    a0 = tab.score(np.asarray(wm.motion_context(lg, np.zeros_like(lg), prev)), words, valid, lam)
+    a1 = tab.score(np.asarray(wm.motion_context(lg, np.ones_like(lg), prev)), words, valid, lam)
+    return (1 - p_thr) * a0.abnormality + p_thr * a1.abnormality
+
+
+def _absorb(wm: Any, g: Any, mission: Any, routes: list[list[int]], ptr: list[int], city: int,
+            available: np.ndarray, positions: np.ndarray, tabs: dict[str, LevelTables],
+            w: Any, entry: dict[str, Any]) -> float:
+    """Eq. 6 then eq. 8 for one city; updates ``routes`` in place; returns the surprise
+    (abnormality increase) and fills ``entry`` with the decision."""
+    scale = mission_scale(mission)
+    # the surprise's baseline (not part of the decision, so not timed)
+    msn_before = _msn_without(wm, g, mission, routes, city, tabs, w)
+    rte_all = {v: _route_abnormality(wm, g, [routes[v]], [ptr[v]], tabs["route"], w.lam)
+               for v in range(len(routes)) if available[v]}
+    t0 = time.perf_counter()
+    c6 = new_city_uav(wm, g, mission, routes, city, tables=tabs["mission"], weights=w, scale=scale,
+                      visited=ptr, available=available, positions=positions)
+    u = int(c6.chosen)
+    others = lengths_without(mission, routes, ptr, positions)
+    others = np.where(available, others, 0.0)
+    rte_before = rte_all[u]
+    c8 = insertion_position(wm, g, mission, routes[u], city, tables=tabs["route"], weights=w,
+                            scale=scale, fixed_prefix=ptr[u], other_lengths=np.delete(others, u),
+                            start=positions[u] if ptr[u] > 0 or np.any(positions[u] != mission.depot)
+                            else None)
+    j = int(c8.chosen)
+    routes[u].insert(j, city)
+    entry["decision_seconds"] = entry.get("decision_seconds", 0.0) + time.perf_counter() - t0
+    entry.update(uav=u, position_in_route=j,
+                 eq6=c6.to_json(len(routes)), eq8=c8.to_json(4))
+    inc = (float(c6.abnormality[c6.index]) - msn_before
+           + float(c8.abnormality[c8.index]) - rte_before)
+    entry["surprise"] = inc
+    return inc
+
+
+def _msn_without(wm: Any, g: Any, mission: Any, routes: list[list[int]], city: int,
+                 tabs: dict[str, LevelTables], w: Any) -> float:
+    """Mission abnormality of the current division before ``city`` is absorbed (the city
+    itself counted with nobody's subset: its UAV is the one with the fewest cities)."""
+    a = assignments_from_routes(routes, mission.n_targets)
+    a = np.where(a < 0, int(np.argmin([len(r) for r in routes])), a)
+    del city
+    return float(mission_score(wm, g, a[None], tabs["mission"], w.lam).abnormality[0])

@@ -1,0 +1,283 @@
+"""GA-RF: the genetic algorithm with repulsion forces that makes the expert plans.
+
+Paper section 3.1 and eq. 1: one chromosome encodes the allocation of targets to
+UAVs and every UAV's visiting order (a giant tour plus its split into ``Q``
+routes, :mod:`hgm.sim.offspring`). GA-RF is a memetic algorithm:
+
+- initial population: sweep splits at several start angles, the optimal split of
+  a 2-opt single tour (both directions) and random tours, each improved by the
+  local search of :mod:`hgm.sim.localsearch`;
+- every generation, ``offspring`` children from binary-tournament parents by
+  order crossover + mutation + optimal split + local search, evaluated in one
+  compiled batch call (:func:`hgm.sim.offspring.make_children`);
+- fitness = mission cost + ``repulsion_weight`` * repulsion penalty
+  (:mod:`hgm.sim.repulsion_penalty`: UAVs closer than ``d_min`` in time along
+  their straight-leg paths at ``v_max``);
+- (mu + lambda) survivor selection without clones; after
+  ``restart_generations`` generations without improvement all but the ``elite``
+  best are replaced by fresh random individuals; the run stops after
+  ``generations`` generations, ``stall_generations`` without improvement, or
+  ``time_limit`` seconds.
+
+The cost (metres) is the longest tour (``"makespan"``: the completion time times
+``v_max``, the last UAV back at the depot), the total distance (``"total"``) or
+``(1 - mix_weight) * makespan + mix_weight * total`` (``"mixed"``). It never calls
+another solver. With ``time_limit=None`` a run is a deterministic function of
+``(mission, config, seed)``.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from hgm.errors import InputError
+from hgm.sim.construction import sweep_order, tsp_tour
+from hgm.sim.mission import Mission
+from hgm.sim.offspring import UNIFORMS, improve_giant, make_children
+from hgm.sim.repulsion_penalty import batch_penalty, separation_penalty
+
+OBJECTIVES = ("makespan", "total", "mixed")
+
+
+@dataclass(frozen=True)
+class GARFConfig:
+    """GA-RF parameters (validated; see the module docstring for their roles)."""
+
+    objective: str = "makespan"
+    mix_weight: float = 0.5
+    population: int = 20
+    offspring: int = 20
+    generations: int = 100
+    stall_generations: int | None = None
+    restart_generations: int = 30
+    elite: int = 2
+    mutation_rate: float = 0.3
+    sweep_starts: int = 8
+    time_limit: float | None = None
+    use_all_uavs: bool = True
+    repulsion_weight: float = 100.0
+
+    def __post_init__(self) -> None:
+        if self.objective not in OBJECTIVES:
+            raise InputError(f"GA-RF objective must be one of {', '.join(OBJECTIVES)}, "
+                             f"got {self.objective!r}")
+        _check_int("population", self.population, 2)
+        _check_int("offspring", self.offspring, 1)
+        _check_int("generations", self.generations, 0)
+        _check_int("restart_generations", self.restart_generations, 1)
+        _check_int("elite", self.elite, 1)
+        _check_int("sweep_starts", self.sweep_starts, 0)
+        if self.stall_generations is not None:
+            _check_int("stall_generations", self.stall_generations, 1)
+        if self.elite > self.population:
+            raise InputError(f"GA-RF elite ({self.elite}) must not exceed the population "
+                             f"({self.population})")
+        for key, lo, hi in (("mix_weight", 0.0, 1.0), ("mutation_rate", 0.0, 1.0)):
+            v = getattr(self, key)
+            if not _is_real(v) or not lo <= v <= hi:
+                raise InputError(f"GA-RF {key} must be a number in [{lo}, {hi}], got {v!r}")
+        if not _is_real(self.repulsion_weight) or not (
+                0 <= self.repulsion_weight < float("inf")):
+            raise InputError(f"GA-RF repulsion_weight must be a finite number >= 0, "
+                             f"got {self.repulsion_weight!r}")
+        if self.time_limit is not None and (
+                not _is_real(self.time_limit) or not 0 < self.time_limit < float("inf")):
+            raise InputError(f"GA-RF time_limit must be a positive number of seconds or None, "
+                             f"got {self.time_limit!r}")
+        if not isinstance(self.use_all_uavs, bool):
+            raise InputError("GA-RF use_all_uavs must be true or false")
+
+    @classmethod
+    def demo_default(cls) -> GARFConfig:
+        """The deterministic preset for making demonstrations: 60 generations of 20
+        children (about 0.5 s of GA per mission with 50 targets and 5 UAVs on one
+        core, see experiments/bench_expert.py); no wall-clock limit."""
+        return cls(generations=60)
+
+    def to_json(self) -> dict[str, Any]:
+        """The configuration as a JSON-ready dict."""
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class GARFResult:
+    """The best plan found. ``routes``: 0-based target indices per UAV; lengths in
+    metres; ``penalty``: repulsion penalty (m^2 s, before weighting); ``cost``: the
+    fitness (objective + weighted penalty); ``history``: best fitness after the
+    initial population and after every generation; ``seconds``: wall-clock time."""
+
+    routes: list[list[int]]
+    makespan_length: float
+    total_length: float
+    penalty: float
+    min_separation: float
+    cost: float
+    history: np.ndarray = field(repr=False)
+    generations: int = 0
+    seconds: float = 0.0
+
+    def history_summary(self, points: int = 8) -> list[list[float]]:
+        """``[generation, best cost]`` at up to ``points`` generations, first and last included."""
+        h = self.history
+        idx = np.unique(np.round(np.linspace(0, h.size - 1, min(points, h.size))).astype(int))
+        return [[int(i), float(h[i])] for i in idx]
+
+
+def _check_int(key: str, v: Any, lo: int) -> None:
+    if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < lo:
+        raise InputError(f"GA-RF {key} must be an integer >= {lo}, got {v!r}")
+
+
+def _is_real(v: Any) -> bool:
+    return isinstance(v, int | float | np.floating | np.integer) and not isinstance(v, bool)
+
+
+def _weights(config: GARFConfig) -> tuple[float, float]:
+    if config.objective == "makespan":
+        return 1.0, 0.0
+    if config.objective == "total":
+        return 0.0, 1.0
+    return 1.0 - config.mix_weight, config.mix_weight
+
+
+_Arrays = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+
+
+class _Population:
+    """Solutions as stacked arrays with their objective, penalty and fitness."""
+
+    def __init__(self, R: np.ndarray, cnt: np.ndarray, L: np.ndarray, pen: np.ndarray,
+                 wa: float, wb: float, weight: float) -> None:
+        self.R, self.cnt, self.L, self.pen = R, cnt, L, pen
+        self.obj = wa * L.max(axis=1) + wb * L.sum(axis=1)
+        self.fit = self.obj + weight * pen
+        self.tie = L.sum(axis=1) if wb == 0.0 else L.max(axis=1)
+
+    def take(self, idx: np.ndarray) -> _Arrays:
+        return self.R[idx], self.cnt[idx], self.L[idx], self.pen[idx]
+
+
+def _select(R, cnt, L, pen, wa, wb, weight, size) -> _Population:  # noqa: ANN001
+    """Best ``size`` distinct solutions (clones by fitness and secondary key removed)."""
+    pop = _Population(R, cnt, L, pen, wa, wb, weight)
+    order = np.lexsort((pop.tie, pop.fit))
+    keep: list[int] = []
+    last: tuple[float, float] | None = None
+    for i in order:
+        key = (round(float(pop.fit[i]), 6), round(float(pop.tie[i]), 6))
+        if key == last:
+            continue
+        last = key
+        keep.append(int(i))
+        if len(keep) == size:
+            break
+    idx = np.asarray(keep)
+    return _Population(*pop.take(idx), wa, wb, weight)
+
+
+def solve(mission: Mission, config: GARFConfig | None = None, seed: int = 0,
+          callback: Callable[[int, float], None] | None = None) -> GARFResult:
+    """Run GA-RF on ``mission``; ``callback(generation, best_cost)`` after every generation."""
+    if not isinstance(mission, Mission):
+        raise InputError("GA-RF needs a Mission")
+    config = GARFConfig() if config is None else config
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer):
+        raise InputError(f"GA-RF seed must be an integer, got {seed!r}")
+    t0 = time.perf_counter()
+    rng = np.random.default_rng(seed)
+    D = mission.distance_matrix()
+    pts = mission.points
+    Q, N = mission.uavs, mission.n_targets
+    wa, wb = _weights(config)
+    allow_empty = not config.use_all_uavs
+    dt = min(1.0, max(mission.d_min, 1.0) / (2 * mission.v_max))
+    penalised = mission.d_min > 0 and config.repulsion_weight > 0 and Q > 1
+    weight = config.repulsion_weight
+
+    def penalties(R: np.ndarray, cnt: np.ndarray) -> np.ndarray:
+        if not penalised:
+            return np.zeros(R.shape[0])
+        return batch_penalty(R, cnt, pts, mission.v_max, mission.d_min, mission.d0, dt)
+
+    def from_giants(giants: list[np.ndarray]) -> _Arrays:
+        B = len(giants)
+        R = np.zeros((B, Q, N), dtype=np.int64)
+        cnt = np.zeros((B, Q), dtype=np.int64)
+        L = np.zeros((B, Q))
+        for b, g in enumerate(giants):
+            improve_giant(np.ascontiguousarray(g, dtype=np.int64), D, wa, wb, allow_empty,
+                          R[b], cnt[b], L[b])
+        return R, cnt, L, penalties(R, cnt)
+
+    def random_giants(k: int) -> list[np.ndarray]:
+        return [rng.permutation(N) + 1 for _ in range(k)]
+
+    giants: list[np.ndarray] = []
+    d = mission.targets - mission.depot
+    base = np.sort(np.arctan2(d[:, 1], d[:, 0]))
+    for s in range(min(config.sweep_starts, N)):
+        giants.append(sweep_order(mission, float(base[(s * N) // max(config.sweep_starts, 1)]
+                                                 - 1e-9)))
+    tour = tsp_tour(D)
+    giants += [tour, tour[::-1].copy()]
+    giants += random_giants(max(0, config.population - len(giants)))
+    pop = _select(*from_giants(giants), wa, wb, weight, config.population)
+    history = [float(pop.fit[0])]
+    best = float(pop.fit[0])
+    since_best = 0
+    gen = 0
+    for gen in range(1, config.generations + 1):
+        if config.time_limit is not None and time.perf_counter() - t0 > config.time_limit:
+            gen -= 1
+            break
+        P = pop.fit.size
+        # binary tournaments on rank (population is sorted best first)
+        cand = rng.integers(0, P, size=(config.offspring, 2, 2))
+        parents = cand.min(axis=2).astype(np.int64)
+        cR, cC, cL = make_children(pop.R, pop.cnt, parents, D, pts, wa, wb, allow_empty,
+                                   config.mutation_rate, rng.random((config.offspring, UNIFORMS)))
+        cP = penalties(cR, cC)
+        pop = _select(np.concatenate([pop.R, cR]), np.concatenate([pop.cnt, cC]),
+                      np.concatenate([pop.L, cL]), np.concatenate([pop.pen, cP]),
+                      wa, wb, weight, config.population)
+        if pop.fit[0] < best - 1e-9:
+            best = float(pop.fit[0])
+            since_best = 0
+        else:
+            since_best += 1
+        history.append(float(pop.fit[0]))
+        if callback is not None:
+            callback(gen, float(pop.fit[0]))
+        if config.stall_generations is not None and since_best >= config.stall_generations:
+            break
+        if since_best > 0 and since_best % config.restart_generations == 0:
+            e = config.elite
+            fresh = from_giants(random_giants(config.population - e))
+            pop = _select(np.concatenate([pop.R[:e], fresh[0]]),
+                          np.concatenate([pop.cnt[:e], fresh[1]]),
+                          np.concatenate([pop.L[:e], fresh[2]]),
+                          np.concatenate([pop.pen[:e], fresh[3]]),
+                          wa, wb, weight, config.population)
+    R, cnt, L = pop.R[0], pop.cnt[0], pop.L[0]
+    routes = [[int(x) - 1 for x in R[q, :cnt[q]]] for q in range(Q)]
+    if Q > 1:
+        pen, min_sep = separation_penalty(R, cnt, pts, mission.v_max, mission.d_min,
+                                          mission.d0, dt)
+    else:
+        pen, min_sep = 0.0, float("inf")
+    return GARFResult(
+        routes=routes,
+        makespan_length=float(L.max()),
+        total_length=float(L.sum()),
+        penalty=float(pen),
+        min_separation=float(min_sep),
+        cost=float(pop.fit[0]),
+        history=np.asarray(history),
+        generations=gen,
+        seconds=time.perf_counter() - t0,
+    )

@@ -1,0 +1,439 @@
+"""Local search for the multi-UAV routing problem (paper eq. 1) in numba.
+
+A solution is held as three arrays: ``R`` (Q, N) int64, route ``q`` being the node
+ids ``R[q, :cnt[q]]`` (node 0 is the depot, target ``i`` is node ``i + 1``, as in
+:meth:`Mission.distance_matrix`), ``cnt`` (Q,) and the closed tour lengths ``L`` (Q,).
+
+The objective is ``wa * max(L) + wb * sum(L)`` (``wa = 1, wb = 0``: makespan, the
+last UAV back at the depot; ``wa = 0, wb = 1``: total distance), compared
+lexicographically with a secondary key (the sum for the makespan and the mixed
+objective, the makespan for the total), so moves that shorten a route without
+lengthening the longest one are still accepted and the search keeps moving on the
+min-max plateau.
+
+Neighbourhoods (first improvement, repeated to a local optimum):
+
+- intra-route 2-opt and or-opt (segments of 1-3 targets, either orientation);
+- inter-route relocate of a segment of 1-3 targets (either orientation) into
+  any position of another route;
+- inter-route cross-exchange of two segments of 1-2 targets (swap when both are 1);
+- 2-opt* (tail exchange), in both orientations.
+
+``allow_empty = False`` keeps every route non-empty (every UAV flies).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+#: Moves must improve the objective by more than this (metres) to count.
+EPS = 1e-7
+
+
+@njit(cache=True)
+def route_length(route: np.ndarray, n: int, D: np.ndarray) -> float:
+    """Closed tour length depot -> route[:n] -> depot."""
+    if n == 0:
+        return 0.0
+    s = D[0, route[0]] + D[route[n - 1], 0]
+    for k in range(n - 1):
+        s += D[route[k], route[k + 1]]
+    return s
+
+
+@njit(cache=True)
+def _better(ms1: float, s1: float, ms0: float, s0: float, wa: float, wb: float) -> bool:
+    """Is (ms1, s1) better than (ms0, s0) under the lexicographic objective?"""
+    p1 = wa * ms1 + wb * s1
+    p0 = wa * ms0 + wb * s0
+    if p1 < p0 - EPS:
+        return True
+    if p1 > p0 + EPS:
+        return False
+    if wb == 0.0:
+        return s1 < s0 - EPS
+    return ms1 < ms0 - EPS
+
+
+@njit(cache=True)
+def _max_excl(L: np.ndarray, a: int, b: int) -> float:
+    m = 0.0
+    for q in range(L.shape[0]):
+        if q != a and q != b and L[q] > m:
+            m = L[q]
+    return m
+
+
+@njit(cache=True)
+def _intra(route: np.ndarray, n: int, D: np.ndarray, seq: np.ndarray) -> float:
+    """2-opt and or-opt on one route to a local optimum (in place); return its length."""
+    if n < 2:
+        return route_length(route, n, D)
+    m = n + 2
+    seq[0] = 0
+    for k in range(n):
+        seq[k + 1] = route[k]
+    seq[n + 1] = 0
+    improved = True
+    while improved:
+        improved = False
+        # 2-opt: reverse seq[i+1..j]
+        for i in range(0, m - 3):
+            a = seq[i]
+            b = seq[i + 1]
+            dab = D[a, b]
+            for j in range(i + 2, m - 1):
+                c = seq[j]
+                d = seq[j + 1]
+                delta = D[a, c] + D[b, d] - dab - D[c, d]
+                if delta < -EPS:
+                    lo = i + 1
+                    hi = j
+                    while lo < hi:
+                        t = seq[lo]
+                        seq[lo] = seq[hi]
+                        seq[hi] = t
+                        lo += 1
+                        hi -= 1
+                    improved = True
+                    b = seq[i + 1]
+                    dab = D[a, b]
+        # or-opt: move seq[i..i+k-1] between seq[j] and seq[j+1]
+        for k in range(1, 4):
+            if k >= n:
+                break
+            i = 1
+            while i + k - 1 <= n:
+                p = seq[i - 1]
+                f = seq[i]
+                last = seq[i + k - 1]
+                nx = seq[i + k]
+                gain = D[p, f] + D[last, nx] - D[p, nx]
+                best = -EPS
+                bj = -1
+                brev = False
+                for j in range(0, m - 1):
+                    if j >= i - 1 and j <= i + k - 1:
+                        continue
+                    x = seq[j]
+                    y = seq[j + 1]
+                    dxy = D[x, y]
+                    d1 = D[x, f] + D[last, y] - dxy - gain
+                    if d1 < best:
+                        best = d1
+                        bj = j
+                        brev = False
+                    d2 = D[x, last] + D[f, y] - dxy - gain
+                    if d2 < best:
+                        best = d2
+                        bj = j
+                        brev = True
+                if bj >= 0:
+                    seg = seq[i:i + k].copy()
+                    if brev:
+                        seg = seg[::-1].copy()
+                    if bj < i:
+                        # shift seq[bj+1 .. i-1] right by k
+                        for t in range(i - 1, bj, -1):
+                            seq[t + k] = seq[t]
+                        for t in range(k):
+                            seq[bj + 1 + t] = seg[t]
+                    else:
+                        # shift seq[i+k .. bj] left by k
+                        for t in range(i + k, bj + 1):
+                            seq[t - k] = seq[t]
+                        for t in range(k):
+                            seq[bj - k + 1 + t] = seg[t]
+                    improved = True
+                else:
+                    i += 1
+    for k in range(n):
+        route[k] = seq[k + 1]
+    return route_length(route, n, D)
+
+
+@njit(cache=True)
+def _node(R: np.ndarray, q: int, pos: int, n: int) -> int:
+    """Node at position ``pos`` of route q, the depot (0) outside 0..n-1."""
+    if pos < 0 or pos >= n:
+        return 0
+    return R[q, pos]
+
+
+@njit(cache=True)
+def _relocate(R, cnt, L, D, wa, wb, allow_empty, buf, a, i):  # noqa: ANN001
+    """Move the segment of 1-3 targets starting at position ``i`` of route ``a``
+    (either orientation) to its best place in another route, if that improves.
+
+    Returns the two changed routes' indices or (-1, -1)."""
+    Q = R.shape[0]
+    ms = L.max()
+    sm = L.sum()
+    na = cnt[a]
+    for k in range(1, 4):
+        if i + k > na or (not allow_empty and k == na):
+            continue
+        p = _node(R, a, i - 1, na)
+        f = R[a, i]
+        last = R[a, i + k - 1]
+        nx = _node(R, a, i + k, na)
+        inner = 0.0
+        for t in range(i, i + k - 1):
+            inner += D[R[a, t], R[a, t + 1]]
+        la_new = L[a] - D[p, f] - D[last, nx] - inner + D[p, nx]
+        if na == k:
+            la_new = 0.0
+        best_ms = ms
+        best_sm = sm
+        bb = -1
+        bj = -1
+        brev = False
+        for b in range(Q):
+            if b == a:
+                continue
+            nb = cnt[b]
+            rest = _max_excl(L, a, b)
+            for j in range(0, nb + 1):
+                x = _node(R, b, j - 1, nb)
+                y = _node(R, b, j, nb)
+                dxy = D[x, y] if nb > 0 else 0.0
+                for rev in range(2):
+                    if rev == 0:
+                        lb_new = L[b] - dxy + D[x, f] + inner + D[last, y]
+                    else:
+                        if k == 1:
+                            continue
+                        lb_new = L[b] - dxy + D[x, last] + inner + D[f, y]
+                    m2 = max(rest, max(la_new, lb_new))
+                    s2 = sm - L[a] - L[b] + la_new + lb_new
+                    if _better(m2, s2, best_ms, best_sm, wa, wb):
+                        best_ms = m2
+                        best_sm = s2
+                        bb = b
+                        bj = j
+                        brev = rev == 1
+        if bb >= 0:
+            nb = cnt[bb]
+            for t in range(k):
+                buf[t] = R[a, i + k - 1 - t] if brev else R[a, i + t]
+            # open a gap at bj in route bb
+            for t in range(nb - 1, bj - 1, -1):
+                R[bb, t + k] = R[bb, t]
+            for t in range(k):
+                R[bb, bj + t] = buf[t]
+            cnt[bb] = nb + k
+            for t in range(i + k, na):
+                R[a, t - k] = R[a, t]
+            cnt[a] = na - k
+            return a, bb
+    return -1, -1
+
+
+@njit(cache=True)
+def _exchange(R, cnt, L, D, wa, wb, buf, a, i):  # noqa: ANN001
+    """Cross-exchange of the segment of 1-2 targets starting at position ``i`` of
+    route ``a`` with a segment of 1-2 targets of another route (swap for 1-1).
+
+    Applies the first improving move; returns the changed routes or (-1, -1)."""
+    Q = R.shape[0]
+    ms = L.max()
+    sm = L.sum()
+    na = cnt[a]
+    for b in range(Q):
+        if b == a:
+            continue
+        nb = cnt[b]
+        rest = _max_excl(L, a, b)
+        for k1 in range(1, 3):
+            if i + k1 > na:
+                continue
+            pa = _node(R, a, i - 1, na)
+            fa = R[a, i]
+            la = R[a, i + k1 - 1]
+            xa = _node(R, a, i + k1, na)
+            ina = D[fa, la] if k1 == 2 else 0.0
+            base_a = L[a] - D[pa, fa] - D[la, xa]
+            for k2 in range(1, 3):
+                for j in range(0, nb - k2 + 1):
+                    pb = _node(R, b, j - 1, nb)
+                    fb = R[b, j]
+                    lb = R[b, j + k2 - 1]
+                    xb = _node(R, b, j + k2, nb)
+                    inb = D[fb, lb] if k2 == 2 else 0.0
+                    la_new = base_a - ina + D[pa, fb] + inb + D[lb, xa]
+                    lb_new = (L[b] - D[pb, fb] - D[lb, xb] - inb
+                              + D[pb, fa] + ina + D[la, xb])
+                    m2 = max(rest, max(la_new, lb_new))
+                    s2 = sm - L[a] - L[b] + la_new + lb_new
+                    if _better(m2, s2, ms, sm, wa, wb):
+                        # rebuild both routes
+                        w = 0
+                        for t in range(i):
+                            buf[w] = R[a, t]
+                            w += 1
+                        for t in range(j, j + k2):
+                            buf[w] = R[b, t]
+                            w += 1
+                        for t in range(i + k1, na):
+                            buf[w] = R[a, t]
+                            w += 1
+                        w2 = 0
+                        tmp = buf[R.shape[1]:]
+                        for t in range(j):
+                            tmp[w2] = R[b, t]
+                            w2 += 1
+                        for t in range(i, i + k1):
+                            tmp[w2] = R[a, t]
+                            w2 += 1
+                        for t in range(j + k2, nb):
+                            tmp[w2] = R[b, t]
+                            w2 += 1
+                        for t in range(w):
+                            R[a, t] = buf[t]
+                        for t in range(w2):
+                            R[b, t] = tmp[t]
+                        cnt[a] = w
+                        cnt[b] = w2
+                        return a, b
+    return -1, -1
+
+
+@njit(cache=True)
+def _two_opt_star(R, cnt, L, D, wa, wb, allow_empty, buf, P):  # noqa: ANN001
+    """Tail exchange between two routes, both orientations; first improving move."""
+    Q = R.shape[0]
+    ms = L.max()
+    sm = L.sum()
+    # prefix lengths: P[q, i] = depot -> R[q, 0..i-1]
+    for q in range(Q):
+        P[q, 0] = 0.0
+        n = cnt[q]
+        for i in range(1, n + 1):
+            prev = 0 if i == 1 else R[q, i - 2]
+            P[q, i] = P[q, i - 1] + D[prev, R[q, i - 1]]
+    for a in range(Q):
+        na = cnt[a]
+        for b in range(a + 1, Q):
+            nb = cnt[b]
+            rest = _max_excl(L, a, b)
+            for i in range(0, na + 1):
+                ai1 = _node(R, a, i - 1, na)
+                ai = _node(R, a, i, na)
+                pa = P[a, i]
+                sa = L[a] - pa - (D[ai1, ai] if na > 0 else 0.0)  # length from ai to end
+                for j in range(0, nb + 1):
+                    if (i == 0 and j == 0) or (i == na and j == nb):
+                        continue
+                    bj1 = _node(R, b, j - 1, nb)
+                    bj = _node(R, b, j, nb)
+                    pb = P[b, j]
+                    sb = L[b] - pb - (D[bj1, bj] if nb > 0 else 0.0)
+                    for var in range(2):
+                        if var == 0:
+                            # a[:i] + b[j:], b[:j] + a[i:]
+                            n1 = i + nb - j
+                            n2 = j + na - i
+                            la_new = pa + D[ai1, bj] + sb if n1 > 0 else 0.0
+                            lb_new = pb + D[bj1, ai] + sa if n2 > 0 else 0.0
+                        else:
+                            # a[:i] + rev(b[:j]), rev(a[i:]) + b[j:]
+                            n1 = i + j
+                            n2 = na - i + nb - j
+                            la_new = pa + D[ai1, bj1] + pb if n1 > 0 else 0.0
+                            lb_new = sa + D[ai, bj] + sb if n2 > 0 else 0.0
+                        if not allow_empty and (n1 == 0 or n2 == 0):
+                            continue
+                        m2 = max(rest, max(la_new, lb_new))
+                        s2 = sm - L[a] - L[b] + la_new + lb_new
+                        if _better(m2, s2, ms, sm, wa, wb):
+                            tmp = buf[R.shape[1]:]
+                            w = 0
+                            w2 = 0
+                            for t in range(i):
+                                buf[w] = R[a, t]
+                                w += 1
+                            if var == 0:
+                                for t in range(j, nb):
+                                    buf[w] = R[b, t]
+                                    w += 1
+                                for t in range(j):
+                                    tmp[w2] = R[b, t]
+                                    w2 += 1
+                                for t in range(i, na):
+                                    tmp[w2] = R[a, t]
+                                    w2 += 1
+                            else:
+                                for t in range(j - 1, -1, -1):
+                                    buf[w] = R[b, t]
+                                    w += 1
+                                for t in range(na - 1, i - 1, -1):
+                                    tmp[w2] = R[a, t]
+                                    w2 += 1
+                                for t in range(j, nb):
+                                    tmp[w2] = R[b, t]
+                                    w2 += 1
+                            for t in range(w):
+                                R[a, t] = buf[t]
+                            for t in range(w2):
+                                R[b, t] = tmp[t]
+                            cnt[a] = w
+                            cnt[b] = w2
+                            return a, b
+    return -1, -1
+
+
+@njit(cache=True)
+def _locate(R, cnt, q, rid, pos):  # noqa: ANN001
+    for t in range(cnt[q]):
+        rid[R[q, t]] = q
+        pos[R[q, t]] = t
+
+
+@njit(cache=True)
+def local_search(R: np.ndarray, cnt: np.ndarray, L: np.ndarray, D: np.ndarray,
+                 wa: float, wb: float, allow_empty: bool, max_moves: int = 100000) -> int:
+    """Improve the solution (R, cnt, L) in place to a local optimum of all
+    neighbourhoods (module docstring); return the number of inter-route moves.
+
+    Every pass tries, for each target in turn, relocating and exchanging the
+    segments that start at it, then 2-opt* between all pairs of routes; changed
+    routes are re-optimised by 2-opt/or-opt at once. Passes repeat until one
+    applies no move."""
+    Q, N = R.shape
+    seq = np.empty(N + 2, dtype=R.dtype)
+    buf = np.empty(2 * N, dtype=R.dtype)
+    P = np.empty((Q, N + 1))
+    rid = np.zeros(N + 1, dtype=np.int64)
+    pos = np.zeros(N + 1, dtype=np.int64)
+    for q in range(Q):
+        L[q] = _intra(R[q], cnt[q], D, seq)
+        _locate(R, cnt, q, rid, pos)
+    moves = 0
+    improved = True
+    while improved and moves < max_moves:
+        improved = False
+        for u in range(1, N + 1):
+            for kind in range(2):
+                if kind == 0:
+                    a, b = _relocate(R, cnt, L, D, wa, wb, allow_empty, buf, rid[u], pos[u])
+                else:
+                    a, b = _exchange(R, cnt, L, D, wa, wb, buf, rid[u], pos[u])
+                if a >= 0:
+                    moves += 1
+                    improved = True
+                    L[a] = _intra(R[a], cnt[a], D, seq)
+                    L[b] = _intra(R[b], cnt[b], D, seq)
+                    _locate(R, cnt, a, rid, pos)
+                    _locate(R, cnt, b, rid, pos)
+        while moves < max_moves:
+            a, b = _two_opt_star(R, cnt, L, D, wa, wb, allow_empty, buf, P)
+            if a < 0:
+                break
+            moves += 1
+            improved = True
+            L[a] = _intra(R[a], cnt[a], D, seq)
+            L[b] = _intra(R[b], cnt[b], D, seq)
+            _locate(R, cnt, a, rid, pos)
+            _locate(R, cnt, b, rid, pos)
+    return moves

@@ -1,0 +1,256 @@
+"""Scenarios for online simulation (``hgm simulate``): a mission plus timed events.
+
+A scenario is a TOML file::
+
+    name = "new-target"          # optional
+    horizon = 900.0              # s: the simulation stops here at the latest
+    dt = 0.5                     # s: motion step
+    record_every = 2             # steps between recorded samples
+    seed = 0                     # sensing noise, planner randomness
+    estimator = "none"           # "none" | "kalman" | "gtsam" (owner C's estimators)
+
+    [mission]                    # exactly one of: file = "m.json" (relative to the
+    random = { seed = 3, targets = 20, uavs = 4 }   # scenario), random = {...}, or
+                                                   # inline mission fields
+    [[events]]
+    time = 60.0
+    kind = "new_target"          # position = [x, y]
+    position = [850.0, 900.0]
+
+    [[events]]
+    time = 120.0
+    kind = "obstacle"            # a static obstacle appears: center = [x, y], radius = r
+    center = [500.0, 650.0]
+    radius = 40.0
+
+    [[events]]
+    time = 200.0
+    kind = "uav_lost"            # uav = index (0-based)
+    uav = 2
+
+Validation (:func:`load_scenario`): unknown keys or kinds, events out of time order,
+times outside ``[0, horizon]``, positions outside the area, an obstacle covering the
+depot or a target, a UAV lost twice or all UAVs lost are rejected with a one-line
+:class:`~hgm.errors.InputError`.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hgm.errors import InputError
+from hgm.sim.mission import Mission, load_mission, mission_from_dict, random_mission
+
+KINDS = ("new_target", "obstacle", "uav_lost")
+ESTIMATORS = ("none", "kalman", "gtsam")
+_TOP = {"name", "horizon", "dt", "record_every", "seed", "estimator", "mission", "events"}
+_EVENT_KEYS = {"new_target": {"position"}, "obstacle": {"center", "radius"}, "uav_lost": {"uav"}}
+_RANDOM_KEYS = {"seed", "targets", "uavs", "static_obstacles", "dynamic_obstacles",
+                "distribution"}
+
+
+@dataclass(frozen=True)
+class Event:
+    """One scenario event at ``time`` s: ``kind`` and its data (``position``,
+    ``center``/``radius`` or ``uav``)."""
+
+    time: float
+    kind: str
+    position: tuple[float, float] | None = None
+    radius: float | None = None
+    uav: int | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"time": self.time, "kind": self.kind}
+        if self.kind == "new_target":
+            out["position"] = list(self.position or ())
+        elif self.kind == "obstacle":
+            out["center"] = list(self.position or ())
+            out["radius"] = self.radius
+        else:
+            out["uav"] = self.uav
+        return out
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario (module docstring)."""
+
+    mission: Mission
+    events: tuple[Event, ...]
+    horizon: float = 900.0
+    dt: float = 0.5
+    record_every: int = 2
+    seed: int = 0
+    estimator: str = "none"
+    name: str | None = None
+
+    def __post_init__(self) -> None:
+        _check(self)
+
+
+def _num(v: Any, what: str) -> float:
+    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+        raise InputError(f"scenario {what} must be a finite number, got {v!r}")
+    return float(v)
+
+
+def _pair(v: Any, what: str) -> tuple[float, float]:
+    if not isinstance(v, list | tuple) or len(v) != 2:
+        raise InputError(f"scenario {what} must be a pair [x, y]")
+    return (_num(v[0], what), _num(v[1], what))
+
+
+def _check(s: Scenario) -> None:
+    m = s.mission
+    if not (s.horizon > 0 and math.isfinite(s.horizon)):
+        raise InputError(f"scenario horizon must be positive, got {s.horizon}")
+    if not (0 < s.dt <= 5.0):
+        raise InputError(f"scenario dt must be in (0, 5] s, got {s.dt}")
+    if isinstance(s.record_every, bool) or not isinstance(s.record_every, int) or s.record_every < 1:
+        raise InputError(f"scenario record_every must be an integer >= 1, got {s.record_every!r}")
+    if isinstance(s.seed, bool) or not isinstance(s.seed, int) or s.seed < 0:
+        raise InputError(f"scenario seed must be an integer >= 0, got {s.seed!r}")
+    if s.estimator not in ESTIMATORS:
+        raise InputError(f"scenario estimator must be one of {', '.join(ESTIMATORS)}, "
+                         f"got {s.estimator!r}")
+    w, h = m.area
+    last = -math.inf
+    lost: set[int] = set()
+    targets = [tuple(t) for t in m.targets.tolist()]
+    for i, e in enumerate(s.events):
+        if e.kind not in KINDS:
+            raise InputError(f"scenario event {i}: unknown kind {e.kind!r} "
+                             f"(expected one of {', '.join(KINDS)})")
+        if e.time < last:
+            raise InputError(f"scenario event {i} at t = {e.time} s comes before the previous "
+                             f"one (t = {last} s): events must be in time order")
+        if not 0 <= e.time <= s.horizon:
+            raise InputError(f"scenario event {i} at t = {e.time} s is outside [0, {s.horizon}] "
+                             f"(the horizon)")
+        last = e.time
+        if e.kind in ("new_target", "obstacle"):
+            x, y = e.position  # type: ignore[misc]
+            if not (0 <= x <= w and 0 <= y <= h):
+                raise InputError(f"scenario event {i}: position [{x}, {y}] lies outside the area")
+        if e.kind == "new_target":
+            if tuple(e.position) in targets:  # type: ignore[arg-type]
+                raise InputError(f"scenario event {i}: the new target duplicates a target")
+            targets.append(tuple(e.position))  # type: ignore[arg-type]
+        elif e.kind == "obstacle":
+            r = float(e.radius)  # type: ignore[arg-type]
+            if not r > 0:
+                raise InputError(f"scenario event {i}: obstacle radius must be positive")
+            c = np.asarray(e.position)
+            if np.linalg.norm(m.depot - c) <= r:
+                raise InputError(f"scenario event {i}: the obstacle covers the depot")
+            if np.any(np.linalg.norm(np.asarray(targets) - c, axis=1) <= r):
+                raise InputError(f"scenario event {i}: the obstacle covers a target")
+        else:
+            u = e.uav
+            if isinstance(u, bool) or not isinstance(u, int) or not 0 <= u < m.uavs:
+                raise InputError(f"scenario event {i}: uav must be an index in 0..{m.uavs - 1}")
+            if u in lost:
+                raise InputError(f"scenario event {i}: UAV {u} is already lost")
+            lost.add(u)
+            if len(lost) == m.uavs:
+                raise InputError(f"scenario event {i}: every UAV would be lost")
+
+
+def _mission(data: Any, base: Path) -> Mission:
+    if not isinstance(data, dict):
+        raise InputError("scenario [mission] must be a table")
+    if "file" in data:
+        if len(data) != 1:
+            raise InputError("scenario [mission] with 'file' takes no other keys")
+        return load_mission(base / str(data["file"]))
+    if "random" in data:
+        if len(data) != 1 or not isinstance(data["random"], dict):
+            raise InputError("scenario [mission] 'random' must be the only key, a table")
+        r = data["random"]
+        bad = sorted(set(r) - _RANDOM_KEYS)
+        if bad:
+            raise InputError(f"scenario mission.random has unknown key {bad[0]!r}")
+        for key in ("seed", "targets", "uavs"):
+            if key not in r:
+                raise InputError(f"scenario mission.random needs {key!r}")
+        return random_mission(int(r["seed"]), int(r["targets"]), int(r["uavs"]),
+                              n_static_obstacles=int(r.get("static_obstacles", 0)),
+                              n_dynamic_obstacles=int(r.get("dynamic_obstacles", 0)),
+                              distribution=str(r.get("distribution", "uniform")))
+    return mission_from_dict(data, source="scenario [mission]")
+
+
+def scenario_from_dict(data: Any, base: Path | str = ".") -> Scenario:
+    """Build and validate a :class:`Scenario` from parsed TOML."""
+    if not isinstance(data, dict):
+        raise InputError("scenario must be a TOML table")
+    bad = sorted(set(data) - _TOP)
+    if bad:
+        raise InputError(f"scenario has unknown key {bad[0]!r}")
+    if "mission" not in data:
+        raise InputError("scenario needs a [mission] table")
+    mission = _mission(data["mission"], Path(base))
+    raw = data.get("events", [])
+    if not isinstance(raw, list):
+        raise InputError("scenario 'events' must be an array of tables ([[events]])")
+    events = []
+    for i, e in enumerate(raw):
+        if not isinstance(e, dict):
+            raise InputError(f"scenario event {i} must be a table")
+        kind = e.get("kind")
+        if kind not in KINDS:
+            raise InputError(f"scenario event {i}: unknown kind {kind!r} "
+                             f"(expected one of {', '.join(KINDS)})")
+        if "time" not in e:
+            raise InputError(f"scenario event {i} needs a 'time'")
+        extra = sorted(set(e) - {"time", "kind"} - _EVENT_KEYS[kind])
+        if extra:
+            raise InputError(f"scenario event {i} ({kind}) has unknown key {extra[0]!r}")
+        missing = sorted(_EVENT_KEYS[kind] - set(e))
+        if missing:
+            raise InputError(f"scenario event {i} ({kind}) needs {missing[0]!r}")
+        t = _num(e["time"], f"event {i} time")
+        if kind == "new_target":
+            events.append(Event(t, kind, position=_pair(e["position"], f"event {i} position")))
+        elif kind == "obstacle":
+            events.append(Event(t, kind, position=_pair(e["center"], f"event {i} center"),
+                                radius=_num(e["radius"], f"event {i} radius")))
+        else:
+            events.append(Event(t, kind, uav=e["uav"]))
+    kw: dict[str, Any] = {}
+    for key in ("horizon", "dt"):
+        if key in data:
+            kw[key] = _num(data[key], key)
+    for key in ("record_every", "seed"):
+        if key in data:
+            kw[key] = data[key]
+    if "estimator" in data:
+        kw["estimator"] = data["estimator"]
+    if "name" in data:
+        if not isinstance(data["name"], str):
+            raise InputError("scenario name must be a string")
+        kw["name"] = data["name"]
+    return Scenario(mission=mission, events=tuple(events), **kw)
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario TOML file (one-line errors)."""
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except FileNotFoundError:
+        raise InputError(f"scenario file {p} not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"cannot read scenario file {p}: {exc}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"scenario file {p} is not valid TOML ({exc})") from None
+    return scenario_from_dict(data, p.parent)

@@ -1,0 +1,85 @@
+"""`hgm demos` and `hgm quickstart` on the command line: runs, refusals, exit codes."""
+
+from __future__ import annotations
+
+import pytest
+
+from hgm.cli import main
+from hgm.sim.demos import load_demos, parts_dir
+
+SMALL = ["--missions", "2", "--targets", "6", "--uavs", "2", "--obstacles", "1",
+         "--workers", "1", "--quiet"]
+
+
+def one_error_line(capsys) -> str:
+    """The single stderr line of a failed command (asserts there is exactly one)."""
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("hgm: error:"), err
+    return err[0]
+
+
+def test_demos_writes_a_readable_file(tmp_path, capsys):
+    """`hgm demos` exits 0, prints one summary line and writes the requested missions."""
+    out = tmp_path / "demos.nc"
+    assert main(["demos", *SMALL, "--seed", "5", "-o", str(out)]) == 0
+    text = capsys.readouterr().out.strip().splitlines()
+    assert len(text) == 1 and "2 demonstrations" in text[0] and "missions/s" in text[0]
+    ds = load_demos(out)
+    assert ds.sizes["mission"] == 2 and int(ds["n_targets"].max()) == 6
+    assert int(ds["n_obstacles"].max()) == 1 and ds.attrs["seed"] == 5
+
+
+def test_existing_output_without_force_exits_2_unchanged(tmp_path, capsys):
+    """An existing output without --force: exit 2, one line, the file untouched."""
+    out = tmp_path / "demos.nc"
+    out.write_bytes(b"precious")
+    assert main(["demos", *SMALL, "-o", str(out)]) == 2
+    assert "--force" in one_error_line(capsys)
+    assert out.read_bytes() == b"precious" and not parts_dir(out).exists()
+
+
+@pytest.mark.parametrize("argv", [
+    ["--missions", "0"],
+    ["--missions", "2", "--targets", "3", "--uavs", "4"],
+    ["--missions", "2", "--distribution", "ring"],
+    ["--missions", "2", "--obstacles", "-1"],
+    ["--missions", "2", "--chunk-size", "x"],
+    ["--missions", "2", "--seed", "-3"],
+    ["--targets", "5"],
+])
+def test_bad_arguments_exit_2_with_one_line(tmp_path, capsys, argv):
+    """Invalid or missing options: exit code 2 and a single error line, nothing written."""
+    out = tmp_path / "demos.nc"
+    try:
+        code = main(["demos", *argv, "-o", str(out)])
+    except SystemExit as exc:  # argparse errors
+        code = exc.code
+    assert code == 2
+    one_error_line(capsys)
+    assert not out.exists() and not parts_dir(out).exists()
+
+
+def test_resume_without_unfinished_run_exits_2(tmp_path, capsys):
+    """--resume with nothing to resume: exit 2 and a one-line explanation."""
+    assert main(["demos", *SMALL, "--resume", "-o", str(tmp_path / "d.nc")]) == 2
+    assert "nothing to resume" in one_error_line(capsys)
+
+
+def test_quickstart_runs_its_steps(tmp_path, capsys, monkeypatch):
+    """quickstart (shrunk to 2 tiny missions) writes demos.nc and a PNG; a rerun needs --force."""
+    import hgm.cli.quickstart as qs
+
+    monkeypatch.setitem(qs.QUICK, "missions", 2)
+    monkeypatch.setitem(qs.QUICK, "targets", 6)
+    monkeypatch.setitem(qs.QUICK, "uavs", 2)
+    out = tmp_path / "qs"
+    assert main(["quickstart", "-o", str(out), "--workers", "1", "--quiet"]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert [ln.split(":")[0] for ln in lines[:-1]] == [f"[{i}/{len(qs.STEPS)}] {s.name}"
+                                                      for i, s in enumerate(qs.STEPS, 1)]
+    assert load_demos(out / "demos.nc").sizes["mission"] == 2
+    png = (out / "expert_plan.png").read_bytes()
+    assert png.startswith(b"\x89PNG") and len(png) > 10_000
+    assert main(["quickstart", "-o", str(out), "--workers", "1", "--quiet"]) == 2
+    assert "--force" in one_error_line(capsys)
+    assert (out / "expert_plan.png").read_bytes() == png

@@ -1,0 +1,155 @@
+"""Closed-loop tests: potential field plus GTSAM smoothing on noisy measurements."""
+
+from __future__ import annotations
+
+import importlib.util
+import logging
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hgm.errors import InputError
+from hgm.inference.guarded_motion import (
+    GuardConfig,
+    check_scenario,
+    flight_metrics,
+    run_guarded,
+    sector_routes,
+)
+from hgm.inference.sensing import SensorConfig
+from hgm.inference.smoother import FactorGraphSmoother
+from hgm.sim.metrics import plan_metrics
+from hgm.sim.mission import DynamicObstacle, Mission
+
+
+@pytest.fixture(scope="module")
+def head_on() -> tuple[Mission, list[list[int]]]:
+    """Two UAVs that cross the same line in opposite directions, 3 m apart."""
+    targets = np.array([[100.0, 500.0], [900.0, 500.0], [900.0, 503.0], [100.0, 503.0]])
+    return Mission(depot=np.array([500.0, 50.0]), targets=targets, uavs=2), [[0, 1], [2, 3]]
+
+
+@pytest.fixture(scope="module")
+def head_on_flight(head_on):  # noqa: ANN001, ANN201
+    m, routes = head_on
+    return run_guarded(m, routes, GuardConfig(), seed=0)
+
+
+def test_head_on_never_below_d_min(head_on, head_on_flight) -> None:  # noqa: ANN001
+    """Straight legs would collide head-on; flown in closed loop on noisy measurements
+    the two UAVs keep at least d_min apart and reach every target."""
+    m, routes = head_on
+    assert plan_metrics(m, routes)["uav_collisions"] >= 1
+    met = flight_metrics(m, head_on_flight)
+    assert met["uav_collisions"] == 0
+    assert met["min_separation"] >= m.d_min
+    assert met["targets_reached"] == m.n_targets and met["landed"] == 2
+
+
+def test_closed_loop_rmse_below_half_the_noise(head_on_flight) -> None:  # noqa: ANN001
+    """In the loop the smoother's position RMSE is at most half the measurement RMSE,
+    and the smoothing step never failed."""
+    assert head_on_flight.position_rmse() <= 0.5 * head_on_flight.measurement_rmse()
+    assert head_on_flight.failures == 0
+
+
+def test_dynamic_obstacle_crossing_is_avoided() -> None:
+    """A dynamic obstacle that crosses the straight path exactly when the UAV passes is
+    avoided (clearance >= d_min) and the target is still reached."""
+    dyn = DynamicObstacle(20.0, ((0.0, 500.0, 700.0), (60.0, 500.0, 100.0)))
+    m = Mission(depot=np.array([100.0, 500.0]), targets=np.array([[900.0, 500.0]]), uavs=1,
+                dynamic_obstacles=(dyn,))
+    assert plan_metrics(m, [[0]])["obstacle_collisions"] >= 1
+    f = run_guarded(m, [[0]], GuardConfig(), seed=1)
+    met = flight_metrics(m, f)
+    assert met["obstacle_collisions"] == 0
+    assert met["min_obstacle_clearance"] >= m.d_min
+    assert met["targets_reached"] == 1 and met["landed"] == 1
+    assert f.risk.max() > 0.01  # the collision prediction saw it coming
+
+
+class _Flaky:
+    """Wraps the GTSAM smoother; every ``period``-th update call raises RuntimeError."""
+
+    def __init__(self, inner, period: int) -> None:  # noqa: ANN001
+        self.inner, self.period, self.calls = inner, period, 0
+
+    def update(self, *args, **kwargs):  # noqa: ANN002, ANN003, ANN201
+        self.calls += 1
+        if self.calls % self.period == 0:
+            raise RuntimeError("Indeterminant linear system detected (forced)")
+        return self.inner.update(*args, **kwargs)
+
+    def __getattr__(self, name: str):  # noqa: ANN204
+        return getattr(self.inner, name)
+
+
+class _FlakySmoother(FactorGraphSmoother):
+    def _new_smoother(self):  # noqa: ANN202
+        return _Flaky(super()._new_smoother(), period=37)
+
+
+def test_forced_gtsam_failures_fall_back_and_never_crash(
+        head_on, caplog: pytest.LogCaptureFixture) -> None:  # noqa: ANN001
+    """GTSAM failures forced every 37th call are caught and logged; the flight completes
+    on the potential-field fallback without a collision."""
+    m, routes = head_on
+    with caplog.at_level(logging.WARNING, logger="hgm.inference.smoother"):
+        f = run_guarded(m, routes, GuardConfig(max_time=60.0), seed=0,
+                        smoother=_FlakySmoother())
+    assert f.failures >= 5
+    assert caplog.text.count("failed at t=") == f.failures
+    met = flight_metrics(m, f)
+    assert met["uav_collisions"] == 0
+    assert np.all(np.isfinite(f.est))
+
+
+def test_latency_and_dropouts_in_the_loop(head_on) -> None:  # noqa: ANN001
+    """With 20 % dropouts and one step of latency the loop still flies without collision
+    and its estimates beat the raw measurements."""
+    m, routes = head_on
+    cfg = GuardConfig(sensor=SensorConfig(sigma=2.0, dropout=0.2, latency=1), max_time=70.0)
+    f = run_guarded(m, routes, cfg, seed=3)
+    met = flight_metrics(m, f)
+    assert met["uav_collisions"] == 0
+    e = np.linalg.norm(f.est[..., :2] - f.pos, axis=-1)[f.airborne]
+    assert np.sqrt(np.mean(e**2)) < 2.0 * np.sqrt(2) * 0.5
+
+
+def test_bad_loop_inputs() -> None:
+    """Unknown modes, sensor/estimator noise mismatches and parked obstacles over a
+    target are one-line InputErrors."""
+    with pytest.raises(InputError, match="mode"):
+        GuardConfig(mode="magic")
+    with pytest.raises(InputError, match="differ"):
+        GuardConfig(sensor=SensorConfig(sigma=3.0))
+    with pytest.raises(InputError, match="risk_threshold"):
+        GuardConfig(risk_threshold=1.5)
+    dyn = DynamicObstacle(20.0, ((0.0, 500.0, 700.0), (60.0, 900.0, 505.0)))
+    m = Mission(depot=np.array([100.0, 500.0]), targets=np.array([[900.0, 500.0]]), uavs=1,
+                dynamic_obstacles=(dyn,))
+    with pytest.raises(InputError, match="parks on target 0"):
+        check_scenario(m)
+    with pytest.raises(InputError, match="parks on target 0"):
+        run_guarded(m, [[0]])
+
+
+def test_sector_routes_cover_every_target(small_mission: Mission) -> None:
+    """The simple allocation visits every target exactly once with one route per UAV."""
+    routes = sector_routes(small_mission)
+    assert len(routes) == small_mission.uavs
+    assert sorted(i for r in routes for i in r) == list(range(small_mission.n_targets))
+
+
+def test_bench_motion_smoke(capsys: pytest.CaptureFixture[str]) -> None:
+    """The benchmark script runs end to end on a tiny case and prints both modes."""
+    path = Path(__file__).resolve().parents[1] / "experiments" / "bench_motion.py"
+    spec = importlib.util.spec_from_file_location("bench_motion", path)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    assert mod.main(["--uavs", "2", "--scenarios", "1", "--targets", "4",
+                     "--max-time", "15"]) == 0
+    out = capsys.readouterr().out
+    assert "smoothed" in out and "raw" in out

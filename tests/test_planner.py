@@ -1,0 +1,288 @@
+"""Level planners (eqs. 5-9, 11) on a tiny world model built in the session."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from hgm.cli import main
+from hgm.inference.division import new_city_uav, propose_divisions
+from hgm.inference.motion_words import choose_motion_words
+from hgm.inference.ordering import insertion_position, pad_routes, route_score, tour_lengths
+from hgm.inference.planner import PlannerConfig, mission_scale, plan, tables_for
+from hgm.inference.refine import refine, score_routes
+from hgm.inference.route_kernel import build_orders
+from hgm.inference.scoring import Weights, preference
+from hgm.sim.metrics import check_routes
+from hgm.sim.mission import random_mission, save_mission
+
+
+@pytest.fixture(scope="module")
+def mission():  # noqa: ANN201
+    """A seeded 14-target, 3-UAV mission."""
+    return random_mission(21, n_targets=14, uavs=3)
+
+
+def _members(wm, g, m, n):  # noqa: ANN001, ANN202
+    a = propose_divisions(wm, g, m, n, np.random.default_rng(0))
+    return a, (a[:, None, :] == np.arange(m.uavs)[None, :, None]).reshape(-1, m.n_targets)
+
+
+@pytest.mark.parametrize("mode", ["greedy", "sample"])
+def test_route_kernel_emits_the_encoders_symbols(aif_model, mission, mode):
+    """Contexts and symbols of the numba construction equal wm.route_events exactly."""
+    g = aif_model.geometry(mission)
+    _, members = _members(aif_model, g, mission, 6)
+    tabs = tables_for(aif_model, 0.05)
+    orders, ctx, sym = build_orders(aif_model, g, members, tables=tabs["route"], weights=Weights(),
+                                    scale=mission_scale(mission), mode=mode,
+                                    rng=np.random.default_rng(1))
+    assert np.array_equal(np.sort(np.where(orders >= 0, orders, -1), 1)[:, ::-1] >= 0,
+                          np.sort(members.sum(1)[:, None] > np.arange(orders.shape[1])[None], 1)[:, ::-1])
+    c2, s2, valid = aif_model.route_events(g, orders)
+    assert np.array_equal(np.where(valid, ctx, 0), np.where(valid, c2, 0))
+    assert np.array_equal(np.where(valid, sym, 0), np.where(valid, s2, 0))
+
+
+def test_divisions_cover_every_target_once(aif_model, mission):
+    """Proposed divisions give each target one UAV and every UAV at least one target."""
+    a, _ = _members(aif_model, aif_model.geometry(mission), mission, 16)
+    assert a.shape == (16, mission.n_targets)
+    assert ((a >= 0) & (a < mission.uavs)).all()
+    assert all(len(np.unique(row)) == mission.uavs for row in a)
+
+
+def test_refine_never_worsens_the_score(mission):
+    """Local search returns valid routes whose score is at most the start's."""
+    d = mission.distance_matrix()
+    rng = np.random.default_rng(2)
+    e = rng.random(d.shape)
+    g = rng.random((mission.uavs, d.shape[0]))
+    perm = rng.permutation(mission.n_targets)
+    start = [list(map(int, c)) for c in np.array_split(perm, mission.uavs)]
+    kw = dict(time_w=1.0, distance_w=0.1, beta=0.05, scale=mission_scale(mission))
+    before = score_routes(d, e, g, start, **kw)
+    routes, after = refine(d, e, g, start, iterations=5, seed=0, **kw)
+    check_routes(mission, routes)
+    assert after == pytest.approx(score_routes(d, e, g, routes, **kw), rel=1e-9)
+    assert after < before
+
+
+def test_plan_is_valid_deterministic_and_explains_itself(aif_model, mission):
+    """plan() covers all targets, repeats with the seed, and each Choice is its argmin."""
+    p1 = plan(mission, aif_model, PlannerConfig(seed=3, proposals=8, iterations=2))
+    p2 = plan(mission, aif_model, PlannerConfig(seed=3, proposals=8, iterations=2))
+    check_routes(mission, p1.routes)
+    assert p1.routes == p2.routes
+    for c in [p1.division, *p1.orders, *[x for legs in p1.motion for x in legs]]:
+        assert c.index == int(np.argmin(c.total))
+        np.testing.assert_allclose(c.abnormality, c.risk + c.info, rtol=1e-9)
+    assert set(p1.timing) >= {"mission", "refine", "route", "motion", "total"}
+    s = p1.scores
+    assert s["total"]["abnormality"] == pytest.approx(
+        s["mission"]["abnormality"] + s["route"]["abnormality"] + s["motion"]["abnormality"])
+    json.dumps(p1.to_json())
+
+
+def test_insertion_position_is_the_brute_force_argmin(aif_model, mission):
+    """Eq. 8 picks the position whose extended word has the lowest total, checked by hand."""
+    g = aif_model.geometry(mission)
+    tabs = tables_for(aif_model, 0.05)
+    w = Weights(beta=0.05)
+    scale = mission_scale(mission)
+    order = [0, 3, 5, 7, 9]
+    c = insertion_position(aif_model, g, mission, order, 11, tables=tabs["route"], weights=w,
+                           scale=scale, other_lengths=np.array([900.0, 1000.0]))
+    totals = []
+    for j in range(len(order) + 1):
+        o = order[:j] + [11] + order[j:]
+        a = route_score(aif_model, g, pad_routes([o]), tabs["route"], w.lam).abnormality[0]
+        length = tour_lengths(mission.targets, mission.depot, pad_routes([o]))[0]
+        totals.append(preference(np.array([[length, 900.0, 1000.0]]), scale, w)[0] + w.beta * a)
+    assert c.chosen == int(np.argmin(totals))
+    np.testing.assert_allclose(c.total, totals, rtol=1e-9)
+
+
+def test_new_city_goes_to_an_available_uav_by_minimum_score(aif_model, mission):
+    """Eq. 6 returns the argmin over UAVs and never picks an unavailable (lost) UAV."""
+    g = aif_model.geometry(mission)
+    tabs = tables_for(aif_model, 0.05)
+    routes = [[0, 1, 2, 3], [4, 5, 6, 7, 8], [9, 10, 11, 12]]
+    scale = mission_scale(mission)
+    c = new_city_uav(aif_model, g, mission, routes, 13, tables=tabs["mission"], weights=Weights(),
+                     scale=scale)
+    assert c.chosen == int(np.argmin(c.total))
+    avail = np.ones(3, bool)
+    avail[c.chosen] = False
+    c2 = new_city_uav(aif_model, g, mission, routes, 13, tables=tabs["mission"],
+                      weights=Weights(), scale=scale, available=avail)
+    assert c2.chosen != c.chosen and np.isinf(c2.total[c.chosen])
+
+
+def test_learned_model_discriminates_orders_uniform_does_not(aif_model, mission):
+    """Route abnormality varies across orders of one subset under the learned model and is
+    constant under uniform operators (the ablation removes the model's information)."""
+    g = aif_model.geometry(mission)
+    rng = np.random.default_rng(4)
+    orders = np.stack([rng.permutation([0, 2, 4, 6, 8, 10]) for _ in range(12)])
+    learned = route_score(aif_model, g, orders, tables_for(aif_model, 0.05)["route"], 1.0)
+    wu = aif_model.uniform_like()
+    uniform = route_score(wu, g, orders, tables_for(wu, 0.05)["route"], 1.0)
+    assert np.ptp(learned.abnormality) > 1e-3
+    assert np.ptp(uniform.abnormality) < 1e-9
+
+
+def test_predicted_collision_switches_to_repulsive_words(aif_model):
+    """With a predicted conflict the chosen motion word is mostly repulsive; without, not."""
+    tabs = tables_for(aif_model, 0.05)
+    legs = np.array([3, 3])
+    ch = choose_motion_words(aif_model, legs, np.array([1.0, 0.0]), tables=tabs["motion"],
+                             weights=Weights(), leg_time=np.array([10.0, 10.0]), time_scale=50.0,
+                             p_collision=np.array([1.0, 0.0]))
+    rep = np.asarray(aif_model.letter_repulsive)
+    assert rep[ch[0].chosen].mean() > 0.5
+    assert rep[ch[1].chosen].mean() <= 0.5
+
+
+def test_cli_plan_writes_the_expert_plan_fields(aif_model_file, tmp_path):
+    """`hgm plan` writes routes + plan_metrics + timing; refuses to overwrite (exit 2)."""
+    m = random_mission(5, n_targets=10, uavs=3)
+    save_mission(m, tmp_path / "m.json")
+    out = tmp_path / "plan.json"
+    args = ["plan", str(tmp_path / "m.json"), "--model", str(aif_model_file), "-o", str(out),
+            "--proposals", "8", "--iterations", "2", "--png", str(tmp_path / "plan.png")]
+    assert main(args) == 0
+    rec = json.loads(out.read_text())
+    check_routes(m, rec["routes"])
+    for key in ("completion_time", "total_distance", "min_separation", "timing_seconds",
+                "scores", "levels"):
+        assert key in rec
+    assert (tmp_path / "plan.png").stat().st_size > 0
+    assert main(args) == 2
+
+
+def test_cli_plan_rejects_bad_inputs(aif_model_file, aif_demos, tmp_path, capsys):
+    """A non-model file, QL without demos or a bad move cap: one line, exit 2, no output."""
+    save_mission(random_mission(6, n_targets=10, uavs=3), tmp_path / "m.json")
+    out = tmp_path / "p.json"
+    assert main(["plan", str(tmp_path / "m.json"), "--model", str(aif_demos), "-o", str(out)]) == 2
+    assert main(["plan", str(tmp_path / "m.json"), "--model", str(aif_model_file), "-o", str(out),
+                 "--planner", "qlearning"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and all(e.startswith("hgm: error:") for e in err)
+    with pytest.raises(SystemExit):
+        main(["plan", str(tmp_path / "m.json"), "--model", str(aif_model_file), "-o", str(out),
+              "--refine-moves", "0"])
+    assert not out.exists()
+
+
+def test_more_uavs_than_the_model_knows_gives_a_flagged_plan(aif_model, aif_model_file, tmp_path,
+                                                             capsys):
+    """Q = 9 > the largest context (8): a valid plan marked context_extrapolated, one warning
+    line on stderr from `hgm plan`, and the mapped context is one with demonstrations."""
+    from hgm.inference.planner import model_geometry
+
+    m = random_mission(6, n_targets=18, uavs=9)
+    g, note = model_geometry(m, aif_model)
+    assert note["context_extrapolated"] and note["context_uavs"] <= 8
+    assert np.asarray(aif_model.levels["mission"].counts)[g.mission_context].sum() > 0
+    p = plan(m, aif_model, PlannerConfig(seed=0, proposals=8, iterations=1))
+    check_routes(m, p.routes)
+    assert p.info["context_extrapolated"] is True
+    assert model_geometry(random_mission(6, n_targets=12, uavs=3), aif_model)[1] == {
+        "context_extrapolated": False}
+    save_mission(m, tmp_path / "m9.json")
+    out = tmp_path / "p9.json"
+    assert main(["plan", str(tmp_path / "m9.json"), "--model", str(aif_model_file), "-o",
+                 str(out), "--proposals", "8", "--iterations", "1"]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("hgm: warning:")
+    rec = json.loads(out.read_text())
+    assert rec["context_extrapolated"] is True
+    check_routes(m, rec["routes"])
+
+
+def test_refine_switch_and_move_budget(aif_model, mission):
+    """refine=False skips the local search; a move cap of 0 keeps the start, a cap of 1
+    makes at most one improving move; bad settings raise InputError."""
+    from hgm.errors import InputError
+
+    p = plan(mission, aif_model, PlannerConfig(seed=0, proposals=8, refine=False))
+    check_routes(mission, p.routes)
+    assert p.info["refined"] == []
+    d = mission.distance_matrix()
+    rng = np.random.default_rng(2)
+    e = rng.random(d.shape)
+    g = rng.random((mission.uavs, d.shape[0]))
+    start = [list(map(int, c)) for c in np.array_split(rng.permutation(mission.n_targets), 3)]
+    kw = dict(time_w=1.0, distance_w=0.1, beta=0.05, scale=mission_scale(mission))
+    before = score_routes(d, e, g, start, **kw)
+    same, v0 = refine(d, e, g, start, iterations=5, max_moves=0, **kw)
+    assert same == start and v0 == pytest.approx(before, rel=1e-9)
+    _, v1 = refine(d, e, g, start, iterations=5, max_moves=1, **kw)
+    _, vfull = refine(d, e, g, start, iterations=5, **kw)
+    assert vfull <= v1 < before
+    for bad in ({"refine_moves": 0}, {"refine_moves": True}, {"refine": 1}):
+        with pytest.raises(InputError):
+            PlannerConfig(**bad)
+
+
+def test_learned_proposals_beat_uniform_proposals(aif_model):
+    """Without local search, best-of-4 proposals from the learned operators complete 40
+    seeded missions (10 targets, 3 UAVs) >= 5 % faster on average than from uniform ones
+    (measured 8.8 %), and win on more missions than they lose."""
+    from hgm.sim.metrics import plan_metrics
+
+    wu = aif_model.uniform_like()
+    pc = PlannerConfig(seed=0, proposals=4, refine=False, motion=False)
+    learned, uniform = [], []
+    for s in range(40):
+        m = random_mission(700 + s, n_targets=10, uavs=3)
+        learned.append(plan_metrics(m, plan(m, aif_model, pc).routes)["completion_time"])
+        uniform.append(plan_metrics(m, plan(m, wu, pc).routes)["completion_time"])
+    lt, ut = np.array(learned), np.array(uniform)
+    assert lt.mean() <= 0.95 * ut.mean()
+    assert (lt < ut).sum() > (lt > ut).sum()
+
+
+def test_bench_summary_medians_intervals_and_win_shares():
+    """The bench table: bootstrap interval brackets the median; win shares count missions."""
+    from hgm.inference.bench import bootstrap_median, csv_text, markdown, summarise
+
+    med, lo, hi = bootstrap_median(np.arange(21.0))
+    assert med == 10.0 and lo <= med <= hi
+    rows = []
+    for i in range(4):
+        ga = {"completion_time": 100.0, "total_distance": 1000.0, "min_separation": 20.0,
+              "collisions": 0, "plan_seconds": 1.0}
+        aif = dict(ga, completion_time=99.0 + 2 * (i == 3), plan_seconds=0.05)
+        ql = dict(ga, completion_time=150.0, total_distance=1500.0)
+        rows.append({"group": "g", "planners": {"aif": aif, "ga-rf": ga, "qlearning": ql}})
+    s = summarise(rows)["g"]
+    assert s["_aif_vs_ql"] == {"time": 1.0, "distance": 1.0, "both": 1.0}
+    assert s["aif"]["time_ratio_vs_ga-rf"][0] == pytest.approx(0.99)
+    assert "| aif |" in markdown({"g": s}) and csv_text({"g": s}).startswith("group,planner")
+
+
+def test_bench_pairs_learned_and_uniform_variants():
+    """The bench pairs each learned variant with its uniform twin per mission (ratio, shares)
+    and lists the proposal-only and move-capped ablations."""
+    from hgm.inference.bench import _variants, markdown, summarise
+
+    names = set(_variants(True, 7))
+    assert {"aif-proposal", "aif-uniform-proposal", "aif-budget", "aif-uniform-budget"} <= names
+    assert _variants(True, 7)["aif-uniform-budget"] == {"uniform": True, "refine_moves": 7}
+    rows = []
+    for i in range(4):
+        base = {"completion_time": 100.0, "total_distance": 1000.0, "min_separation": 20.0,
+                "collisions": 0, "plan_seconds": 1.0}
+        rows.append({"group": "g", "planners": {
+            "aif-proposal": dict(base, completion_time=90.0 + 20 * (i == 0)),
+            "aif-uniform-proposal": base}})
+    s = summarise(rows)["g"]["_learned_vs_uniform"]["aif-proposal / aif-uniform-proposal"]
+    assert s["ratio"][0] == pytest.approx(0.9)
+    assert s["better"] == 0.75 and s["worse"] == 0.25
+    assert "aif-proposal / aif-uniform-proposal: median ratio 0.9000" in markdown(
+        summarise(rows))
