@@ -35,7 +35,8 @@ from hgm.sim.garf import GARFConfig, solve
 from hgm.sim.metrics import route_lengths
 from hgm.sim.mission import Mission, load_mission, random_mission
 
-MTSPLIB = Path("/work/shared/benchmarks/mtsplib")
+# the packaged copy of ../shared/benchmarks/mtsplib (public min-max mTSP instances)
+MTSPLIB = Path(__file__).resolve().parents[1] / "hgm" / "data" / "mtsplib"
 
 
 def _timed(fn, *args, **kw):  # noqa: ANN001, ANN202

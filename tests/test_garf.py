@@ -260,7 +260,6 @@ def test_bad_seed_and_mission_rejected() -> None:
 
 def test_benchmark_script_smoke(capsys: pytest.CaptureFixture[str]) -> None:
     """experiments/bench_expert.py --quick runs end to end and prints both tables."""
-    pytest.importorskip("ortools")
     import importlib.util
     from pathlib import Path
 

@@ -18,7 +18,7 @@ from hgm.sim.mission import (
     save_mission,
 )
 
-MTSPLIB = Path(__file__).resolve().parents[2] / "shared" / "benchmarks" / "mtsplib"
+MTSPLIB = Path(__file__).resolve().parents[1] / "hgm" / "data" / "mtsplib"  # copy of the public set
 MINIMAL = {"depot": [500, 500], "targets": [[100, 100], [900, 200], [400, 800]], "uavs": 2}
 
 
@@ -67,6 +67,12 @@ def test_dynamic_obstacle_interpolates():
     assert np.allclose(o.position(5.0), [50.0, 25.0])
     assert np.allclose(o.position(20.0), [100.0, 50.0])
     assert o.position(np.array([0.0, 10.0])).shape == (2, 2)
+
+
+def test_benchmark_copy_is_complete():
+    """The packaged copy of the public benchmark holds all 20 missions and their best values."""
+    best = json.loads((MTSPLIB / "best.json").read_text())
+    assert len(best) == 20 and sorted(best) == sorted(p.stem for p in MTSPLIB.glob("*-m*.json"))
 
 
 @pytest.mark.parametrize("path", sorted(MTSPLIB.glob("*-m*.json")), ids=lambda p: p.stem)
