@@ -12,7 +12,7 @@ import contextlib
 import json
 import os
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -30,6 +30,27 @@ def check_writable(path: str | os.PathLike[str], force: bool) -> Path:
     if not parent.exists():
         raise InputError(f"directory {parent} does not exist")
     return p
+
+
+def check_output_dir(
+    path: str | os.PathLike[str], outputs: Iterable[str] | None, force: bool
+) -> Path:
+    """Check an output directory before any work: it is a directory or can be made
+    (its parent exists), and none of ``outputs`` (names inside it) exists unless
+    ``force``. With ``outputs=None`` an existing directory itself needs ``force``."""
+    out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"{out} exists and is not a directory")
+    parent = out.parent if str(out.parent) else Path(".")
+    if not parent.exists():
+        raise InputError(f"directory {parent} does not exist")
+    if out.exists() and not force:
+        if outputs is None:
+            raise InputError(f"{out} exists; pass --force to write into it")
+        for name in outputs:
+            if (out / name).exists():
+                raise InputError(f"{out / name} exists; pass --force to overwrite it")
+    return out
 
 
 @contextlib.contextmanager

@@ -40,3 +40,24 @@ def test_check_writable_refuses_existing_without_force(tmp_path):
     assert check_writable(tmp_path / "a", force=True) == tmp_path / "a"
     with pytest.raises(InputError, match="does not exist"):
         check_writable(tmp_path / "nodir" / "a", force=False)
+
+
+def test_check_output_dir(tmp_path):
+    """An output directory: a file in the way, a missing parent, and existing outputs need force."""
+    from hgm.fileio import check_output_dir
+
+    (tmp_path / "f").write_text("x")
+    with pytest.raises(InputError, match="not a directory"):
+        check_output_dir(tmp_path / "f", ["a"], force=True)
+    with pytest.raises(InputError, match="does not exist"):
+        check_output_dir(tmp_path / "no" / "out", ["a"], force=False)
+    out = tmp_path / "out"
+    assert check_output_dir(out, ["a"], force=False) == out  # may be made later
+    out.mkdir()
+    assert check_output_dir(out, ["a"], force=False) == out  # exists, but no output inside
+    (out / "a").write_text("old")
+    with pytest.raises(InputError, match="--force"):
+        check_output_dir(out, ["a"], force=False)
+    with pytest.raises(InputError, match="--force"):
+        check_output_dir(out, None, force=False)
+    assert check_output_dir(out, ["a"], force=True) == out

@@ -14,11 +14,9 @@ bootstrap intervals), ``raw.json`` (every plan's metrics) and bar charts
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 from hgm.cli.common import add_seed, positive_int
-from hgm.errors import InputError
-from hgm.fileio import write_json_atomic, write_text_atomic
+from hgm.fileio import check_output_dir, write_json_atomic, write_text_atomic
 
 OUTPUTS = ("bench.md", "bench.csv", "raw.json", "completion_time.png", "total_distance.png")
 
@@ -51,15 +49,7 @@ def run(args: argparse.Namespace) -> int:
 
     from hgm.inference.bench import BenchConfig, csv_text, markdown, run_bench
 
-    out = Path(args.output)
-    if out.exists() and not out.is_dir():
-        raise InputError(f"{out} exists and is not a directory")
-    if not out.parent.exists():
-        raise InputError(f"directory {out.parent} does not exist")
-    if out.exists() and not args.force:
-        for name in OUTPUTS:
-            if (out / name).exists():
-                raise InputError(f"{out / name} exists; pass --force to overwrite it")
+    out = check_output_dir(args.output, OUTPUTS, args.force)
     config = BenchConfig(sizes=tuple(args.sizes), seeds=args.seeds, uavs=args.uavs,
                          ortools_seconds=args.ortools_seconds, ablations=not args.no_ablations,
                          replan=not args.no_replan, budget_moves=args.budget_moves,

@@ -6,19 +6,8 @@ import argparse
 import sys
 from typing import Any
 
-from hgm.cli.common import add_output, add_seed, positive_int
+from hgm.cli.common import add_output, add_seed, non_negative_int, positive_int
 from hgm.errors import InputError
-
-
-def non_negative_int(text: str) -> int:
-    """argparse type: an integer >= 0."""
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {v}")
-    return v
 
 
 def add_parser(sub: Any) -> None:

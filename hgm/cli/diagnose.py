@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 from typing import Any
 
 from hgm.cli.common import add_seed
@@ -26,16 +25,9 @@ def add_parser(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the diagnostics and print the table and held-out scores."""
-    from hgm.errors import InputError
+    from hgm.fileio import check_output_dir
 
-    out = Path(args.output)
-    if out.exists() and not args.force:
-        raise InputError(f"{out} exists; pass --force to write into it")
-    if out.exists() and not out.is_dir():
-        raise InputError(f"{out} is not a directory")
-    parent = out.parent if str(out.parent) else Path(".")
-    if not parent.exists():
-        raise InputError(f"directory {parent} does not exist")
+    out = check_output_dir(args.output, None, args.force)
     from hgm.diagnose import diagnose, format_summary
     from hgm.model_file import read_idata
 

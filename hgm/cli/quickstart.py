@@ -17,7 +17,7 @@ from typing import Any
 from hgm.cli import quickstart_aif
 from hgm.cli.common import add_seed, positive_int
 from hgm.errors import InputError
-from hgm.fileio import atomic_path, check_writable
+from hgm.fileio import atomic_path, check_output_dir
 
 #: The built-in mission set: small enough for about a minute on 2 cores.
 QUICK = {"missions": 20, "targets": 20, "uavs": 3, "obstacles": 3}
@@ -139,17 +139,10 @@ def add_parser(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run every step, printing one line per step."""
-    out = Path(args.output)
-    if out.exists() and not out.is_dir():
-        raise InputError(f"{out} exists and is not a directory")
-    if not out.parent.exists():
-        raise InputError(f"directory {out.parent} does not exist")
     if args.seed < 0:
         raise InputError(f"--seed must be non-negative, got {args.seed}")
+    out = check_output_dir(args.output, [name for s in STEPS for name in s.outputs], args.force)
     out.mkdir(exist_ok=True)
-    for step in STEPS:
-        for name in step.outputs:
-            check_writable(out / name, args.force)
     ctx = Context(out=out, seed=args.seed, workers=args.workers, quiet=args.quiet, results={})
     t0 = time.perf_counter()
     for i, step in enumerate(STEPS, 1):

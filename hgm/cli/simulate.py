@@ -20,8 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from hgm.cli.common import add_seed
-from hgm.errors import InputError
-from hgm.fileio import atomic_path, write_json_atomic, write_text_atomic
+from hgm.fileio import atomic_path, check_output_dir, write_json_atomic, write_text_atomic
 
 OUTPUTS = ("metrics.json", "trajectories.npz", "abnormality.csv", "trajectories.png",
            "abnormality.png", "animation.gif")
@@ -43,14 +42,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 def check_outputs(out: Path, force: bool, figures: bool) -> None:
     """The output directory exists or can be made; no output exists unless ``force``."""
-    if out.exists() and not out.is_dir():
-        raise InputError(f"{out} exists and is not a directory")
-    if not out.parent.exists():
-        raise InputError(f"directory {out.parent} does not exist")
-    if out.exists() and not force:
-        for name in OUTPUTS if figures else OUTPUTS[:3]:
-            if (out / name).exists():
-                raise InputError(f"{out / name} exists; pass --force to overwrite it")
+    check_output_dir(out, OUTPUTS if figures else OUTPUTS[:3], force)
 
 
 def run(args: argparse.Namespace) -> int:
