@@ -87,4 +87,10 @@ def run(args: argparse.Namespace) -> int:
         from hgm.inference.figures import save_run_figures
 
         save_run_figures(res, out)
+    replans = [e for e in res.events if "replan_seconds" in e]
+    replan = (f", {len(replans)} replanning event(s), slowest "
+              f"{max(e['replan_seconds'] for e in replans) * 1e3:.1f} ms" if replans else "")
+    print(f"wrote {out}/: {metrics['targets_reached']}/{metrics['targets']} targets reached, "
+          f"completion {metrics['completion_time']:.0f} s, collisions {metrics['collisions']}"
+          f"{replan}")
     return 0
