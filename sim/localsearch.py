@@ -289,12 +289,7 @@ def _exchange(R, cnt, L, D, wa, wb, buf, a, i):  # noqa: ANN001
                         for t in range(j + k2, nb):
                             tmp[w2] = R[b, t]
                             w2 += 1
-                        for t in range(w):
-                            R[a, t] = buf[t]
-                        for t in range(w2):
-                            R[b, t] = tmp[t]
-                        cnt[a] = w
-                        cnt[b] = w2
+                        _write_pair(R, cnt, a, buf, w, b, tmp, w2)
                         return a, b
     return -1, -1
 
@@ -373,14 +368,20 @@ def _two_opt_star(R, cnt, L, D, wa, wb, allow_empty, buf, P):  # noqa: ANN001
                                 for t in range(j, nb):
                                     tmp[w2] = R[b, t]
                                     w2 += 1
-                            for t in range(w):
-                                R[a, t] = buf[t]
-                            for t in range(w2):
-                                R[b, t] = tmp[t]
-                            cnt[a] = w
-                            cnt[b] = w2
+                            _write_pair(R, cnt, a, buf, w, b, tmp, w2)
                             return a, b
     return -1, -1
+
+
+@njit(cache=True)
+def _write_pair(R, cnt, a, buf, w, b, tmp, w2):  # noqa: ANN001
+    """Store the rebuilt routes ``a`` (``buf[:w]``) and ``b`` (``tmp[:w2]``)."""
+    for t in range(w):
+        R[a, t] = buf[t]
+    for t in range(w2):
+        R[b, t] = tmp[t]
+    cnt[a] = w
+    cnt[b] = w2
 
 
 @njit(cache=True)
