@@ -159,12 +159,8 @@ def new_city_uav(wm: Any, g: Any, mission: Any, routes: list[list[int]], city: i
     extra = np.zeros(q)
     best_pos = np.zeros(q, dtype=np.int64)
     for u in range(q):
-        r = [int(c) for c in routes[u]]
         start = int(visited[u])
-        cur = mission.depot if start == 0 else pts[r[start - 1]]
-        if positions is not None:
-            cur = np.asarray(positions[u])
-        seq = np.asarray([cur, *[pts[c] for c in r[start:]], mission.depot])
+        seq = _remaining_path(mission, routes[u], start, None if positions is None else positions[u])
         legs = np.linalg.norm(np.diff(seq, axis=0), axis=1)
         ins = (np.linalg.norm(seq[:-1] - pts[city], axis=1)
                + np.linalg.norm(seq[1:] - pts[city], axis=1) - legs)
@@ -187,14 +183,21 @@ def lengths_without(mission: Any, routes: list[list[int]], visited: list[int] | 
     """Remaining tour length of each UAV (from its current position / last visited city)."""
     q = len(routes)
     visited = visited if visited is not None else [0] * q
-    pts = mission.targets
     out = np.zeros(q)
     for u in range(q):
-        r = [int(c) for c in routes[u]]
-        start = int(visited[u])
-        cur = mission.depot if start == 0 else pts[r[start - 1]]
-        if positions is not None:
-            cur = np.asarray(positions[u])
-        seq = np.asarray([cur, *[pts[c] for c in r[start:]], mission.depot])
+        seq = _remaining_path(mission, routes[u], int(visited[u]),
+                              None if positions is None else positions[u])
         out[u] = np.linalg.norm(np.diff(seq, axis=0), axis=1).sum()
     return out
+
+
+def _remaining_path(mission: Any, route: list[int], start: int,
+                    position: np.ndarray | None) -> np.ndarray:
+    """Points still to fly: the current position (given, else the last visited city or the
+    depot), the route's unvisited cities from ``start`` on, and the depot; shape (M, 2)."""
+    pts = mission.targets
+    r = [int(c) for c in route]
+    cur = mission.depot if start == 0 else pts[r[start - 1]]
+    if position is not None:
+        cur = np.asarray(position)
+    return np.asarray([cur, *[pts[c] for c in r[start:]], mission.depot])

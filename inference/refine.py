@@ -88,6 +88,15 @@ def _prefix(p, n, q, d, e, g, cl, cf, cb, cg):  # pragma: no cover - numba
 
 
 @njit(cache=True)
+def _refresh_pair(p, n, a, b, d, e, g, cl, cf, cb, cg, lens, abns):  # pragma: no cover - numba
+    """Recompute prefixes and totals of routes ``a`` and ``b`` after a move changed both."""
+    _prefix(p, n, a, d, e, g, cl, cf, cb, cg)
+    _prefix(p, n, b, d, e, g, cl, cf, cb, cg)
+    lens[a], abns[a] = _totals(n, a, cl, cf, cg)
+    lens[b], abns[b] = _totals(n, b, cl, cf, cg)
+
+
+@njit(cache=True)
 def _totals(n, q, cl, cf, cg):  # pragma: no cover - numba
     m = n[q]
     return cl[q, m + 1], cf[q, m + 1] + cg[q, q, m + 1]
@@ -202,10 +211,7 @@ def _inter(p, n, lens, abns, d, e, g, cl, cf, cb, cg, wt, wd, beta, scale, buf):
                             p[b, t + 1] = p[b, t]
                         p[b, v + 1] = c
                         n[b] += 1
-                        _prefix(p, n, a, d, e, g, cl, cf, cb, cg)
-                        _prefix(p, n, b, d, e, g, cl, cf, cb, cg)
-                        lens[a], abns[a] = _totals(n, a, cl, cf, cg)
-                        lens[b], abns[b] = _totals(n, b, cl, cf, cg)
+                        _refresh_pair(p, n, a, b, d, e, g, cl, cf, cb, cg, lens, abns)
                         return a, b
     # exchange city at position i of a with city at position j of b
     for a in range(nq):
@@ -228,10 +234,7 @@ def _inter(p, n, lens, abns, d, e, g, cl, cf, cb, cg, wt, wd, beta, scale, buf):
                     if new < cur - 1e-12:
                         p[a, i] = f
                         p[b, j] = c
-                        _prefix(p, n, a, d, e, g, cl, cf, cb, cg)
-                        _prefix(p, n, b, d, e, g, cl, cf, cb, cg)
-                        lens[a], abns[a] = _totals(n, a, cl, cf, cg)
-                        lens[b], abns[b] = _totals(n, b, cl, cf, cg)
+                        _refresh_pair(p, n, a, b, d, e, g, cl, cf, cb, cg, lens, abns)
                         return a, b
     # 2-opt*: path a[0..i] + b[j+1..] and b[0..j] + a[i+1..]
     for a in range(nq):
@@ -274,10 +277,7 @@ def _inter(p, n, lens, abns, d, e, g, cl, cf, cb, cg, wt, wd, beta, scale, buf):
                             p[b, t] = buf[k + t]
                         n[a] = k - 2
                         n[b] = k2 - k - 2
-                        _prefix(p, n, a, d, e, g, cl, cf, cb, cg)
-                        _prefix(p, n, b, d, e, g, cl, cf, cb, cg)
-                        lens[a], abns[a] = _totals(n, a, cl, cf, cg)
-                        lens[b], abns[b] = _totals(n, b, cl, cf, cg)
+                        _refresh_pair(p, n, a, b, d, e, g, cl, cf, cb, cg, lens, abns)
                         return a, b
     return -1, -1
 
