@@ -22,10 +22,10 @@ from hgm.errors import InputError
 def check_writable(path: str | os.PathLike[str], force: bool) -> Path:
     """Refuse to overwrite an existing ``path`` unless ``force``; return it as a Path."""
     p = Path(path)
+    if p.is_dir():
+        raise InputError(f"{p} is a directory, not a file")
     if p.exists() and not force:
         raise InputError(f"{p} exists; pass --force to overwrite it")
-    if p.exists() and p.is_dir() and not force:
-        raise InputError(f"{p} is a directory")
     parent = p.parent if str(p.parent) else Path(".")
     if not parent.exists():
         raise InputError(f"directory {parent} does not exist")

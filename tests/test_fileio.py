@@ -40,6 +40,9 @@ def test_check_writable_refuses_existing_without_force(tmp_path):
     assert check_writable(tmp_path / "a", force=True) == tmp_path / "a"
     with pytest.raises(InputError, match="does not exist"):
         check_writable(tmp_path / "nodir" / "a", force=False)
+    (tmp_path / "d").mkdir()
+    with pytest.raises(InputError, match="is a directory"):
+        check_writable(tmp_path / "d", force=True)
 
 
 def test_check_output_dir(tmp_path):
