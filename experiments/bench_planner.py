@@ -25,10 +25,11 @@ def main() -> None:
     p.add_argument("--missions", type=int, default=10)
     p.add_argument("--targets", type=int, default=50)
     p.add_argument("--uavs", type=int, default=5)
-    p.add_argument("--iterations", type=int, default=None)
+    p.add_argument("--generations", type=int, default=None,
+                   help="refinement rounds (default: PlannerConfig's)")
     args = p.parse_args()
     wm = load_model(args.model)
-    cfg = PlannerConfig() if args.iterations is None else PlannerConfig(iterations=args.iterations)
+    cfg = PlannerConfig() if args.generations is None else PlannerConfig(generations=args.generations)
     plan(random_mission(1, args.targets, args.uavs), wm, cfg)  # warm-up
     rows = []
     for s in range(args.missions):

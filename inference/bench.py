@@ -11,11 +11,14 @@ and distance. Ablations show what the world model contributes:
 - ``aif-uniform``: the same with uniform operators in place of the learned ones;
 - ``aif-kl-only``: abnormality only (no outcome preference);
 - ``aif-lam0`` / ``aif-lam-1``: plug-in KL / expected free energy;
-- ``aif-proposal`` / ``aif-uniform-proposal``: no local search at all, the plan is
+- ``aif-proposal`` / ``aif-uniform-proposal``: no refinement at all, the plan is
   the best of the proposals sampled from the learned / uniform operators and scored
   (what the model contributes as a proposal distribution);
-- ``aif-budget`` / ``aif-uniform-budget``: local search capped at
-  ``BenchConfig.budget_moves`` improving moves per refined proposal.
+- ``aif-budget`` / ``aif-uniform-budget``: refinement cut to the local search of the
+  ``BenchConfig.budget_starts`` best proposals (no crossover rounds);
+- ``ga-rf-matched``: GA-RF from its own starts (sweeps, tour splits, random tours)
+  with the planner's population, children and generations: the same compute as the
+  planner's refinement without the world model's proposals.
 
 Each learned/uniform pair gets a paired per-mission ratio (learned / uniform
 completion time, median with its 95 % interval) and the shares of missions where
@@ -60,7 +63,7 @@ class BenchConfig:
     ablations: bool = True
     replan: bool = True
     ql_episodes: int = 60
-    budget_moves: int = 10
+    budget_starts: int = 2
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -70,16 +73,16 @@ class BenchConfig:
             raise InputError("bench sizes must be at least the number of UAVs")
         if self.ortools_seconds < 0:
             raise InputError("OR-Tools time limit must be >= 0")
-        if isinstance(self.budget_moves, bool) or self.budget_moves < 1:
-            raise InputError(f"bench budget_moves must be an integer >= 1, got {self.budget_moves!r}")
+        if isinstance(self.budget_starts, bool) or self.budget_starts < 1:
+            raise InputError(f"bench budget_starts must be an integer >= 1, got {self.budget_starts!r}")
 
 
 #: (learned, uniform) variant pairs compared per mission.
 PAIRS = (("aif", "aif-uniform"), ("aif-proposal", "aif-uniform-proposal"),
-         ("aif-budget", "aif-uniform-budget"))
+         ("aif-budget", "aif-uniform-budget"), ("aif", "ga-rf-matched"))
 
 
-def _variants(ablations: bool, budget_moves: int = 10) -> dict[str, dict[str, Any]]:
+def _variants(ablations: bool, budget_starts: int = 2) -> dict[str, dict[str, Any]]:
     """Planner variants: PlannerConfig keyword arguments, plus ``uniform`` (operators)."""
     from hgm.inference.scoring import Weights
 
@@ -91,8 +94,8 @@ def _variants(ablations: bool, budget_moves: int = 10) -> dict[str, dict[str, An
         out["aif-lam-1"] = {"weights": Weights(lam=-1.0)}
         out["aif-proposal"] = {"refine": False}
         out["aif-uniform-proposal"] = {"uniform": True, "refine": False}
-        out["aif-budget"] = {"refine_moves": budget_moves}
-        out["aif-uniform-budget"] = {"uniform": True, "refine_moves": budget_moves}
+        out["aif-budget"] = {"refine_top": budget_starts, "generations": 0}
+        out["aif-uniform-budget"] = {"uniform": True, "refine_top": budget_starts, "generations": 0}
     return out
 
 
@@ -112,7 +115,7 @@ def run_planners(mission: Mission, wm: Any, wm_uniform: Any, table: Any, config:
                      "min_separation": m["min_separation"], "collisions": m["collisions"],
                      "plan_seconds": seconds, "routes": routes, **extra}
 
-    for name, kw in _variants(config.ablations, config.budget_moves).items():
+    for name, kw in _variants(config.ablations, config.budget_starts).items():
         model = wm_uniform if kw.get("uniform") else wm
         pc = PlannerConfig(seed=seed, **{k: v for k, v in kw.items() if k != "uniform"})
         t0 = time.perf_counter()
@@ -123,6 +126,14 @@ def run_planners(mission: Mission, wm: Any, wm_uniform: Any, table: Any, config:
     t0 = time.perf_counter()
     g = solve(mission, GARFConfig(), seed=seed)
     record("ga-rf", g.routes, time.perf_counter() - t0)
+    if config.ablations:
+        d = PlannerConfig()
+        matched = GARFConfig(population=d.refine_top, offspring=d.offspring,
+                             generations=d.generations, restart_generations=d.generations + 1,
+                             elite=1, sweep_starts=min(8, d.refine_top))
+        t0 = time.perf_counter()
+        g = solve(mission, matched, seed=seed)
+        record("ga-rf-matched", g.routes, time.perf_counter() - t0)
     t0 = time.perf_counter()
     r = ql.plan(mission, wm, table, seed=seed)
     record("qlearning", r, time.perf_counter() - t0)
@@ -271,7 +282,7 @@ def markdown(summary: dict[str, Any]) -> str:
         for pair, v in tab.get("_learned_vs_uniform", {}).items():
             lo, hi = v["ratio"][1], v["ratio"][2]
             lines.append(f"Completion time {pair}: median ratio {v['ratio'][0]:.4f} "
-                         f"[{lo:.4f}, {hi:.4f}]; learned shorter on {v['better']:.0%}, "
+                         f"[{lo:.4f}, {hi:.4f}]; first shorter on {v['better']:.0%}, "
                          f"longer on {v['worse']:.0%} of missions.")
         if "_replan" in tab:
             r = tab["_replan"]

@@ -6,9 +6,16 @@
    operator (:func:`~hgm.inference.division.propose_divisions`); each UAV's subset
    gets a greedy route-level order (:func:`~hgm.inference.ordering.construct_orders`),
    and every proposal is scored by ``preference + beta * (A_msn + A_rte)``.
-2. **Refinement.** The ``refine_top`` best proposals are improved by local moves
-   that lower the same score (:mod:`hgm.inference.refine`; the route abnormality
-   enters the moves linearised per edge, :func:`edge_costs`), and rescored exactly.
+2. **Refinement.** The ``refine_top`` best proposals are improved by the expert's
+   own variation: GA-RF's local search (relocation, exchange, 2-opt* between routes,
+   2-opt and or-opt inside them) and ``generations`` rounds of its crossover and
+   mutation, with its repulsion penalty on straight-leg separations below ``d_min``
+   (:func:`hgm.sim.garf.improve_plans`), starting from the model's proposals instead
+   of GA-RF's own sweep and random starts. The plan kept is the best of the refined
+   population on the expert's fitness (completion time + repulsion penalty); among
+   plans equal on it, eq. 11's ``preference + beta * (A_msn + A_rte)`` decides.
+   (Ranking the population by eq. 11 alone traded up to 0.5 % of completion time
+   and straight-leg clearance for more expert-like words: see the README.)
 3. **Order (eq. 7).** For the chosen division each UAV chooses its order among the
    refined one, the greedy one and orders sampled from the route operator.
 4. **Motion (eq. 9).** Each leg chooses its motion word, with the threat predicted
@@ -31,10 +38,10 @@ import numpy as np
 from hgm.errors import InputError
 from hgm.inference.division import choose_division, mission_score, propose_divisions
 from hgm.inference.motion_words import choose_motion_words, is_repulsive
-from hgm.inference.ordering import Choice, choose_orders, route_score, tour_lengths
-from hgm.inference.refine import refine
+from hgm.inference.ordering import Choice, choose_orders, pad_routes, route_score, tour_lengths
 from hgm.inference.route_kernel import build_orders
 from hgm.inference.scoring import LevelTables, Weights, level_tables, preference
+from hgm.sim.garf import GARFConfig, improve_plans
 
 LEVELS = ("mission", "route", "motion")
 
@@ -44,41 +51,36 @@ class PlannerConfig:
     """Planner settings (validated).
 
     ``weights``: scoring weights (lambda, beta, outcome weights); ``proposals``:
-    divisions sampled from the mission operator; ``refine_top``: proposals refined by
-    local search (0: none, the best proposal with its model-built orders is kept);
-    ``iterations``: perturbation rounds of the local search per refined
-    proposal; ``order_samples``: orders sampled per UAV at the order level;
-    ``edge_abnormality``: route abnormality inside the local search; ``motion``: run
-    the motion level; ``seed``: all randomness.
+    divisions sampled from the mission operator; ``refine_top``: best proposals
+    refined (they form the refinement's population); ``generations`` and
+    ``offspring``: rounds of the expert's crossover + mutation + local search on that
+    population and children per round (0 generations: local search only);
+    ``order_samples``: orders sampled per UAV at the order level; ``motion``: run the
+    motion level; ``seed``: all randomness.
 
-    ``refine``: run the local search at all (False: the plan is the best of the
-    model's proposals as sampled and scored, the ablation isolating the world model
-    as a proposal distribution); ``refine_moves``: cap on the improving moves of each
-    refined proposal's local search, perturbation rounds included (None: run to a
-    local optimum and all ``iterations`` rounds).
+    ``refine``: refine at all (False: the plan is the best of the model's proposals as
+    sampled and scored, the ablation isolating the world model as a proposal
+    distribution).
     """
 
     weights: Weights = field(default_factory=Weights)
     proposals: int = 32
-    refine_top: int = 2
-    iterations: int = 15
+    refine_top: int = 12
+    generations: int = 4
+    offspring: int = 12
     order_samples: int = 4
-    edge_abnormality: bool = True
     motion: bool = True
     seed: int = 0
     refine: bool = True
-    refine_moves: int | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.weights, Weights):
             raise InputError("planner weights must be a Weights")
-        if not isinstance(self.refine, bool | np.bool_):
-            raise InputError(f"planner refine must be true or false, got {self.refine!r}")
-        m = self.refine_moves
-        if m is not None and (isinstance(m, bool) or not isinstance(m, int | np.integer) or m < 1):
-            raise InputError(f"planner refine_moves must be None or an integer >= 1, got {m!r}")
-        for key, lo in (("proposals", 1), ("refine_top", 0), ("iterations", 0),
-                        ("order_samples", 0), ("seed", 0)):
+        for key in ("refine", "motion"):
+            if not isinstance(getattr(self, key), bool | np.bool_):
+                raise InputError(f"planner {key} must be true or false, got {getattr(self, key)!r}")
+        for key, lo in (("proposals", 1), ("refine_top", 1), ("generations", 0),
+                        ("offspring", 1), ("order_samples", 0), ("seed", 0)):
             v = getattr(self, key)
             if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < lo:
                 raise InputError(f"planner {key} must be an integer >= {lo}, got {v!r}")
@@ -183,43 +185,6 @@ def check_fits(mission: Any, wm: Any, allow_unseen: bool = True) -> None:
                 f"pass --allow-unseen to plan with the prior alone")
 
 
-def edge_costs(wm: Any, g: Any, mission: Any, tables: LevelTables, lam: float) -> np.ndarray:
-    """Route abnormality linearised per edge, (N+1, N+1) over nodes (0 = depot).
-
-    The transition ``i -> j`` emits ``(rank, turn, radial)``: radial is exact, the
-    rank is approximated by the rank of ``d_ij`` among all targets divided by ``Q``
-    (the UAV's remaining cities are about a ``1/Q`` share), the turn is marginalised
-    with the demonstrations' frequencies, and the context is pooled over contexts
-    by their frequency. Returns to the depot emit no symbol (cost 0).
-    """
-    cfg = wm.symbolizer.config
-    level = wm.levels["route"]
-    counts = np.asarray(level.counts, float)
-    w = counts.sum(1) + 1e-9
-    w = w / w.sum()
-    cost = tables.cost(lam)  # (C, K)
-    pooled = (w[:, None] * cost).sum(0)  # (K,)
-    freq = counts.sum(0) + 1e-3
-    n_turn = cfg.n_turn
-    rb = cfg.rank_bins
-    pooled = pooled.reshape(rb, n_turn, 2)
-    f = freq.reshape(rb, n_turn, 2)
-    marg = (pooled * f).sum(1) / f.sum(1)  # (rank, radial)
-    pts = mission.points
-    d = mission.distance_matrix()
-    n = pts.shape[0]
-    big = d[:, 1:] + np.where(np.eye(n)[:, 1:] > 0, np.inf, 0.0)  # distances to targets
-    rank = (big[:, None, :] < d[:, 1:, None]).sum(-1)  # (n, N): rank of target j from node i
-    rank = np.minimum(rank // max(mission.uavs, 1), rb - 1)
-    r = np.linalg.norm(pts - mission.depot, axis=1)
-    out = (r[None, 1:] > r[:, None] + 1e-9).astype(int)
-    e = np.zeros((n, n))
-    e[:, 1:] = marg[rank, out]
-    e[:, 1:] -= marg.min()
-    np.fill_diagonal(e, 0.0)
-    return e
-
-
 def plan_straight_threat(mission: Any, routes: list[list[int]], radius: float | tuple[float, ...],
                          dt: float = 1.0) -> list[np.ndarray] | list[list[np.ndarray]]:
     """Per UAV, per leg (targets then the return): 1.0 when another UAV (flying its
@@ -281,32 +246,30 @@ def plan(mission: Any, wm: Any, config: PlannerConfig | None = None) -> Plan:
     division = choose_division(wm, g, assign, pref + w.beta * a_rte, tables=tabs["mission"],
                                weights=w)
     timing["mission"] = time.perf_counter() - t0
-    # ---- refinement of the best proposals by local moves on the same score
+    # ---- refinement: the expert's variation on the model's best proposals
     t1 = time.perf_counter()
-    d = mission.distance_matrix()
-    e = (edge_costs(wm, g, mission, tabs["route"], w.lam) if config.edge_abnormality
-         else np.zeros_like(d))
-    gcost = np.zeros((q, n + 1))
-    best: tuple[float, list[list[int]]] | None = None
-    refined = []
-    n_refine = config.refine_top if config.refine else 0
-    for rank, b in enumerate(np.argsort(division.total, kind="stable")[:n_refine]):
-        rows = orders[b * q:(b + 1) * q]
-        start = [[int(c) for c in row if c >= 0] for row in rows]
-        routes, _ = refine(d, e, gcost, start, time_w=w.time, distance_w=w.distance,
-                           beta=w.beta, scale=scale, iterations=config.iterations,
-                           seed=config.seed + rank, max_moves=config.refine_moves)
-        total = _plan_total(wm, g, mission, routes, tabs, w, scale)
-        refined.append({"proposal": int(b), "total_before": float(division.total[b]),
-                        "total_after": total})
-        if best is None or total < best[0]:
-            best = (total, routes)
-    if best is None:  # no refinement: the best proposal as the world model built it
+    refined: dict[str, Any] = {}
+    if config.refine:
+        top = np.argsort(division.total, kind="stable")[: config.refine_top]
+        starts = [[[int(c) for c in row if c >= 0] for row in orders[b * q:(b + 1) * q]]
+                  for b in top]
+        gcfg = GARFConfig(population=len(starts), offspring=config.offspring,
+                          generations=config.generations,
+                          restart_generations=config.generations + 1, elite=1)
+        population = improve_plans(mission, starts, gcfg, seed=config.seed)
+        totals = [_plan_total(wm, g, mission, r, tabs, w, scale) for r, _ in population]
+        # the expert's fitness (completion time + repulsion penalty) first; among plans
+        # equal on it, eq. 11's score (the world model's abnormality) decides
+        fit = np.array([f for _, f in population])
+        tied = np.flatnonzero(fit <= fit.min() + 1e-6 * max(abs(fit.min()), 1.0))
+        k = int(tied[np.argmin(np.asarray(totals)[tied])])
+        routes = population[k][0]
+        refined = {"starts": [int(b) for b in top],
+                   "start_totals": [float(division.total[b]) for b in top],
+                   "population_totals": [float(t) for t in totals], "chosen": k}
+    else:  # no refinement: the best proposal as the world model built it
         b = int(division.index)
-        rows = orders[b * q:(b + 1) * q]
-        routes = [[int(c) for c in row if c >= 0] for row in rows]
-    else:
-        routes = best[1]
+        routes = [[int(c) for c in row if c >= 0] for row in orders[b * q:(b + 1) * q]]
     timing["refine"] = time.perf_counter() - t1
     # ---- route level (eq. 7) per UAV
     t2 = time.perf_counter()
@@ -321,7 +284,7 @@ def plan(mission: Any, wm: Any, config: PlannerConfig | None = None) -> Plan:
     if config.motion:
         threat, conflict = plan_straight_threat(
             mission, routes, (wm.symbolizer.config.threat_radius * mission.d0, mission.d0))
-        _, sym, _ = wm.route_events(g, _pad(routes))
+        _, sym, _ = wm.route_events(g, pad_routes(routes))
         k_rte = wm.symbolizer.config.k_route
         leg_sym: list[int] = []
         p_thr: list[float] = []
@@ -353,8 +316,8 @@ def plan(mission: Any, wm: Any, config: PlannerConfig | None = None) -> Plan:
     for u, r in enumerate(routes):
         assignment[r] = u
     ms = mission_score(wm, g, assignment[None], tabs["mission"], w.lam)
-    rs = route_score(wm, g, _pad(routes), tabs["route"], w.lam)
-    final_len = tour_lengths(mission.targets, mission.depot, _pad(routes))
+    rs = route_score(wm, g, pad_routes(routes), tabs["route"], w.lam)
+    final_len = tour_lengths(mission.targets, mission.depot, pad_routes(routes))
     pref_final = float(preference(final_len[None], scale, w)[0])
     scores = {
         "mission": {"risk": float(ms.risk[0]), "info": float(ms.info[0]),
@@ -372,23 +335,43 @@ def plan(mission: Any, wm: Any, config: PlannerConfig | None = None) -> Plan:
     return Plan(routes, division, order_choices, motion_choices, scores, timing, info)
 
 
-def _pad(routes: list[list[int]]) -> np.ndarray:
-    length = max((len(r) for r in routes), default=0)
-    out = np.full((len(routes), max(length, 1)), -1, dtype=np.int64)
-    for u, r in enumerate(routes):
-        out[u, : len(r)] = r
-    return out
-
-
 def _plan_total(wm: Any, g: Any, mission: Any, routes: list[list[int]],
                 tabs: dict[str, LevelTables], w: Weights, scale: float) -> float:
-    """Exact ``preference + beta * (A_msn + A_rte)`` of a complete plan."""
+    """Exact ``preference + beta * (A_msn + A_rte)`` of a complete plan (eq. 11 without
+    the motion level); the preference's clearance term is the shortfall of the
+    straight-leg separation below ``d_min`` (:func:`clearance_shortfall`)."""
     n = mission.n_targets
     assignment = np.full(n, -1, dtype=np.int64)
     for u, r in enumerate(routes):
         assignment[r] = u
     a = mission_score(wm, g, assignment[None], tabs["mission"], w.lam).abnormality[0]
-    padded = _pad(routes)
+    padded = pad_routes(routes)
     a += route_score(wm, g, padded, tabs["route"], w.lam).abnormality.sum()
     lengths = tour_lengths(mission.targets, mission.depot, padded)
-    return float(preference(lengths[None], scale, w)[0] + w.beta * a)
+    short = clearance_shortfall(mission, routes)
+    return float(preference(lengths[None], scale, w, short)[0] + w.beta * a)
+
+
+def clearance_shortfall(mission: Any, routes: list[list[int]]) -> float:
+    """Metres by which the closest approach of two UAVs flying their straight legs at
+    ``v_max`` falls below ``d_min`` (0 when it does not; near the depot, inside
+    ``d0``, separations do not count, as in GA-RF's repulsion penalty)."""
+    from hgm.sim.repulsion_penalty import separation_penalty
+
+    if mission.uavs < 2 or mission.d_min <= 0:
+        return 0.0
+    r, n = _arrays(routes, mission.n_targets)
+    dt = min(1.0, max(mission.d_min, 1.0) / (2 * mission.v_max))
+    _, min_sep = separation_penalty(r, n, mission.points, mission.v_max, mission.d_min,
+                                    mission.d0, dt)
+    return float(max(0.0, mission.d_min - min_sep))
+
+
+def _arrays(routes: list[list[int]], n_targets: int) -> tuple[np.ndarray, np.ndarray]:
+    """Routes as GA-RF's arrays: nodes (Q, N) (target + 1) and counts (Q,)."""
+    r = np.zeros((len(routes), n_targets), dtype=np.int64)
+    n = np.zeros(len(routes), dtype=np.int64)
+    for u, route in enumerate(routes):
+        n[u] = len(route)
+        r[u, : len(route)] = np.asarray(route, dtype=np.int64) + 1
+    return r, n

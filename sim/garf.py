@@ -29,7 +29,7 @@ another solver. With ``time_limit=None`` a run is a deterministic function of
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -37,6 +37,7 @@ import numpy as np
 
 from hgm.errors import InputError
 from hgm.sim.construction import sweep_order, tsp_tour
+from hgm.sim.localsearch import local_search
 from hgm.sim.mission import Mission
 from hgm.sim.offspring import UNIFORMS, improve_giant, make_children
 from hgm.sim.repulsion_penalty import batch_penalty, separation_penalty
@@ -180,53 +181,68 @@ def _select(R, cnt, L, pen, wa, wb, weight, size) -> _Population:  # noqa: ANN00
     return _Population(*pop.take(idx), wa, wb, weight)
 
 
-def solve(mission: Mission, config: GARFConfig | None = None, seed: int = 0,
-          callback: Callable[[int, float], None] | None = None) -> GARFResult:
-    """Run GA-RF on ``mission``; ``callback(generation, best_cost)`` after every generation."""
-    if not isinstance(mission, Mission):
-        raise InputError("GA-RF needs a Mission")
-    config = GARFConfig() if config is None else config
-    if isinstance(seed, bool) or not isinstance(seed, int | np.integer):
-        raise InputError(f"GA-RF seed must be an integer, got {seed!r}")
-    t0 = time.perf_counter()
-    rng = np.random.default_rng(seed)
-    D = mission.distance_matrix()
-    pts = mission.points
-    Q, N = mission.uavs, mission.n_targets
-    wa, wb = _weights(config)
-    allow_empty = not config.use_all_uavs
-    dt = min(1.0, max(mission.d_min, 1.0) / (2 * mission.v_max))
-    penalised = mission.d_min > 0 and config.repulsion_weight > 0 and Q > 1
-    weight = config.repulsion_weight
+class _Problem:
+    """A mission as GA-RF sees it: distances, weights and the repulsion penalty."""
 
-    def penalties(R: np.ndarray, cnt: np.ndarray) -> np.ndarray:
-        if not penalised:
+    def __init__(self, mission: Mission, config: GARFConfig) -> None:
+        self.mission, self.config = mission, config
+        self.D = mission.distance_matrix()
+        self.pts = mission.points
+        self.Q, self.N = mission.uavs, mission.n_targets
+        self.wa, self.wb = _weights(config)
+        self.allow_empty = not config.use_all_uavs
+        self.dt = min(1.0, max(mission.d_min, 1.0) / (2 * mission.v_max))
+        self.penalised = mission.d_min > 0 and config.repulsion_weight > 0 and self.Q > 1
+        self.weight = config.repulsion_weight
+
+    def penalties(self, R: np.ndarray, cnt: np.ndarray) -> np.ndarray:
+        if not self.penalised:
             return np.zeros(R.shape[0])
-        return batch_penalty(R, cnt, pts, mission.v_max, mission.d_min, mission.d0, dt)
+        m = self.mission
+        return batch_penalty(R, cnt, self.pts, m.v_max, m.d_min, m.d0, self.dt)
 
-    def from_giants(giants: list[np.ndarray]) -> _Arrays:
+    def from_giants(self, giants: list[np.ndarray]) -> _Arrays:
         B = len(giants)
-        R = np.zeros((B, Q, N), dtype=np.int64)
-        cnt = np.zeros((B, Q), dtype=np.int64)
-        L = np.zeros((B, Q))
+        R = np.zeros((B, self.Q, self.N), dtype=np.int64)
+        cnt = np.zeros((B, self.Q), dtype=np.int64)
+        L = np.zeros((B, self.Q))
         for b, g in enumerate(giants):
-            improve_giant(np.ascontiguousarray(g, dtype=np.int64), D, wa, wb, allow_empty,
-                          R[b], cnt[b], L[b])
-        return R, cnt, L, penalties(R, cnt)
+            improve_giant(np.ascontiguousarray(g, dtype=np.int64), self.D, self.wa, self.wb,
+                          self.allow_empty, R[b], cnt[b], L[b])
+        return R, cnt, L, self.penalties(R, cnt)
 
-    def random_giants(k: int) -> list[np.ndarray]:
-        return [rng.permutation(N) + 1 for _ in range(k)]
+    def from_routes(self, plans: Sequence[Sequence[Sequence[int]]]) -> _Arrays:
+        """Plans (0-based targets per UAV) improved by the local search."""
+        B = len(plans)
+        R = np.zeros((B, self.Q, self.N), dtype=np.int64)
+        cnt = np.zeros((B, self.Q), dtype=np.int64)
+        L = np.zeros((B, self.Q))
+        for b, routes in enumerate(plans):
+            if len(routes) != self.Q:
+                raise InputError(f"a start plan has {len(routes)} routes for {self.Q} UAVs")
+            seen = sorted(int(c) for r in routes for c in r)
+            if seen != list(range(self.N)):
+                raise InputError("a start plan must visit every target exactly once")
+            for q, r in enumerate(routes):
+                cnt[b, q] = len(r)
+                R[b, q, : len(r)] = np.asarray(r, dtype=np.int64) + 1
+            local_search(R[b], cnt[b], L[b], self.D, self.wa, self.wb, self.allow_empty)
+        return R, cnt, L, self.penalties(R, cnt)
 
-    giants: list[np.ndarray] = []
-    d = mission.targets - mission.depot
-    base = np.sort(np.arctan2(d[:, 1], d[:, 0]))
-    for s in range(min(config.sweep_starts, N)):
-        giants.append(sweep_order(mission, float(base[(s * N) // max(config.sweep_starts, 1)]
-                                                 - 1e-9)))
-    tour = tsp_tour(D)
-    giants += [tour, tour[::-1].copy()]
-    giants += random_giants(max(0, config.population - len(giants)))
-    pop = _select(*from_giants(giants), wa, wb, weight, config.population)
+    def random_giants(self, k: int, rng: np.random.Generator) -> list[np.ndarray]:
+        return [rng.permutation(self.N) + 1 for _ in range(k)]
+
+    def routes(self, pop: _Population, i: int) -> list[list[int]]:
+        return [[int(x) - 1 for x in pop.R[i, q, : pop.cnt[i, q]]] for q in range(self.Q)]
+
+
+def _evolve(prob: _Problem, pop: _Population, rng: np.random.Generator, t0: float,
+            callback: Callable[[int, float], None] | None = None,
+            ) -> tuple[_Population, list[float], int]:
+    """GA-RF's generations from population ``pop``: (final population, best fitness
+    after the start and every generation, generations run)."""
+    config = prob.config
+    wa, wb, weight = prob.wa, prob.wb, prob.weight
     history = [float(pop.fit[0])]
     best = float(pop.fit[0])
     since_best = 0
@@ -239,9 +255,10 @@ def solve(mission: Mission, config: GARFConfig | None = None, seed: int = 0,
         # binary tournaments on rank (population is sorted best first)
         cand = rng.integers(0, P, size=(config.offspring, 2, 2))
         parents = cand.min(axis=2).astype(np.int64)
-        cR, cC, cL = make_children(pop.R, pop.cnt, parents, D, pts, wa, wb, allow_empty,
-                                   config.mutation_rate, rng.random((config.offspring, UNIFORMS)))
-        cP = penalties(cR, cC)
+        cR, cC, cL = make_children(pop.R, pop.cnt, parents, prob.D, prob.pts, wa, wb,
+                                   prob.allow_empty, config.mutation_rate,
+                                   rng.random((config.offspring, UNIFORMS)))
+        cP = prob.penalties(cR, cC)
         pop = _select(np.concatenate([pop.R, cR]), np.concatenate([pop.cnt, cC]),
                       np.concatenate([pop.L, cL]), np.concatenate([pop.pen, cP]),
                       wa, wb, weight, config.population)
@@ -257,12 +274,62 @@ def solve(mission: Mission, config: GARFConfig | None = None, seed: int = 0,
             break
         if since_best > 0 and since_best % config.restart_generations == 0:
             e = config.elite
-            fresh = from_giants(random_giants(config.population - e))
+            fresh = prob.from_giants(prob.random_giants(config.population - e, rng))
             pop = _select(np.concatenate([pop.R[:e], fresh[0]]),
                           np.concatenate([pop.cnt[:e], fresh[1]]),
                           np.concatenate([pop.L[:e], fresh[2]]),
                           np.concatenate([pop.pen[:e], fresh[3]]),
                           wa, wb, weight, config.population)
+    return pop, history, gen
+
+
+def improve_plans(mission: Mission, starts: Sequence[Sequence[Sequence[int]]],
+                  config: GARFConfig, seed: int = 0) -> list[tuple[list[list[int]], float]]:
+    """GA-RF's variation applied to given plans instead of its own initial population.
+
+    Every start plan (0-based targets per UAV) is improved by the local search, the
+    best ``config.population`` distinct ones form the population, and
+    ``config.generations`` generations run as in :func:`solve`. Returns the final
+    population as ``(routes, fitness)`` pairs, best first (fitness = objective +
+    weighted repulsion penalty, in metres). Deterministic in ``seed``.
+    """
+    if not isinstance(mission, Mission):
+        raise InputError("GA-RF needs a Mission")
+    if not starts:
+        raise InputError("improve_plans needs at least one start plan")
+    t0 = time.perf_counter()
+    prob = _Problem(mission, config)
+    pop = _select(*prob.from_routes(starts), prob.wa, prob.wb, prob.weight, config.population)
+    pop, _, _ = _evolve(prob, pop, np.random.default_rng(seed), t0)
+    return [(prob.routes(pop, i), float(pop.fit[i])) for i in range(pop.fit.size)]
+
+
+def solve(mission: Mission, config: GARFConfig | None = None, seed: int = 0,
+          callback: Callable[[int, float], None] | None = None) -> GARFResult:
+    """Run GA-RF on ``mission``; ``callback(generation, best_cost)`` after every generation."""
+    if not isinstance(mission, Mission):
+        raise InputError("GA-RF needs a Mission")
+    config = GARFConfig() if config is None else config
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer):
+        raise InputError(f"GA-RF seed must be an integer, got {seed!r}")
+    t0 = time.perf_counter()
+    rng = np.random.default_rng(seed)
+    prob = _Problem(mission, config)
+    N, Q = prob.N, prob.Q
+    D, pts = prob.D, prob.pts
+    wa, wb, weight = prob.wa, prob.wb, prob.weight
+    dt = prob.dt
+    giants: list[np.ndarray] = []
+    d = mission.targets - mission.depot
+    base = np.sort(np.arctan2(d[:, 1], d[:, 0]))
+    for s in range(min(config.sweep_starts, N)):
+        giants.append(sweep_order(mission, float(base[(s * N) // max(config.sweep_starts, 1)]
+                                                 - 1e-9)))
+    tour = tsp_tour(D)
+    giants += [tour, tour[::-1].copy()]
+    giants += prob.random_giants(max(0, config.population - len(giants)), rng)
+    pop = _select(*prob.from_giants(giants), wa, wb, weight, config.population)
+    pop, history, gen = _evolve(prob, pop, rng, t0, callback)
     R, cnt, L = pop.R[0], pop.cnt[0], pop.L[0]
     routes = [[int(x) - 1 for x in R[q, :cnt[q]]] for q in range(Q)]
     if Q > 1:

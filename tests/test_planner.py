@@ -12,7 +12,6 @@ from hgm.inference.division import new_city_uav, propose_divisions
 from hgm.inference.motion_words import choose_motion_words
 from hgm.inference.ordering import insertion_position, pad_routes, route_score, tour_lengths
 from hgm.inference.planner import PlannerConfig, mission_scale, plan, tables_for
-from hgm.inference.refine import refine, score_routes
 from hgm.inference.route_kernel import build_orders
 from hgm.inference.scoring import Weights, preference
 from hgm.sim.metrics import check_routes
@@ -54,26 +53,37 @@ def test_divisions_cover_every_target_once(aif_model, mission):
     assert all(len(np.unique(row)) == mission.uavs for row in a)
 
 
-def test_refine_never_worsens_the_score(mission):
-    """Local search returns valid routes whose score is at most the start's."""
-    d = mission.distance_matrix()
+def test_refinement_improves_the_models_starts_and_keeps_the_fittest(mission):
+    """improve_plans: every returned plan visits each target once, the best is at least as
+    good as the best start after GA-RF's local search alone, fitness is sorted, the run
+    repeats with its seed, and malformed starts raise InputError."""
+    from hgm.errors import InputError
+    from hgm.sim.garf import GARFConfig, improve_plans
+
     rng = np.random.default_rng(2)
-    e = rng.random(d.shape)
-    g = rng.random((mission.uavs, d.shape[0]))
-    perm = rng.permutation(mission.n_targets)
-    start = [list(map(int, c)) for c in np.array_split(perm, mission.uavs)]
-    kw = dict(time_w=1.0, distance_w=0.1, beta=0.05, scale=mission_scale(mission))
-    before = score_routes(d, e, g, start, **kw)
-    routes, after = refine(d, e, g, start, iterations=5, seed=0, **kw)
-    check_routes(mission, routes)
-    assert after == pytest.approx(score_routes(d, e, g, routes, **kw), rel=1e-9)
-    assert after < before
+    starts = [[list(map(int, c)) for c in np.array_split(rng.permutation(mission.n_targets), 3)]
+              for _ in range(4)]
+    ls_only = improve_plans(mission, starts, GARFConfig(population=4, generations=0))
+    full = improve_plans(mission, starts, GARFConfig(population=4, offspring=6, generations=5,
+                                                     restart_generations=6, elite=1), seed=1)
+    again = improve_plans(mission, starts, GARFConfig(population=4, offspring=6, generations=5,
+                                                      restart_generations=6, elite=1), seed=1)
+    assert full == again
+    for routes, _ in ls_only + full:
+        check_routes(mission, routes)
+    fits = [f for _, f in full]
+    assert fits == sorted(fits) and fits[0] <= ls_only[0][1] + 1e-9
+    lengths = tour_lengths(mission.targets, mission.depot, pad_routes(starts[0]))
+    assert ls_only[0][1] <= lengths.max() + 1e-6  # the local search never lengthens the start
+    for bad in ([starts[0][:2]], [[[0, 1], [1], list(range(2, mission.n_targets))]], []):
+        with pytest.raises(InputError):
+            improve_plans(mission, bad, GARFConfig(population=2, generations=0))
 
 
 def test_plan_is_valid_deterministic_and_explains_itself(aif_model, mission):
     """plan() covers all targets, repeats with the seed, and each Choice is its argmin."""
-    p1 = plan(mission, aif_model, PlannerConfig(seed=3, proposals=8, iterations=2))
-    p2 = plan(mission, aif_model, PlannerConfig(seed=3, proposals=8, iterations=2))
+    p1 = plan(mission, aif_model, PlannerConfig(seed=3, proposals=8, generations=1))
+    p2 = plan(mission, aif_model, PlannerConfig(seed=3, proposals=8, generations=1))
     check_routes(mission, p1.routes)
     assert p1.routes == p2.routes
     for c in [p1.division, *p1.orders, *[x for legs in p1.motion for x in legs]]:
@@ -152,7 +162,7 @@ def test_cli_plan_writes_the_expert_plan_fields(aif_model_file, tmp_path):
     save_mission(m, tmp_path / "m.json")
     out = tmp_path / "plan.json"
     args = ["plan", str(tmp_path / "m.json"), "--model", str(aif_model_file), "-o", str(out),
-            "--proposals", "8", "--iterations", "2", "--png", str(tmp_path / "plan.png")]
+            "--proposals", "8", "--generations", "1", "--png", str(tmp_path / "plan.png")]
     assert main(args) == 0
     rec = json.loads(out.read_text())
     check_routes(m, rec["routes"])
@@ -164,7 +174,7 @@ def test_cli_plan_writes_the_expert_plan_fields(aif_model_file, tmp_path):
 
 
 def test_cli_plan_rejects_bad_inputs(aif_model_file, aif_demos, tmp_path, capsys):
-    """A non-model file, QL without demos or a bad move cap: one line, exit 2, no output."""
+    """A non-model file, QL without demos or a bad refinement size: one line, exit 2, no output."""
     save_mission(random_mission(6, n_targets=10, uavs=3), tmp_path / "m.json")
     out = tmp_path / "p.json"
     assert main(["plan", str(tmp_path / "m.json"), "--model", str(aif_demos), "-o", str(out)]) == 2
@@ -174,7 +184,7 @@ def test_cli_plan_rejects_bad_inputs(aif_model_file, aif_demos, tmp_path, capsys
     assert len(err) == 2 and all(e.startswith("hgm: error:") for e in err)
     with pytest.raises(SystemExit):
         main(["plan", str(tmp_path / "m.json"), "--model", str(aif_model_file), "-o", str(out),
-              "--refine-moves", "0"])
+              "--refine-top", "0"])
     assert not out.exists()
 
 
@@ -188,7 +198,7 @@ def test_more_uavs_than_the_model_knows_gives_a_flagged_plan(aif_model, aif_mode
     g, note = model_geometry(m, aif_model)
     assert note["context_extrapolated"] and note["context_uavs"] <= 8
     assert np.asarray(aif_model.levels["mission"].counts)[g.mission_context].sum() > 0
-    p = plan(m, aif_model, PlannerConfig(seed=0, proposals=8, iterations=1))
+    p = plan(m, aif_model, PlannerConfig(seed=0, proposals=8, generations=1))
     check_routes(m, p.routes)
     assert p.info["context_extrapolated"] is True
     assert model_geometry(random_mission(6, n_targets=12, uavs=3), aif_model)[1] == {
@@ -196,7 +206,7 @@ def test_more_uavs_than_the_model_knows_gives_a_flagged_plan(aif_model, aif_mode
     save_mission(m, tmp_path / "m9.json")
     out = tmp_path / "p9.json"
     assert main(["plan", str(tmp_path / "m9.json"), "--model", str(aif_model_file), "-o",
-                 str(out), "--proposals", "8", "--iterations", "1"]) == 0
+                 str(out), "--proposals", "8", "--generations", "1"]) == 0
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("hgm: warning:")
     rec = json.loads(out.read_text())
@@ -204,27 +214,22 @@ def test_more_uavs_than_the_model_knows_gives_a_flagged_plan(aif_model, aif_mode
     check_routes(m, rec["routes"])
 
 
-def test_refine_switch_and_move_budget(aif_model, mission):
-    """refine=False skips the local search; a move cap of 0 keeps the start, a cap of 1
-    makes at most one improving move; bad settings raise InputError."""
+def test_refine_switch_and_settings(aif_model, mission):
+    """refine=False keeps the best proposal as built; generations=0 still applies the local
+    search (never worse on completion time than no refinement); bad settings raise."""
     from hgm.errors import InputError
+    from hgm.sim.metrics import plan_metrics
 
     p = plan(mission, aif_model, PlannerConfig(seed=0, proposals=8, refine=False))
     check_routes(mission, p.routes)
-    assert p.info["refined"] == []
-    d = mission.distance_matrix()
-    rng = np.random.default_rng(2)
-    e = rng.random(d.shape)
-    g = rng.random((mission.uavs, d.shape[0]))
-    start = [list(map(int, c)) for c in np.array_split(rng.permutation(mission.n_targets), 3)]
-    kw = dict(time_w=1.0, distance_w=0.1, beta=0.05, scale=mission_scale(mission))
-    before = score_routes(d, e, g, start, **kw)
-    same, v0 = refine(d, e, g, start, iterations=5, max_moves=0, **kw)
-    assert same == start and v0 == pytest.approx(before, rel=1e-9)
-    _, v1 = refine(d, e, g, start, iterations=5, max_moves=1, **kw)
-    _, vfull = refine(d, e, g, start, iterations=5, **kw)
-    assert vfull <= v1 < before
-    for bad in ({"refine_moves": 0}, {"refine_moves": True}, {"refine": 1}):
+    assert p.info["refined"] == {}
+    q = plan(mission, aif_model, PlannerConfig(seed=0, proposals=8, refine_top=3, generations=0))
+    check_routes(mission, q.routes)
+    assert len(q.info["refined"]["population_totals"]) <= 3
+    assert (plan_metrics(mission, q.routes)["completion_time"]
+            <= plan_metrics(mission, p.routes)["completion_time"] + 1e-9)
+    for bad in ({"refine_top": 0}, {"generations": -1}, {"offspring": True}, {"refine": 1},
+                {"motion": "yes"}):
         with pytest.raises(InputError):
             PlannerConfig(**bad)
 
@@ -268,12 +273,13 @@ def test_bench_summary_medians_intervals_and_win_shares():
 
 def test_bench_pairs_learned_and_uniform_variants():
     """The bench pairs each learned variant with its uniform twin per mission (ratio, shares)
-    and lists the proposal-only and move-capped ablations."""
+    and lists the proposal-only and budget-limited ablations."""
     from hgm.inference.bench import _variants, markdown, summarise
 
     names = set(_variants(True, 7))
     assert {"aif-proposal", "aif-uniform-proposal", "aif-budget", "aif-uniform-budget"} <= names
-    assert _variants(True, 7)["aif-uniform-budget"] == {"uniform": True, "refine_moves": 7}
+    assert _variants(True, 7)["aif-uniform-budget"] == {"uniform": True, "refine_top": 7,
+                                                         "generations": 0}
     rows = []
     for i in range(4):
         base = {"completion_time": 100.0, "total_distance": 1000.0, "min_separation": 20.0,

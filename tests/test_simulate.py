@@ -52,7 +52,7 @@ def test_new_target_and_lost_uav_are_absorbed(aif_model):
     """A new target is served and a lost UAV's targets are reassigned; surprise is recorded."""
     scn = _scn([{"time": 8.0, "kind": "new_target", "position": [120.0, 870.0]},
                 {"time": 16.0, "kind": "uav_lost", "uav": 1}])
-    res = simulate(scn, aif_model, PlannerConfig(proposals=8, iterations=2))
+    res = simulate(scn, aif_model, PlannerConfig(proposals=8, generations=1))
     assert res.mission.n_targets == 10
     assert np.isfinite(res.arrival).all(), "every target, the new one included, is reached"
     new, lost = res.events

@@ -36,8 +36,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--ortools-seconds", type=float, default=10.0,
                    help="OR-Tools time limit per mission, 0 to skip (default 10)")
     p.add_argument("--no-ablations", action="store_true", help="skip the ablation variants")
-    p.add_argument("--budget-moves", type=positive_int, default=10,
-                   help="improving-move cap of the budget-limited ablation (default 10)")
+    p.add_argument("--budget-starts", type=positive_int, default=2,
+                   help="proposals locally searched in the budget-limited ablation (default 2)")
     p.add_argument("--no-replan", action="store_true", help="skip the new-target trial")
     p.add_argument("--mtsplib", default=None, help="directory of the public MTSP instances")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -52,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
     out = check_output_dir(args.output, OUTPUTS, args.force)
     config = BenchConfig(sizes=tuple(args.sizes), seeds=args.seeds, uavs=args.uavs,
                          ortools_seconds=args.ortools_seconds, ablations=not args.no_ablations,
-                         replan=not args.no_replan, budget_moves=args.budget_moves,
+                         replan=not args.no_replan, budget_starts=args.budget_starts,
                          seed=args.seed)
     from hgm import load_model
     from hgm.inference import qlearning as ql

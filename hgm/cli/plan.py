@@ -21,7 +21,7 @@ from __future__ import annotations
 import argparse
 import time
 
-from hgm.cli.common import add_output, add_seed, positive_int
+from hgm.cli.common import add_output, add_seed, non_negative_int, positive_int
 from hgm.errors import InputError
 from hgm.fileio import check_writable, write_json_atomic
 
@@ -47,12 +47,13 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                    help="weight of the abnormality against the outcome preference")
     p.add_argument("--proposals", type=positive_int, default=32,
                    help="divisions sampled from the mission operator (default 32)")
-    p.add_argument("--iterations", type=int, default=None,
-                   help="local-search perturbation rounds per refined proposal")
+    p.add_argument("--refine-top", type=positive_int, default=None,
+                   help="best proposals refined (the refinement's population; default 12)")
+    p.add_argument("--generations", type=non_negative_int, default=None,
+                   help="rounds of crossover + mutation + local search on the refined "
+                        "proposals (default 4; 0: local search only)")
     p.add_argument("--no-refine", action="store_true",
-                   help="ablation: no local search; the best of the model's proposals")
-    p.add_argument("--refine-moves", type=positive_int, default=None,
-                   help="cap on the local search's improving moves per refined proposal")
+                   help="ablation: no refinement; the best of the model's proposals")
     p.add_argument("--uniform", action="store_true",
                    help="ablation: uniform operators in place of the learned ones")
     p.add_argument("--allow-unseen", action="store_true",
@@ -67,9 +68,10 @@ def planner_config(args: argparse.Namespace) -> object:
 
     w = Weights(lam=args.lam) if args.beta is None else Weights(lam=args.lam, beta=args.beta)
     kw = {"weights": w, "proposals": args.proposals, "seed": args.seed,
-          "refine": not args.no_refine, "refine_moves": args.refine_moves}
-    if args.iterations is not None:
-        kw["iterations"] = args.iterations
+          "refine": not args.no_refine}
+    for key in ("refine_top", "generations"):
+        if getattr(args, key) is not None:
+            kw[key] = getattr(args, key)
     return PlannerConfig(**kw)
 
 
