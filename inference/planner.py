@@ -257,16 +257,17 @@ def plan(mission: Any, wm: Any, config: PlannerConfig | None = None) -> Plan:
                           generations=config.generations,
                           restart_generations=config.generations + 1, elite=1)
         population = improve_plans(mission, starts, gcfg, seed=config.seed)
-        totals = [_plan_total(wm, g, mission, r, tabs, w, scale) for r, _ in population]
         # the expert's fitness (completion time + repulsion penalty) first; among plans
         # equal on it, eq. 11's score (the world model's abnormality) decides
         fit = np.array([f for _, f in population])
         tied = np.flatnonzero(fit <= fit.min() + 1e-6 * max(abs(fit.min()), 1.0))
-        k = int(tied[np.argmin(np.asarray(totals)[tied])])
+        totals = [_plan_total(wm, g, mission, population[i][0], tabs, w, scale) for i in tied]
+        k = int(tied[int(np.argmin(totals))])
         routes = population[k][0]
         refined = {"starts": [int(b) for b in top],
                    "start_totals": [float(division.total[b]) for b in top],
-                   "population_totals": [float(t) for t in totals], "chosen": k}
+                   "population_fitness": [float(f) for f in fit], "tied": len(tied),
+                   "chosen": k, "chosen_total": float(min(totals))}
     else:  # no refinement: the best proposal as the world model built it
         b = int(division.index)
         routes = [[int(c) for c in row if c >= 0] for row in orders[b * q:(b + 1) * q]]

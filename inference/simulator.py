@@ -38,7 +38,7 @@ from hgm.inference.motion_words import choose_motion_words
 from hgm.inference.ordering import insertion_position, pad_routes
 from hgm.inference.planner import PlannerConfig, mission_scale, plan, tables_for
 from hgm.inference.scoring import LevelTables
-from hgm.sim.metrics import trajectory_metrics
+from hgm.sim.metrics import separations, trajectory_metrics
 from hgm.sim.mission import StaticObstacle
 from hgm.sim.motion import MotionConfig, SwarmState, step
 from hgm.sim.potential import obstacle_potential, uav_potential
@@ -85,18 +85,21 @@ class SimResult:
     plan_timing: dict[str, float] = field(default_factory=dict)
 
     def metrics(self) -> dict[str, Any]:
-        """Trajectory metrics plus targets reached, events and replanning times."""
+        """Trajectory metrics plus targets reached, events and replanning times.
+
+        Separations and collisions (:meth:`separations`) count only what was in the air
+        when it was; distances, completion time and smoothness are those of
+        :func:`~hgm.sim.metrics.trajectory_metrics` (a lost UAV ends when it is lost)."""
         done = np.where(np.isfinite(self.done), self.done, self.t[-1])
-        pos = self.pos.copy()
         for e in self.events:
-            if e["kind"] == "uav_lost":  # a lost UAV is gone: it no longer meets anyone
-                gone = self.t >= e["time"]
-                pos[e["uav"], gone] = self.mission.depot
+            if e["kind"] == "uav_lost":
                 done[e["uav"]] = e["time"]
-        m = trajectory_metrics(self.mission, self.t, pos, done)
-        flown = np.linalg.norm(np.diff(self.pos, axis=1), axis=-1).sum(1)  # without the jump
-        m["total_distance"] = float(flown.sum())
-        m["workload"] = {"distance": flown.tolist()}
+        m = trajectory_metrics(self.mission, self.t, self.pos, done)
+        min_sep, min_clear, pair_coll, obs_coll = self.separations()
+        m.update(min_separation=float(min_sep) if np.isfinite(min_sep) else None,
+                 min_obstacle_clearance=float(min_clear) if np.isfinite(min_clear) else None,
+                 collisions=pair_coll + obs_coll, uav_collisions=pair_coll,
+                 obstacle_collisions=obs_coll)
         m["targets"] = int(self.mission.n_targets)
         m["targets_reached"] = int(np.isfinite(self.arrival).sum())
         m["all_reached"] = bool(np.isfinite(self.arrival).all())
@@ -109,6 +112,29 @@ class SimResult:
         m["repulsive_fraction"] = float(self.repulsive[self.airborne].mean()) \
             if self.airborne.any() else 0.0
         return m
+
+    def separations(self) -> tuple[float, float, int, int]:
+        """:func:`hgm.sim.metrics.separations` of the run, restricted to what existed: a UAV
+        only on its airborne samples (not on the ground before launch or after landing,
+        not once lost), an obstacle that appeared by an event only from its event time.
+
+        Minimum UAV-UAV separation, minimum obstacle clearance (to the boundary), and the
+        numbers of UAV pairs and of UAV-obstacle pairs that ever come below ``d_min``; as
+        there, pairs with either UAV within ``d0`` of the depot are skipped; ``inf`` where
+        there is nothing to measure."""
+        m, t = self.mission, self.t
+        air = np.asarray(self.airborne, bool).copy()
+        appeared = []
+        for e in self.events:
+            if e["kind"] == "uav_lost":
+                air[e["uav"], t >= e["time"] - 1e-9] = False
+            elif e["kind"] == "obstacle":
+                appeared.append(float(e["time"]))
+        # the simulator appends event obstacles to the static ones, in event order
+        n_static = len(m.static_obstacles)
+        since = np.array([0.0] * (n_static - len(appeared)) + appeared
+                         + [0.0] * len(m.dynamic_obstacles))
+        return separations(m, t, self.pos, present=air, obstacle_since=since)
 
 
 def _estimator(kind: str) -> Any:
@@ -202,10 +228,7 @@ def simulate(scn: Scenario, wm: Any, planner: PlannerConfig | None = None,
                 city = mission.n_targets - 1
                 inc = _absorb(wm, g, mission, routes, ptr, city, ~lost, state.pos, tabs, w,
                               entry)
-                landed_uav = entry["uav"]
-                if landed[landed_uav]:
-                    landed[landed_uav] = False
-                    done[landed_uav] = np.nan
+                _relaunch(entry["uav"], landed, done)
                 pending_surprise += inc
             elif ev.kind == "obstacle":
                 obs = StaticObstacle(ev.position, float(ev.radius))  # type: ignore[arg-type]
@@ -222,6 +245,7 @@ def simulate(scn: Scenario, wm: Any, planner: PlannerConfig | None = None,
                     inc += _absorb(wm, g, mission, routes, ptr, city, ~lost, state.pos, tabs, w,
                                    sub)
                     given.append([int(city), sub["uav"]])
+                    _relaunch(sub["uav"], landed, done)
                     entry["decision_seconds"] = (entry.get("decision_seconds", 0.0)
                                                  + sub["decision_seconds"])
                 entry["reassigned"] = given
@@ -344,6 +368,14 @@ def simulate(scn: Scenario, wm: Any, planner: PlannerConfig | None = None,
                      "motion": np.asarray(rec["mot"])},
         surprise=np.asarray(rec["surprise"]), events=log, routes_initial=routes_initial,
         routes=routes, mission=mission, done=done, arrival=arrival, plan_timing=p0.timing)
+
+
+def _relaunch(u: int, landed: np.ndarray, done: np.ndarray) -> None:
+    """UAV ``u`` was just given a city (eq. 6): if it had landed, it flies again (no
+    longer landed, no landing time) so that it serves the city."""
+    if landed[u]:
+        landed[u] = False
+        done[u] = np.nan
 
 
 def _leg_symbols(wm: Any, g: Any, routes: list[list[int]]) -> list[list[int]]:

@@ -89,22 +89,27 @@ def sample_routes(mission: Mission, routes: Routes, dt: float) -> tuple[np.ndarr
 
 
 def separations(
-    mission: Mission, t: np.ndarray, pos: np.ndarray
+    mission: Mission, t: np.ndarray, pos: np.ndarray, present: np.ndarray | None = None,
+    obstacle_since: np.ndarray | None = None,
 ) -> tuple[float, float, int, int]:
     """Minimum UAV-UAV separation, minimum obstacle clearance, and the number of
     UAV pairs and of UAV-obstacle pairs that ever come below ``d_min``.
 
     ``pos``: (Q, T, 2) at times ``t`` (T,). Obstacle clearance is the distance to
     the obstacle's boundary (negative inside). Depot-zone samples are excluded
-    from UAV-UAV pairs (module docstring). ``inf`` where there is nothing to measure.
+    from UAV-UAV pairs (module docstring). ``present`` (Q, T) bool: the samples on which
+    a UAV counts at all (e.g. airborne and not lost; default all);
+    ``obstacle_since`` (K,): the time from which each obstacle (static ones, then
+    dynamic ones) exists (default 0). ``inf`` where there is nothing to measure.
     """
     q = pos.shape[0]
-    near_depot = np.linalg.norm(pos - mission.depot, axis=-1) < mission.d0  # (Q, T)
+    here = np.ones(pos.shape[:2], bool) if present is None else np.asarray(present, bool)
+    counted = here & (np.linalg.norm(pos - mission.depot, axis=-1) >= mission.d0)  # (Q, T)
     min_sep = np.inf
     pair_collisions = 0
     for a in range(q):
         for b in range(a + 1, q):
-            valid = ~(near_depot[a] | near_depot[b])
+            valid = counted[a] & counted[b]
             if not np.any(valid):
                 continue
             d = np.linalg.norm(pos[a, valid] - pos[b, valid], axis=-1)
@@ -125,11 +130,16 @@ def separations(
             k = len(mission.static_obstacles) + j
             centres[k] = o.position(t)
             radii[k] = o.radius
+        since = np.zeros(n_obs) if obstacle_since is None else np.asarray(obstacle_since, float)
+        if since.shape != (n_obs,):
+            raise InputError(f"obstacle_since must give one time per obstacle ({n_obs})")
         clear = (
             np.linalg.norm(pos[:, None, :, :] - centres[None], axis=-1) - radii[None, :, None]
         )  # (Q, K, T)
+        exists = here[:, None, :] & (t[None, None, :] >= since[None, :, None] - 1e-9)
+        clear = np.where(exists, clear, np.inf).min(axis=-1)  # (Q, K)
         min_clear = float(clear.min())
-        obstacle_collisions = int(np.sum(clear.min(axis=-1) < mission.d_min))
+        obstacle_collisions = int(np.sum(clear < mission.d_min))
     return float(min_sep), float(min_clear), pair_collisions, obstacle_collisions
 
 

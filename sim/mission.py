@@ -370,8 +370,10 @@ def random_mission(
     ``clusters`` Gaussian blobs (``"clustered"``), keeping ``margin`` metres from the
     border. The depot is the area's centre by default, ``"corner"`` for (0, 0) or an
     explicit ``(x, y)``. Obstacles are placed by rejection so that none covers the
-    depot or a target (static obstacles keep ``d0`` from them); dynamic obstacles
-    cross the area in straight lines at 3-10 m/s over ``horizon`` seconds.
+    depot or a target: static obstacles keep ``d0`` from them, and so do the start and
+    end points of the dynamic obstacles, which cross the area in straight lines at
+    3-10 m/s and then stay at their end point (so a parked obstacle never blocks the
+    depot or a target).
     ``params`` sets any other mission field (``v_max``, ``d_min``, ...).
     """
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
@@ -416,13 +418,19 @@ def random_mission(
             continue
         statics.append(StaticObstacle((float(c[0]), float(c[1])), float(r)))
     dynamics: list[DynamicObstacle] = []
+    tries = 0
     while len(dynamics) < n_dynamic_obstacles:
+        tries += 1
+        if tries > 10000:
+            raise InputError("could not place the dynamic obstacles' start and end points clear "
+                             "of depot and targets")
         r = rng.uniform(*obstacle_radius) * 0.5
         a, b = rng.uniform([0, 0], [w, h], size=(2, 2))
         length = float(np.linalg.norm(b - a))
         speed = rng.uniform(3.0, 10.0)
         t1 = max(length / speed, 1.0)
-        if np.linalg.norm(a - dep) <= r + d0:
+        if min(np.min(np.linalg.norm(pts - a, axis=1)), np.min(np.linalg.norm(pts - b, axis=1))) \
+                <= r + d0:
             continue
         start = (0.0, float(a[0]), float(a[1]))
         end = (float(min(t1, horizon)), float(b[0]), float(b[1]))

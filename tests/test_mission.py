@@ -48,11 +48,19 @@ def test_generator_is_seeded():
 
 
 def test_generator_keeps_obstacles_clear():
-    """Generated static obstacles keep d0 clear of depot and targets."""
+    """Generated static obstacles, and the start and end (parking) points of the dynamic
+    ones, keep d0 clear of depot and targets; an impossible request is a clear error."""
     m = random_mission(11, 40, 5, n_static_obstacles=10, n_dynamic_obstacles=5)
     for o in m.static_obstacles:
         d = np.linalg.norm(m.points - np.asarray(o.center), axis=1) - o.radius
         assert d.min() > m.d0
+    assert len(m.dynamic_obstacles) == 5
+    for o in m.dynamic_obstacles:
+        for t in (0.0, 1e6):  # start, and parked at the end for ever after
+            d = np.linalg.norm(m.points - o.position(t), axis=1) - o.radius
+            assert d.min() > m.d0
+    with pytest.raises(InputError, match="dynamic obstacles"):
+        random_mission(1, 400, 5, area=(300.0, 300.0), n_dynamic_obstacles=1)
 
 
 def test_clustered_distribution_inside_area():

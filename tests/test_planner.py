@@ -225,7 +225,7 @@ def test_refine_switch_and_settings(aif_model, mission):
     assert p.info["refined"] == {}
     q = plan(mission, aif_model, PlannerConfig(seed=0, proposals=8, refine_top=3, generations=0))
     check_routes(mission, q.routes)
-    assert len(q.info["refined"]["population_totals"]) <= 3
+    assert len(q.info["refined"]["population_fitness"]) <= 3
     assert (plan_metrics(mission, q.routes)["completion_time"]
             <= plan_metrics(mission, p.routes)["completion_time"] + 1e-9)
     for bad in ({"refine_top": 0}, {"generations": -1}, {"offspring": True}, {"refine": 1},

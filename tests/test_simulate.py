@@ -95,3 +95,75 @@ def test_cli_simulate_rejects_malformed_scenario(aif_model_file, tmp_path, capsy
     assert main(["simulate", str(scn), "--model", str(aif_model_file), "-o", str(out)]) == 2
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
     assert not out.exists()
+
+
+def _fixed_plan(monkeypatch, routes):  # noqa: ANN001, ANN202
+    """Make ``simulate`` start from ``routes`` (the event handling under test, not the planner)."""
+    from types import SimpleNamespace
+
+    import hgm.inference.simulator as simulator
+
+    monkeypatch.setattr(simulator, "plan", lambda *a, **k: SimpleNamespace(
+        routes=[list(r) for r in routes], timing={}))
+
+
+def test_lost_uav_targets_relaunch_a_landed_uav(aif_model, monkeypatch):
+    """UAV 0 flies a 1-target route next to the depot and lands within seconds; UAV 1 is lost
+    later with all its targets. Eq. 6 can only hand them to UAV 0 (the only other UAV), which
+    must take off again, as for a new target, so that every target is reached."""
+    mission = {"depot": [100.0, 100.0], "uavs": 2,
+               "targets": [[100.0, 170.0], [400.0, 100.0], [400.0, 400.0], [100.0, 400.0]]}
+    _fixed_plan(monkeypatch, [[0], [1, 2, 3]])
+    scn = scenario_from_dict({"horizon": 200.0, "dt": 1.0, "record_every": 1, "seed": 0,
+                              "mission": mission,
+                              "events": [{"time": 12.0, "kind": "uav_lost", "uav": 1}]})
+    res = simulate(scn, aif_model)
+    (lost,) = res.events
+    k = int(np.searchsorted(res.t, 12.0))
+    assert res.arrival[0] < 12.0 and not res.airborne[0, k - 1], "UAV 0 had landed at the loss"
+    assert [u for _, u in lost["reassigned"]] == [0, 0, 0], "the landed UAV got the targets"
+    m = res.metrics()
+    assert m["all_reached"] and m["targets_reached"] == 4
+    assert res.airborne[0, k:].any(), "UAV 0 took off again"
+    assert np.isfinite(res.done[0]) and np.isnan(res.done[1])
+
+
+def test_obstacle_counts_only_from_its_appearance(aif_model, monkeypatch):
+    """An obstacle appearing at t = 20 s on a point the UAV flew through at t ~ 8 s is no
+    collision: it is measured only from its event time (then the UAV is far from it)."""
+    mission = {"depot": [100.0, 100.0], "uavs": 1, "targets": [[400.0, 100.0], [400.0, 400.0]]}
+    _fixed_plan(monkeypatch, [[0, 1]])
+    centre, radius = np.array([250.0, 100.0]), 20.0
+    scn = scenario_from_dict({"horizon": 150.0, "dt": 1.0, "record_every": 1, "seed": 0,
+                              "mission": mission,
+                              "events": [{"time": 20.0, "kind": "obstacle",
+                                          "center": centre.tolist(), "radius": radius}]})
+    res = simulate(scn, aif_model)
+    before = res.t < 20.0
+    assert np.linalg.norm(res.pos[0, before] - centre, axis=-1).min() < radius, "flew through"
+    m = res.metrics()
+    assert m["all_reached"]
+    assert m["obstacle_collisions"] == 0 and m["collisions"] == m["uav_collisions"] == 0
+    assert m["min_obstacle_clearance"] is not None and m["min_obstacle_clearance"] > 50.0
+
+
+def test_grounded_and_lost_uavs_do_not_collide(aif_model, monkeypatch):
+    """An obstacle appears 5 m from the depot (d_min = 10 m) at t = 12 s, after all launches:
+    UAV 0 has landed and sits on the ground at the depot, UAV 1 flies far away and is lost
+    there at t = 24 s (its route done, nothing to hand out). Neither is a collision: only
+    airborne UAVs count, a lost one only until it was lost."""
+    mission = {"depot": [100.0, 100.0], "uavs": 2, "targets": [[100.0, 40.0], [400.0, 100.0]]}
+    _fixed_plan(monkeypatch, [[0], [1]])
+    scn = scenario_from_dict({"horizon": 100.0, "dt": 1.0, "record_every": 1, "seed": 0,
+                              "mission": mission,
+                              "events": [{"time": 12.0, "kind": "obstacle", "center": [100.0, 135.0],
+                                          "radius": 30.0},
+                                         {"time": 24.0, "kind": "uav_lost", "uav": 1}]})
+    res = simulate(scn, aif_model)
+    assert res.done[0] < 12.0 and res.arrival[1] < 24.0 and res.events[1]["reassigned"] == []
+    grounded = res.t >= 12.0
+    assert not res.airborne[0, grounded].any()
+    assert np.allclose(res.pos[0, grounded], res.mission.depot), "UAV 0 waits next to it"
+    m = res.metrics()
+    assert m["all_reached"] and m["collisions"] == 0 and m["obstacle_collisions"] == 0
+    assert m["min_obstacle_clearance"] > 100.0, "UAV 1, measured while airborne and present"
