@@ -15,7 +15,9 @@
    population on the expert's fitness (completion time + repulsion penalty); among
    plans equal on it, eq. 11's ``preference + beta * (A_msn + A_rte)`` decides.
    (Ranking the population by eq. 11 alone traded up to 0.5 % of completion time
-   and straight-leg clearance for more expert-like words: see the README.)
+   and straight-leg clearance for more expert-like words: see the README.) With no
+   outcome preference at all (``time = distance = 0``: abnormality only) there is
+   nothing for the expert's variation to improve, and the plan is the best proposal.
 3. **Order (eq. 7).** For the chosen division each UAV chooses its order among the
    refined one, the greedy one and orders sampled from the route operator.
 4. **Motion (eq. 9).** Each leg chooses its motion word, with the threat predicted
@@ -249,11 +251,14 @@ def plan(mission: Any, wm: Any, config: PlannerConfig | None = None) -> Plan:
     # ---- refinement: the expert's variation on the model's best proposals
     t1 = time.perf_counter()
     refined: dict[str, Any] = {}
-    if config.refine:
+    if config.refine and (w.time > 0 or w.distance > 0):
         top = np.argsort(division.total, kind="stable")[: config.refine_top]
         starts = [[[int(c) for c in row if c >= 0] for row in orders[b * q:(b + 1) * q]]
                   for b in top]
-        gcfg = GARFConfig(population=len(starts), offspring=config.offspring,
+        # the expert's objective that matches the preference: completion time (total
+        # distance breaking ties) unless only the distance is preferred
+        objective = "makespan" if w.time > 0 else "total"
+        gcfg = GARFConfig(objective=objective, population=len(starts), offspring=config.offspring,
                           generations=config.generations,
                           restart_generations=config.generations + 1, elite=1)
         population = improve_plans(mission, starts, gcfg, seed=config.seed)
@@ -268,7 +273,8 @@ def plan(mission: Any, wm: Any, config: PlannerConfig | None = None) -> Plan:
                    "start_totals": [float(division.total[b]) for b in top],
                    "population_fitness": [float(f) for f in fit], "tied": len(tied),
                    "chosen": k, "chosen_total": float(min(totals))}
-    else:  # no refinement: the best proposal as the world model built it
+    else:  # no refinement (or no outcome preference to refine on): the best proposal
+        # as the world model built it and eq. 5 chose it
         b = int(division.index)
         routes = [[int(c) for c in row if c >= 0] for row in orders[b * q:(b + 1) * q]]
     timing["refine"] = time.perf_counter() - t1

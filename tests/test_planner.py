@@ -234,6 +234,24 @@ def test_refine_switch_and_settings(aif_model, mission):
             PlannerConfig(**bad)
 
 
+def test_refinement_follows_the_outcome_preference(aif_model, mission):
+    """Abnormality only (no outcome weight): no refinement, the best proposal is kept;
+    distance only: the refinement minimises total distance (no longer than the
+    completion-time plan's, whose completion time is no longer than its)."""
+    from hgm.sim.metrics import plan_metrics
+
+    kl = plan(mission, aif_model, PlannerConfig(seed=0, proposals=8, weights=Weights(
+        time=0.0, distance=0.0, clearance=0.0, beta=1.0)))
+    assert kl.info["refined"] == {}
+    check_routes(mission, kl.routes)
+    t = plan(mission, aif_model, PlannerConfig(seed=0, proposals=8))
+    d = plan(mission, aif_model, PlannerConfig(seed=0, proposals=8, weights=Weights(
+        time=0.0, distance=1.0)))
+    mt, md = plan_metrics(mission, t.routes), plan_metrics(mission, d.routes)
+    assert md["total_distance"] <= mt["total_distance"] + 1e-6
+    assert mt["completion_time"] <= md["completion_time"] + 1e-6
+
+
 def test_learned_proposals_beat_uniform_proposals(aif_model):
     """Without local search, best-of-4 proposals from the learned operators complete 40
     seeded missions (10 targets, 3 UAVs) >= 5 % faster on average than from uniform ones
