@@ -55,7 +55,7 @@ from hgm.inference.sensing import Sensor, SensorConfig
 from hgm.inference.smoother import FactorGraphSmoother, PlanConfig
 from hgm.sim.metrics import check_routes, log_dimensionless_jerk
 from hgm.sim.mission import Mission
-from hgm.sim.motion import MotionConfig, SwarmState, step
+from hgm.sim.motion import MotionConfig, SwarmState, launch_order, step
 from hgm.sim.potential import obstacle_potential, uav_potential
 
 log = logging.getLogger(__name__)
@@ -76,7 +76,8 @@ class GuardConfig:
     potential field's attraction) of the repulsive-word switch; ``reach_slack`` (m);
     ``depot_zone`` (m): radius around the depot inside which the smoother adds no
     UAV-UAV repulsion (take-off and landing; the potential field's zone is ``d0``);
-    ``launch_clearance`` (m): a UAV takes off (in order, ``motion.launch_interval``
+    ``launch_clearance`` (m): a UAV takes off (longest planned tour first,
+    :func:`hgm.sim.motion.launch_order`; ``motion.launch_interval``
     apart) only while every obstacle keeps this clearance from the depot over the next
     ``risk_horizon`` seconds; ``goal_relief``: the potential field's repulsion
     (obstacles and UAVs) is scaled by ``min(1, (rho / d0)^2)`` with ``rho`` the distance
@@ -266,6 +267,7 @@ def run_guarded(mission: Mission, routes: Sequence[Sequence[int]],
         table[i, : len(r)] = mission.targets[r]
         table[i, len(r):] = mission.depot
     launched = lens == 0
+    order = launch_order(mission, routes, mcfg.launch_order)
     last_launch = -np.inf
     best_d = np.full(q, np.inf)
     best_t = np.zeros(q)
@@ -301,7 +303,7 @@ def run_guarded(mission: Mission, routes: Sequence[Sequence[int]],
     for k in range(n_steps + 1):
         t0 = time.perf_counter()
         t = k * dt
-        nxt = np.flatnonzero(~launched)
+        nxt = order[~launched[order]]
         if nxt.size and t >= last_launch + mcfg.launch_interval - 1e-9 \
                 and _depot_clear(mission, t, cfg.launch_clearance):
             launched[nxt[0]] = True

@@ -40,7 +40,7 @@ from hgm.inference.planner import PlannerConfig, mission_scale, plan, tables_for
 from hgm.inference.scoring import LevelTables
 from hgm.sim.metrics import separations, trajectory_metrics
 from hgm.sim.mission import StaticObstacle
-from hgm.sim.motion import MotionConfig, SwarmState, step
+from hgm.sim.motion import MotionConfig, SwarmState, launch_times, step
 from hgm.sim.potential import obstacle_potential, uav_potential
 from hgm.sim.scenario import Scenario
 
@@ -180,7 +180,7 @@ def simulate(scn: Scenario, wm: Any, planner: PlannerConfig | None = None,
     mcfg = MotionConfig(dt=scn.dt, record_every=1, acceptance_radius=config.acceptance_radius)
     pos = np.repeat(mission.depot[None], q, 0).astype(float)
     state = SwarmState(pos, np.zeros((q, 2)), 0.0)
-    launch = np.arange(q) * config.launch_interval
+    launch = launch_times(mission, routes, config.launch_interval)
     ptr = [0] * q
     landed = np.zeros(q, bool)
     lost = np.zeros(q, bool)

@@ -31,9 +31,12 @@ away-direction: both UAVs of a head-on pair keep right); around obstacles it is
 the side on which the goal lies. The guard is not a potential: recorded
 ``U_rep`` is eq. 3 exactly.
 
-Flight (:func:`fly`): all UAVs start at the depot; UAV ``q`` takes off at
-``q * launch_interval`` (staggered launches, so the UAV-UAV repulsion is never
-singular at the depot). A UAV's goal is the next target of its route; within
+Flight (:func:`fly`): all UAVs start at the depot and take off one every
+``launch_interval`` seconds (staggered launches, so the UAV-UAV repulsion is never
+singular at the depot), the longest planned route first (:func:`launch_order`: the
+last to leave has the shortest tour, which shortens the flown completion time; over
+2000 GA-RF demonstrations by 3 % against launching in UAV-index order). A UAV's goal
+is the next target of its route; within
 ``acceptance_radius`` the target counts as reached and the next one becomes the
 goal; after the last target the goal is the depot, and on reaching it the UAV
 lands (inactive: it no longer moves, repels or is repelled). A UAV with an empty
@@ -55,6 +58,9 @@ from hgm.sim.metrics import check_routes, route_lengths
 from hgm.sim.mission import Mission
 from hgm.sim.potential import EPS_DISTANCE
 
+#: Take-off orders of :class:`MotionConfig` (see :func:`launch_order`).
+LAUNCH_ORDERS = ("longest_first", "index")
+
 
 @dataclass(frozen=True)
 class MotionConfig:
@@ -64,6 +70,8 @@ class MotionConfig:
     (the recorded interval is ``dt * record_every``); ``gain`` is ``K`` of the
     gradient flow (1/s per unit ``k_att``); ``acceptance_radius`` (m) within
     which a goal counts as reached; ``launch_interval`` (s) between take-offs;
+    ``launch_order``: ``"longest_first"`` (the longest planned tour takes off first,
+    :func:`launch_order`) or ``"index"`` (UAV 0 first);
     ``max_time`` (s) cap of a flight, or ``None`` for ``time_factor`` times the
     straight-leg makespan plus the launches plus ``time_margin``;
     ``tangential`` gain of the local-minimum guard (0 disables it);
@@ -80,8 +88,12 @@ class MotionConfig:
     time_margin: float = 120.0
     tangential: float = 0.5
     min_speed: float = 1.0
+    launch_order: str = "longest_first"
 
     def __post_init__(self) -> None:
+        if self.launch_order not in LAUNCH_ORDERS:
+            raise InputError(f"motion config 'launch_order' must be one of "
+                             f"{', '.join(LAUNCH_ORDERS)}, got {self.launch_order!r}")
         for key in ("dt", "gain", "acceptance_radius", "time_factor"):
             v = getattr(self, key)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
@@ -298,6 +310,28 @@ class Flight:
         return bool(self.reached.all() and np.all(np.isfinite(self.done)))
 
 
+def launch_order(mission: Mission, routes: Sequence[Sequence[int]],
+                 rule: str = "longest_first") -> np.ndarray:
+    """UAV indices in take-off order. ``"longest_first"``: the longest planned
+    (straight-leg) tour first, ties by index, UAVs with an empty route last (they never
+    take off); ``"index"``: UAV 0 first."""
+    if rule == "index":
+        return np.arange(len(routes), dtype=np.int64)
+    if rule != "longest_first":
+        raise InputError(f"launch order must be one of {', '.join(LAUNCH_ORDERS)}, got {rule!r}")
+    lengths = route_lengths(mission, routes)
+    empty = np.array([len(r) == 0 for r in routes], dtype=bool)
+    return np.lexsort((np.arange(len(routes)), -lengths, empty)).astype(np.int64)
+
+
+def launch_times(mission: Mission, routes: Sequence[Sequence[int]], interval: float,
+                 rule: str = "longest_first") -> np.ndarray:
+    """Take-off time of each UAV (Q,): ``interval`` apart in :func:`launch_order`."""
+    out = np.zeros(len(routes))
+    out[launch_order(mission, routes, rule)] = interval * np.arange(len(routes), dtype=float)
+    return out
+
+
 def fly(
     mission: Mission,
     routes: Sequence[Sequence[int]],
@@ -329,7 +363,7 @@ def fly(
     table = np.full((q, int(lens.max()) + 1), depot, dtype=complex)
     for i, r in enumerate(routes):
         table[i, : len(r)] = _as_complex(mission.targets[r])
-    launch = config.launch_interval * np.arange(q, dtype=float)
+    launch = launch_times(mission, routes, config.launch_interval, config.launch_order)
 
     z = np.full(q, depot, dtype=complex)
     w = np.zeros(q, dtype=complex)

@@ -197,16 +197,40 @@ def test_every_target_reached_on_small_mission(small_mission):
 
 
 def test_fly_with_obstacles_and_launch_stagger():
-    """Take-offs are staggered by launch_interval and dynamic obstacles are flown around."""
+    """Take-offs are staggered by launch_interval, longest planned tour first, and dynamic
+    obstacles are flown around."""
+    from hgm.sim.metrics import route_lengths
+    from hgm.sim.motion import launch_order
+
     mission = random_mission(11, n_targets=15, uavs=4, n_static_obstacles=4,
                              n_dynamic_obstacles=2)
     config = MotionConfig(launch_interval=5.0, record_every=1)
-    flight = fly(mission, sweep_routes(mission), config)
+    routes = sweep_routes(mission)
+    flight = fly(mission, routes, config)
     assert flight.completed
     first_airborne = np.array([flight.t[np.argmax(flight.leg[q] >= 0)] for q in range(4)])
-    np.testing.assert_allclose(first_airborne, 5.0 * np.arange(4), atol=1e-9)
+    order = launch_order(mission, routes)
+    assert list(order) != [0, 1, 2, 3]  # this mission tests the reordering itself
+    assert np.all(np.diff(route_lengths(mission, routes)[order]) <= 0)
+    np.testing.assert_allclose(first_airborne[order], 5.0 * np.arange(4), atol=1e-9)
     _, min_clear, _, obs_coll = separations(mission, flight.t, flight.pos)
     assert obs_coll == 0 and min_clear >= mission.d_min
+
+
+def test_launch_order_puts_empty_routes_last_and_breaks_ties_by_index(small_mission):
+    """Empty routes launch last; equal lengths keep the UAV-index order."""
+    from hgm.sim.motion import launch_order, launch_times
+
+    t = small_mission.n_targets
+    routes = [[], [0], [], list(range(1, t))]
+    order = launch_order(small_mission, routes)
+    assert list(order[-2:]) == [0, 2] and order[0] == 3
+    np.testing.assert_allclose(launch_times(small_mission, routes, 2.0)[order], [0, 2, 4, 6])
+    same = [[0], [0]]
+    assert list(launch_order(small_mission, same)) == [0, 1]
+    assert list(launch_order(small_mission, routes, "index")) == [0, 1, 2, 3]
+    with pytest.raises(InputError, match="launch_order"):
+        MotionConfig(launch_order="random")
 
 
 def test_fly_is_deterministic(small_mission):
