@@ -53,7 +53,7 @@ from hgm.inference.detour import detour_path, fixed_circles
 from hgm.inference.estimator import Estimate, EstimatorConfig
 from hgm.inference.sensing import Sensor, SensorConfig
 from hgm.inference.smoother import FactorGraphSmoother, PlanConfig
-from hgm.sim.metrics import check_routes, log_dimensionless_jerk
+from hgm.sim.metrics import check_routes, log_dimensionless_jerk, separations
 from hgm.sim.mission import Mission
 from hgm.sim.motion import MotionConfig, SwarmState, launch_order, step
 from hgm.sim.potential import obstacle_potential, uav_potential
@@ -534,26 +534,7 @@ def flight_metrics(mission: Mission, flight: GuardedFlight) -> dict[str, Any]:
     pos = flight.pos
     air = flight.airborne
     q = pos.shape[0]
-    near_depot = np.linalg.norm(pos - mission.depot, axis=-1) < mission.d0
-    ok = air & ~near_depot
-    min_sep = np.inf
-    uav_coll = 0
-    for a in range(q):
-        for b in range(a + 1, q):
-            both = ok[a] & ok[b]
-            if not np.any(both):
-                continue
-            d = float(np.linalg.norm(pos[a, both] - pos[b, both], axis=-1).min())
-            min_sep = min(min_sep, d)
-            uav_coll += int(d < mission.d_min)
-    circ = obstacle_tracks(mission, flight.t)  # (K, T, 3)
-    min_clear = np.inf
-    obs_coll = 0
-    if circ.shape[0]:
-        clear = np.linalg.norm(pos[:, None] - circ[None, :, :, :2], axis=-1) - circ[None, :, :, 2]
-        clear = np.where(air[:, None, :], clear, np.inf)
-        min_clear = float(clear.min())
-        obs_coll = int(np.sum(clear.min(axis=-1) < mission.d_min))
+    min_sep, min_clear, uav_coll, obs_coll = separations(mission, flight.t, pos, present=air)
     lengths = np.zeros(q)
     ldlj = []
     for i in range(q):
