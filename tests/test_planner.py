@@ -171,6 +171,11 @@ def test_cli_plan_writes_the_expert_plan_fields(aif_model_file, tmp_path):
         assert key in rec
     assert (tmp_path / "plan.png").stat().st_size > 0
     assert main(args) == 2
+    # the uniform-operator ablation plans the same (seen) mission without --allow-unseen
+    uni = tmp_path / "uniform.json"
+    assert main(["plan", str(tmp_path / "m.json"), "--model", str(aif_model_file), "-o",
+                 str(uni), "--proposals", "8", "--generations", "1", "--uniform"]) == 0
+    check_routes(m, json.loads(uni.read_text())["routes"])
 
 
 def test_cli_plan_rejects_bad_inputs(aif_model_file, aif_demos, tmp_path, capsys):

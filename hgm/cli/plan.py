@@ -91,10 +91,11 @@ def run(args: argparse.Namespace) -> int:
     from hgm.inference.planner import check_fits, model_geometry
 
     wm = load_model(args.model)
-    if args.uniform:
-        wm = wm.uniform_like()
+    # the fit check asks the learned model which contexts its demonstrations cover
     check_fits(mission, wm, allow_unseen=args.allow_unseen)
     _, context_note = model_geometry(mission, wm)
+    if args.uniform:
+        wm = wm.uniform_like()
     if context_note["context_extrapolated"]:
         import sys
 
