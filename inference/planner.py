@@ -4,7 +4,7 @@
 
 1. **Division (eq. 5).** ``proposals`` divisions are sampled from the mission
    operator (:func:`~hgm.inference.division.propose_divisions`); each UAV's subset
-   gets a greedy route-level order (:func:`~hgm.inference.ordering.construct_orders`),
+   gets a greedy route-level order (:func:`~hgm.inference.route_kernel.build_orders`),
    and every proposal is scored by ``preference + beta * (A_msn + A_rte)``.
 2. **Refinement.** The ``refine_top`` best proposals are improved by the expert's
    own variation: GA-RF's local search (relocation, exchange, 2-opt* between routes,
