@@ -8,7 +8,7 @@ and writes it as netCDF (h5netcdf), and wraps the diagnostics and plots
 from __future__ import annotations
 
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -46,40 +46,26 @@ def diagnostics(idata: Any, var_names: Sequence[str]) -> Any:
     return az.summary(idata, var_names=list(var_names), kind="all", round_to="none")
 
 
-def _quiet() -> Any:
-    """Silence arviz 0.23's known plotting noise (matplotlib 3.11 deprecations, flat KDEs)."""
-    ctx = warnings.catch_warnings()
-    ctx.__enter__()
-    warnings.filterwarnings("ignore", message=".*alias_mapping.*")
-    warnings.filterwarnings("ignore", message=".*single value or no finite values.*")
-    return ctx
+def _save_plot(draw: Callable[[], Any], path: str | Path) -> None:
+    """Run the arviz plot ``draw()`` with arviz 0.23's known plotting noise silenced
+    (matplotlib 3.11 deprecations, flat KDEs) and save its figure to a PNG."""
+    import matplotlib.pyplot as plt
+
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*alias_mapping.*")
+        warnings.filterwarnings("ignore", message=".*single value or no finite values.*")
+        axes = draw()
+    fig = np.asarray(axes).ravel()[0].figure
+    fig.tight_layout()
+    fig.savefig(str(path), dpi=80, format="png")
+    plt.close(fig)
 
 
 def save_trace_plot(idata: Any, var_names: Sequence[str], path: str | Path) -> None:
     """Trace plot of ``var_names`` to a PNG."""
-    import matplotlib.pyplot as plt
-
-    ctx = _quiet()
-    try:
-        axes = az.plot_trace(idata, var_names=list(var_names), compact=True)
-    finally:
-        ctx.__exit__(None, None, None)
-    fig = np.asarray(axes).ravel()[0].figure
-    fig.tight_layout()
-    fig.savefig(str(path), dpi=80, format="png")
-    plt.close(fig)
+    _save_plot(lambda: az.plot_trace(idata, var_names=list(var_names), compact=True), path)
 
 
 def save_posterior_plot(idata: Any, var_names: Sequence[str], path: str | Path) -> None:
     """Posterior densities (with HDI) of ``var_names`` to a PNG."""
-    import matplotlib.pyplot as plt
-
-    ctx = _quiet()
-    try:
-        axes = az.plot_posterior(idata, var_names=list(var_names))
-    finally:
-        ctx.__exit__(None, None, None)
-    fig = np.asarray(axes).ravel()[0].figure
-    fig.tight_layout()
-    fig.savefig(str(path), dpi=80, format="png")
-    plt.close(fig)
+    _save_plot(lambda: az.plot_posterior(idata, var_names=list(var_names)), path)
