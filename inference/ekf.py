@@ -19,7 +19,8 @@ from hgm.inference.estimator import (
     Estimate,
     EstimatorConfig,
     check_positions,
-    check_start,
+    prior_estimate,
+    start_mean,
     transition,
 )
 from hgm.sim.mission import Mission
@@ -35,13 +36,8 @@ class KalmanFilter:
     def init(self, mission: Mission, pos0: np.ndarray, t0: float = 0.0,
              vel0: np.ndarray | None = None) -> Estimate:
         """Start at ``pos0`` with the configured prior."""
-        q = mission.uavs
-        p = check_start(mission, pos0)
-        v = np.zeros_like(p) if vel0 is None else check_positions(vel0, q, "start velocities")
-        c = self.config
-        cov = np.diag([c.init_sigma_pos**2] * 2 + [c.init_sigma_vel**2] * 2)
-        self._q = q
-        self._est = Estimate(np.hstack([p, v]), np.broadcast_to(cov, (q, 4, 4)).copy(), float(t0))
+        self._q = mission.uavs
+        self._est = prior_estimate(start_mean(mission, pos0, vel0), self.config, t0)
         return self._est
 
     def update(self, meas: np.ndarray, t: float, command: np.ndarray | None = None,

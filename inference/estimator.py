@@ -77,6 +77,10 @@ class EstimatorConfig:
         if not (isinstance(self.window, int) and 1 <= self.window <= 1000):
             raise InputError(f"estimator window must be an integer in 1..1000, got {self.window!r}")
 
+    def prior_sd(self) -> np.ndarray:
+        """Prior standard deviations of the first state ``[x, y, vx, vy]`` (4,)."""
+        return np.array([self.init_sigma_pos] * 2 + [self.init_sigma_vel] * 2)
+
 
 class Estimator(Protocol):
     """What the planner and the closed loop need from a state estimator."""
@@ -152,6 +156,21 @@ def check_start(mission: Mission, pos0: np.ndarray) -> np.ndarray:
         if qi.size:
             raise InputError(f"start position of UAV {int(qi[0])} lies inside obstacle {int(ki[0])}")
     return p
+
+
+def start_mean(mission: Mission, pos0: np.ndarray, vel0: np.ndarray | None = None) -> np.ndarray:
+    """Validated first state (Q, 4): :func:`check_start` positions and the start velocities
+    (zero when not given)."""
+    p = check_start(mission, pos0)
+    v = np.zeros_like(p) if vel0 is None else check_positions(vel0, mission.uavs, "start velocities")
+    return np.hstack([p, v])
+
+
+def prior_estimate(mean: np.ndarray, cfg: EstimatorConfig, t0: float = 0.0) -> Estimate:
+    """The configured Gaussian prior (:meth:`EstimatorConfig.prior_sd`) around ``mean`` (Q, 4)."""
+    cov = np.diag(cfg.prior_sd() ** 2)
+    return Estimate(np.asarray(mean, float), np.broadcast_to(cov, (mean.shape[0], 4, 4)).copy(),
+                    float(t0))
 
 
 def cv_predict(est: Estimate, t: float, cfg: EstimatorConfig) -> Estimate:

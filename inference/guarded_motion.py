@@ -50,7 +50,7 @@ import numpy as np
 from hgm.errors import InputError
 from hgm.inference.collision import collision_risk, obstacle_tracks
 from hgm.inference.detour import detour_path, fixed_circles
-from hgm.inference.estimator import Estimate, EstimatorConfig
+from hgm.inference.estimator import Estimate, EstimatorConfig, prior_estimate
 from hgm.inference.sensing import Sensor, SensorConfig
 from hgm.inference.smoother import FactorGraphSmoother, PlanConfig
 from hgm.sim.metrics import check_routes, log_dimensionless_jerk, separations
@@ -290,8 +290,7 @@ def run_guarded(mission: Mission, routes: Sequence[Sequence[int]],
         sm = smoother or FactorGraphSmoother(ec, cfg.plan)
         est = sm.init(mission, pos, 0.0)
     else:
-        cov0 = np.diag([ec.init_sigma_pos**2] * 2 + [ec.init_sigma_vel**2] * 2)
-        est = Estimate(np.hstack([pos, vel]), np.broadcast_to(cov0, (q, 4, 4)).copy(), 0.0)
+        est = prior_estimate(np.hstack([pos, vel]), ec, 0.0)
     v_applied = np.zeros((q, 2))
     pred_next = np.full((q, 2), np.nan)
     rec: dict[str, list[np.ndarray]] = {k: [] for k in

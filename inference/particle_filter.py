@@ -17,7 +17,7 @@ from hgm.inference.estimator import (
     Estimate,
     EstimatorConfig,
     check_positions,
-    check_start,
+    start_mean,
     transition,
 )
 from hgm.sim.mission import Mission
@@ -39,13 +39,10 @@ class ParticleFilter:
              vel0: np.ndarray | None = None) -> Estimate:
         """Draw the initial particles around ``pos0`` from the configured prior."""
         q = mission.uavs
-        p = check_start(mission, pos0)
-        v = np.zeros_like(p) if vel0 is None else check_positions(vel0, q, "start velocities")
-        c = self.config
-        sd = np.array([c.init_sigma_pos] * 2 + [c.init_sigma_vel] * 2)
-        mean = np.hstack([p, v])
+        mean = start_mean(mission, pos0, vel0)
         self._q = q
-        self._x = mean[:, None, :] + self._rng.normal(size=(q, self.n_particles, 4)) * sd
+        self._x = (mean[:, None, :]
+                   + self._rng.normal(size=(q, self.n_particles, 4)) * self.config.prior_sd())
         self._w = np.full((q, self.n_particles), 1.0 / self.n_particles)
         self._t = float(t0)
         return self._estimate()

@@ -38,8 +38,9 @@ from hgm.inference.estimator import (
     Estimate,
     EstimatorConfig,
     check_positions,
-    check_start,
     cv_predict,
+    prior_estimate,
+    start_mean,
     transition,
 )
 from hgm.inference.factors import (
@@ -121,11 +122,7 @@ class FactorGraphSmoother:
         """Start at ``pos0`` (Q, 2) with the configured prior; see the protocol."""
         self._mission = mission
         self._q = mission.uavs
-        p = check_start(mission, pos0)
-        v = np.zeros_like(p) if vel0 is None else check_positions(vel0, self._q, "start velocities")
-        c = self.config
-        cov = np.diag([c.init_sigma_pos**2] * 2 + [c.init_sigma_vel**2] * 2)
-        est = Estimate(np.hstack([p, v]), np.broadcast_to(cov, (self._q, 4, 4)).copy(), float(t0))
+        est = prior_estimate(start_mean(mission, pos0, vel0), self.config, t0)
         self._start(est, k=0)
         return est
 
