@@ -363,22 +363,9 @@ def clearance_shortfall(mission: Any, routes: list[list[int]]) -> float:
     """Metres by which the closest approach of two UAVs flying their straight legs at
     ``v_max`` falls below ``d_min`` (0 when it does not; near the depot, inside
     ``d0``, separations do not count, as in GA-RF's repulsion penalty)."""
-    from hgm.sim.repulsion_penalty import separation_penalty
+    from hgm.sim.repulsion_penalty import plan_penalty
 
     if mission.uavs < 2 or mission.d_min <= 0:
         return 0.0
-    r, n = _arrays(routes, mission.n_targets)
-    dt = min(1.0, max(mission.d_min, 1.0) / (2 * mission.v_max))
-    _, min_sep = separation_penalty(r, n, mission.points, mission.v_max, mission.d_min,
-                                    mission.d0, dt)
+    _, min_sep = plan_penalty(mission, routes)
     return float(max(0.0, mission.d_min - min_sep))
-
-
-def _arrays(routes: list[list[int]], n_targets: int) -> tuple[np.ndarray, np.ndarray]:
-    """Routes as GA-RF's arrays: nodes (Q, N) (target + 1) and counts (Q,)."""
-    r = np.zeros((len(routes), n_targets), dtype=np.int64)
-    n = np.zeros(len(routes), dtype=np.int64)
-    for u, route in enumerate(routes):
-        n[u] = len(route)
-        r[u, : len(route)] = np.asarray(route, dtype=np.int64) + 1
-    return r, n

@@ -38,9 +38,10 @@ import numpy as np
 from hgm.errors import InputError
 from hgm.sim.construction import sweep_order, tsp_tour
 from hgm.sim.localsearch import local_search
+from hgm.sim.metrics import separation_step
 from hgm.sim.mission import Mission
 from hgm.sim.offspring import UNIFORMS, improve_giant, make_children
-from hgm.sim.repulsion_penalty import batch_penalty, separation_penalty
+from hgm.sim.repulsion_penalty import batch_penalty, route_arrays, separation_penalty
 
 OBJECTIVES = ("makespan", "total", "mixed")
 
@@ -191,7 +192,7 @@ class _Problem:
         self.Q, self.N = mission.uavs, mission.n_targets
         self.wa, self.wb = _weights(config)
         self.allow_empty = not config.use_all_uavs
-        self.dt = min(1.0, max(mission.d_min, 1.0) / (2 * mission.v_max))
+        self.dt = separation_step(mission)
         self.penalised = mission.d_min > 0 and config.repulsion_weight > 0 and self.Q > 1
         self.weight = config.repulsion_weight
 
@@ -223,9 +224,7 @@ class _Problem:
             seen = sorted(int(c) for r in routes for c in r)
             if seen != list(range(self.N)):
                 raise InputError("a start plan must visit every target exactly once")
-            for q, r in enumerate(routes):
-                cnt[b, q] = len(r)
-                R[b, q, : len(r)] = np.asarray(r, dtype=np.int64) + 1
+            R[b], cnt[b] = route_arrays(routes, self.N)
             local_search(R[b], cnt[b], L[b], self.D, self.wa, self.wb, self.allow_empty)
         return R, cnt, L, self.penalties(R, cnt)
 

@@ -166,17 +166,23 @@ def log_dimensionless_jerk(t: np.ndarray, pos: np.ndarray) -> float:
     return float(-np.log(duration**3 / v_peak**2 * integral))
 
 
+def separation_step(mission: Mission) -> float:
+    """Time step of the straight-leg separation check: the time to fly ``d_min / 2`` (at
+    most 1 s), so no encounter below ``d_min`` falls between samples by more than half
+    of ``d_min``."""
+    return min(1.0, max(mission.d_min, 1.0) / (2 * mission.v_max))
+
+
 def plan_metrics(mission: Mission, routes: Routes, dt: float | None = None) -> dict[str, Any]:
     """Metrics of a plan flown as straight legs at ``v_max`` (see module docstring).
 
-    ``dt`` is the time step of the separation check; by default the time to fly
-    ``d_min / 2`` (at most 1 s), so no encounter below ``d_min`` can fall between samples
-    by more than half of ``d_min``.
+    ``dt`` is the time step of the separation check, by default
+    :func:`separation_step`.
     """
     routes = check_routes(mission, routes)
     lengths = route_lengths(mission, routes)
     if dt is None:
-        dt = min(1.0, max(mission.d_min, 1.0) / (2 * mission.v_max))
+        dt = separation_step(mission)
     t, pos = sample_routes(mission, routes, dt)
     min_sep, min_clear, pair_coll, obs_coll = separations(mission, t, pos)
     return {

@@ -18,9 +18,13 @@ and equals ``plan_metrics(...)["min_separation"]`` for the same plan.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from numba import njit
+
+from hgm.sim.metrics import separation_step
 
 
 @njit(cache=True)
@@ -96,3 +100,22 @@ def batch_penalty(R: np.ndarray, cnt: np.ndarray, pts: np.ndarray, v_max: float,
     for i in range(R.shape[0]):
         out[i] = separation_penalty(R[i], cnt[i], pts, v_max, d_min, d0, dt)[0]
     return out
+
+
+def route_arrays(routes: Sequence[Sequence[int]], n_targets: int) -> tuple[np.ndarray, np.ndarray]:
+    """Routes (0-based targets per UAV) as GA-RF holds them: node ids ``R`` (Q, N)
+    (target ``i`` is node ``i + 1``, zero padded) and counts ``cnt`` (Q,)."""
+    R = np.zeros((len(routes), n_targets), dtype=np.int64)
+    cnt = np.zeros(len(routes), dtype=np.int64)
+    for q, r in enumerate(routes):
+        cnt[q] = len(r)
+        R[q, : len(r)] = np.asarray(r, dtype=np.int64) + 1
+    return R, cnt
+
+
+def plan_penalty(mission: Any, routes: Sequence[Sequence[int]]) -> tuple[float, float]:
+    """:func:`separation_penalty` of a plan (0-based routes) on the grid of
+    :func:`hgm.sim.metrics.separation_step`: (penalty, minimum separation)."""
+    R, cnt = route_arrays(routes, mission.n_targets)
+    return separation_penalty(R, cnt, mission.points, mission.v_max, mission.d_min, mission.d0,
+                              separation_step(mission))
