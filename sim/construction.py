@@ -22,7 +22,7 @@ import math
 import numpy as np
 from numba import njit
 
-from hgm.sim.localsearch import EPS, _intra, route_length
+from hgm.sim.localsearch import EPS, _intra, route_length, route_lists
 from hgm.sim.mission import Mission
 
 
@@ -181,5 +181,5 @@ def sweep_baseline(mission: Mission, starts: int | None = None,
         key = (wa * L.max() + wb * L.sum(), L.sum())
         if best is None or key < best:
             best = key
-            best_routes = [[int(x) - 1 for x in R[q, :cnt[q]]] for q in range(Q)]
+            best_routes = route_lists(R, cnt)
     return best_routes

@@ -37,11 +37,11 @@ import numpy as np
 
 from hgm.errors import InputError
 from hgm.sim.construction import sweep_order, tsp_tour
-from hgm.sim.localsearch import local_search
+from hgm.sim.localsearch import local_search, route_arrays, route_lists
 from hgm.sim.metrics import separation_step
 from hgm.sim.mission import Mission
 from hgm.sim.offspring import UNIFORMS, improve_giant, make_children
-from hgm.sim.repulsion_penalty import batch_penalty, route_arrays, separation_penalty
+from hgm.sim.repulsion_penalty import batch_penalty, separation_penalty
 
 OBJECTIVES = ("makespan", "total", "mixed")
 
@@ -232,7 +232,7 @@ class _Problem:
         return [rng.permutation(self.N) + 1 for _ in range(k)]
 
     def routes(self, pop: _Population, i: int) -> list[list[int]]:
-        return [[int(x) - 1 for x in pop.R[i, q, : pop.cnt[i, q]]] for q in range(self.Q)]
+        return route_lists(pop.R[i], pop.cnt[i])
 
 
 def _evolve(prob: _Problem, pop: _Population, rng: np.random.Generator, t0: float,
@@ -330,7 +330,7 @@ def solve(mission: Mission, config: GARFConfig | None = None, seed: int = 0,
     pop = _select(*prob.from_giants(giants), wa, wb, weight, config.population)
     pop, history, gen = _evolve(prob, pop, rng, t0, callback)
     R, cnt, L = pop.R[0], pop.cnt[0], pop.L[0]
-    routes = [[int(x) - 1 for x in R[q, :cnt[q]]] for q in range(Q)]
+    routes = route_lists(R, cnt)
     if Q > 1:
         pen, min_sep = separation_penalty(R, cnt, pts, mission.v_max, mission.d_min,
                                           mission.d0, dt)

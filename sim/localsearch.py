@@ -24,6 +24,8 @@ Neighbourhoods (first improvement, repeated to a local optimum):
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from numba import njit
 
@@ -438,3 +440,19 @@ def local_search(R: np.ndarray, cnt: np.ndarray, L: np.ndarray, D: np.ndarray,
             _locate(R, cnt, a, rid, pos)
             _locate(R, cnt, b, rid, pos)
     return moves
+
+
+def route_arrays(routes: Sequence[Sequence[int]], n_targets: int) -> tuple[np.ndarray, np.ndarray]:
+    """Routes (0-based targets per UAV) as this module holds them: ``R`` (Q, N) node ids
+    (target ``i`` is node ``i + 1``, zero padded) and ``cnt`` (Q,)."""
+    R = np.zeros((len(routes), n_targets), dtype=np.int64)
+    cnt = np.zeros(len(routes), dtype=np.int64)
+    for q, r in enumerate(routes):
+        cnt[q] = len(r)
+        R[q, : len(r)] = np.asarray(r, dtype=np.int64) + 1
+    return R, cnt
+
+
+def route_lists(R: np.ndarray, cnt: np.ndarray) -> list[list[int]]:
+    """Inverse of :func:`route_arrays`: 0-based targets per UAV."""
+    return [[int(x) - 1 for x in R[q, : cnt[q]]] for q in range(R.shape[0])]

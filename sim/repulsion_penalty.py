@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
+from hgm.sim.localsearch import route_arrays
 from hgm.sim.metrics import separation_step
 
 
@@ -100,17 +101,6 @@ def batch_penalty(R: np.ndarray, cnt: np.ndarray, pts: np.ndarray, v_max: float,
     for i in range(R.shape[0]):
         out[i] = separation_penalty(R[i], cnt[i], pts, v_max, d_min, d0, dt)[0]
     return out
-
-
-def route_arrays(routes: Sequence[Sequence[int]], n_targets: int) -> tuple[np.ndarray, np.ndarray]:
-    """Routes (0-based targets per UAV) as GA-RF holds them: node ids ``R`` (Q, N)
-    (target ``i`` is node ``i + 1``, zero padded) and counts ``cnt`` (Q,)."""
-    R = np.zeros((len(routes), n_targets), dtype=np.int64)
-    cnt = np.zeros(len(routes), dtype=np.int64)
-    for q, r in enumerate(routes):
-        cnt[q] = len(r)
-        R[q, : len(r)] = np.asarray(r, dtype=np.int64) + 1
-    return R, cnt
 
 
 def plan_penalty(mission: Any, routes: Sequence[Sequence[int]]) -> tuple[float, float]:
