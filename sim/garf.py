@@ -38,7 +38,7 @@ import numpy as np
 from hgm.errors import InputError
 from hgm.sim.construction import sweep_order, tsp_tour
 from hgm.sim.localsearch import local_search, route_arrays, route_lists
-from hgm.sim.metrics import separation_step
+from hgm.sim.metrics import check_routes, separation_step
 from hgm.sim.mission import Mission
 from hgm.sim.offspring import UNIFORMS, improve_giant, make_children
 from hgm.sim.repulsion_penalty import batch_penalty, separation_penalty
@@ -219,12 +219,7 @@ class _Problem:
         cnt = np.zeros((B, self.Q), dtype=np.int64)
         L = np.zeros((B, self.Q))
         for b, routes in enumerate(plans):
-            if len(routes) != self.Q:
-                raise InputError(f"a start plan has {len(routes)} routes for {self.Q} UAVs")
-            seen = sorted(int(c) for r in routes for c in r)
-            if seen != list(range(self.N)):
-                raise InputError("a start plan must visit every target exactly once")
-            R[b], cnt[b] = route_arrays(routes, self.N)
+            R[b], cnt[b] = route_arrays(check_routes(self.mission, routes), self.N)
             local_search(R[b], cnt[b], L[b], self.D, self.wa, self.wb, self.allow_empty)
         return R, cnt, L, self.penalties(R, cnt)
 
