@@ -33,12 +33,12 @@ lands). Replanning time: wall time of the eqs. 6 + 8 decisions per event (median
 scenario). Mean abnormality is each run's own model's score: the learned and the uniform
 operators are on different scales, so those rows are descriptive, not an outcome.
 
-Safety metrics are recomputed from the recorded trajectories (``SimResult.metrics()``
-counts a lost UAV "parked" at the depot, UAVs on the ground, and an appearing obstacle
-from t = 0): only airborne UAVs count; UAV pairs with either UAV within ``d0`` of the
-depot are skipped (the repo's convention); an appearing obstacle counts from its
-appearance; distances are minimised over the straight segment between consecutive
-samples (dt = 0.5 s), not only at the samples. A collision is a UAV pair, or a
+Safety metrics are recomputed from the recorded trajectories with the conventions of
+``SimResult.metrics()`` (only airborne, not-yet-lost UAVs count; UAV pairs with either
+UAV within ``d0`` of the depot are skipped; an appearing obstacle counts from its
+appearance), but distances are minimised over the straight segment between
+consecutive samples (dt = 0.5 s), not only at the samples, and close approaches
+within ``d0`` are counted too. A collision is a UAV pair, or a
 UAV-obstacle pair, that ever comes closer than ``d_min`` (to the boundary).
 
 A counterfactual probe wraps ``choose_motion_words`` during the runs: at every eq. 9
@@ -529,8 +529,8 @@ def main(argv: list[str] | None = None) -> int:
           f"(same routes up to UAV labels: {sum(r['same_initial_routes_relabelled'] for r in rows)}/{n}); "
           f"eq. 6/8 event decisions identical learned vs uniform-online: "
           f"{sum(r['same_event_choices_online'] for r in rows)}/{n}")
-    print("SimResult.metrics() collisions (UAV-UAV + UAV-obstacle, all samples, final obstacle set) vs "
-          "the airborne recount: " + ", ".join(
+    print("SimResult.metrics() collisions (UAV-UAV + UAV-obstacle, at the samples) vs "
+          "the segment-wise recount: " + ", ".join(
               f"{a} {sum(r[a]['repo_uav_collisions'] for r in rows)} + "
               f"{sum(r[a]['repo_obstacle_collisions'] for r in rows)} vs "
               f"{sum(r[a]['uav_collisions'] for r in rows)} + "
