@@ -9,7 +9,9 @@ and distance. Ablations show what the world model contributes:
 
 - ``aif``: the full planner (lambda = +1);
 - ``aif-uniform``: the same with uniform operators in place of the learned ones;
-- ``aif-kl-only``: abnormality only (no outcome preference);
+- ``aif-kl-only`` / ``aif-uniform-kl-only``: abnormality only (no outcome
+  preference), against the learned / a uniform reference (what the model alone
+  knows of the expert's plans);
 - ``aif-lam0`` / ``aif-lam-1``: plug-in KL / expected free energy;
 - ``aif-proposal`` / ``aif-uniform-proposal``: no refinement at all, the plan is
   the best of the proposals sampled from the learned / uniform operators and scored
@@ -78,7 +80,8 @@ class BenchConfig:
 
 
 #: (learned, uniform) variant pairs compared per mission.
-PAIRS = (("aif", "aif-uniform"), ("aif-proposal", "aif-uniform-proposal"),
+PAIRS = (("aif", "aif-uniform"), ("aif-kl-only", "aif-uniform-kl-only"),
+         ("aif-proposal", "aif-uniform-proposal"),
          ("aif-budget", "aif-uniform-budget"), ("aif", "ga-rf-matched"))
 
 
@@ -89,7 +92,9 @@ def _variants(ablations: bool, budget_starts: int = 2) -> dict[str, dict[str, An
     out: dict[str, dict[str, Any]] = {"aif": {}}
     if ablations:
         out["aif-uniform"] = {"uniform": True}
-        out["aif-kl-only"] = {"weights": Weights(time=0.0, distance=0.0, clearance=0.0, beta=1.0)}
+        kl_only = Weights(time=0.0, distance=0.0, clearance=0.0, beta=1.0)
+        out["aif-kl-only"] = {"weights": kl_only}
+        out["aif-uniform-kl-only"] = {"uniform": True, "weights": kl_only}
         out["aif-lam0"] = {"weights": Weights(lam=0.0)}
         out["aif-lam-1"] = {"weights": Weights(lam=-1.0)}
         out["aif-proposal"] = {"refine": False}

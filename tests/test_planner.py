@@ -275,6 +275,28 @@ def test_learned_proposals_beat_uniform_proposals(aif_model):
     assert (lt < ut).sum() > (lt > ut).sum()
 
 
+def test_learned_abnormality_alone_plans_far_better_than_uniform(aif_model):
+    """Abnormality only (no outcome preference, no refinement): against the learned
+    reference (8 demonstrations) 40 seeded missions (10 targets, 3 UAVs) complete >= 5 %
+    faster on average than against a uniform one (measured 7.5 %; 20 held-out missions
+    of 50 targets with the 5000-demonstration model: median ratio 0.54), and win on more
+    missions than they lose: the model alone carries the expert's structure."""
+    from hgm.inference.scoring import Weights
+    from hgm.sim.metrics import plan_metrics
+
+    wu = aif_model.uniform_like()
+    pc = PlannerConfig(seed=0, motion=False,
+                       weights=Weights(time=0.0, distance=0.0, clearance=0.0, beta=1.0))
+    learned, uniform = [], []
+    for s in range(40):
+        m = random_mission(700 + s, n_targets=10, uavs=3)
+        learned.append(plan_metrics(m, plan(m, aif_model, pc).routes)["completion_time"])
+        uniform.append(plan_metrics(m, plan(m, wu, pc).routes)["completion_time"])
+    lt, ut = np.array(learned), np.array(uniform)
+    assert lt.mean() <= 0.95 * ut.mean()
+    assert (lt < ut).sum() > (lt > ut).sum()
+
+
 def test_bench_summary_medians_intervals_and_win_shares():
     """The bench table: bootstrap interval brackets the median; win shares count missions."""
     from hgm.inference.bench import bootstrap_median, csv_text, markdown, summarise
@@ -300,7 +322,10 @@ def test_bench_pairs_learned_and_uniform_variants():
     from hgm.inference.bench import _variants, markdown, summarise
 
     names = set(_variants(True, 7))
-    assert {"aif-proposal", "aif-uniform-proposal", "aif-budget", "aif-uniform-budget"} <= names
+    assert {"aif-proposal", "aif-uniform-proposal", "aif-budget", "aif-uniform-budget",
+            "aif-kl-only", "aif-uniform-kl-only"} <= names
+    v = _variants(True, 7)
+    assert v["aif-uniform-kl-only"] == {"uniform": True, "weights": v["aif-kl-only"]["weights"]}
     assert _variants(True, 7)["aif-uniform-budget"] == {"uniform": True, "refine_top": 7,
                                                          "generations": 0}
     rows = []
