@@ -10,8 +10,9 @@ from the simple sector allocation, or from GA-RF (``--routes garf``).
 Modes: ``raw`` (potential field acting on raw measurements: the baseline),
 ``smoothed`` (fixed-lag smoother estimates, collision prediction, the smoother's
 corrected command and the safety filter), optionally ``truth`` (oracle states) and the
-ablations ``smoothed-nofilter`` (no safety filter), ``smoothed-noplan`` (no plan step)
-and ``smoothed-estonly`` (the smoother only estimates).
+ablations ``smoothed-nofilter`` (no safety filter), ``smoothed-noplan`` (no plan step),
+``smoothed-estonly`` (the smoother only estimates) and ``smoothed-noescape`` (the
+safety filter without its escape look-ahead).
 
 Reported per (Q, mode): collisions (UAV-UAV and UAV-obstacle below d_min, airborne),
 minimum separation and clearance, total path length, log dimensionless jerk, position
@@ -109,7 +110,8 @@ def run_scenario(job: dict[str, Any]) -> list[dict[str, Any]]:
     for mode in job["modes"]:
         base, _, variant = mode.partition("-")
         extra = {"": {}, "nofilter": {"safety_filter": False}, "noplan": {"use_plan": False},
-                 "estonly": {"use_plan": False, "safety_filter": False}}
+                 "estonly": {"use_plan": False, "safety_filter": False},
+                 "noescape": {"escape_horizon": 0.0}}
         if variant not in extra:
             raise InputError(f"unknown mode variant {variant!r} in {mode!r}")
         cfg = GuardConfig(mode=base, max_time=job["max_time"], **extra[variant],

@@ -50,6 +50,7 @@ import numpy as np
 from hgm.errors import InputError
 from hgm.inference.collision import collision_risk, obstacle_tracks
 from hgm.inference.detour import detour_path, fixed_circles
+from hgm.inference.escape import escape_clearance, escape_velocities
 from hgm.inference.estimator import Estimate, EstimatorConfig, prior_estimate
 from hgm.inference.sensing import Sensor, SensorConfig
 from hgm.inference.smoother import FactorGraphSmoother, PlanConfig
@@ -89,7 +90,9 @@ class GuardConfig:
     position would come closer than ``d_min + margin_sigmas * sd`` (``sd`` the
     estimate's position standard deviation) to an obstacle or another UAV is replaced by
     the least-changed admissible alternative (slower, turned by up to the heading-rate
-    limit, or a stop), see :func:`_safety_filter`.
+    limit, or a stop), see :func:`_safety_filter`; ``escape_horizon`` (s, 0: off): near
+    a dynamic obstacle the filter also keeps a way out for that long
+    (:mod:`hgm.inference.escape`).
     ``motion.dt`` is replaced by ``dt``.
     """
 
@@ -113,6 +116,7 @@ class GuardConfig:
     waypoint_radius: float = 20.0
     safety_filter: bool = True
     margin_sigmas: float = 2.0
+    escape_horizon: float = 4.0
     max_time: float | None = None
 
     def __post_init__(self) -> None:
@@ -130,6 +134,10 @@ class GuardConfig:
             raise InputError(f"guard risk_threshold must be in (0, 1), got {self.risk_threshold!r}")
         if not (isinstance(self.margin_sigmas, int | float) and 0 <= self.margin_sigmas < 100):
             raise InputError(f"guard margin_sigmas must be in [0, 100), got {self.margin_sigmas!r}")
+        if not (isinstance(self.escape_horizon, int | float) and math.isfinite(self.escape_horizon)
+                and self.escape_horizon >= 0):
+            raise InputError(f"guard escape_horizon must be a finite number >= 0, got "
+                             f"{self.escape_horizon!r}")
         if not (isinstance(self.reach_slack, int | float) and self.reach_slack >= 0):
             raise InputError(f"guard reach_slack must be non-negative, got {self.reach_slack!r}")
         if self.max_time is not None and not (self.max_time > 0 and math.isfinite(self.max_time)):
@@ -391,7 +399,8 @@ def run_guarded(mission: Mission, routes: Sequence[Sequence[int]],
         if sm is not None and cfg.safety_filter:
             sd = np.sqrt((est.cov[:, 0, 0] + est.cov[:, 1, 1]) / 2)
             v_cmd, n_safe = _safety_filter(est.pos, v_cmd, vel, flying, mission, t + dt, dt,
-                                           cfg.margin_sigmas * sd, cfg.depot_zone)
+                                           cfg.margin_sigmas * sd, cfg.depot_zone,
+                                           escape_steps=int(round(cfg.escape_horizon / dt)))
             n_filtered += n_safe
         rec["t"].append(np.asarray(t))
         rec["pos"].append(pos.copy())
@@ -431,7 +440,8 @@ def run_guarded(mission: Mission, routes: Sequence[Sequence[int]],
 
 def _safety_filter(pos: np.ndarray, v_cmd: np.ndarray, v_prev: np.ndarray, flying: np.ndarray,
                    mission: Mission, t_next: float, dt: float, margin: np.ndarray,
-                   depot_zone: float, steps: int = 3) -> tuple[np.ndarray, int]:
+                   depot_zone: float, steps: int = 3,
+                   escape_steps: int = 0) -> tuple[np.ndarray, int]:
     """Last guard on the commands, ``steps`` control steps ahead from the estimates.
 
     For each flying UAV (in order; earlier UAVs' filtered commands are used for the
@@ -441,8 +451,15 @@ def _safety_filter(pos: np.ndarray, v_cmd: np.ndarray, v_prev: np.ndarray, flyin
     fails, candidates are tried in order of preference: the command scaled by 0.5 and
     0.25; turned by +-phi_max dt at full and half speed; a stop; and, for a UAV at rest
     (heading free), full and half speed in 8 directions. The first admissible one is
-    taken, else the one with the largest clearance. Returns the commands and the number
-    of UAVs changed.
+    taken, else the one with the largest clearance.
+
+    With ``escape_steps`` > 0, a UAV whose reach over that many steps meets a dynamic
+    obstacle must also keep a way out (:mod:`hgm.inference.escape`): a command passes
+    only if, after it, some escape manoeuvre keeps ``d_min + margin`` from every
+    obstacle for ``escape_steps`` steps; the first candidate passing both tests is
+    taken (the candidates then include the first steps of the escape manoeuvres), else
+    the short-horizon admissible one whose best escape comes closest.
+    Returns the commands and the number of UAVs changed.
     """
     v = v_cmd.copy()
     ahead = t_next + dt * np.arange(steps)
@@ -469,10 +486,21 @@ def _safety_filter(pos: np.ndarray, v_cmd: np.ndarray, v_prev: np.ndarray, flyin
                 c = np.minimum(c, (d - d_min - np.hypot(margin[i], margin[others])).min(axis=1))
         return c
 
+    escape_at = _escape_watch(pos, flying, mission, t_next, dt, margin, escape_steps)
+    long_tracks = (obstacle_tracks(mission, t_next + dt * np.arange(1, escape_steps + 1))
+                   if escape_at.any() else np.zeros((0, 0, 3)))
+
+    def viability(i: int, cand: np.ndarray) -> np.ndarray:
+        if not escape_at[i]:
+            return np.full(cand.shape[0], np.inf)
+        return escape_clearance(pos[i] + dt * cand, cand, long_tracks, mission.v_max,
+                                mission.phi_max, dt, d_min, float(margin[i]))
+
     dirs = np.stack([np.cos(np.arange(8) * np.pi / 4), np.sin(np.arange(8) * np.pi / 4)], 1)
     for i in np.flatnonzero(flying).tolist():
         now = clearance(i, v[i][None])[0]
-        if now >= 0:
+        way_out = viability(i, v[i][None])[0]
+        if now >= 0 and way_out >= 0:
             continue
         cands = [0.5 * v[i], 0.25 * v[i]]
         for ang in (max_turn, -max_turn):
@@ -482,14 +510,50 @@ def _safety_filter(pos: np.ndarray, v_cmd: np.ndarray, v_prev: np.ndarray, flyin
         cands.append(np.zeros(2))
         if np.linalg.norm(v_prev[i]) < REST_SPEED:
             cands += list(mission.v_max * dirs) + list(0.5 * mission.v_max * dirs)
+        if escape_at[i]:  # the commands that start an escape manoeuvre
+            cands += list(escape_velocities(pos[i], v_prev[i], mission.v_max, mission.phi_max, dt))
         cand = np.asarray(cands)
         cl = clearance(i, cand)
+        if now >= 0 and way_out < 0:  # admissible now, but heading into a trap
+            cand = np.vstack([v[i][None], cand])
+            cl = np.concatenate([[now], cl])
+            esc = viability(i, cand)
+            ok = np.flatnonzero((cl >= 0) & (esc >= 0))
+            if ok.size:
+                pick = int(ok[0])
+            else:
+                safe = np.flatnonzero(cl >= 0)
+                pick = int(safe[np.argmax(esc[safe])])
+            if pick > 0:
+                v[i] = cand[pick]
+                changed += 1
+            continue
         ok = np.flatnonzero(cl >= 0)
+        if ok.size and escape_at[i]:
+            esc = viability(i, cand[ok])
+            good = ok[esc >= 0]
+            ok = good if good.size else ok[[int(np.argmax(esc))]]
         pick = int(ok[0]) if ok.size else int(np.argmax(cl))
         if cl[pick] > now:
             v[i] = cand[pick]
             changed += 1
     return v, changed
+
+
+def _escape_watch(pos: np.ndarray, flying: np.ndarray, mission: Mission, t_next: float,
+                  dt: float, margin: np.ndarray, steps: int) -> np.ndarray:
+    """(Q,) bool: flying UAVs a dynamic obstacle can meet within ``steps`` control steps
+    (the escape look-ahead is needed only there; static obstacles alone cannot close a
+    pocket, hovering stays clear of them)."""
+    q = pos.shape[0]
+    if steps <= 0 or not mission.dynamic_obstacles:
+        return np.zeros(q, dtype=bool)
+    n_static = len(mission.static_obstacles)
+    dyn = obstacle_tracks(mission, t_next + dt * np.arange(0, steps + 1))[n_static:]
+    reach = mission.v_max * dt * (steps + 1) + mission.d_min + margin  # (Q,)
+    d = (np.linalg.norm(pos[:, None, None] - dyn[None, :, :, :2], axis=-1)
+         - dyn[None, :, :, 2]).min(axis=(1, 2))
+    return flying & (d < reach)
 
 
 def _depot_clear(mission: Mission, t: float, clearance: float, ahead: float = 5.0) -> bool:

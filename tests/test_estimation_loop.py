@@ -126,6 +126,8 @@ def test_bad_loop_inputs() -> None:
         GuardConfig(sensor=SensorConfig(sigma=3.0))
     with pytest.raises(InputError, match="risk_threshold"):
         GuardConfig(risk_threshold=1.5)
+    with pytest.raises(InputError, match="escape_horizon"):
+        GuardConfig(escape_horizon=float("nan"))
     dyn = DynamicObstacle(20.0, ((0.0, 500.0, 700.0), (60.0, 900.0, 505.0)))
     m = Mission(depot=np.array([100.0, 500.0]), targets=np.array([[900.0, 500.0]]), uavs=1,
                 dynamic_obstacles=(dyn,))
@@ -153,3 +155,69 @@ def test_bench_motion_smoke(capsys: pytest.CaptureFixture[str]) -> None:
                      "--max-time", "15"]) == 0
     out = capsys.readouterr().out
     assert "smoothed" in out and "raw" in out
+
+
+def test_escape_manoeuvres_respect_the_limits() -> None:
+    """Every escape manoeuvre moves at most ``v_max dt`` per step and turns at most
+    ``phi_max dt`` per step; a UAV at rest may leave in any direction."""
+    from hgm.inference.escape import escape_paths, escape_velocities
+
+    dt, v_max, phi = 0.25, 20.0, 1.0
+    start = np.array([[0.0, 0.0], [10.0, 5.0]])
+    vel = np.array([[20.0, 0.0], [0.0, 0.0]])
+    paths = escape_paths(start, vel, v_max, phi, dt, steps=16)
+    assert paths.shape[:3] == (2, paths.shape[1], 16) and paths.shape[1] > 10
+    steps = np.diff(np.concatenate([np.broadcast_to(start[:, None, None], (2, paths.shape[1], 1, 2)),
+                                    paths], axis=2), axis=2)
+    speed = np.linalg.norm(steps, axis=-1)
+    assert speed.max() <= v_max * dt + 1e-9
+    moving = speed[0] > 1e-9
+    heading = np.arctan2(steps[0, ..., 1], steps[0, ..., 0])
+    first = heading[:, 0][moving[:, 0]]
+    assert np.all(np.abs(first) <= phi * dt + 1e-9)  # from heading 0, one step of turn
+    turn = np.abs(np.angle(np.exp(1j * np.diff(heading, axis=1))))
+    assert np.all(turn[moving[:, 1:] & moving[:, :-1]] <= phi * dt + 1e-9)
+    rest_dirs = np.unique(np.round(np.arctan2(steps[1, :, 0, 1], steps[1, :, 0, 0]), 6))
+    assert rest_dirs.size >= 16  # free heading at rest
+    first = escape_velocities(start[0], vel[0], v_max, phi, dt)
+    assert np.all(np.linalg.norm(first, axis=1) <= v_max + 1e-9)
+    assert np.all(np.abs(np.arctan2(first[:, 1], first[:, 0])) <= phi * dt + 1e-9)
+
+
+def test_escape_clearance_sees_a_closing_pocket() -> None:
+    """In the open a UAV has a way out; ringed by obstacles closing in, it has none."""
+    from hgm.inference.escape import escape_clearance
+
+    s = 16
+    t = np.arange(1, s + 1) * 0.25
+    far = np.zeros((1, s, 3))
+    far[0] = [500.0, 500.0, 20.0]
+    ok = escape_clearance(np.zeros((1, 2)), np.array([[20.0, 0.0]]), far, 20.0, 1.0, 0.25,
+                          10.0, 0.0)
+    assert ok[0] > 0
+    ring = []
+    for a in np.linspace(0, 2 * np.pi, 12, endpoint=False):
+        rad = np.maximum(60.0 - 10.0 * t, 25.0)  # centres close in from 60 m to 25 m
+        ring.append(np.column_stack([rad * np.cos(a), rad * np.sin(a), np.full(s, 15.0)]))
+    trapped = escape_clearance(np.zeros((1, 2)), np.array([[20.0, 0.0]]), np.stack(ring),
+                               20.0, 1.0, 0.25, 10.0, 0.0)
+    assert trapped[0] < 0
+    assert np.isinf(escape_clearance(np.zeros((1, 2)), np.zeros((1, 2)), np.zeros((0, s, 3)),
+                                     20.0, 1.0, 0.25, 10.0, 0.0)[0])
+
+
+def test_escape_look_ahead_avoids_the_pocket_a_dynamic_obstacle_closes() -> None:
+    """Acceptance scenario 179 (10 UAVs, 25 targets, 10 static + 5 dynamic obstacles): a
+    dynamic obstacle closes a pocket between two static ones (gap 14.5 m < 2 d_min) behind
+    a UAV. Without the escape look-ahead the UAV is squeezed to 6.7 m of an obstacle
+    (d_min 10 m); with it the UAV keeps d_min and every target is still reached."""
+    from hgm.sim.mission import random_mission
+
+    m = random_mission(179, n_targets=25, uavs=10, n_static_obstacles=10, n_dynamic_obstacles=5)
+    check_scenario(m)
+    routes = sector_routes(m)
+    old = flight_metrics(m, run_guarded(m, routes, GuardConfig(escape_horizon=0.0), seed=179))
+    new = flight_metrics(m, run_guarded(m, routes, GuardConfig(), seed=179))
+    assert old["obstacle_collisions"] > 0 and old["min_obstacle_clearance"] < m.d_min
+    assert new["obstacle_collisions"] == 0 and new["min_obstacle_clearance"] >= m.d_min
+    assert new["uav_collisions"] == 0 and new["targets_reached"] == m.n_targets

@@ -1,0 +1,94 @@
+"""Escape look-ahead: does a UAV keep a way out of the obstacles' predicted paths?
+
+A UAV can squeeze into a pocket that a dynamic obstacle closes behind it (a pocket
+between obstacles whose gaps are narrower than ``2 d_min``): every short-horizon check
+passes on the way in, and once inside no command keeps ``d_min``. The remedy is a
+viability test over a longer horizon: a command is *viable* when, after one control
+step with it, at least one *escape manoeuvre* keeps ``d_min + margin`` from every
+obstacle's predicted circle for ``horizon`` seconds.
+
+Escape manoeuvres respect the eq. 2 limits: a turn at a constant heading rate
+``omega`` in ``{-phi_max, -phi_max/2, 0, phi_max/2, phi_max}`` held for a quarter, half
+or the whole horizon and then straight flight, at ``v_max`` or ``v_max / 2``, plus
+hovering; a UAV (nearly) at rest may leave in any of 16 directions. Positions are
+integrated at the control step, the obstacles' circles come from their known paths
+(:func:`hgm.inference.collision.obstacle_tracks`), as in the one-step safety filter.
+Other UAVs are left to the short-horizon filter: they manoeuvre too, and holding their
+velocity for seconds would see conflicts that never happen.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: Below this speed (m/s) a UAV's heading is free (it can turn on the spot).
+REST_SPEED = 0.5
+#: Heading rates as fractions of ``phi_max``.
+_RATES = (-1.0, -0.5, 0.0, 0.5, 1.0)
+#: How long the turn is held, as fractions of the horizon (straight flight after).
+_HOLDS = (0.25, 0.5, 1.0)
+#: Escape speeds as fractions of ``v_max``.
+_SPEEDS = (1.0, 0.5)
+_FREE_DIRECTIONS = 16
+
+
+def escape_paths(start: np.ndarray, velocity: np.ndarray, v_max: float, phi_max: float,
+                 dt: float, steps: int) -> np.ndarray:
+    """Positions (C, E, steps, 2) of every escape manoeuvre from each start state.
+
+    ``start`` (C, 2) positions and ``velocity`` (C, 2) velocities (the heading; free
+    when slower than :data:`REST_SPEED`); position ``j`` is ``j + 1`` control steps on.
+    """
+    start = np.asarray(start, dtype=float)
+    velocity = np.asarray(velocity, dtype=float)
+    c = start.shape[0]
+    heading = np.arctan2(velocity[:, 1], velocity[:, 0])  # (C,)
+    at_rest = np.linalg.norm(velocity, axis=1) < REST_SPEED
+    j = np.arange(1, steps + 1, dtype=float)  # (S,)
+    # turning manoeuvres: heading change after step j, per (rate, hold)
+    turns = []
+    for rate in _RATES:
+        for hold in (_HOLDS if rate != 0.0 else (1.0,)):
+            turns.append(rate * phi_max * dt * np.minimum(j, max(1.0, hold * steps)))
+    dtheta = np.asarray(turns)  # (M, S)
+    free = 2 * np.pi * np.arange(_FREE_DIRECTIONS) / _FREE_DIRECTIONS  # (F,)
+    m, f = dtheta.shape[0], free.size
+    width = max(m, f)
+    # headings (C, width, S): turning manoeuvres, or free directions for UAVs at rest
+    # (padded by repeating the last manoeuvre / direction, which changes no minimum)
+    turn_h = heading[:, None, None] + np.pad(dtheta, ((0, width - m), (0, 0)), mode="edge")[None]
+    free_h = np.broadcast_to(np.pad(free, (0, width - f), mode="edge")[None, :, None],
+                             (c, width, steps))
+    theta = np.where(at_rest[:, None, None], free_h, turn_h)
+    unit = np.stack([np.cos(theta), np.sin(theta)], axis=-1)  # (C, width, S, 2)
+    paths = [start[:, None, None, :] + dt * v_max * s * np.cumsum(unit, axis=2) for s in _SPEEDS]
+    hover = np.broadcast_to(start[:, None, None, :], (c, 1, steps, 2))
+    return np.concatenate([*paths, hover], axis=1)
+
+
+def escape_velocities(position: np.ndarray, velocity: np.ndarray, v_max: float,
+                      phi_max: float, dt: float) -> np.ndarray:
+    """First-step velocities (E, 2) of the escape manoeuvres from one state: the
+    commands that start them (within the heading-rate limit of ``velocity``)."""
+    p = np.asarray(position, dtype=float).reshape(1, 2)
+    first = escape_paths(p, np.asarray(velocity, dtype=float).reshape(1, 2), v_max, phi_max,
+                         dt, 1)[0, :, 0]
+    return np.unique(np.round((first - p) / dt, 9), axis=0)
+
+
+def escape_clearance(start: np.ndarray, velocity: np.ndarray, tracks: np.ndarray,
+                     v_max: float, phi_max: float, dt: float, d_min: float,
+                     margin: float) -> np.ndarray:
+    """Best escape's worst clearance (C,): ``max`` over manoeuvres of ``min`` over steps
+    and obstacles of ``distance - radius - d_min - margin``. Viable where >= 0.
+
+    ``tracks`` (K, S, 3): obstacle circles at the ``S`` times after the start state
+    (``+inf`` when there is no obstacle).
+    """
+    start = np.asarray(start, dtype=float)
+    if tracks.shape[0] == 0:
+        return np.full(start.shape[0], np.inf)
+    paths = escape_paths(start, velocity, v_max, phi_max, dt, tracks.shape[1])  # (C,E,S,2)
+    d = (np.linalg.norm(paths[:, :, None] - tracks[None, None, :, :, :2], axis=-1)
+         - tracks[None, None, :, :, 2])  # (C, E, K, S)
+    return (d.min(axis=(2, 3)) - d_min - margin).max(axis=1)
