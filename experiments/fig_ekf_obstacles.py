@@ -139,7 +139,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 2
     met = draw(m, f, a.output)
-    print(f"wrote {a.output}: collisions {met['collisions']}, position RMSE "
+    print(f"wrote {a.output}: collisions {met['collisions']}, targets reached "
+          f"{met['targets_reached']}/{m.n_targets}, position RMSE "
           f"{met['position_rmse']:.2f} m (measurements {met['measurement_rmse']:.2f} m)")
     return 0
 
