@@ -50,7 +50,7 @@ import numpy as np
 from hgm.errors import InputError
 from hgm.inference.collision import collision_risk, obstacle_tracks
 from hgm.inference.detour import detour_path, fixed_circles
-from hgm.inference.escape import escape_clearance, escape_velocities
+from hgm.inference.escape import REST_SPEED, escape_clearance, escape_velocities
 from hgm.inference.estimator import Estimate, EstimatorConfig, prior_estimate
 from hgm.inference.sensing import Sensor, SensorConfig
 from hgm.inference.smoother import FactorGraphSmoother, PlanConfig
@@ -62,8 +62,6 @@ from hgm.sim.potential import obstacle_potential, uav_potential
 log = logging.getLogger(__name__)
 
 MODES = ("smoothed", "raw", "truth")
-#: Below this speed (m/s) a UAV's heading is free (it can turn on the spot).
-REST_SPEED = 0.5
 
 
 @dataclass(frozen=True)
