@@ -16,7 +16,9 @@ Groups:
 Every group carries the attrs ``schema``, ``schema_version``; ``constant_data`` also
 holds ``symbolizer_config``, ``fit_config``, ``info`` and ``levels`` (JSON).
 :func:`load_model` validates all of it and raises :class:`InputError` on a file of
-the wrong kind, version or shape; nothing is ever written by loading.
+the wrong kind, version or shape, or with impossible values (non-finite symbolizer
+arrays; operator samples that are not probability rows, negative counts, non-positive
+prior: see :class:`~hgm.world_model.Level`); nothing is ever written by loading.
 """
 
 from __future__ import annotations
@@ -146,6 +148,11 @@ def model_from_idata(idata: Any, source: str = "model") -> WorldModel:
         cfg = config_from_json(json.loads(const.attrs["symbolizer_config"]))
         arrays = {k: np.asarray(const[f"symbolizer_{k}"].values, dtype=np.float64)
                   for k in _SYMBOLIZER_ARRAYS}
+        bad = [k for k, a in arrays.items() if not np.all(np.isfinite(a))]
+        if bad:
+            raise InputError(f"symbolizer_{bad[0]} holds non-finite values")
+        if not np.all(arrays["feature_std"] > 0):
+            raise InputError("symbolizer_feature_std must be positive")
         levels_meta = json.loads(const.attrs["levels"])
         sym = Symbolizer(cfg, **arrays)
         post, obs = idata.posterior, idata.observed_data

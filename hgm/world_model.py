@@ -22,6 +22,8 @@ from hgm.letters import MissionGeometry, city_letters, mission_geometry
 from hgm.symbolizer import RouteState, Segments, Symbolizer, motion_segments, step_clearance
 
 LEVELS = ("mission", "route", "motion")
+#: Largest accepted deviation from 1 of a sampled operator row's sum (float32 samples).
+ROW_SUM_TOL = 1e-3
 
 
 @dataclass(frozen=True, eq=False)
@@ -31,6 +33,9 @@ class Level:
     counts (C, K); prior (C, K) posterior-mean pseudo-counts ``E[alpha] beta_c``;
     samples (S, C, K) float32.
     ``concentration = prior + counts`` is the closed-form Dirichlet posterior of each row.
+    Construction checks the shapes, that counts are finite and non-negative, the prior
+    finite and positive, and every sample row a probability vector (entries in [0, 1]
+    summing to 1 within :data:`ROW_SUM_TOL`); InputError naming the variable otherwise.
     """
 
     name: str
@@ -46,11 +51,24 @@ class Level:
         c, k = math.prod(self.context_shape), len(self.symbols)
         if self.counts.shape != (c, k):
             raise InputError(f"{self.name} counts have shape {self.counts.shape}, expected {(c, k)}")
-        if self.prior.shape != (c, k) or not np.all(self.prior > 0):
-            raise InputError(f"{self.name} prior must be ({c}, {k}) positive pseudo-counts")
+        if not np.all((self.counts >= 0) & (self.counts < np.inf)):
+            raise InputError(f"{self.name} counts (counts_{self.name}) must be finite and "
+                             f"non-negative")
+        if self.prior.shape != (c, k) or not np.all((self.prior > 0) & (self.prior < np.inf)):
+            raise InputError(f"{self.name} prior (prior_{self.name}) must be ({c}, {k}) positive "
+                             f"finite pseudo-counts")
         if self.samples.ndim != 3 or self.samples.shape[1:] != (c, k):
             raise InputError(f"{self.name} samples have shape {self.samples.shape}, "
                              f"expected (S, {c}, {k})")
+        s = self.samples
+        if not np.all((s >= 0) & (s <= 1)):  # also false for NaN
+            what = "NaN" if np.isnan(s).any() else "values outside [0, 1]"
+            raise InputError(f"{self.name} operator samples (theta_{self.name}) hold {what}")
+        off = np.abs(s.sum(-1, dtype=np.float64) - 1.0) > ROW_SUM_TOL
+        if off.any():
+            i, row = (int(v) for v in np.argwhere(off)[0])
+            raise InputError(f"{self.name} operator samples (theta_{self.name}): row {row} of "
+                             f"sample {i} does not sum to 1")
 
     @property
     def n_contexts(self) -> int:

@@ -11,7 +11,9 @@ On disk a mission is JSON. The minimal file is
 ``{"depot": [x, y], "targets": [[x, y], ...], "uavs": Q}``; every other field has
 a default (see :data:`DEFAULTS`). Unknown keys, wrong types, non-finite numbers,
 targets outside the area, duplicate targets and impossible limits are rejected
-with :class:`~hgm.errors.InputError`.
+with :class:`~hgm.errors.InputError`, and so are values outside the supported
+ranges (:data:`RANGES`, :data:`MAX_COORDINATE`, :data:`MAX_TIME`,
+:data:`MAX_CROSSING_TIME`).
 """
 
 from __future__ import annotations
@@ -40,6 +42,30 @@ DEFAULTS: dict[str, Any] = {
     "static_obstacles": (),
     "dynamic_obstacles": (),
 }
+
+#: Supported range ``(low, high, unit)``, bounds included, of the scalar fields, the
+#: area's sides and obstacle radii (``area``, ``k_att`` and radii must moreover be
+#: positive). Generous for real UAV missions; they keep every derived quantity
+#: (potentials, horizons, numbers of time steps) finite and bounded.
+RANGES: dict[str, tuple[float, float, str]] = {
+    "area": (0.0, 1.0e5, "m"),
+    "altitude": (0.0, 1.0e5, "m"),
+    "v_max": (0.1, 1.0e3, "m/s"),
+    "phi_max": (1.0e-3, 100.0, "rad/s"),
+    "d_min": (0.0, 1.0e4, "m"),
+    "d0": (0.1, 1.0e4, "m"),
+    "k_att": (0.0, 1.0e6, ""),
+    "k_rep": (0.0, 1.0e12, ""),
+    "radius": (0.0, 1.0e5, "m"),
+}
+#: Largest ``|x|``, ``|y|`` (m) of an obstacle centre or a dynamic obstacle's waypoint
+#: (obstacles may lie partly or wholly outside the area).
+MAX_COORDINATE = 1.0e7
+#: Largest ``|t|`` (s) of a dynamic obstacle's waypoint.
+MAX_TIME = 1.0e7
+#: Longest time (s) to fly the area's diagonal at ``v_max``: bounds the horizons and the
+#: numbers of time steps of plans and flights.
+MAX_CROSSING_TIME = 1.0e5
 
 _REQUIRED = ("depot", "targets", "uavs")
 _KNOWN = set(_REQUIRED) | set(DEFAULTS)
@@ -164,10 +190,18 @@ def _is_number(x: Any) -> bool:
     return isinstance(x, int | float) and not isinstance(x, bool)
 
 
+def _float(value: Any, key: str) -> float:
+    """``float(value)``, with an InputError for an integer too large for a float."""
+    try:
+        return float(value)
+    except OverflowError:
+        raise InputError(f"mission field {key!r} holds a number too large to represent") from None
+
+
 def _number(value: Any, key: str) -> float:
     if not _is_number(value):
         raise InputError(f"mission field {key!r} must be a number, got {type(value).__name__}")
-    v = float(value)
+    v = _float(value, key)
     if not math.isfinite(v):
         raise InputError(f"mission field {key!r} is not finite ({value})")
     return v
@@ -182,7 +216,7 @@ def _points(value: Any, key: str) -> np.ndarray:
             raise InputError(f"mission field {key!r}: entry {i} must be an [x, y] pair")
         if not all(_is_number(c) or isinstance(c, np.floating | np.integer) for c in p):
             raise InputError(f"mission field {key!r}: entry {i} must hold two numbers")
-        rows.append([float(p[0]), float(p[1])])
+        rows.append([_float(p[0], f"{key}[{i}]"), _float(p[1], f"{key}[{i}]")])
     return np.asarray(rows, dtype=float).reshape(-1, 2)
 
 
@@ -234,6 +268,14 @@ def _dynamic(value: Any) -> tuple[DynamicObstacle, ...]:
     return tuple(out)
 
 
+def check_range(value: float, what: str, key: str) -> None:
+    """InputError unless ``value`` lies in the supported range ``RANGES[key]``."""
+    lo, hi, unit = RANGES[key]
+    if not lo <= value <= hi:
+        raise InputError(f"{what} must be in [{lo:g}, {hi:g}]{' ' + unit if unit else ''} "
+                         f"(the supported range), got {value:g}")
+
+
 def _validate(m: Mission) -> None:
     """Check a constructed mission for consistency; raise InputError naming the problem."""
     if m.depot.shape != (2,):
@@ -267,6 +309,14 @@ def _validate(m: Mission) -> None:
     for key in ("altitude", "d_min", "k_rep"):
         if getattr(m, key) < 0:
             raise InputError(f"mission field {key!r} must be non-negative, got {getattr(m, key)}")
+    for key in ("altitude", "v_max", "phi_max", "d_min", "d0", "k_att", "k_rep"):
+        check_range(getattr(m, key), f"mission field {key!r}", key)
+    check_range(max(w, h), "mission field 'area' (each side)", "area")
+    crossing = math.hypot(w, h) / m.v_max
+    if crossing > MAX_CROSSING_TIME:
+        raise InputError(f"mission area diagonal takes {crossing:.3g} s to fly at v_max = {m.v_max:g} "
+                         f"m/s; at most {MAX_CROSSING_TIME:g} s is supported (raise v_max or "
+                         f"shrink the area)")
     if m.d_min >= m.d0 and m.d_min > 0:
         raise InputError(f"mission d_min ({m.d_min}) must be below the safety distance d0 ({m.d0})")
     if not (0 <= m.depot[0] <= w and 0 <= m.depot[1] <= h):
@@ -287,7 +337,11 @@ def _validate(m: Mission) -> None:
     for i, so in enumerate(m.static_obstacles):
         if not (so.radius > 0 and math.isfinite(so.radius)):
             raise InputError(f"static obstacle {i} must have a positive radius")
-        c = np.asarray(so.center)
+        check_range(so.radius, f"static obstacle {i} radius", "radius")
+        c = np.asarray(so.center, dtype=float)
+        if not np.all(np.abs(c) <= MAX_COORDINATE):
+            raise InputError(f"static obstacle {i} centre {c.tolist()} is beyond the supported "
+                             f"|x|, |y| <= {MAX_COORDINATE:g} m")
         if np.linalg.norm(m.depot - c) <= so.radius:
             raise InputError(f"static obstacle {i} covers the depot")
         inside = np.flatnonzero(np.linalg.norm(m.targets - c, axis=1) <= so.radius)
@@ -296,6 +350,14 @@ def _validate(m: Mission) -> None:
     for i, o in enumerate(m.dynamic_obstacles):
         if not (o.radius > 0 and math.isfinite(o.radius)):
             raise InputError(f"dynamic obstacle {i} must have a positive radius")
+        check_range(o.radius, f"dynamic obstacle {i} radius", "radius")
+        w_ = np.asarray(o.waypoints, dtype=float).reshape(-1, 3)
+        far = np.flatnonzero(~(np.abs(w_[:, 1:]) <= MAX_COORDINATE).all(1)
+                             | ~(np.abs(w_[:, 0]) <= MAX_TIME))
+        if far.size:
+            raise InputError(f"dynamic obstacle {i}: waypoint {int(far[0])} {w_[far[0]].tolist()} "
+                             f"is beyond the supported |t| <= {MAX_TIME:g} s, |x|, |y| <= "
+                             f"{MAX_COORDINATE:g} m")
         times = [wp[0] for wp in o.waypoints]
         if any(b <= a for a, b in zip(times, times[1:], strict=False)):
             raise InputError(f"dynamic obstacle {i}: waypoint times must increase")

@@ -30,8 +30,11 @@ A scenario is a TOML file::
 
 Validation (:func:`load_scenario`): unknown keys or kinds, events out of time order,
 times outside ``[0, horizon]``, positions outside the area, an obstacle covering the
-depot or a target, a UAV lost twice or all UAVs lost are rejected with a one-line
-:class:`~hgm.errors.InputError`.
+depot or a target, a new target inside an obstacle (the mission's or one that appeared
+earlier), a UAV lost twice or all UAVs lost are rejected with a one-line
+:class:`~hgm.errors.InputError`. The integers of ``random = {...}`` must be integers
+(not floats or strings): ``seed >= 0``, ``1 <= uavs <= targets <=``
+:data:`MAX_RANDOM_TARGETS`, obstacle counts in ``0..``:data:`MAX_RANDOM_OBSTACLES`.
 """
 
 from __future__ import annotations
@@ -45,14 +48,21 @@ from typing import Any
 import numpy as np
 
 from hgm.errors import InputError
-from hgm.sim.mission import Mission, load_mission, mission_from_dict, random_mission
+from hgm.sim.mission import Mission, check_range, load_mission, mission_from_dict, random_mission
 
 KINDS = ("new_target", "obstacle", "uav_lost")
+#: Largest ``targets`` (and ``uavs``) of a ``random`` mission.
+MAX_RANDOM_TARGETS = 10_000
+#: Largest ``static_obstacles`` / ``dynamic_obstacles`` of a ``random`` mission.
+MAX_RANDOM_OBSTACLES = 1_000
 ESTIMATORS = ("none", "kalman", "gtsam")
 _TOP = {"name", "horizon", "dt", "record_every", "seed", "estimator", "mission", "events"}
 _EVENT_KEYS = {"new_target": {"position"}, "obstacle": {"center", "radius"}, "uav_lost": {"uav"}}
-_RANDOM_KEYS = {"seed", "targets", "uavs", "static_obstacles", "dynamic_obstacles",
-                "distribution"}
+#: Integer keys of ``[mission] random = {...}`` and their ranges (None: unbounded).
+_RANDOM_INTS: dict[str, tuple[int, int | None]] = {
+    "seed": (0, None), "targets": (1, MAX_RANDOM_TARGETS), "uavs": (1, MAX_RANDOM_TARGETS),
+    "static_obstacles": (0, MAX_RANDOM_OBSTACLES), "dynamic_obstacles": (0, MAX_RANDOM_OBSTACLES)}
+_RANDOM_KEYS = {*_RANDOM_INTS, "distribution"}
 
 
 @dataclass(frozen=True)
@@ -95,10 +105,28 @@ class Scenario:
         _check(self)
 
 
+def _show(v: Any) -> str:
+    """``repr(v)``, shortened to 40 characters (a huge integer is a valid TOML value)."""
+    r = "a huge integer" if isinstance(v, int) and v.bit_length() > 100 else repr(v)
+    return r if len(r) <= 40 else r[:37] + "..."
+
+
 def _num(v: Any, what: str) -> float:
-    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-        raise InputError(f"scenario {what} must be a finite number, got {v!r}")
-    return float(v)
+    try:
+        f = math.inf if isinstance(v, bool) or not isinstance(v, int | float) else float(v)
+    except OverflowError:  # an integer too large for a float
+        f = math.inf
+    if not math.isfinite(f):
+        raise InputError(f"scenario {what} must be a finite number, got {_show(v)}")
+    return f
+
+
+def _int(v: Any, what: str, lo: int, hi: int | None = None) -> int:
+    """``v`` if it is an integer (not a bool) in ``[lo, hi]``, else a one-line InputError."""
+    if isinstance(v, bool) or not isinstance(v, int) or v < lo or (hi is not None and v > hi):
+        bound = f">= {lo}" if hi is None else f"in {lo}..{hi}"
+        raise InputError(f"scenario {what} must be an integer {bound}, got {_show(v)}")
+    return v
 
 
 def _pair(v: Any, what: str) -> tuple[float, float]:
@@ -113,10 +141,8 @@ def _check(s: Scenario) -> None:
         raise InputError(f"scenario horizon must be positive, got {s.horizon}")
     if not (0 < s.dt <= 5.0):
         raise InputError(f"scenario dt must be in (0, 5] s, got {s.dt}")
-    if isinstance(s.record_every, bool) or not isinstance(s.record_every, int) or s.record_every < 1:
-        raise InputError(f"scenario record_every must be an integer >= 1, got {s.record_every!r}")
-    if isinstance(s.seed, bool) or not isinstance(s.seed, int) or s.seed < 0:
-        raise InputError(f"scenario seed must be an integer >= 0, got {s.seed!r}")
+    _int(s.record_every, "record_every", 1)
+    _int(s.seed, "seed", 0)
     if s.estimator not in ESTIMATORS:
         raise InputError(f"scenario estimator must be one of {', '.join(ESTIMATORS)}, "
                          f"got {s.estimator!r}")
@@ -124,6 +150,9 @@ def _check(s: Scenario) -> None:
     last = -math.inf
     lost: set[int] = set()
     targets = [tuple(t) for t in m.targets.tolist()]
+    # (centre, radius, name) of every obstacle present so far, the mission's first
+    obstacles = [(np.asarray(o.center), o.radius, f"static obstacle {k} of the mission")
+                 for k, o in enumerate(m.static_obstacles)]
     for i, e in enumerate(s.events):
         if e.kind not in KINDS:
             raise InputError(f"scenario event {i}: unknown kind {e.kind!r} "
@@ -142,16 +171,22 @@ def _check(s: Scenario) -> None:
         if e.kind == "new_target":
             if tuple(e.position) in targets:  # type: ignore[arg-type]
                 raise InputError(f"scenario event {i}: the new target duplicates a target")
+            for c, r, name in obstacles:
+                if np.linalg.norm(np.asarray(e.position) - c) <= r:
+                    raise InputError(f"scenario event {i} (new_target at t = {e.time} s): "
+                                     f"position [{x}, {y}] lies inside {name}")
             targets.append(tuple(e.position))  # type: ignore[arg-type]
         elif e.kind == "obstacle":
             r = float(e.radius)  # type: ignore[arg-type]
             if not r > 0:
                 raise InputError(f"scenario event {i}: obstacle radius must be positive")
+            check_range(r, f"scenario event {i}: obstacle radius", "radius")
             c = np.asarray(e.position)
             if np.linalg.norm(m.depot - c) <= r:
                 raise InputError(f"scenario event {i}: the obstacle covers the depot")
             if np.any(np.linalg.norm(np.asarray(targets) - c, axis=1) <= r):
                 raise InputError(f"scenario event {i}: the obstacle covers a target")
+            obstacles.append((c, r, f"the obstacle of event {i} (t = {e.time} s)"))
         else:
             u = e.uav
             if isinstance(u, bool) or not isinstance(u, int) or not 0 <= u < m.uavs:
@@ -180,10 +215,12 @@ def _mission(data: Any, base: Path) -> Mission:
         for key in ("seed", "targets", "uavs"):
             if key not in r:
                 raise InputError(f"scenario mission.random needs {key!r}")
-        return random_mission(int(r["seed"]), int(r["targets"]), int(r["uavs"]),
-                              n_static_obstacles=int(r.get("static_obstacles", 0)),
-                              n_dynamic_obstacles=int(r.get("dynamic_obstacles", 0)),
-                              distribution=str(r.get("distribution", "uniform")))
+        n = {key: _int(r.get(key, 0), f"mission.random {key!r}", lo, hi)
+             for key, (lo, hi) in _RANDOM_INTS.items()}
+        return random_mission(n["seed"], n["targets"], n["uavs"],
+                              n_static_obstacles=n["static_obstacles"],
+                              n_dynamic_obstacles=n["dynamic_obstacles"],
+                              distribution=r.get("distribution", "uniform"))
     return mission_from_dict(data, source="scenario [mission]")
 
 
@@ -251,6 +288,6 @@ def load_scenario(path: str | Path) -> Scenario:
         raise InputError(f"cannot read scenario file {p}: {exc}") from None
     try:
         data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
+    except ValueError as exc:  # TOMLDecodeError, or an integer of more than 4300 digits
         raise InputError(f"scenario file {p} is not valid TOML ({exc})") from None
     return scenario_from_dict(data, p.parent)

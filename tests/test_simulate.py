@@ -74,7 +74,8 @@ def test_cli_simulate_writes_outputs_and_refuses_overwrite(aif_model_file, tmp_p
                    'uavs = 2 }\n[[events]]\ntime = 10.0\nkind = "new_target"\n'
                    'position = [900.0, 900.0]\n')
     out = tmp_path / "run"
-    args = ["simulate", str(scn), "--model", str(aif_model_file), "-o", str(out)]
+    args = ["simulate", str(scn), "--model", str(aif_model_file), "-o", str(out),
+            "--allow-unseen"]  # 2 UAVs: a mission context the 3-UAV test model never saw
     assert main(args) == 0
     for name in ("metrics.json", "trajectories.npz", "abnormality.csv", "trajectories.png",
                  "abnormality.png", "animation.gif"):
