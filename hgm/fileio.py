@@ -12,11 +12,22 @@ import contextlib
 import json
 import os
 import tempfile
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
 from hgm.errors import InputError
+
+
+def check_parent_dir(path: str | os.PathLike[str]) -> Path:
+    """The directory ``path`` would be written into exists and is a directory; return ``path``."""
+    p = Path(path)
+    parent = p.parent if str(p.parent) else Path(".")
+    if not parent.exists():
+        raise InputError(f"directory {parent} does not exist")
+    if not parent.is_dir():
+        raise InputError(f"{parent} is not a directory, so {p} cannot be written")
+    return p
 
 
 def check_writable(path: str | os.PathLike[str], force: bool) -> Path:
@@ -26,44 +37,85 @@ def check_writable(path: str | os.PathLike[str], force: bool) -> Path:
         raise InputError(f"{p} is a directory, not a file")
     if p.exists() and not force:
         raise InputError(f"{p} exists; pass --force to overwrite it")
-    parent = p.parent if str(p.parent) else Path(".")
-    if not parent.exists():
-        raise InputError(f"directory {parent} does not exist")
-    return p
+    return check_parent_dir(p)
 
 
 def check_output_dir(
-    path: str | os.PathLike[str], outputs: Iterable[str] | None, force: bool
+    path: str | os.PathLike[str], outputs: Iterable[str] | None, force: bool,
+    dirs: Iterable[str] = (),
 ) -> Path:
     """Check an output directory before any work: it is a directory or can be made
-    (its parent exists), and none of ``outputs`` (names inside it) exists unless
-    ``force``. With ``outputs=None`` an existing directory itself needs ``force``."""
+    (its parent exists), and none of ``outputs`` (file names inside it) or ``dirs``
+    (sub-directory names) exists unless ``force``. With ``outputs=None`` an existing
+    directory itself needs ``force``. Even with ``force`` every named output that
+    exists must be of its kind: a file name must not be a directory, a sub-directory
+    name must be a directory (else writing would fail only after the work)."""
     out = Path(path)
     if out.exists() and not out.is_dir():
         raise InputError(f"{out} exists and is not a directory")
-    parent = out.parent if str(out.parent) else Path(".")
-    if not parent.exists():
-        raise InputError(f"directory {parent} does not exist")
-    if out.exists() and not force:
+    check_parent_dir(out)
+    if not out.exists():
+        return out
+    files, subdirs = list(outputs or ()), list(dirs)
+    for name in subdirs:
+        if (out / name).exists() and not (out / name).is_dir():
+            raise InputError(f"{out / name} exists and is not a directory; remove it or choose "
+                             f"another output directory")
+    for name in files:
+        if (out / name).is_dir():
+            raise InputError(f"{out / name} is a directory, not a file; remove it or choose "
+                             f"another output directory")
+    if not force:
         if outputs is None:
             raise InputError(f"{out} exists; pass --force to write into it")
-        for name in outputs:
+        for name in files + subdirs:
             if (out / name).exists():
                 raise InputError(f"{out / name} exists; pass --force to overwrite it")
     return out
+
+
+def check_distinct(inputs: Mapping[str, str | os.PathLike[str] | None],
+                   outputs: Mapping[str, str | os.PathLike[str] | None]
+                   | Iterable[str | os.PathLike[str]]) -> None:
+    """Refuse an output that is one of the inputs or another output, before any work.
+
+    ``inputs`` maps a description (``"mission"``) to a path, ``outputs`` likewise
+    (``"--png output"``) or is a plain list of paths (each described as "output");
+    ``None`` paths are skipped. Paths are compared as files (links and ``..``
+    resolved), so ``-o mission.json`` with input ``./mission.json`` is caught.
+    """
+    pairs = outputs.items() if isinstance(outputs, Mapping) else (("output", p) for p in outputs)
+    ins = [(what, Path(p)) for what, p in inputs.items() if p is not None]
+    outs = [(what, Path(p)) for what, p in pairs if p is not None]
+    for i, (what, p) in enumerate(outs):
+        for in_what, q in ins:
+            if _same_file(p, q):
+                raise InputError(f"{what} {p} is the same file as the input {in_what} {q}")
+        for other_what, q in outs[:i]:
+            if _same_file(p, q):
+                raise InputError(f"{what} {p} is the same file as the {other_what} {q}")
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        return os.path.samefile(a, b)
+    except OSError:  # one does not exist (yet): compare the paths
+        return a.resolve() == b.resolve()
 
 
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike[str], suffix: str = "") -> Iterator[Path]:
     """Yield a temporary path beside ``path``; rename it over ``path`` on success.
 
-    On any exception the temporary file is removed and ``path`` is untouched.
+    On any exception the temporary file is removed and ``path`` is untouched; while it
+    exists it is listed for :func:`remove_pending` (the interrupt handler's cleanup).
     """
     target = Path(path)
     directory = target.parent if str(target.parent) else Path(".")
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=suffix + ".tmp", dir=directory)
     os.close(fd)
     tmp_path = Path(tmp)
+    _PENDING.add(tmp_path)
     os.chmod(tmp_path, 0o666 & ~_umask())  # mkstemp makes 0600; give the usual file mode
     try:
         yield tmp_path
@@ -72,6 +124,21 @@ def atomic_path(path: str | os.PathLike[str], suffix: str = "") -> Iterator[Path
         with contextlib.suppress(FileNotFoundError):
             tmp_path.unlink()
         raise
+    finally:
+        _PENDING.discard(tmp_path)
+
+
+#: Temporary files of :func:`atomic_path` not yet renamed or removed.
+_PENDING: set[Path] = set()
+
+
+def remove_pending() -> None:
+    """Remove every temporary file :func:`atomic_path` has not renamed yet (for a
+    process about to exit without unwinding, e.g. on an interrupt)."""
+    for tmp in list(_PENDING):
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        _PENDING.discard(tmp)
 
 
 def _umask() -> int:
@@ -106,3 +173,5 @@ def read_json(path: str | os.PathLike[str], what: str = "file") -> Any:
         return json.loads(text)
     except json.JSONDecodeError as exc:
         raise InputError(f"{what} {p} is not valid JSON (line {exc.lineno}: {exc.msg})") from None
+    except ValueError as exc:  # e.g. an integer literal of more than 4300 digits
+        raise InputError(f"{what} {p} holds a value that cannot be read: {exc}") from None

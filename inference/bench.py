@@ -36,9 +36,8 @@ re-solving the whole N + 1 mission from scratch with GA-RF.
 
 from __future__ import annotations
 
-import json
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -46,6 +45,7 @@ from typing import Any
 import numpy as np
 
 from hgm.errors import InputError
+from hgm.fileio import read_json
 from hgm.sim.metrics import plan_metrics
 from hgm.sim.mission import Mission, mission_from_dict, random_mission
 
@@ -73,8 +73,9 @@ class BenchConfig:
             raise InputError("bench needs at least one size, one seed and one UAV")
         if any(n < self.uavs for n in self.sizes):
             raise InputError("bench sizes must be at least the number of UAVs")
-        if self.ortools_seconds < 0:
-            raise InputError("OR-Tools time limit must be >= 0")
+        if not 0 <= self.ortools_seconds < float("inf"):  # also refuses NaN
+            raise InputError(f"OR-Tools time limit must be a finite number >= 0, "
+                             f"got {self.ortools_seconds!r}")
         if isinstance(self.budget_starts, bool) or self.budget_starts < 1:
             raise InputError(f"bench budget_starts must be an integer >= 1, got {self.budget_starts!r}")
 
@@ -313,27 +314,54 @@ def csv_text(summary: dict[str, Any]) -> str:
 
 
 def mtsplib_missions(directory: str | Path) -> list[tuple[str, Mission, float]]:
-    """(name, mission, best known longest tour) of the benchmark instances."""
+    """(name, mission, best known longest tour) of the benchmark instances in ``directory``.
+
+    ``best.json`` maps each instance name to an object with ``best`` (the best known
+    longest tour); the instance itself is the mission file ``<name>.json``. Every file
+    is read and validated here, so a broken directory fails before any planning, with
+    one line naming the file.
+    """
     d = Path(directory)
+    if not d.is_dir():
+        raise InputError(f"mtsplib directory {d} " + ("is not a directory" if d.exists()
+                                                      else "not found"))
     best_file = d / "best.json"
-    if not best_file.exists():
-        raise InputError(f"{best_file} not found")
-    best = json.loads(best_file.read_text())
+    best = read_json(best_file, "mtsplib file")
+    if not isinstance(best, dict) or not best:
+        raise InputError(f"mtsplib file {best_file} must be a non-empty JSON object "
+                         f"(instance name -> {{\"best\": length}})")
     out = []
     for name in sorted(best):
-        data = json.loads((d / f"{name}.json").read_text())
-        out.append((name, mission_from_dict(data, source=name), float(best[name]["best"])))
+        entry = best[name]
+        if not name or name.startswith(".") or Path(name).name != name:
+            raise InputError(f"mtsplib file {best_file}: {name!r} is not an instance name")
+        length = entry.get("best") if isinstance(entry, dict) else None
+        if (isinstance(length, bool) or not isinstance(length, int | float)
+                or not 0 < length < float("inf")):
+            raise InputError(f"mtsplib file {best_file}: instance {name!r} needs 'best', the "
+                             f"best known longest tour (a positive number)")
+        path = d / f"{name}.json"
+        try:
+            mission = mission_from_dict(read_json(path, "mtsplib instance"),
+                                        source=f"mtsplib instance {path}")
+        except InputError as exc:
+            msg = str(exc)
+            raise InputError(msg if str(path) in msg else f"mtsplib instance {path}: {msg}") from None
+        out.append((name, mission, float(length)))
     return out
 
 
 def run_bench(wm: Any, demos: list[tuple[Any, list[list[int]]]], config: BenchConfig,
-              mtsplib: str | Path | None = None,
+              mtsplib: str | Path | Sequence[tuple[str, Mission, float]] | None = None,
               progress: Callable[[str], None] | None = None) -> tuple[list[dict], dict]:
-    """Run everything; return raw rows and the summary."""
+    """Run everything; return raw rows and the summary. ``mtsplib``: the instance
+    directory, or its instances as loaded by :func:`mtsplib_missions`."""
     from hgm.inference import qlearning as ql
     from hgm.inference.planner import plan
 
     say = progress or (lambda _m: None)
+    # load the instances before any planning: a broken directory fails at once
+    instances = mtsplib_missions(mtsplib) if isinstance(mtsplib, str | Path) else mtsplib
     table = ql.train(wm, demos, ql.QLConfig(episodes=config.ql_episodes, seed=config.seed))
     wm_u = wm.uniform_like()
     # warm-up (numba, caches)
@@ -353,11 +381,11 @@ def run_bench(wm: Any, demos: list[tuple[Any, list[list[int]]]], config: BenchCo
             rows.append(row)
             say(f"N={n} seed {s}: aif {res['aif']['completion_time']:.1f} s, ga-rf "
                 f"{res['ga-rf']['completion_time']:.1f} s, ql {res['qlearning']['completion_time']:.1f} s")
-    if mtsplib is not None:
+    if instances is not None:
         cfg = replace(config, ablations=False)
         from hgm.inference.planner import model_geometry
 
-        for name, m, best in mtsplib_missions(mtsplib):
+        for name, m, best in instances:
             note = model_geometry(m, wm)[1]
             if note["context_extrapolated"]:
                 say(f"{name}: warning: {note['context_note']}")

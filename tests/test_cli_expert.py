@@ -103,9 +103,13 @@ def test_bad_mission_exit_2_and_no_output(tmp_path: Path, change: dict,
                                    ["--generations", "-2"], ["--mix-weight", "2"]])
 def test_impossible_ga_parameters_exit_2(mission_file: Path, tmp_path: Path, extra: list[str],
                                          capsys: pytest.CaptureFixture[str]) -> None:
-    """Impossible GA parameters: exit 2, one line, no plan file."""
+    """Impossible GA parameters: exit 2 (from the command or argparse), one line, no plan file."""
     out = tmp_path / "plan.json"
-    assert main(["expert", str(mission_file), "-o", str(out), *extra]) == 2
+    try:
+        code = main(["expert", str(mission_file), "-o", str(out), *extra])
+    except SystemExit as exc:  # argparse errors
+        code = exc.code
+    assert code == 2
     _one_line_error(capsys)
     assert not out.exists()
 

@@ -3,18 +3,23 @@
 Each subcommand lives in its own module ``hgm.cli.<name>`` exposing
 ``add_parser(subparsers)`` and ``run(args) -> int``; :data:`COMMANDS` lists them in
 help order. Every user error (:class:`~hgm.errors.InputError`, argparse misuse)
-exits with code 2 and one line on stderr; an interrupted run exits 130; an
-unexpected failure prints one line (set ``HGM_DEBUG=1`` for the traceback) and
-exits 1.
+exits with code 2 and one line on stderr; an interrupted run (SIGINT, Ctrl-C) prints
+one line, removes the temporary files of outputs not yet complete and exits 130 at
+once (:func:`_interrupted`); an unexpected failure prints one line (set
+``HGM_DEBUG=1`` for the traceback) and exits 1.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import os
+import signal
 import sys
+import threading
 from collections.abc import Sequence
+from types import FrameType
 
 from hgm import __version__
 from hgm.errors import InputError
@@ -50,13 +55,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 2
+    previous = _install_interrupt_handler(_interrupt_note(args.command))
     try:
         return int(args.run(args) or 0)
     except InputError as exc:
         sys.stderr.write(f"hgm: error: {exc}\n")
         return 2
-    except KeyboardInterrupt:
-        sys.stderr.write("hgm: interrupted; completed chunks are kept (see --resume)\n")
+    except KeyboardInterrupt:  # raised by code that installed its own handler
+        sys.stderr.write(f"hgm: interrupted; {_interrupt_note(args.command)}\n")
         return 130
     except Exception as exc:  # noqa: BLE001 - last-resort guard, never a traceback
         if os.environ.get("HGM_DEBUG"):
@@ -65,6 +71,67 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"hgm: internal error: {type(exc).__name__}: {exc} (HGM_DEBUG=1 shows the traceback)\n"
         )
         return 1
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
+
+
+def _interrupt_note(command: str) -> str:
+    """What an interrupted ``command`` leaves behind."""
+    if command == "demos":
+        return "completed chunks are kept (run again with --resume)"
+    if command == "quickstart":
+        return "the outputs of the steps completed so far are kept"
+    return "no output was written or changed"
+
+
+def _install_interrupt_handler(note: str) -> signal.Handlers | None:
+    """Make SIGINT exit at once through :func:`_interrupted` (main thread only);
+    returns the previous handler to restore, or None when none was installed.
+
+    Exiting without unwinding is deliberate: a KeyboardInterrupt raised inside JAX's
+    or numba's callbacks is swallowed ("Exception ignored in ...") or leaves native
+    threads that crash the interpreter's shutdown (a segfault after the message).
+    """
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    if signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
+        return None  # someone (a test runner, an embedding program) handles it
+    pid = os.getpid()
+
+    def handler(signum: int, frame: FrameType | None) -> None:
+        _interrupted(note, main_process=os.getpid() == pid)
+
+    previous = signal.signal(signal.SIGINT, handler)
+    return previous  # type: ignore[return-value]
+
+
+def _interrupted(note: str, main_process: bool = True) -> None:
+    """Stop the worker processes, remove incomplete outputs' temporary files, say so in
+    one line, exit 130."""
+    import multiprocessing
+
+    from hgm.fileio import remove_pending
+
+    if main_process:
+        # pool workers survive SIGINT (the pool catches it per task) and would wait
+        # for work forever once this process is gone
+        children = multiprocessing.active_children()
+        for child in children:
+            child.kill()
+        if children:
+            # unlink the pool's semaphores as a normal exit would (else the resource
+            # tracker warns that it had to clean them up)
+            from multiprocessing import util
+
+            with contextlib.suppress(Exception):
+                util._run_finalizers(0)  # type: ignore[attr-defined]
+    remove_pending()
+    if main_process:
+        sys.stdout.flush()
+        sys.stderr.write(f"hgm: interrupted; {note}\n")
+        sys.stderr.flush()
+    os._exit(130)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -15,10 +15,15 @@ from __future__ import annotations
 
 import argparse
 
-from hgm.cli.common import add_seed, positive_int
-from hgm.fileio import check_output_dir, write_json_atomic, write_text_atomic
+from hgm.cli.common import add_seed, int_range, non_negative_float
+from hgm.fileio import check_distinct, check_output_dir, write_json_atomic, write_text_atomic
 
 OUTPUTS = ("bench.md", "bench.csv", "raw.json", "completion_time.png", "total_distance.png")
+#: Upper limits of the options (larger values only exhaust memory or time).
+MAX_TARGETS = 10_000
+MAX_SEEDS = 10_000
+MAX_UAVS = 1_000
+MAX_STARTS = 1_000
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -29,15 +34,18 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("-o", "--output", required=True, help="output directory")
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
     add_seed(p)
-    p.add_argument("--sizes", type=positive_int, nargs="+", default=[40, 50],
-                   help="numbers of targets (default 40 50)")
-    p.add_argument("--seeds", type=positive_int, default=20, help="missions per size (default 20)")
-    p.add_argument("--uavs", type=positive_int, default=5, help="UAVs (default 5)")
-    p.add_argument("--ortools-seconds", type=float, default=10.0,
-                   help="OR-Tools time limit per mission, 0 to skip (default 10)")
+    p.add_argument("--sizes", type=int_range(1, MAX_TARGETS), nargs="+", default=[40, 50],
+                   help=f"numbers of targets, each at most {MAX_TARGETS} (default 40 50)")
+    p.add_argument("--seeds", type=int_range(1, MAX_SEEDS), default=20,
+                   help=f"missions per size, at most {MAX_SEEDS} (default 20)")
+    p.add_argument("--uavs", type=int_range(1, MAX_UAVS), default=5,
+                   help=f"UAVs, at most {MAX_UAVS} (default 5)")
+    p.add_argument("--ortools-seconds", type=non_negative_float, default=10.0,
+                   help="OR-Tools time limit per mission (finite), 0 to skip (default 10)")
     p.add_argument("--no-ablations", action="store_true", help="skip the ablation variants")
-    p.add_argument("--budget-starts", type=positive_int, default=2,
-                   help="proposals locally searched in the budget-limited ablation (default 2)")
+    p.add_argument("--budget-starts", type=int_range(1, MAX_STARTS), default=2,
+                   help=f"proposals locally searched in the budget-limited ablation, at most "
+                        f"{MAX_STARTS} (default 2)")
     p.add_argument("--no-replan", action="store_true", help="skip the new-target trial")
     p.add_argument("--mtsplib", default=None, help="directory of the public MTSP instances")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -47,13 +55,16 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import sys
 
-    from hgm.inference.bench import BenchConfig, csv_text, markdown, run_bench
+    from hgm.inference.bench import BenchConfig, csv_text, markdown, mtsplib_missions, run_bench
 
     out = check_output_dir(args.output, OUTPUTS, args.force)
+    check_distinct({"model": args.model, "demonstrations": args.demos},
+                   [out / name for name in OUTPUTS])
     config = BenchConfig(sizes=tuple(args.sizes), seeds=args.seeds, uavs=args.uavs,
                          ortools_seconds=args.ortools_seconds, ablations=not args.no_ablations,
                          replan=not args.no_replan, budget_starts=args.budget_starts,
                          seed=args.seed)
+    mtsplib = mtsplib_missions(args.mtsplib) if args.mtsplib is not None else None
     from hgm import load_model
     from hgm.inference import qlearning as ql
 
@@ -64,7 +75,7 @@ def run(args: argparse.Namespace) -> int:
         if not args.quiet:
             sys.stderr.write(msg + "\n")
 
-    rows, summary = run_bench(wm, demos, config, mtsplib=args.mtsplib, progress=say)
+    rows, summary = run_bench(wm, demos, config, mtsplib=mtsplib, progress=say)
     out.mkdir(exist_ok=True)
     for r in rows:
         for p in r["planners"].values():

@@ -3,11 +3,17 @@
 from __future__ import annotations
 
 import argparse
+import math
+from collections.abc import Callable
+
+#: Largest ``--seed``: seeds are stored as signed 64-bit integers.
+MAX_SEED = 2**63 - 1
 
 
 def add_seed(p: argparse.ArgumentParser, default: int = 0) -> None:
-    """``--seed S``: every random choice of the command derives from it."""
-    p.add_argument("--seed", type=int, default=default, help=f"random seed (default {default})")
+    """``--seed S``: every random choice of the command derives from it (0 to 2**63 - 1)."""
+    p.add_argument("--seed", type=int_range(0, MAX_SEED), default=default,
+                   help=f"random seed, 0 to 2**63 - 1 (default {default})")
 
 
 def add_output(p: argparse.ArgumentParser, required: bool = True, help: str = "output file") -> None:
@@ -16,32 +22,59 @@ def add_output(p: argparse.ArgumentParser, required: bool = True, help: str = "o
     p.add_argument("--force", action="store_true", help="overwrite an existing output")
 
 
-def _int_at_least(text: str, low: int, what: str) -> int:
+def _int(text: str) -> int:
     try:
-        v = int(text)
+        return int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if v < low:
-        raise argparse.ArgumentTypeError(f"expected a {what} integer, got {v}")
-    return v
+
+
+def int_range(low: int, high: int) -> Callable[[str], int]:
+    """argparse type: an integer in [``low``, ``high``]; the error names both limits."""
+
+    def parse(text: str) -> int:
+        v = _int(text)
+        if not low <= v <= high:
+            raise argparse.ArgumentTypeError(f"expected an integer from {low} to {high}, got {v}")
+        return v
+
+    return parse
 
 
 def positive_int(text: str) -> int:
     """argparse type: an integer >= 1."""
-    return _int_at_least(text, 1, "positive")
+    v = _int(text)
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {v}")
+    return v
 
 
 def non_negative_int(text: str) -> int:
     """argparse type: an integer >= 0."""
-    return _int_at_least(text, 0, "non-negative")
+    v = _int(text)
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {v}")
+    return v
+
+
+def _float(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
 
 
 def positive_float(text: str) -> float:
     """argparse type: a finite number > 0."""
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not (v > 0 and v != float("inf")):
+    v = _float(text)
+    if not (v > 0 and math.isfinite(v)):
         raise argparse.ArgumentTypeError(f"expected a positive finite number, got {text}")
+    return v
+
+
+def non_negative_float(text: str) -> float:
+    """argparse type: a finite number >= 0."""
+    v = _float(text)
+    if not (v >= 0 and math.isfinite(v)):
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text}")
     return v

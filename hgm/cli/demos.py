@@ -6,8 +6,16 @@ import argparse
 import sys
 from typing import Any
 
-from hgm.cli.common import add_output, add_seed, non_negative_int, positive_int
+from hgm.cli.common import add_output, add_seed, int_range
 from hgm.errors import InputError
+
+#: Upper limits of the options (larger values only exhaust memory before any work).
+MAX_MISSIONS = 10_000_000
+MAX_TARGETS = 10_000
+MAX_UAVS = 1_000
+MAX_OBSTACLES = 1_000
+MAX_CHUNK = 100_000
+MAX_WORKERS = 1_024
 
 
 def add_parser(sub: Any) -> None:
@@ -17,21 +25,25 @@ def add_parser(sub: Any) -> None:
         description="Generate one demonstration tau_m = {D_m, A_m, P_m, M_m} per random "
                     "mission: the GA-RF plan flown by the potential-field controller. "
                     "Written in chunks; --resume continues an interrupted run.")
-    p.add_argument("--missions", type=positive_int, required=True, help="number of missions M")
-    p.add_argument("--targets", type=positive_int, default=50, help="targets per mission N (default 50)")
-    p.add_argument("--uavs", type=positive_int, default=5, help="UAVs per mission Q (default 5)")
-    p.add_argument("--obstacles", type=non_negative_int, default=3,
-                   help="random static obstacles per mission K (default 3)")
+    p.add_argument("--missions", type=int_range(1, MAX_MISSIONS), required=True,
+                   help=f"number of missions M, at most {MAX_MISSIONS}")
+    p.add_argument("--targets", type=int_range(1, MAX_TARGETS), default=50,
+                   help=f"targets per mission N, at most {MAX_TARGETS} (default 50)")
+    p.add_argument("--uavs", type=int_range(1, MAX_UAVS), default=5,
+                   help=f"UAVs per mission Q, at most {MAX_UAVS} (default 5)")
+    p.add_argument("--obstacles", type=int_range(0, MAX_OBSTACLES), default=3,
+                   help=f"random static obstacles per mission K, at most {MAX_OBSTACLES} "
+                        f"(default 3)")
     p.add_argument("--distribution", choices=("uniform", "clustered"), default="uniform",
                    help="target distribution (default uniform)")
     add_seed(p)
     add_output(p, help="output netCDF file (e.g. demos.nc)")
     p.add_argument("--resume", action="store_true",
                    help="continue an interrupted run of the same output and options")
-    p.add_argument("--chunk-size", type=positive_int, default=50,
-                   help="missions per written chunk (default 50)")
-    p.add_argument("--workers", type=positive_int, default=None,
-                   help="worker processes (default: all cores)")
+    p.add_argument("--chunk-size", type=int_range(1, MAX_CHUNK), default=50,
+                   help=f"missions per written chunk, at most {MAX_CHUNK} (default 50)")
+    p.add_argument("--workers", type=int_range(1, MAX_WORKERS), default=None,
+                   help=f"worker processes, at most {MAX_WORKERS} (default: all cores)")
     p.add_argument("--ray", metavar="ADDRESS", default=None,
                    help="run the missions as Ray tasks on the cluster at ADDRESS "
                         "(e.g. 'auto'; needs pip install 'hgm[ray]')")
@@ -49,12 +61,15 @@ def progress_bar(total: int, quiet: bool, desc: str) -> Any:
 
 def run(args: argparse.Namespace) -> int:
     """Generate the demonstrations and print a one-line summary."""
-    from hgm.sim.demos import DemoConfig, generate_demos
+    from hgm.fileio import check_parent_dir
+    from hgm.sim.demos import DemoConfig, generate_demos, parts_dir
 
     if args.uavs > args.targets:
         raise InputError(f"--uavs ({args.uavs}) must not exceed --targets ({args.targets})")
-    if args.seed < 0:
-        raise InputError(f"--seed must be non-negative, got {args.seed}")
+    check_parent_dir(args.output)
+    parts = parts_dir(args.output)
+    if parts.exists() and not parts.is_dir():
+        raise InputError(f"{parts} (where unfinished runs are kept) exists and is not a directory")
     config = DemoConfig(missions=args.missions, targets=args.targets, uavs=args.uavs,
                         seed=args.seed, obstacles=args.obstacles,
                         distribution=args.distribution, chunk_size=args.chunk_size)

@@ -13,11 +13,15 @@ from __future__ import annotations
 
 import argparse
 
-from hgm.cli.common import add_output, add_seed
-from hgm.fileio import check_writable, write_json_atomic
+from hgm.cli.common import add_output, add_seed, int_range
+from hgm.fileio import check_distinct, check_writable, write_json_atomic
 from hgm.sim.garf import OBJECTIVES, GARFConfig, GARFResult, solve
 from hgm.sim.metrics import plan_metrics
 from hgm.sim.mission import Mission, load_mission
+
+#: Upper limits of the options (larger values only exhaust memory or time).
+MAX_GENERATIONS = 1_000_000
+MAX_POPULATION = 10_000
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -29,10 +33,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--time-limit", type=float, default=None, metavar="SECONDS",
                    help="stop after this many seconds (makes the run machine-dependent)")
     d = GARFConfig()
-    p.add_argument("--generations", type=int, default=d.generations,
-                   help=f"generation budget (default {d.generations})")
-    p.add_argument("--population", type=int, default=d.population,
-                   help=f"population size (default {d.population})")
+    p.add_argument("--generations", type=int_range(0, MAX_GENERATIONS), default=d.generations,
+                   help=f"generation budget, at most {MAX_GENERATIONS} (default {d.generations})")
+    p.add_argument("--population", type=int_range(2, MAX_POPULATION), default=d.population,
+                   help=f"population size (and children per generation), 2 to {MAX_POPULATION} "
+                        f"(default {d.population})")
     p.add_argument("--objective", choices=OBJECTIVES, default=d.objective,
                    help="makespan (default: the last UAV back), total distance, or mixed")
     p.add_argument("--mix-weight", type=float, default=d.mix_weight,
@@ -67,6 +72,7 @@ def plan_record(mission: Mission, result: GARFResult, config: GARFConfig, seed: 
 
 
 def run(args: argparse.Namespace) -> int:
+    check_distinct({"mission": args.mission}, {"output": args.output})
     mission = load_mission(args.mission)
     out = check_writable(args.output, args.force)
     config = GARFConfig(

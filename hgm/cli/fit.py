@@ -7,7 +7,12 @@ import os
 import sys
 from typing import Any
 
-from hgm.cli.common import add_output, add_seed, positive_int
+from hgm.cli.common import add_output, add_seed, int_range
+
+#: Upper limits of the options (larger values only exhaust memory or time).
+MAX_SAMPLES = 10_000
+MAX_CHAINS = 64
+MAX_STEPS = 100_000
 
 
 def add_parser(sub: Any) -> None:
@@ -19,12 +24,15 @@ def add_parser(sub: Any) -> None:
                     "keep S posterior samples of every operator row.")
     p.add_argument("demos", help="demonstrations file written by hgm demos")
     add_output(p, help="output model file (e.g. model.nc)")
-    p.add_argument("--samples", type=positive_int, default=200,
-                   help="posterior samples S kept of every operator (default 200)")
-    p.add_argument("--chains", type=positive_int, default=4, help="NUTS chains (default 4)")
-    p.add_argument("--warmup", type=positive_int, default=400, help="NUTS warmup (default 400)")
-    p.add_argument("--draws", type=positive_int, default=400,
-                   help="NUTS draws per chain (default 400)")
+    p.add_argument("--samples", type=int_range(1, MAX_SAMPLES), default=200,
+                   help=f"posterior samples S kept of every operator, at most {MAX_SAMPLES} "
+                        f"(default 200)")
+    p.add_argument("--chains", type=int_range(1, MAX_CHAINS), default=4,
+                   help=f"NUTS chains, at most {MAX_CHAINS} (default 4)")
+    p.add_argument("--warmup", type=int_range(1, MAX_STEPS), default=400,
+                   help=f"NUTS warmup, at most {MAX_STEPS} (default 400)")
+    p.add_argument("--draws", type=int_range(1, MAX_STEPS), default=400,
+                   help=f"NUTS draws per chain, at most {MAX_STEPS} (default 400)")
     p.add_argument("--holdout", type=float, default=0.2,
                    help="fraction of missions kept apart for hgm diagnose's held-out score "
                         "(default 0.2; the model is fitted on all)")
@@ -36,8 +44,9 @@ def add_parser(sub: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     """Fit and write the model file; print a one-line summary."""
     from hgm.errors import InputError
-    from hgm.fileio import check_writable
+    from hgm.fileio import check_distinct, check_writable
 
+    check_distinct({"demonstrations": args.demos}, {"output": args.output})
     out = check_writable(args.output, args.force)
     if not (0.0 <= args.holdout < 1.0):
         raise InputError(f"--holdout must be in [0, 1), got {args.holdout}")

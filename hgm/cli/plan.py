@@ -21,9 +21,15 @@ from __future__ import annotations
 import argparse
 import time
 
-from hgm.cli.common import add_output, add_seed, non_negative_int, positive_int
+from hgm.cli.common import add_output, add_seed, int_range
 from hgm.errors import InputError
-from hgm.fileio import check_writable, write_json_atomic
+from hgm.fileio import check_distinct, check_writable, write_json_atomic
+
+#: Upper limits of the options (larger values only exhaust memory or time).
+MAX_PROPOSALS = 10_000
+MAX_REFINE_TOP = 1_000
+MAX_GENERATIONS = 10_000
+MAX_EPISODES = 1_000_000
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -33,25 +39,27 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--model", required=True, help="world model file (hgm fit)")
     add_output(p, help="plan JSON file to write")
     add_seed(p)
-    p.add_argument("--png", default=None, help="also draw the plan into this PNG file")
+    p.add_argument("--png", default=None, help="also draw the plan into this PNG file (*.png)")
     p.add_argument("--planner", choices=("aif", "qlearning"), default="aif",
                    help="active inference (default) or the Q-learning baseline")
     p.add_argument("--demos", default=None,
                    help="demonstrations to train the Q-learning baseline on (--planner qlearning)")
-    p.add_argument("--episodes", type=int, default=60,
-                   help="online Q-learning episodes (default 60)")
+    p.add_argument("--episodes", type=int_range(0, MAX_EPISODES), default=60,
+                   help=f"online Q-learning episodes, at most {MAX_EPISODES} (default 60)")
     p.add_argument("--lambda", dest="lam", type=float, default=1.0,
                    help="information weight: +1 expected abnormality (default), -1 expected "
                         "free energy, 0 plug-in")
     p.add_argument("--beta", type=float, default=None,
                    help="weight of the abnormality against the outcome preference")
-    p.add_argument("--proposals", type=positive_int, default=32,
-                   help="divisions sampled from the mission operator (default 32)")
-    p.add_argument("--refine-top", type=positive_int, default=None,
-                   help="best proposals refined (the refinement's population; default 12)")
-    p.add_argument("--generations", type=non_negative_int, default=None,
-                   help="rounds of crossover + mutation + local search on the refined "
-                        "proposals (default 4; 0: local search only)")
+    p.add_argument("--proposals", type=int_range(1, MAX_PROPOSALS), default=32,
+                   help=f"divisions sampled from the mission operator, at most {MAX_PROPOSALS} "
+                        f"(default 32)")
+    p.add_argument("--refine-top", type=int_range(1, MAX_REFINE_TOP), default=None,
+                   help=f"best proposals refined (the refinement's population), at most "
+                        f"{MAX_REFINE_TOP} (default 12)")
+    p.add_argument("--generations", type=int_range(0, MAX_GENERATIONS), default=None,
+                   help=f"rounds of crossover + mutation + local search on the refined "
+                        f"proposals, at most {MAX_GENERATIONS} (default 4; 0: local search only)")
     p.add_argument("--no-refine", action="store_true",
                    help="ablation: no refinement; the best of the model's proposals")
     p.add_argument("--uniform", action="store_true",
@@ -79,11 +87,13 @@ def run(args: argparse.Namespace) -> int:
     from hgm.sim.metrics import plan_metrics
     from hgm.sim.mission import load_mission
 
+    check_distinct({"mission": args.mission, "model": args.model, "demonstrations": args.demos},
+                   {"output": args.output, "--png output": args.png})
+    if args.png and not args.png.lower().endswith(".png"):
+        raise InputError(f"--png {args.png} must be a file name ending in .png")
     mission = load_mission(args.mission)
     out = check_writable(args.output, args.force)
     png = check_writable(args.png, args.force) if args.png else None
-    if args.seed < 0:
-        raise InputError("--seed must be >= 0")
     if args.planner == "qlearning" and not args.demos:
         raise InputError("--planner qlearning needs --demos DEMOS.nc to train its Q-table on")
     config = planner_config(args) if args.planner == "aif" else None
@@ -111,8 +121,6 @@ def run(args: argparse.Namespace) -> int:
     else:
         from hgm.inference import qlearning as ql
 
-        if args.episodes < 0:
-            raise InputError("--episodes must be >= 0")
         t0 = time.perf_counter()
         table = ql.train(wm, ql.demos_from_file(args.demos),
                          ql.QLConfig(episodes=args.episodes, seed=args.seed))

@@ -15,8 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from hgm.cli import quickstart_aif
-from hgm.cli.common import add_seed, positive_int
-from hgm.errors import InputError
+from hgm.cli.common import add_seed, int_range
 from hgm.fileio import atomic_path, check_output_dir
 
 #: The built-in mission set: small enough for about a minute on 2 cores.
@@ -36,12 +35,13 @@ class Context:
 
 @dataclass(frozen=True)
 class Step:
-    """One stage: ``name``, the files it writes (relative to the output directory) and
-    ``run(ctx) -> one-line summary``."""
+    """One stage: ``name``, the files it writes (relative to the output directory),
+    ``run(ctx) -> one-line summary`` and the sub-directories it makes (``dirs``)."""
 
     name: str
     outputs: tuple[str, ...]
     run: Callable[[Context], str]
+    dirs: tuple[str, ...] = ()
 
 
 def _demos(ctx: Context) -> str:
@@ -118,7 +118,8 @@ STEPS: list[Step] = [
     Step("plot", ("expert_plan.png",), _plot),
     Step("fit", ("model.nc",), _fit),
     Step("plan", ("plan.json", "plan.png"), quickstart_aif.plan_step),
-    Step("simulate", ("simulation",), quickstart_aif.simulate_step),
+    Step("simulate", tuple(f"simulation/{name}" for name in quickstart_aif.SIMULATION_OUTPUTS),
+         quickstart_aif.simulate_step, dirs=("simulation",)),
 ]
 
 
@@ -132,16 +133,16 @@ def add_parser(sub: Any) -> None:
     p.add_argument("-o", "--output", default="quickstart", help="output directory (default quickstart)")
     p.add_argument("--force", action="store_true", help="overwrite existing files in the directory")
     add_seed(p)
-    p.add_argument("--workers", type=positive_int, default=None, help="worker processes (default: all cores)")
+    p.add_argument("--workers", type=int_range(1, 1024), default=None,
+                   help="worker processes, at most 1024 (default: all cores)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """Run every step, printing one line per step."""
-    if args.seed < 0:
-        raise InputError(f"--seed must be non-negative, got {args.seed}")
-    out = check_output_dir(args.output, [name for s in STEPS for name in s.outputs], args.force)
+    out = check_output_dir(args.output, [name for s in STEPS for name in s.outputs], args.force,
+                           dirs=[name for s in STEPS for name in s.dirs])
     out.mkdir(exist_ok=True)
     ctx = Context(out=out, seed=args.seed, workers=args.workers, quiet=args.quiet, results={})
     t0 = time.perf_counter()

@@ -9,6 +9,9 @@ from typing import Any
 
 from hgm.errors import InputError
 
+#: The files :func:`simulate_step` writes into ``simulation/``.
+SIMULATION_OUTPUTS = ("metrics.json", "trajectories.png", "abnormality.png", "animation.gif")
+
 
 def _model(ctx: Any) -> Any:
     from hgm import load_model

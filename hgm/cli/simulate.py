@@ -8,7 +8,9 @@ rerunning the expert (see :mod:`hgm.inference.simulator`; scenario format in
 events with their decisions, surprise and replanning time), ``trajectories.npz``
 (t, pos, airborne, repulsive, estimates), ``abnormality.csv`` (per-step
 abnormality per level and surprise), ``trajectories.png``, ``abnormality.png`` and
-``animation.gif``. Nothing in DIR is overwritten without ``--force``.
+``animation.gif``. Nothing in DIR is overwritten without ``--force``. As ``hgm plan``,
+it refuses a mission whose context no demonstration of the model had, unless
+``--allow-unseen``.
 """
 
 from __future__ import annotations
@@ -19,8 +21,14 @@ from pathlib import Path
 
 import numpy as np
 
-from hgm.cli.common import add_seed
-from hgm.fileio import atomic_path, check_output_dir, write_json_atomic, write_text_atomic
+from hgm.cli.common import MAX_SEED, int_range
+from hgm.fileio import (
+    atomic_path,
+    check_distinct,
+    check_output_dir,
+    write_json_atomic,
+    write_text_atomic,
+)
 
 OUTPUTS = ("metrics.json", "trajectories.npz", "abnormality.csv", "trajectories.png",
            "abnormality.png", "animation.gif")
@@ -33,10 +41,13 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--model", required=True, help="world model file (hgm fit)")
     p.add_argument("-o", "--output", required=True, help="output directory")
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
-    add_seed(p, default=-1)
+    p.add_argument("--seed", type=int_range(0, MAX_SEED), default=None,
+                   help="random seed, 0 to 2**63 - 1 (default: the scenario's seed)")
     p.add_argument("--estimator", choices=("none", "kalman", "gtsam"), default=None,
                    help="override the scenario's estimator")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG and GIF outputs")
+    p.add_argument("--allow-unseen", action="store_true",
+                   help="fly missions whose context no demonstration had (prior only)")
     p.set_defaults(run=run)
 
 
@@ -53,7 +64,9 @@ def run(args: argparse.Namespace) -> int:
     scn = load_scenario(args.scenario)
     out = Path(args.output)
     check_outputs(out, args.force, not args.no_figures)
-    if args.seed >= 0:
+    check_distinct({"scenario": args.scenario, "model": args.model},
+                   [out / name for name in OUTPUTS])
+    if args.seed is not None:
         scn = replace(scn, seed=args.seed)
     if args.estimator is not None:
         scn = replace(scn, estimator=args.estimator)
@@ -62,7 +75,8 @@ def run(args: argparse.Namespace) -> int:
     from hgm.inference.simulator import simulate
 
     wm = load_model(args.model)
-    check_fits(scn.mission, wm)
+    # as in hgm plan: refuse a mission context the demonstrations never had
+    check_fits(scn.mission, wm, allow_unseen=args.allow_unseen)
     res = simulate(scn, wm, PlannerConfig(seed=scn.seed))
     out.mkdir(exist_ok=True)
     metrics = res.metrics()
