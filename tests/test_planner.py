@@ -261,18 +261,24 @@ def test_learned_proposals_beat_uniform_proposals(aif_model):
     """Without local search, best-of-4 proposals from the learned operators complete 40
     seeded missions (10 targets, 3 UAVs) >= 5 % faster on average than from uniform ones
     (measured 8.8 %), and win on more missions than they lose."""
+    lt, ut = _learned_and_uniform_times(aif_model, PlannerConfig(seed=0, proposals=4,
+                                                                 refine=False, motion=False))
+    assert lt.mean() <= 0.95 * ut.mean()
+    assert (lt < ut).sum() > (lt > ut).sum()
+
+
+def _learned_and_uniform_times(wm, pc: PlannerConfig) -> tuple[np.ndarray, np.ndarray]:  # noqa: ANN001
+    """Completion times of 40 seeded missions (10 targets, 3 UAVs) planned with ``pc``
+    against the learned operators of ``wm`` and against uniform ones."""
     from hgm.sim.metrics import plan_metrics
 
-    wu = aif_model.uniform_like()
-    pc = PlannerConfig(seed=0, proposals=4, refine=False, motion=False)
+    wu = wm.uniform_like()
     learned, uniform = [], []
     for s in range(40):
         m = random_mission(700 + s, n_targets=10, uavs=3)
-        learned.append(plan_metrics(m, plan(m, aif_model, pc).routes)["completion_time"])
+        learned.append(plan_metrics(m, plan(m, wm, pc).routes)["completion_time"])
         uniform.append(plan_metrics(m, plan(m, wu, pc).routes)["completion_time"])
-    lt, ut = np.array(learned), np.array(uniform)
-    assert lt.mean() <= 0.95 * ut.mean()
-    assert (lt < ut).sum() > (lt > ut).sum()
+    return np.array(learned), np.array(uniform)
 
 
 def test_learned_abnormality_alone_plans_far_better_than_uniform(aif_model):
@@ -282,17 +288,10 @@ def test_learned_abnormality_alone_plans_far_better_than_uniform(aif_model):
     of 50 targets with the 5000-demonstration model: median ratio 0.54), and win on more
     missions than they lose: the model alone carries the expert's structure."""
     from hgm.inference.scoring import Weights
-    from hgm.sim.metrics import plan_metrics
 
-    wu = aif_model.uniform_like()
-    pc = PlannerConfig(seed=0, motion=False,
-                       weights=Weights(time=0.0, distance=0.0, clearance=0.0, beta=1.0))
-    learned, uniform = [], []
-    for s in range(40):
-        m = random_mission(700 + s, n_targets=10, uavs=3)
-        learned.append(plan_metrics(m, plan(m, aif_model, pc).routes)["completion_time"])
-        uniform.append(plan_metrics(m, plan(m, wu, pc).routes)["completion_time"])
-    lt, ut = np.array(learned), np.array(uniform)
+    kl_only = Weights(time=0.0, distance=0.0, clearance=0.0, beta=1.0)
+    lt, ut = _learned_and_uniform_times(aif_model, PlannerConfig(seed=0, motion=False,
+                                                                 weights=kl_only))
     assert lt.mean() <= 0.95 * ut.mean()
     assert (lt < ut).sum() > (lt > ut).sum()
 
