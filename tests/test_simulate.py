@@ -58,6 +58,9 @@ def test_new_target_and_lost_uav_are_absorbed(aif_model):
     new, lost = res.events
     assert new["uav"] in range(3) and new["surprise"] > 0 and new["replan_seconds"] < 0.5
     assert all(u != 1 for _, u in lost["reassigned"])
+    far = [float(np.linalg.norm(res.mission.targets[c] - res.mission.depot))
+           for c, _ in lost["reassigned"]]
+    assert len(far) > 1 and far == sorted(far, reverse=True), "handed out farthest first"
     assert np.isnan(res.done[1])
     assert res.surprise.sum() > 0 and res.surprise.shape == res.t.shape
     for k in ("mission", "route", "motion"):
@@ -168,3 +171,38 @@ def test_grounded_and_lost_uavs_do_not_collide(aif_model, monkeypatch):
     m = res.metrics()
     assert m["all_reached"] and m["collisions"] == 0 and m["obstacle_collisions"] == 0
     assert m["min_obstacle_clearance"] > 100.0, "UAV 1, measured while airborne and present"
+
+
+def test_hand_out_orders_and_the_lost_uav_script(aif_model, aif_model_file, capsys):
+    """hand_out keeps the route order on request, refuses an unknown order, and
+    experiments/bench_lost_uav.py runs end to end on a tiny case."""
+    import importlib.util
+
+    from hgm.inference.planner import tables_for
+    from hgm.inference.scoring import Weights
+    from hgm.inference.simulator import hand_out
+    from hgm.sim.mission import random_mission
+
+    m = random_mission(5, 10, 3)
+    routes = [[0, 1, 2, 3], [4, 5, 6], [7, 8, 9]]
+    w = Weights()
+    args = (aif_model, aif_model.geometry(m), m)
+    r = [list(x) for x in routes]
+    r[0] = []
+    avail = np.array([False, True, True])
+    pos = np.repeat(m.depot[None], 3, 0)
+    _, given, seconds = hand_out(*args, r, [0, 0, 0], routes[0], avail, pos,
+                                 tables_for(aif_model, w.eps), w, order="route")
+    assert [c for c, _ in given] == routes[0] and seconds > 0
+    assert sorted(c for x in r for c in x) == list(range(10)) and not r[0]
+    with pytest.raises(InputError, match="hand-out order"):
+        hand_out(*args, r, [0, 0, 0], [], avail, pos, tables_for(aif_model, w.eps), w,
+                 order="random")
+    path = Path(__file__).resolve().parents[1] / "experiments" / "bench_lost_uav.py"
+    spec = importlib.util.spec_from_file_location("bench_lost_uav", path)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    assert mod.main(["--model", str(aif_model_file), "--missions", "1", "--targets", "10",
+                     "--uavs", "3"]) == 0
+    assert "farthest first / route order" in capsys.readouterr().out
