@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import shutil
 import tempfile
 from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
@@ -35,6 +36,9 @@ def check_writable(path: str | os.PathLike[str], force: bool) -> Path:
     p = Path(path)
     if p.is_dir():
         raise InputError(f"{p} is a directory, not a file")
+    if p.exists() and not p.is_file():
+        raise InputError(f"{p} exists and is not a regular file (a device, pipe or socket); "
+                         f"choose another output")
     if p.exists() and not force:
         raise InputError(f"{p} exists; pass --force to overwrite it")
     return check_parent_dir(p)
@@ -65,6 +69,9 @@ def check_output_dir(
         if (out / name).is_dir():
             raise InputError(f"{out / name} is a directory, not a file; remove it or choose "
                              f"another output directory")
+        if (out / name).exists() and not (out / name).is_file():
+            raise InputError(f"{out / name} exists and is not a regular file; remove it or "
+                             f"choose another output directory")
     if not force:
         if outputs is None:
             raise InputError(f"{out} exists; pass --force to write into it")
@@ -130,15 +137,41 @@ def atomic_path(path: str | os.PathLike[str], suffix: str = "") -> Iterator[Path
 
 #: Temporary files of :func:`atomic_path` not yet renamed or removed.
 _PENDING: set[Path] = set()
+#: Output directories this run created and removes unless it completes.
+_PENDING_DIRS: set[Path] = set()
+
+
+@contextlib.contextmanager
+def new_output_dir(path: str | os.PathLike[str]) -> Iterator[Path]:
+    """Create the output directory ``path`` if missing; if this run created it and does
+    not complete (an exception, or an interrupt via :func:`remove_pending`), remove it
+    again, so that a retry needs no ``--force``."""
+    out = Path(path)
+    created = not out.exists()
+    out.mkdir(exist_ok=True)
+    if created:
+        _PENDING_DIRS.add(out)
+    try:
+        yield out
+    except BaseException:
+        if created:
+            shutil.rmtree(out, ignore_errors=True)
+        raise
+    finally:
+        _PENDING_DIRS.discard(out)
 
 
 def remove_pending() -> None:
-    """Remove every temporary file :func:`atomic_path` has not renamed yet (for a
-    process about to exit without unwinding, e.g. on an interrupt)."""
+    """Remove every temporary file :func:`atomic_path` has not renamed yet and every
+    directory :func:`new_output_dir` created for an unfinished run (for a process
+    about to exit without unwinding, e.g. on an interrupt)."""
     for tmp in list(_PENDING):
         with contextlib.suppress(OSError):
             tmp.unlink()
         _PENDING.discard(tmp)
+    for d in list(_PENDING_DIRS):
+        shutil.rmtree(d, ignore_errors=True)
+        _PENDING_DIRS.discard(d)
 
 
 def _umask() -> int:

@@ -319,6 +319,8 @@ def _write(ds: xr.Dataset, path: Path, attrs: dict[str, Any]) -> None:
 def parts_dir(path: str | os.PathLike[str]) -> Path:
     """Directory holding the finished chunks of an unfinished run writing ``path``."""
     p = Path(path)
+    if not p.name or p.name in (".", ".."):
+        raise InputError(f"{str(path)!r} is not a file name; give one such as demos.nc")
     return p.with_name(p.name + ".parts")
 
 
@@ -405,8 +407,8 @@ def generate_demos(
                          f"an unfinished run of {out} there): move or delete it")
     if resume and out.exists() and not manifest.exists():
         raise InputError(f"nothing to resume: {out} is complete (use --force to regenerate it)")
-    if out.exists() and not force:
-        check_writable(out, force)
+    if out.exists() and (not force or not out.is_file()):
+        check_writable(out, force)  # refuses an existing output, or one not a regular file
     if not (out.parent if str(out.parent) else Path(".")).exists():
         raise InputError(f"directory {out.parent} does not exist")
     cfg_json = {"config": config.to_json(), "chunk_size": int(config.chunk_size)}
@@ -415,7 +417,7 @@ def generate_demos(
             raise InputError(f"nothing to resume: no unfinished run of {out} ({parts} is missing)")
         try:
             old = json.loads(manifest.read_text())
-        except (OSError, json.JSONDecodeError):
+        except (OSError, ValueError):  # JSONDecodeError and UnicodeDecodeError are ValueErrors
             raise InputError(f"cannot resume: {manifest} is unreadable; use --force to start over"
                              ) from None
         if old != cfg_json:
@@ -562,8 +564,6 @@ def check_demos(ds: xr.Dataset, source: str = "demonstrations") -> None:
     UAV's first ``motion_len >= 1`` motion samples are finite with legs in
     ``-1..route_len``. Raises InputError naming the variable and the first bad mission.
     """
-    if ds.sizes["mission"] == 0:
-        raise InputError(f"{source} holds no missions")
     dt: Any = ds.attrs.get("dt")
     if (np.ndim(dt) != 0 or np.asarray(dt).dtype.kind not in "iuf"
             or not (np.isfinite(dt) and dt > 0)):
@@ -576,6 +576,8 @@ def check_demos(ds: xr.Dataset, source: str = "demonstrations") -> None:
         if ds[name].dtype.kind not in ("iu" if dtype.startswith("i") else "iuf"):
             raise InputError(f"{source}: variable {name!r} has type {ds[name].dtype}, "
                              f"expected {'integers' if dtype.startswith('i') else 'numbers'}")
+    if ds.sizes["mission"] == 0:
+        raise InputError(f"{source} holds no missions")
     if ds.sizes["xy"] != 2 or ds.sizes["xyr"] != 3:
         raise InputError(f"{source}: dimensions 'xy' and 'xyr' must have sizes 2 and 3")
     a = {name: ds[name].values for name in VARIABLES}

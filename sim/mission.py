@@ -60,6 +60,8 @@ RANGES: dict[str, tuple[float, float, str]] = {
 }
 #: Largest ``|x|``, ``|y|`` (m) of an obstacle centre or a dynamic obstacle's waypoint
 #: (obstacles may lie partly or wholly outside the area).
+#: Largest random seed anywhere in hgm (seeds are stored as signed 64-bit integers).
+MAX_SEED = 2**63 - 1
 MAX_COORDINATE = 1.0e7
 #: Largest ``|t|`` (s) of a dynamic obstacle's waypoint.
 MAX_TIME = 1.0e7

@@ -30,7 +30,7 @@ A scenario is a TOML file::
 
 Validation (:func:`load_scenario`): unknown keys or kinds, events out of time order,
 times outside ``[0, horizon]``, positions outside the area, an obstacle covering the
-depot or a target, a new target inside an obstacle (the mission's or one that appeared
+depot or a target, a new target inside a static obstacle (the mission's or one that appeared
 earlier), a UAV lost twice or all UAVs lost are rejected with a one-line
 :class:`~hgm.errors.InputError`. The integers of ``random = {...}`` must be integers
 (not floats or strings): ``seed >= 0``, ``1 <= uavs <= targets <=``
@@ -48,7 +48,14 @@ from typing import Any
 import numpy as np
 
 from hgm.errors import InputError
-from hgm.sim.mission import Mission, check_range, load_mission, mission_from_dict, random_mission
+from hgm.sim.mission import (
+    MAX_SEED,
+    Mission,
+    check_range,
+    load_mission,
+    mission_from_dict,
+    random_mission,
+)
 
 KINDS = ("new_target", "obstacle", "uav_lost")
 #: Largest ``targets`` (and ``uavs``) of a ``random`` mission.
@@ -59,8 +66,11 @@ ESTIMATORS = ("none", "kalman", "gtsam")
 _TOP = {"name", "horizon", "dt", "record_every", "seed", "estimator", "mission", "events"}
 _EVENT_KEYS = {"new_target": {"position"}, "obstacle": {"center", "radius"}, "uav_lost": {"uav"}}
 #: Integer keys of ``[mission] random = {...}`` and their ranges (None: unbounded).
+#: Longest scenario horizon (s) and most simulation steps (``horizon / dt``).
+MAX_HORIZON = 1.0e5
+MAX_STEPS = 10_000_000
 _RANDOM_INTS: dict[str, tuple[int, int | None]] = {
-    "seed": (0, None), "targets": (1, MAX_RANDOM_TARGETS), "uavs": (1, MAX_RANDOM_TARGETS),
+    "seed": (0, MAX_SEED), "targets": (1, MAX_RANDOM_TARGETS), "uavs": (1, MAX_RANDOM_TARGETS),
     "static_obstacles": (0, MAX_RANDOM_OBSTACLES), "dynamic_obstacles": (0, MAX_RANDOM_OBSTACLES)}
 _RANDOM_KEYS = {*_RANDOM_INTS, "distribution"}
 
@@ -137,12 +147,15 @@ def _pair(v: Any, what: str) -> tuple[float, float]:
 
 def _check(s: Scenario) -> None:
     m = s.mission
-    if not (s.horizon > 0 and math.isfinite(s.horizon)):
-        raise InputError(f"scenario horizon must be positive, got {s.horizon}")
+    if not (0 < s.horizon <= MAX_HORIZON):
+        raise InputError(f"scenario horizon must be in (0, {MAX_HORIZON:g}] s, got {s.horizon}")
     if not (0 < s.dt <= 5.0):
         raise InputError(f"scenario dt must be in (0, 5] s, got {s.dt}")
+    if s.horizon / s.dt > MAX_STEPS:
+        raise InputError(f"scenario horizon / dt is {s.horizon / s.dt:.3g} steps; at most "
+                         f"{MAX_STEPS:,} (raise dt or shorten the horizon)")
     _int(s.record_every, "record_every", 1)
-    _int(s.seed, "seed", 0)
+    _int(s.seed, "seed", 0, MAX_SEED)
     if s.estimator not in ESTIMATORS:
         raise InputError(f"scenario estimator must be one of {', '.join(ESTIMATORS)}, "
                          f"got {s.estimator!r}")

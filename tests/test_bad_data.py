@@ -112,8 +112,8 @@ BASE = {"horizon": 300.0, "mission": {"random": {"seed": 1, "targets": 8, "uavs"
 
 
 @pytest.mark.parametrize(("random", "match"), [
-    ({"seed": -1}, "'seed' must be an integer >= 0, got -1"),
-    ({"seed": "a"}, "'seed' must be an integer >= 0, got 'a'"),
+    ({"seed": -1}, "'seed' must be an integer in 0..9223372036854775807, got -1"),
+    ({"seed": "a"}, "'seed' must be an integer in 0..9223372036854775807, got 'a'"),
     ({"seed": 1.0}, "'seed' must be an integer"),
     ({"targets": 8.7}, "'targets' must be an integer in 1..10000, got 8.7"),
     ({"targets": True}, "'targets' must be an integer"),
@@ -127,6 +127,18 @@ def test_scenario_random_table_is_checked(random, match):
     data = {**BASE, "mission": {"random": {**BASE["mission"]["random"], **random}}}
     with pytest.raises(InputError) as info:
         scenario_from_dict(data)
+    assert match in one_line(info)
+
+
+@pytest.mark.parametrize(("change", "match"), [
+    ({"horizon": 1e12}, "horizon must be in (0, 100000] s"),
+    ({"horizon": 1e5, "dt": 1e-5}, "steps; at most 10,000,000"),
+    ({"seed": 2**70}, "seed must be an integer in 0..9223372036854775807"),
+])
+def test_scenario_horizon_steps_and_seed_are_bounded(change, match):
+    """A scenario cannot ask for astronomically many steps or a seed beyond 64 bits."""
+    with pytest.raises(InputError) as info:
+        scenario_from_dict({**BASE, **change})
     assert match in one_line(info)
 
 
@@ -232,6 +244,7 @@ def _set(name: str, index: tuple, value: float):  # noqa: ANN202
     (lambda ds: ds.assign_attrs(dt="abc"), "attribute 'dt' must be a positive number"),
     (lambda ds: ds.assign_attrs(dt=-1.0), "attribute 'dt' must be a positive number"),
     (lambda ds: ds.isel(mission=slice(0, 0)), "holds no missions"),
+    (lambda ds: ds.rename_dims(mission="case"), "has dimensions ('case'"),
 ])
 def test_demos_contents_are_checked(files, change, match):
     """Impossible demonstration contents: one line naming the variable and the mission."""

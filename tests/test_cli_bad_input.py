@@ -303,3 +303,45 @@ def test_diagnose_leaves_no_directory_when_it_fails(files: dict[str, Path], tmp_
     assert _code(["diagnose", str(files["model"]), "-o", str(out), "--force"]) == 2
     _error(capsys)
     assert (out / "keep.txt").read_text() == "mine"
+
+
+def test_outputs_that_are_not_regular_files_or_not_file_names(tmp_path: Path,
+                                                                capsys: pytest.CaptureFixture[str]
+                                                                ) -> None:
+    """A pipe (or a device) is never replaced, even with --force; ``-o .`` is not a file
+    name for hgm demos: one line, exit 2, the pipe still a pipe."""
+    import os
+    import stat
+
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    with pytest.raises(InputError, match="not a regular file"):
+        check_writable(fifo, force=True)
+    with pytest.raises(InputError, match="not a regular file"):
+        check_output_dir(tmp_path, ["pipe"], force=True)
+    base = ["demos", "--missions", "1", "--targets", "5", "--uavs", "2", "--force", "-o"]
+    for out in (str(fifo), "."):
+        assert main([*base, out]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith("hgm: error:"), err
+    assert stat.S_ISFIFO(fifo.stat().st_mode)
+
+
+def test_new_output_dir_is_removed_when_the_run_does_not_complete(tmp_path: Path) -> None:
+    """An output directory the run created goes again on a failure or an interrupt's
+    cleanup (remove_pending); an existing one stays."""
+    from hgm.fileio import _PENDING_DIRS, new_output_dir, remove_pending
+
+    with pytest.raises(RuntimeError), new_output_dir(tmp_path / "a") as out:
+        (out / "half.csv").write_text("x")
+        raise RuntimeError("stopped")
+    assert not (tmp_path / "a").exists()
+    with new_output_dir(tmp_path / "b") as out:  # what the interrupt handler sees
+        (out / "half.csv").write_text("x")
+        assert out in _PENDING_DIRS
+        remove_pending()
+    assert not (tmp_path / "b").exists()
+    (tmp_path / "c").mkdir()
+    with pytest.raises(RuntimeError), new_output_dir(tmp_path / "c"):
+        raise RuntimeError("stopped")
+    assert (tmp_path / "c").is_dir()

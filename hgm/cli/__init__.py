@@ -82,6 +82,8 @@ def _interrupt_note(command: str) -> str:
         return "completed chunks are kept (run again with --resume)"
     if command == "quickstart":
         return "the outputs of the steps completed so far are kept"
+    if command in ("diagnose", "simulate", "bench"):
+        return "no partial file was left (a new output directory was removed)"
     return "no output was written or changed"
 
 

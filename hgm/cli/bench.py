@@ -16,7 +16,13 @@ from __future__ import annotations
 import argparse
 
 from hgm.cli.common import add_seed, int_range, non_negative_float
-from hgm.fileio import check_distinct, check_output_dir, write_json_atomic, write_text_atomic
+from hgm.fileio import (
+    check_distinct,
+    check_output_dir,
+    new_output_dir,
+    write_json_atomic,
+    write_text_atomic,
+)
 
 OUTPUTS = ("bench.md", "bench.csv", "raw.json", "completion_time.png", "total_distance.png")
 #: Upper limits of the options (larger values only exhaust memory or time).
@@ -76,20 +82,20 @@ def run(args: argparse.Namespace) -> int:
             sys.stderr.write(msg + "\n")
 
     rows, summary = run_bench(wm, demos, config, mtsplib=mtsplib, progress=say)
-    out.mkdir(exist_ok=True)
-    for r in rows:
-        for p in r["planners"].values():
-            p.pop("routes", None)
-    write_json_atomic(out / "raw.json", {"config": vars(config) if hasattr(config, "__dict__")
-                                         else {}, "rows": rows, "summary": summary})
-    write_text_atomic(out / "bench.md", markdown(summary))
-    write_text_atomic(out / "bench.csv", csv_text(summary))
-    from hgm.inference.figures import bar_chart
+    with new_output_dir(out):  # a new directory is removed if the run stops here
+        for r in rows:
+            for p in r["planners"].values():
+                p.pop("routes", None)
+        write_json_atomic(out / "raw.json", {"config": vars(config) if hasattr(config, "__dict__")
+                                             else {}, "rows": rows, "summary": summary})
+        write_text_atomic(out / "bench.md", markdown(summary))
+        write_text_atomic(out / "bench.csv", csv_text(summary))
+        from hgm.inference.figures import bar_chart
 
-    for metric, label in (("completion_time", "completion time (s)"),
-                          ("total_distance", "total distance (m)")):
-        table = {g: {p: tab[p][metric] for p in tab if not p.startswith("_")}
-                 for g, tab in summary.items() if g != "mtsplib"}
-        if table:
-            bar_chart(table, metric, out / f"{metric}.png", label)
+        for metric, label in (("completion_time", "completion time (s)"),
+                              ("total_distance", "total distance (m)")):
+            table = {g: {p: tab[p][metric] for p in tab if not p.startswith("_")}
+                     for g, tab in summary.items() if g != "mtsplib"}
+            if table:
+                bar_chart(table, metric, out / f"{metric}.png", label)
     return 0

@@ -6,8 +6,7 @@ import argparse
 import math
 from collections.abc import Callable
 
-#: Largest ``--seed``: seeds are stored as signed 64-bit integers.
-MAX_SEED = 2**63 - 1
+from hgm.sim.mission import MAX_SEED
 
 
 def add_seed(p: argparse.ArgumentParser, default: int = 0) -> None:
@@ -41,35 +40,11 @@ def int_range(low: int, high: int) -> Callable[[str], int]:
     return parse
 
 
-def positive_int(text: str) -> int:
-    """argparse type: an integer >= 1."""
-    v = _int(text)
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {v}")
-    return v
-
-
-def non_negative_int(text: str) -> int:
-    """argparse type: an integer >= 0."""
-    v = _int(text)
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {v}")
-    return v
-
-
 def _float(text: str) -> float:
     try:
         return float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-
-
-def positive_float(text: str) -> float:
-    """argparse type: a finite number > 0."""
-    v = _float(text)
-    if not (v > 0 and math.isfinite(v)):
-        raise argparse.ArgumentTypeError(f"expected a positive finite number, got {text}")
-    return v
 
 
 def non_negative_float(text: str) -> float:

@@ -25,9 +25,7 @@ def add_parser(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the diagnostics and print the table and held-out scores."""
-    import shutil
-
-    from hgm.fileio import check_distinct, check_output_dir
+    from hgm.fileio import check_distinct, check_output_dir, new_output_dir
 
     out = check_output_dir(args.output, None, args.force)
     from hgm.diagnose import diagnose, format_summary
@@ -39,14 +37,8 @@ def run(args: argparse.Namespace) -> int:
     check_output_dir(out, names, force=True)  # with --force: no output name is a directory
     check_distinct({"model": args.model}, [out / name for name in names])
     load_model(args.model)  # validate the whole model before creating anything
-    created = not out.exists()
-    out.mkdir(exist_ok=True)
-    try:
+    with new_output_dir(out):  # no half-filled new directory is left behind
         summary = diagnose(args.model, out, seed=args.seed)
-    except BaseException:
-        if created:  # leave no half-filled directory behind: a retry needs no --force
-            shutil.rmtree(out, ignore_errors=True)
-        raise
     print(format_summary(summary))
     print(f"wrote {out}/diagnostics.csv, summary.json, trace.png, posterior.png, operator_*.png")
     return 0
