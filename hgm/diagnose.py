@@ -109,6 +109,14 @@ def start_contexts(wm: Any) -> dict[str, np.ndarray]:
     return out
 
 
+def output_names() -> list[str]:
+    """The files :func:`diagnose` writes into its output directory."""
+    from hgm.fit import LEVELS
+
+    return ["diagnostics.csv", "summary.json", "trace.png", "posterior.png",
+            *(f"operator_{lvl}.png" for lvl in LEVELS)]
+
+
 def diagnose(model_path: str | Path, out_dir: str | Path, seed: int = 0,
              heldout_config: FitConfig | None = None) -> dict[str, Any]:
     """Write the diagnostics of ``model_path`` into the directory ``out_dir``; return a summary."""

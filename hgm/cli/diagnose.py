@@ -28,12 +28,10 @@ def run(args: argparse.Namespace) -> int:
     from hgm.fileio import check_distinct, check_output_dir, new_output_dir
 
     out = check_output_dir(args.output, None, args.force)
-    from hgm.diagnose import diagnose, format_summary
-    from hgm.fit import LEVELS
+    from hgm.diagnose import diagnose, format_summary, output_names
     from hgm.model_file import load_model
 
-    names = ["diagnostics.csv", "summary.json", "trace.png", "posterior.png",
-             *(f"operator_{lvl}.png" for lvl in LEVELS)]
+    names = output_names()
     check_output_dir(out, names, force=True)  # with --force: no output name is a directory
     check_distinct({"model": args.model}, [out / name for name in names])
     load_model(args.model)  # validate the whole model before creating anything
