@@ -60,6 +60,11 @@ RANGES: dict[str, tuple[float, float, str]] = {
 }
 #: Largest ``|x|``, ``|y|`` (m) of an obstacle centre or a dynamic obstacle's waypoint
 #: (obstacles may lie partly or wholly outside the area).
+#: Largest mission sizes anywhere in hgm (generated missions, scenarios, command lines):
+#: a bound that keeps a typo from allocating gigabytes.
+MAX_TARGETS = 10_000
+MAX_UAVS = 1_000
+MAX_OBSTACLES = 1_000
 #: Largest random seed anywhere in hgm (seeds are stored as signed 64-bit integers).
 MAX_SEED = 2**63 - 1
 MAX_COORDINATE = 1.0e7

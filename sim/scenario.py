@@ -34,7 +34,8 @@ depot or a target, a new target inside a static obstacle (the mission's or one t
 earlier), a UAV lost twice or all UAVs lost are rejected with a one-line
 :class:`~hgm.errors.InputError`. The integers of ``random = {...}`` must be integers
 (not floats or strings): ``seed >= 0``, ``1 <= uavs <= targets <=``
-:data:`MAX_RANDOM_TARGETS`, obstacle counts in ``0..``:data:`MAX_RANDOM_OBSTACLES`.
+:data:`~hgm.sim.mission.MAX_TARGETS` (UAVs ``MAX_UAVS``), obstacle counts in
+``0..``:data:`~hgm.sim.mission.MAX_OBSTACLES`.
 """
 
 from __future__ import annotations
@@ -49,7 +50,10 @@ import numpy as np
 
 from hgm.errors import InputError
 from hgm.sim.mission import (
+    MAX_OBSTACLES,
     MAX_SEED,
+    MAX_TARGETS,
+    MAX_UAVS,
     Mission,
     check_range,
     load_mission,
@@ -58,10 +62,6 @@ from hgm.sim.mission import (
 )
 
 KINDS = ("new_target", "obstacle", "uav_lost")
-#: Largest ``targets`` (and ``uavs``) of a ``random`` mission.
-MAX_RANDOM_TARGETS = 10_000
-#: Largest ``static_obstacles`` / ``dynamic_obstacles`` of a ``random`` mission.
-MAX_RANDOM_OBSTACLES = 1_000
 ESTIMATORS = ("none", "kalman", "gtsam")
 _TOP = {"name", "horizon", "dt", "record_every", "seed", "estimator", "mission", "events"}
 _EVENT_KEYS = {"new_target": {"position"}, "obstacle": {"center", "radius"}, "uav_lost": {"uav"}}
@@ -70,8 +70,8 @@ _EVENT_KEYS = {"new_target": {"position"}, "obstacle": {"center", "radius"}, "ua
 MAX_HORIZON = 1.0e5
 MAX_STEPS = 10_000_000
 _RANDOM_INTS: dict[str, tuple[int, int | None]] = {
-    "seed": (0, MAX_SEED), "targets": (1, MAX_RANDOM_TARGETS), "uavs": (1, MAX_RANDOM_TARGETS),
-    "static_obstacles": (0, MAX_RANDOM_OBSTACLES), "dynamic_obstacles": (0, MAX_RANDOM_OBSTACLES)}
+    "seed": (0, MAX_SEED), "targets": (1, MAX_TARGETS), "uavs": (1, MAX_UAVS),
+    "static_obstacles": (0, MAX_OBSTACLES), "dynamic_obstacles": (0, MAX_OBSTACLES)}
 _RANDOM_KEYS = {*_RANDOM_INTS, "distribution"}
 
 

@@ -117,7 +117,7 @@ BASE = {"horizon": 300.0, "mission": {"random": {"seed": 1, "targets": 8, "uavs"
     ({"seed": 1.0}, "'seed' must be an integer"),
     ({"targets": 8.7}, "'targets' must be an integer in 1..10000, got 8.7"),
     ({"targets": True}, "'targets' must be an integer"),
-    ({"uavs": 0}, "'uavs' must be an integer in 1..10000"),
+    ({"uavs": 0}, "'uavs' must be an integer in 1..1000"),
     ({"static_obstacles": -2}, "'static_obstacles' must be an integer in 0..1000, got -2"),
     ({"dynamic_obstacles": 2.5}, "'dynamic_obstacles' must be an integer"),
     ({"targets": 10**400}, "got a huge integer"),

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import argparse
 
-from hgm.cli.common import add_seed, int_range, non_negative_float
+from hgm.cli.common import MAX_TARGETS, MAX_UAVS, add_seed, int_range, non_negative_float
 from hgm.fileio import (
     check_distinct,
     check_output_dir,
@@ -26,9 +26,7 @@ from hgm.fileio import (
 
 OUTPUTS = ("bench.md", "bench.csv", "raw.json", "completion_time.png", "total_distance.png")
 #: Upper limits of the options (larger values only exhaust memory or time).
-MAX_TARGETS = 10_000
 MAX_SEEDS = 10_000
-MAX_UAVS = 1_000
 MAX_STARTS = 1_000
 
 

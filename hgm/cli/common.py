@@ -6,7 +6,11 @@ import argparse
 import math
 from collections.abc import Callable
 
-from hgm.sim.mission import MAX_SEED
+from hgm.sim.mission import MAX_OBSTACLES, MAX_SEED, MAX_TARGETS, MAX_UAVS
+
+#: Most worker processes a command starts.
+MAX_WORKERS = 1_024
+__all__ = ["MAX_OBSTACLES", "MAX_SEED", "MAX_TARGETS", "MAX_UAVS", "MAX_WORKERS"]
 
 
 def add_seed(p: argparse.ArgumentParser, default: int = 0) -> None:

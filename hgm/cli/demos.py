@@ -6,16 +6,20 @@ import argparse
 import sys
 from typing import Any
 
-from hgm.cli.common import add_output, add_seed, int_range
+from hgm.cli.common import (
+    MAX_OBSTACLES,
+    MAX_TARGETS,
+    MAX_UAVS,
+    MAX_WORKERS,
+    add_output,
+    add_seed,
+    int_range,
+)
 from hgm.errors import InputError
 
 #: Upper limits of the options (larger values only exhaust memory before any work).
 MAX_MISSIONS = 10_000_000
-MAX_TARGETS = 10_000
-MAX_UAVS = 1_000
-MAX_OBSTACLES = 1_000
 MAX_CHUNK = 100_000
-MAX_WORKERS = 1_024
 
 
 def add_parser(sub: Any) -> None:
