@@ -484,9 +484,14 @@ def _safety_filter(pos: np.ndarray, v_cmd: np.ndarray, v_prev: np.ndarray, flyin
                 c = np.minimum(c, (d - d_min - np.hypot(margin[i], margin[others])).min(axis=1))
         return c
 
-    escape_at = _escape_watch(pos, flying, mission, t_next, dt, margin, escape_steps)
-    long_tracks = (obstacle_tracks(mission, t_next + dt * np.arange(1, escape_steps + 1))
-                   if escape_at.any() else np.zeros((0, 0, 3)))
+    escape_at = np.zeros(q, dtype=bool)
+    long_tracks = np.zeros((0, 0, 3))
+    if escape_steps > 0 and mission.dynamic_obstacles:
+        # every obstacle from t_next on, once: the watch's reach and the escapes' tracks
+        ahead_long = obstacle_tracks(mission, t_next + dt * np.arange(0, escape_steps + 1))
+        escape_at = _escape_watch(pos, flying, mission,
+                                  ahead_long[len(mission.static_obstacles):], dt, margin)
+        long_tracks = ahead_long[:, 1:]
 
     def viability(i: int, cand: np.ndarray) -> np.ndarray:
         if not escape_at[i]:
@@ -538,17 +543,13 @@ def _safety_filter(pos: np.ndarray, v_cmd: np.ndarray, v_prev: np.ndarray, flyin
     return v, changed
 
 
-def _escape_watch(pos: np.ndarray, flying: np.ndarray, mission: Mission, t_next: float,
-                  dt: float, margin: np.ndarray, steps: int) -> np.ndarray:
-    """(Q,) bool: flying UAVs a dynamic obstacle can meet within ``steps`` control steps
-    (the escape look-ahead is needed only there; static obstacles alone cannot close a
+def _escape_watch(pos: np.ndarray, flying: np.ndarray, mission: Mission, dyn: np.ndarray,
+                  dt: float, margin: np.ndarray) -> np.ndarray:
+    """(Q,) bool: flying UAVs a dynamic obstacle can meet within the look-ahead, ``dyn``
+    (D, steps + 1, 3) being the dynamic obstacles at ``t_next + dt * (0..steps)`` (the
+    escape look-ahead is needed only there; static obstacles alone cannot close a
     pocket, hovering stays clear of them)."""
-    q = pos.shape[0]
-    if steps <= 0 or not mission.dynamic_obstacles:
-        return np.zeros(q, dtype=bool)
-    n_static = len(mission.static_obstacles)
-    dyn = obstacle_tracks(mission, t_next + dt * np.arange(0, steps + 1))[n_static:]
-    reach = mission.v_max * dt * (steps + 1) + mission.d_min + margin  # (Q,)
+    reach = mission.v_max * dt * dyn.shape[1] + mission.d_min + margin  # (Q,)
     d = (np.linalg.norm(pos[:, None, None] - dyn[None, :, :, :2], axis=-1)
          - dyn[None, :, :, 2]).min(axis=(1, 2))
     return flying & (d < reach)
