@@ -47,7 +47,7 @@ import numpy as np
 from hgm.errors import InputError
 from hgm.fileio import read_json
 from hgm.sim.metrics import plan_metrics
-from hgm.sim.mission import Mission, mission_from_dict, random_mission
+from hgm.sim.mission import Mission, load_mission, random_mission
 
 #: First mission seed of the held-out sets (demonstrations use small seeds).
 HELDOUT_SEED = 900_000
@@ -342,8 +342,7 @@ def mtsplib_missions(directory: str | Path) -> list[tuple[str, Mission, float]]:
                              f"best known longest tour (a positive number)")
         path = d / f"{name}.json"
         try:
-            mission = mission_from_dict(read_json(path, "mtsplib instance"),
-                                        source=f"mtsplib instance {path}")
+            mission = load_mission(path, "mtsplib instance")
         except InputError as exc:
             msg = str(exc)
             raise InputError(msg if str(path) in msg else f"mtsplib instance {path}: {msg}") from None

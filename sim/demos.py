@@ -43,7 +43,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from hgm.errors import InputError
-from hgm.fileio import atomic_path, check_writable, write_json_atomic
+from hgm.fileio import atomic_path, check_parent_dir, check_writable, write_json_atomic
 from hgm.sim.garf import GARFConfig, solve
 from hgm.sim.mission import MAX_COORDINATE, RANGES, Mission, StaticObstacle, random_mission
 from hgm.sim.motion import Flight, MotionConfig, fly
@@ -409,8 +409,7 @@ def generate_demos(
         raise InputError(f"nothing to resume: {out} is complete (use --force to regenerate it)")
     if out.exists() and (not force or not out.is_file()):
         check_writable(out, force)  # refuses an existing output, or one not a regular file
-    if not (out.parent if str(out.parent) else Path(".")).exists():
-        raise InputError(f"directory {out.parent} does not exist")
+    check_parent_dir(out)
     cfg_json = {"config": config.to_json(), "chunk_size": int(config.chunk_size)}
     if resume:
         if not manifest.exists():

@@ -58,8 +58,6 @@ RANGES: dict[str, tuple[float, float, str]] = {
     "k_rep": (0.0, 1.0e12, ""),
     "radius": (0.0, 1.0e5, "m"),
 }
-#: Largest ``|x|``, ``|y|`` (m) of an obstacle centre or a dynamic obstacle's waypoint
-#: (obstacles may lie partly or wholly outside the area).
 #: Largest mission sizes anywhere in hgm (generated missions, scenarios, command lines):
 #: a bound that keeps a typo from allocating gigabytes.
 MAX_TARGETS = 10_000
@@ -67,6 +65,8 @@ MAX_UAVS = 1_000
 MAX_OBSTACLES = 1_000
 #: Largest random seed anywhere in hgm (seeds are stored as signed 64-bit integers).
 MAX_SEED = 2**63 - 1
+#: Largest ``|x|``, ``|y|`` (m) of an obstacle centre or a dynamic obstacle's waypoint
+#: (obstacles may lie partly or wholly outside the area).
 MAX_COORDINATE = 1.0e7
 #: Largest ``|t|`` (s) of a dynamic obstacle's waypoint.
 MAX_TIME = 1.0e7
@@ -407,9 +407,9 @@ def mission_from_dict(data: Any, source: str = "mission") -> Mission:
     return Mission(**kwargs)
 
 
-def load_mission(path: str | Path) -> Mission:
-    """Read and validate a mission JSON file."""
-    return mission_from_dict(read_json(path, "mission file"), source=f"mission file {path}")
+def load_mission(path: str | Path, what: str = "mission file") -> Mission:
+    """Read and validate a mission JSON file (``what`` names it in errors)."""
+    return mission_from_dict(read_json(path, what), source=f"{what} {path}")
 
 
 def save_mission(mission: Mission, path: str | Path) -> None:

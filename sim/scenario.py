@@ -65,11 +65,11 @@ KINDS = ("new_target", "obstacle", "uav_lost")
 ESTIMATORS = ("none", "kalman", "gtsam")
 _TOP = {"name", "horizon", "dt", "record_every", "seed", "estimator", "mission", "events"}
 _EVENT_KEYS = {"new_target": {"position"}, "obstacle": {"center", "radius"}, "uav_lost": {"uav"}}
-#: Integer keys of ``[mission] random = {...}`` and their ranges (None: unbounded).
 #: Longest scenario horizon (s) and most simulation steps (``horizon / dt``).
 MAX_HORIZON = 1.0e5
 MAX_STEPS = 10_000_000
-_RANDOM_INTS: dict[str, tuple[int, int | None]] = {
+#: Integer keys of ``[mission] random = {...}`` and their ranges.
+_RANDOM_INTS: dict[str, tuple[int, int]] = {
     "seed": (0, MAX_SEED), "targets": (1, MAX_TARGETS), "uavs": (1, MAX_UAVS),
     "static_obstacles": (0, MAX_OBSTACLES), "dynamic_obstacles": (0, MAX_OBSTACLES)}
 _RANDOM_KEYS = {*_RANDOM_INTS, "distribution"}
