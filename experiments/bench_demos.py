@@ -29,7 +29,7 @@ from hgm.sim.demos import (
     make_mission,
     mission_seeds,
 )
-from hgm.sim.garf import GARFConfig, solve
+from hgm.sim.expert.garf import GARFConfig, solve
 from hgm.sim.metrics import trajectory_metrics
 from hgm.sim.motion import MotionConfig, fly
 

@@ -29,9 +29,9 @@ from pathlib import Path
 
 import numpy as np
 
-from hgm.sim import ortools_mtsp
-from hgm.sim.construction import sweep_baseline
-from hgm.sim.garf import GARFConfig, solve
+from hgm.sim.baselines import ortools_mtsp
+from hgm.sim.expert.construction import sweep_baseline
+from hgm.sim.expert.garf import GARFConfig, solve
 from hgm.sim.metrics import route_lengths
 from hgm.sim.mission import Mission, load_mission, random_mission
 

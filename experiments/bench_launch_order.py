@@ -14,8 +14,8 @@ import argparse
 
 import numpy as np
 
-from hgm.inference.bench import bootstrap_median
-from hgm.sim.garf import GARFConfig, solve
+from hgm.inference.bench.bench import bootstrap_median
+from hgm.sim.expert.garf import GARFConfig, solve
 from hgm.sim.mission import random_mission
 from hgm.sim.motion import MotionConfig, fly
 

@@ -1,7 +1,7 @@
 """A lost UAV's targets handed out by eqs. 6 + 8: farthest first vs route order.
 
 On held-out missions the GA-RF plan loses one UAV at t = 0 (UAV 0, then UAV 2); its
-targets are handed out one by one by :func:`hgm.inference.simulator.hand_out`, once in
+targets are handed out one by one by :func:`hgm.inference.control.simulator.hand_out`, once in
 each order, in the same process. Prints the paired completion-time ratio (farthest
 first / route order, median with its 95 % bootstrap interval and the shares of
 missions better / worse) and both orders against re-solving the mission with GA-RF on
@@ -32,11 +32,11 @@ def main(argv: list[str] | None = None) -> int:
         if a.missions < 1 or a.uavs < 3 or a.targets < a.uavs:
             raise InputError("need --missions >= 1, --uavs >= 3 and --targets >= --uavs")
         from hgm import load_model
-        from hgm.inference.bench import HELDOUT_SEED, bootstrap_median
-        from hgm.inference.planner import tables_for
-        from hgm.inference.scoring import Weights
-        from hgm.inference.simulator import hand_out
-        from hgm.sim.garf import GARFConfig, solve
+        from hgm.inference.bench.bench import HELDOUT_SEED, bootstrap_median
+        from hgm.inference.control.simulator import hand_out
+        from hgm.inference.planning.planner import tables_for
+        from hgm.inference.planning.scoring import Weights
+        from hgm.sim.expert.garf import GARFConfig, solve
         from hgm.sim.metrics import plan_metrics
         from hgm.sim.mission import random_mission
 

@@ -1,8 +1,8 @@
 """Benchmark: potential field alone against potential field plus GTSAM smoothing.
 
 Scenarios are ``random_mission(seed, n_targets, uavs=Q, n_static_obstacles=10,
-n_dynamic_obstacles=5)`` flown in closed loop (:func:`hgm.inference.guarded_motion.run_guarded`)
-on noisy measurements; a draw that :func:`~hgm.inference.guarded_motion.check_scenario`
+n_dynamic_obstacles=5)`` flown in closed loop (:func:`hgm.inference.control.guarded_motion.run_guarded`)
+on noisy measurements; a draw that :func:`~hgm.inference.control.guarded_motion.check_scenario`
 rejects (a dynamic obstacle parking on a target or the depot: infeasible) is replaced by
 the next seed of its stream, and the number of replacements is reported. Routes come
 from the simple sector allocation, or from GA-RF (``--routes garf``).
@@ -38,15 +38,15 @@ import numpy as np
 
 from hgm.errors import InputError
 from hgm.fileio import check_writable, write_json_atomic
-from hgm.inference.estimator import EstimatorConfig
-from hgm.inference.guarded_motion import (
+from hgm.inference.control.guarded_motion import (
     GuardConfig,
     check_scenario,
     flight_metrics,
     run_guarded,
     sector_routes,
 )
-from hgm.inference.sensing import SensorConfig
+from hgm.inference.estimation.estimator import EstimatorConfig
+from hgm.inference.estimation.sensing import SensorConfig
 from hgm.sim.mission import DynamicObstacle, Mission, random_mission
 
 
@@ -101,7 +101,7 @@ def run_scenario(job: dict[str, Any]) -> list[dict[str, Any]]:
     """Fly one scenario in every requested mode; one row of metrics per mode."""
     m, used, rejected = make_scenario(job["seed"], job["uavs"], job["targets"], job["dynamic"])
     if job["routes"] == "garf":
-        from hgm.sim.garf import GARFConfig, solve
+        from hgm.sim.expert.garf import GARFConfig, solve
 
         routes = solve(m, GARFConfig(), seed=job["seed"]).routes
     else:

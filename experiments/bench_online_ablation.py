@@ -1,6 +1,6 @@
 """Closed-loop ablation: does the learned world model change online outcomes?
 
-Flies N seeded scenarios with ``hgm.inference.simulator.simulate`` (the online part of
+Flies N seeded scenarios with ``hgm.inference.control.simulator.simulate`` (the online part of
 the paper: motion words by eq. 9 under predicted threats, new targets absorbed by
 eqs. 6 + 8, a UAV lost and its targets handed out, an obstacle appearing) with the
 learned model and with the same model's uniform operators (``wm.uniform_like()``), on
@@ -67,10 +67,10 @@ from typing import Any
 import numpy as np
 
 import hgm
-import hgm.inference.simulator as simmod
+import hgm.inference.control.simulator as simmod
 from hgm.errors import InputError
 from hgm.fileio import check_writable, write_json_atomic
-from hgm.inference.planner import tables_for
+from hgm.inference.planning.planner import tables_for
 from hgm.sim.mission import random_mission
 from hgm.sim.scenario import scenario_from_dict
 

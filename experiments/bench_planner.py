@@ -12,9 +12,9 @@ import time
 import numpy as np
 
 from hgm import load_model
-from hgm.inference.bench import replan_trial
-from hgm.inference.planner import PlannerConfig, plan
-from hgm.sim.garf import GARFConfig, solve
+from hgm.inference.bench.bench import replan_trial
+from hgm.inference.planning.planner import PlannerConfig, plan
+from hgm.sim.expert.garf import GARFConfig, solve
 from hgm.sim.metrics import plan_metrics
 from hgm.sim.mission import random_mission
 

@@ -12,8 +12,8 @@ import argparse
 
 from _aif_common import add_args, setup
 
-from hgm.inference import qlearning as ql
-from hgm.inference.bench import BenchConfig, markdown, run_bench
+from hgm.inference.baselines import qlearning as ql
+from hgm.inference.bench.bench import BenchConfig, markdown, run_bench
 from hgm.inference.figures import bar_chart
 
 

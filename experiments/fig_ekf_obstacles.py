@@ -26,8 +26,8 @@ from matplotlib.patches import Circle  # noqa: E402
 
 from hgm.errors import InputError  # noqa: E402
 from hgm.fileio import atomic_path, check_writable  # noqa: E402
-from hgm.inference.collision import obstacle_tracks  # noqa: E402
-from hgm.inference.guarded_motion import (  # noqa: E402
+from hgm.inference.control.collision import obstacle_tracks  # noqa: E402
+from hgm.inference.control.guarded_motion import (  # noqa: E402
     GuardConfig,
     GuardedFlight,
     flight_metrics,

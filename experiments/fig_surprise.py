@@ -15,8 +15,8 @@ import json
 
 from _aif_common import add_args, setup
 
+from hgm.inference.control.simulator import simulate
 from hgm.inference.figures import _plt, save_fig
-from hgm.inference.simulator import simulate
 from hgm.sim.mission import random_mission
 from hgm.sim.plot import plot_plan
 from hgm.sim.scenario import Event, Scenario

@@ -34,7 +34,7 @@ def main() -> None:
     from hgm.fileio import atomic_path
     from hgm.letters import city_letters, mission_geometry
     from hgm.sim.demos import DemoConfig, generate_demos, iter_demonstrations, load_demos
-    from hgm.sim.garf import GARFConfig
+    from hgm.sim.expert.garf import GARFConfig
     from hgm.symbolizer import SymbolizerConfig, mission_features
 
     with tempfile.TemporaryDirectory() as tmp:

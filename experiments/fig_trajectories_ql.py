@@ -10,9 +10,9 @@ import argparse
 
 from _aif_common import add_args, setup
 
-from hgm.inference import qlearning as ql
+from hgm.inference.baselines import qlearning as ql
 from hgm.inference.figures import _plt, save_fig
-from hgm.inference.planner import plan
+from hgm.inference.planning.planner import plan
 from hgm.sim.metrics import plan_metrics
 from hgm.sim.mission import random_mission
 from hgm.sim.motion import fly

@@ -44,7 +44,7 @@ import numpy as np
 
 from hgm.errors import InputError
 from hgm.fileio import atomic_path, check_parent_dir, check_writable, write_json_atomic
-from hgm.sim.garf import GARFConfig, solve
+from hgm.sim.expert.garf import GARFConfig, solve
 from hgm.sim.mission import MAX_COORDINATE, RANGES, Mission, StaticObstacle, random_mission
 from hgm.sim.motion import Flight, MotionConfig, fly
 

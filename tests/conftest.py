@@ -23,7 +23,7 @@ def small_mission() -> Mission:
 def aif_demos(tmp_path_factory: pytest.TempPathFactory):  # noqa: ANN201
     """Eight seeded demonstrations (10 targets, 3 UAVs, 1 obstacle, a short GA-RF)."""
     from hgm.sim.demos import DemoConfig, generate_demos
-    from hgm.sim.garf import GARFConfig
+    from hgm.sim.expert.garf import GARFConfig
 
     path = tmp_path_factory.mktemp("aif") / "demos.nc"
     generate_demos(path, DemoConfig(missions=8, targets=10, uavs=3, seed=3, obstacles=1,

@@ -17,7 +17,7 @@ import pytest
 from hgm.cli import main
 from hgm.errors import InputError
 from hgm.sim.demos import DemoConfig, check_demos, generate_demos, load_demos, parts_dir
-from hgm.sim.garf import GARFConfig
+from hgm.sim.expert.garf import GARFConfig
 from hgm.sim.mission import load_mission, mission_from_dict
 from hgm.sim.scenario import load_scenario, scenario_from_dict
 
@@ -319,7 +319,7 @@ def test_resume_names_a_damaged_chunk(tmp_path):
 def test_simulate_refuses_an_unseen_mission_context(files, tmp_path, capsys, monkeypatch):
     """A 3-UAV scenario for a model of 2-UAV demonstrations: exit 2 naming --allow-unseen,
     no output; with --allow-unseen the simulation starts."""
-    import hgm.inference.simulator as simulator
+    import hgm.inference.control.simulator as simulator
 
     _, model = files
     scn = tmp_path / "s.toml"

@@ -263,7 +263,7 @@ def test_broken_mtsplib_fails_before_any_planning(files: dict[str, Path], tmp_pa
 def test_mtsplib_loads_a_valid_directory_and_the_shipped_instances(tmp_path: Path) -> None:
     """A valid directory loads; so do the instances shipped with the package."""
     import hgm
-    from hgm.inference.bench import BenchConfig, mtsplib_missions
+    from hgm.inference.bench.bench import BenchConfig, mtsplib_missions
 
     [(name, mission, best)] = mtsplib_missions(_mtsplib(tmp_path / "mt", '{"i1": {"best": 10}}',
                                                         GOOD_INSTANCE))

@@ -20,7 +20,7 @@ from hgm.sim.demos import (
     mission_seeds,
     parts_dir,
 )
-from hgm.sim.garf import GARFConfig, solve
+from hgm.sim.expert.garf import GARFConfig, solve
 from hgm.sim.motion import fly
 
 #: A tiny but real GA-RF budget so that the tests stay fast.

@@ -9,12 +9,12 @@ import pytest
 from scipy.stats import chi2
 
 from hgm.errors import InputError
-from hgm.inference.collision import collision_risk, collision_risk_mc, predict_collisions
-from hgm.inference.ekf import KalmanFilter
-from hgm.inference.estimator import Estimate, EstimatorConfig, check_start, transition
-from hgm.inference.particle_filter import ParticleFilter
-from hgm.inference.sensing import Sensor, SensorConfig
-from hgm.inference.smoother import FactorGraphSmoother, PlanConfig
+from hgm.inference.control.collision import collision_risk, collision_risk_mc, predict_collisions
+from hgm.inference.estimation.ekf import KalmanFilter
+from hgm.inference.estimation.estimator import Estimate, EstimatorConfig, check_start, transition
+from hgm.inference.estimation.particle_filter import ParticleFilter
+from hgm.inference.estimation.sensing import Sensor, SensorConfig
+from hgm.inference.estimation.smoother import FactorGraphSmoother, PlanConfig
 from hgm.sim.mission import DynamicObstacle, Mission, StaticObstacle
 
 Q, T, DT = 10, 120, 0.25
@@ -203,7 +203,7 @@ def test_smoother_failure_is_caught_logged_and_recovers(mission: Mission,
     wrapper = _Failing(sm._smoother)
     sm._smoother = wrapper
     wrapper.armed = True
-    with caplog.at_level(logging.WARNING, logger="hgm.inference.smoother"):
+    with caplog.at_level(logging.WARNING, logger="hgm.inference.estimation.smoother"):
         assert sm.plan(data["u"][6], 6 * DT) is None
     assert sm.failures == 1 and "plan failed" in caplog.text
     # The restart replaced the failing object; arm a new one for the update.

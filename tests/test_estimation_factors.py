@@ -1,4 +1,4 @@
-"""Tests of the GTSAM factors of the motion layer (hgm.inference.factors)."""
+"""Tests of the GTSAM factors of the motion layer (hgm.inference.estimation.factors)."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import gtsam
 import numpy as np
 import pytest
 
-from hgm.inference.factors import (
+from hgm.inference.estimation.factors import (
     linear_factor,
     obstacle_repulsion_factor,
     speed_limit_factor,

@@ -10,15 +10,15 @@ import numpy as np
 import pytest
 
 from hgm.errors import InputError
-from hgm.inference.guarded_motion import (
+from hgm.inference.control.guarded_motion import (
     GuardConfig,
     check_scenario,
     flight_metrics,
     run_guarded,
     sector_routes,
 )
-from hgm.inference.sensing import SensorConfig
-from hgm.inference.smoother import FactorGraphSmoother
+from hgm.inference.estimation.sensing import SensorConfig
+from hgm.inference.estimation.smoother import FactorGraphSmoother
 from hgm.sim.metrics import plan_metrics
 from hgm.sim.mission import DynamicObstacle, Mission
 
@@ -95,7 +95,7 @@ def test_forced_gtsam_failures_fall_back_and_never_crash(
     """GTSAM failures forced every 37th call are caught and logged; the flight completes
     on the potential-field fallback without a collision."""
     m, routes = head_on
-    with caplog.at_level(logging.WARNING, logger="hgm.inference.smoother"):
+    with caplog.at_level(logging.WARNING, logger="hgm.inference.estimation.smoother"):
         f = run_guarded(m, routes, GuardConfig(max_time=60.0), seed=0,
                         smoother=_FlakySmoother())
     assert f.failures >= 5
@@ -160,7 +160,7 @@ def test_bench_motion_smoke(capsys: pytest.CaptureFixture[str]) -> None:
 def test_escape_manoeuvres_respect_the_limits() -> None:
     """Every escape manoeuvre moves at most ``v_max dt`` per step and turns at most
     ``phi_max dt`` per step; a UAV at rest may leave in any direction."""
-    from hgm.inference.escape import escape_paths, escape_velocities
+    from hgm.inference.control.escape import escape_paths, escape_velocities
 
     dt, v_max, phi = 0.25, 20.0, 1.0
     start = np.array([[0.0, 0.0], [10.0, 5.0]])
@@ -186,7 +186,7 @@ def test_escape_manoeuvres_respect_the_limits() -> None:
 
 def test_escape_clearance_sees_a_closing_pocket() -> None:
     """In the open a UAV has a way out; ringed by obstacles closing in, it has none."""
-    from hgm.inference.escape import escape_clearance
+    from hgm.inference.control.escape import escape_clearance
 
     s = 16
     t = np.arange(1, s + 1) * 0.25

@@ -12,12 +12,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from hgm.errors import InputError
-from hgm.sim.construction import split, sweep_baseline
-from hgm.sim.garf import GARFConfig, solve
-from hgm.sim.localsearch import local_search
+from hgm.sim.expert.construction import split, sweep_baseline
+from hgm.sim.expert.garf import GARFConfig, solve
+from hgm.sim.expert.localsearch import local_search
+from hgm.sim.expert.repulsion_penalty import separation_penalty
 from hgm.sim.metrics import plan_metrics, route_lengths
 from hgm.sim.mission import random_mission
-from hgm.sim.repulsion_penalty import separation_penalty
 
 FAST = GARFConfig(population=6, offspring=6, generations=4, sweep_starts=2)
 

@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 
 from hgm.cli import main
-from hgm.inference.division import new_city_uav, propose_divisions
-from hgm.inference.motion_words import choose_motion_words
-from hgm.inference.ordering import insertion_position, pad_routes, route_score, tour_lengths
-from hgm.inference.planner import PlannerConfig, mission_scale, plan, tables_for
-from hgm.inference.route_kernel import build_orders
-from hgm.inference.scoring import Weights, preference
+from hgm.inference.planning.division import new_city_uav, propose_divisions
+from hgm.inference.planning.motion_words import choose_motion_words
+from hgm.inference.planning.ordering import insertion_position, pad_routes, route_score, tour_lengths
+from hgm.inference.planning.planner import PlannerConfig, mission_scale, plan, tables_for
+from hgm.inference.planning.route_kernel import build_orders
+from hgm.inference.planning.scoring import Weights, preference
 from hgm.sim.metrics import check_routes
 from hgm.sim.mission import random_mission, save_mission
 
@@ -58,7 +58,7 @@ def test_refinement_improves_the_models_starts_and_keeps_the_fittest(mission):
     good as the best start after GA-RF's local search alone, fitness is sorted, the run
     repeats with its seed, and malformed starts raise InputError."""
     from hgm.errors import InputError
-    from hgm.sim.garf import GARFConfig, improve_plans
+    from hgm.sim.expert.garf import GARFConfig, improve_plans
 
     rng = np.random.default_rng(2)
     starts = [[list(map(int, c)) for c in np.array_split(rng.permutation(mission.n_targets), 3)]
@@ -197,7 +197,7 @@ def test_more_uavs_than_the_model_knows_gives_a_flagged_plan(aif_model, aif_mode
                                                              capsys):
     """Q = 9 > the largest context (8): a valid plan marked context_extrapolated, one warning
     line on stderr from `hgm plan`, and the mapped context is one with demonstrations."""
-    from hgm.inference.planner import model_geometry
+    from hgm.inference.planning.planner import model_geometry
 
     m = random_mission(6, n_targets=18, uavs=9)
     g, note = model_geometry(m, aif_model)
@@ -287,7 +287,7 @@ def test_learned_abnormality_alone_plans_far_better_than_uniform(aif_model):
     faster on average than against a uniform one (measured 7.5 %; 20 held-out missions
     of 50 targets with the 5000-demonstration model: median ratio 0.54), and win on more
     missions than they lose: the model alone carries the expert's structure."""
-    from hgm.inference.scoring import Weights
+    from hgm.inference.planning.scoring import Weights
 
     kl_only = Weights(time=0.0, distance=0.0, clearance=0.0, beta=1.0)
     lt, ut = _learned_and_uniform_times(aif_model, PlannerConfig(seed=0, motion=False,
@@ -298,7 +298,7 @@ def test_learned_abnormality_alone_plans_far_better_than_uniform(aif_model):
 
 def test_bench_summary_medians_intervals_and_win_shares():
     """The bench table: bootstrap interval brackets the median; win shares count missions."""
-    from hgm.inference.bench import bootstrap_median, csv_text, markdown, summarise
+    from hgm.inference.bench.bench import bootstrap_median, csv_text, markdown, summarise
 
     med, lo, hi = bootstrap_median(np.arange(21.0))
     assert med == 10.0 and lo <= med <= hi
@@ -318,7 +318,7 @@ def test_bench_summary_medians_intervals_and_win_shares():
 def test_bench_pairs_learned_and_uniform_variants():
     """The bench pairs each learned variant with its uniform twin per mission (ratio, shares)
     and lists the proposal-only and budget-limited ablations."""
-    from hgm.inference.bench import _variants, markdown, summarise
+    from hgm.inference.bench.bench import _variants, markdown, summarise
 
     names = set(_variants(True, 7))
     assert {"aif-proposal", "aif-uniform-proposal", "aif-budget", "aif-uniform-budget",

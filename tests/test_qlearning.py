@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from hgm.errors import InputError
-from hgm.inference import qlearning as ql
+from hgm.inference.baselines import qlearning as ql
 from hgm.sim.metrics import check_routes
 from hgm.sim.mission import random_mission
 

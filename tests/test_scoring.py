@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from hgm.errors import InputError
-from hgm.inference.scoring import (
+from hgm.inference.planning.scoring import (
     BatchScorer,
     Weights,
     _batched_kernel,

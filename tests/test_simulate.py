@@ -10,8 +10,8 @@ import pytest
 
 from hgm.cli import main
 from hgm.errors import InputError
-from hgm.inference.planner import PlannerConfig
-from hgm.inference.simulator import simulate
+from hgm.inference.control.simulator import simulate
+from hgm.inference.planning.planner import PlannerConfig
 from hgm.sim.scenario import load_scenario, scenario_from_dict
 
 DATA = Path(__file__).resolve().parents[1] / "hgm" / "data"
@@ -105,7 +105,7 @@ def _fixed_plan(monkeypatch, routes):  # noqa: ANN001, ANN202
     """Make ``simulate`` start from ``routes`` (the event handling under test, not the planner)."""
     from types import SimpleNamespace
 
-    import hgm.inference.simulator as simulator
+    import hgm.inference.control.simulator as simulator
 
     monkeypatch.setattr(simulator, "plan", lambda *a, **k: SimpleNamespace(
         routes=[list(r) for r in routes], timing={}))
@@ -178,9 +178,9 @@ def test_hand_out_orders_and_the_lost_uav_script(aif_model, aif_model_file, caps
     experiments/bench_lost_uav.py runs end to end on a tiny case."""
     import importlib.util
 
-    from hgm.inference.planner import tables_for
-    from hgm.inference.scoring import Weights
-    from hgm.inference.simulator import hand_out
+    from hgm.inference.control.simulator import hand_out
+    from hgm.inference.planning.planner import tables_for
+    from hgm.inference.planning.scoring import Weights
     from hgm.sim.mission import random_mission
 
     m = random_mission(5, 10, 3)

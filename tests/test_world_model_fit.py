@@ -67,7 +67,7 @@ def test_shrinkage_beats_laplace_on_sparse_rows(synthetic):
 def demos_path(tmp_path_factory) -> Path:
     """A seeded demonstrations file from the real pipeline (random missions, GA-RF, flight)."""
     from hgm.sim.demos import DemoConfig, generate_demos
-    from hgm.sim.garf import GARFConfig
+    from hgm.sim.expert.garf import GARFConfig
 
     path = tmp_path_factory.mktemp("wm") / "demos.nc"
     generate_demos(path, DemoConfig(missions=12, targets=10, uavs=2, seed=4, obstacles=2,

@@ -8,7 +8,7 @@ held-out random missions (``--seeds`` per size in ``--sizes``) and, with
 ``--mtsplib DIR``, the public min-max MTSP instances (gap to the best known
 longest tour). DIR receives ``bench.md`` and ``bench.csv`` (medians with 95 %
 bootstrap intervals), ``raw.json`` (every plan's metrics) and bar charts
-``completion_time.png`` and ``total_distance.png``. See :mod:`hgm.inference.bench`.
+``completion_time.png`` and ``total_distance.png``. See :mod:`hgm.inference.bench.bench`.
 """
 
 from __future__ import annotations
@@ -59,7 +59,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import sys
 
-    from hgm.inference.bench import BenchConfig, csv_text, markdown, mtsplib_missions, run_bench
+    from hgm.inference.bench.bench import BenchConfig, csv_text, markdown, mtsplib_missions, run_bench
 
     out = check_output_dir(args.output, OUTPUTS, args.force)
     check_distinct({"model": args.model, "demonstrations": args.demos},
@@ -70,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
                          seed=args.seed)
     mtsplib = mtsplib_missions(args.mtsplib) if args.mtsplib is not None else None
     from hgm import load_model
-    from hgm.inference import qlearning as ql
+    from hgm.inference.baselines import qlearning as ql
 
     wm = load_model(args.model)
     demos = ql.demos_from_file(args.demos)

@@ -15,7 +15,7 @@ import argparse
 
 from hgm.cli.common import add_output, add_seed, int_range
 from hgm.fileio import check_distinct, check_writable, write_json_atomic
-from hgm.sim.garf import OBJECTIVES, GARFConfig, GARFResult, solve
+from hgm.sim.expert.garf import OBJECTIVES, GARFConfig, GARFResult, solve
 from hgm.sim.metrics import plan_metrics
 from hgm.sim.mission import Mission, load_mission
 

@@ -71,8 +71,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 def planner_config(args: argparse.Namespace) -> object:
     """The PlannerConfig of the options."""
-    from hgm.inference.planner import PlannerConfig
-    from hgm.inference.scoring import Weights
+    from hgm.inference.planning.planner import PlannerConfig
+    from hgm.inference.planning.scoring import Weights
 
     w = Weights(lam=args.lam) if args.beta is None else Weights(lam=args.lam, beta=args.beta)
     kw = {"weights": w, "proposals": args.proposals, "seed": args.seed,
@@ -98,7 +98,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--planner qlearning needs --demos DEMOS.nc to train its Q-table on")
     config = planner_config(args) if args.planner == "aif" else None
     from hgm import load_model
-    from hgm.inference.planner import check_fits, model_geometry
+    from hgm.inference.planning.planner import check_fits, model_geometry
 
     wm = load_model(args.model)
     # the fit check asks the learned model which contexts its demonstrations cover
@@ -112,14 +112,14 @@ def run(args: argparse.Namespace) -> int:
         sys.stderr.write(f"hgm: warning: {context_note['context_note']}\n")
     record: dict = {}
     if args.planner == "aif":
-        from hgm.inference.planner import plan
+        from hgm.inference.planning.planner import plan
 
         result = plan(mission, wm, config)  # type: ignore[arg-type]
         routes = result.routes
         record = {"routes": routes, **plan_metrics(mission, routes), "planner": "aif",
                   "seed": args.seed, **result.to_json()}
     else:
-        from hgm.inference import qlearning as ql
+        from hgm.inference.baselines import qlearning as ql
 
         t0 = time.perf_counter()
         table = ql.train(wm, ql.demos_from_file(args.demos),

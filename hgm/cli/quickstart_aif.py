@@ -26,7 +26,7 @@ def plan_step(ctx: Any) -> str:
     """Active-inference plan of a new random mission -> plan.json, plan.png."""
     from hgm.fileio import write_json_atomic
     from hgm.inference.figures import save_plan_png
-    from hgm.inference.planner import PlannerConfig, plan
+    from hgm.inference.planning.planner import PlannerConfig, plan
     from hgm.sim.metrics import plan_metrics
     from hgm.sim.mission import random_mission
 
@@ -45,8 +45,8 @@ def simulate_step(ctx: Any) -> str:
     import numpy as np
 
     from hgm.fileio import write_json_atomic
+    from hgm.inference.control.simulator import simulate
     from hgm.inference.figures import save_run_figures
-    from hgm.inference.simulator import simulate
     from hgm.sim.mission import random_mission
     from hgm.sim.scenario import Event, Scenario
 

@@ -3,7 +3,7 @@
 The swarm flies its active-inference plan with the motion layer in the loop, senses,
 and handles the scenario's events (new targets, obstacles appearing, a UAV lost):
 the surprise is measured and the plan revised through eqs. 6 and 8 without
-rerunning the expert (see :mod:`hgm.inference.simulator`; scenario format in
+rerunning the expert (see :mod:`hgm.inference.control.simulator`; scenario format in
 :mod:`hgm.sim.scenario`). DIR receives ``metrics.json`` (trajectory metrics,
 events with their decisions, surprise and replanning time), ``trajectories.npz``
 (t, pos, airborne, repulsive, estimates), ``abnormality.csv`` (per-step
@@ -72,8 +72,8 @@ def run(args: argparse.Namespace) -> int:
     if args.estimator is not None:
         scn = replace(scn, estimator=args.estimator)
     from hgm import load_model
-    from hgm.inference.planner import PlannerConfig, check_fits
-    from hgm.inference.simulator import simulate
+    from hgm.inference.control.simulator import simulate
+    from hgm.inference.planning.planner import PlannerConfig, check_fits
 
     wm = load_model(args.model)
     # as in hgm plan: refuse a mission context the demonstrations never had

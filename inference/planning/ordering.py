@@ -8,7 +8,7 @@ remaining count and the previous symbol). Candidates are
   drawn from the posterior predictive ``theta_s[ctx]`` over the symbols the
   remaining cities would emit (each symbol's mass shared among the cities that
   emit it), or taken greedily by the per-event score plus the leg's preference;
-- *scored* by the route abnormality (:class:`~hgm.inference.scoring.LevelTables`:
+- *scored* by the route abnormality (:class:`~hgm.inference.planning.scoring.LevelTables`:
   risk + lambda * I summed over the word's events) plus the outcome preference
   (tour length), and the argmin is chosen (eq. 7);
 
@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from hgm.errors import InputError
-from hgm.inference.scoring import LevelScore, LevelTables, Weights, preference
+from hgm.inference.planning.scoring import LevelScore, LevelTables, Weights, preference
 
 
 @dataclass(frozen=True)
@@ -276,7 +276,7 @@ def choose_orders(wm: Any, g: Any, mission: Any, routes: list[list[int]], *,
     """Eq. 7 for every UAV at once: each UAV's candidates are its current order, the
     reverse, and ``n_samples`` orders sampled from the route operator (in one batch);
     each is scored by route abnormality + the swarm's preference."""
-    from hgm.inference.route_kernel import build_orders
+    from hgm.inference.planning.route_kernel import build_orders
 
     q = len(routes)
     n = mission.n_targets

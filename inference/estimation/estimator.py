@@ -5,8 +5,8 @@ step, noisy position measurements of the whole swarm (``NaN`` rows are dropouts)
 when known, the velocity command that was applied since the previous step; it returns
 an :class:`Estimate` (mean ``(Q, 4)`` and covariance ``(Q, 4, 4)``). Three
 implementations share :class:`Estimator`: the GTSAM fixed-lag smoother
-(:mod:`hgm.inference.smoother`), a Kalman filter (:mod:`hgm.inference.ekf`) and a
-particle filter (:mod:`hgm.inference.particle_filter`).
+(:mod:`hgm.inference.estimation.smoother`), a Kalman filter (:mod:`hgm.inference.estimation.ekf`) and a
+particle filter (:mod:`hgm.inference.estimation.particle_filter`).
 
 The motion model (one model for all three, :func:`transition`):
 

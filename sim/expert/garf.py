@@ -2,16 +2,16 @@
 
 Paper section 3.1 and eq. 1: one chromosome encodes the allocation of targets to
 UAVs and every UAV's visiting order (a giant tour plus its split into ``Q``
-routes, :mod:`hgm.sim.offspring`). GA-RF is a memetic algorithm:
+routes, :mod:`hgm.sim.expert.offspring`). GA-RF is a memetic algorithm:
 
 - initial population: sweep splits at several start angles, the optimal split of
   a 2-opt single tour (both directions) and random tours, each improved by the
-  local search of :mod:`hgm.sim.localsearch`;
+  local search of :mod:`hgm.sim.expert.localsearch`;
 - every generation, ``offspring`` children from binary-tournament parents by
   order crossover + mutation + optimal split + local search, evaluated in one
-  compiled batch call (:func:`hgm.sim.offspring.make_children`);
+  compiled batch call (:func:`hgm.sim.expert.offspring.make_children`);
 - fitness = mission cost + ``repulsion_weight`` * repulsion penalty
-  (:mod:`hgm.sim.repulsion_penalty`: UAVs closer than ``d_min`` in time along
+  (:mod:`hgm.sim.expert.repulsion_penalty`: UAVs closer than ``d_min`` in time along
   their straight-leg paths at ``v_max``);
 - (mu + lambda) survivor selection without clones; after
   ``restart_generations`` generations without improvement all but the ``elite``
@@ -36,12 +36,12 @@ from typing import Any
 import numpy as np
 
 from hgm.errors import InputError
-from hgm.sim.construction import sweep_order, tsp_tour
-from hgm.sim.localsearch import local_search, route_arrays, route_lists
+from hgm.sim.expert.construction import sweep_order, tsp_tour
+from hgm.sim.expert.localsearch import local_search, route_arrays, route_lists
+from hgm.sim.expert.offspring import UNIFORMS, improve_giant, make_children
+from hgm.sim.expert.repulsion_penalty import batch_penalty, separation_penalty
 from hgm.sim.metrics import check_routes, separation_step
 from hgm.sim.mission import Mission
-from hgm.sim.offspring import UNIFORMS, improve_giant, make_children
-from hgm.sim.repulsion_penalty import batch_penalty, separation_penalty
 
 OBJECTIVES = ("makespan", "total", "mixed")
 

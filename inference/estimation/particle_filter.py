@@ -1,7 +1,7 @@
 """A bootstrap particle filter for the swarm, the sampling baseline of the smoother.
 
 Each UAV has its own ``n_particles`` states ``[x, y, vx, vy]``, propagated through the
-shared motion model (:func:`hgm.inference.estimator.transition`, noise drawn from its
+shared motion model (:func:`hgm.inference.estimation.estimator.transition`, noise drawn from its
 covariance), weighted by the Gaussian position likelihood and resampled
 (systematic) when the effective sample size falls below half. Delayed measurements
 are back-extrapolated along each particle's velocity, as in the Kalman filter.
@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from hgm.errors import InputError
-from hgm.inference.estimator import (
+from hgm.inference.estimation.estimator import (
     Estimate,
     EstimatorConfig,
     check_positions,
@@ -24,7 +24,7 @@ from hgm.sim.mission import Mission
 
 
 class ParticleFilter:
-    """Bootstrap particle filter; implements :class:`hgm.inference.estimator.Estimator`."""
+    """Bootstrap particle filter; implements :class:`hgm.inference.estimation.estimator.Estimator`."""
 
     def __init__(self, config: EstimatorConfig | None = None, n_particles: int = 500,
                  seed: int | np.random.Generator = 0) -> None:

@@ -2,7 +2,7 @@
 smoother (paper section 4 names an EKF).
 
 The motion model is the shared linear-Gaussian one
-(:func:`hgm.inference.estimator.transition`) and the sensor measures positions, so
+(:func:`hgm.inference.estimation.estimator.transition`) and the sensor measures positions, so
 the EKF's linearisation is exact and it reduces to the Kalman filter, vectorised over
 UAVs (independent per UAV). A delayed measurement taken ``delta`` seconds before the
 current time is treated as ``z = p - delta v + noise`` (back-extrapolation along the
@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from hgm.errors import InputError
-from hgm.inference.estimator import (
+from hgm.inference.estimation.estimator import (
     Estimate,
     EstimatorConfig,
     check_positions,
@@ -27,7 +27,7 @@ from hgm.sim.mission import Mission
 
 
 class KalmanFilter:
-    """Vectorised Kalman filter; implements :class:`hgm.inference.estimator.Estimator`."""
+    """Vectorised Kalman filter; implements :class:`hgm.inference.estimation.estimator.Estimator`."""
 
     def __init__(self, config: EstimatorConfig | None = None) -> None:
         self.config = config or EstimatorConfig()

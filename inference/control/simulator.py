@@ -1,6 +1,6 @@
 """Online active inference in the loop (``hgm simulate``): fly, sense, be surprised, revise.
 
-The swarm starts from the hierarchical plan (:func:`hgm.inference.planner.plan`)
+The swarm starts from the hierarchical plan (:func:`hgm.inference.planning.planner.plan`)
 and flies with the motion layer (:func:`hgm.sim.motion.step`, potential fields,
 eq. 2 limits). Inference is distributed as in the paper:
 
@@ -8,7 +8,7 @@ eq. 2 limits). Inference is distributed as in the paper:
   seconds each UAV predicts the threat of its next seconds from what it senses
   (obstacles within the sensing range) and what the others broadcast (their
   positions; with an estimator, the estimated swarm state and its collision
-  prediction, owner C's :mod:`hgm.inference.collision`), and chooses its motion word.
+  prediction, owner C's :mod:`hgm.inference.control.collision`), and chooses its motion word.
   A repulsive word strengthens the UAV's repulsive field (``extra_grad``);
 - **route level (eq. 8), per UAV**: a UAV given a new city inserts it into its own
   remaining route;
@@ -35,11 +35,16 @@ from typing import Any
 import numpy as np
 
 from hgm.errors import InputError
-from hgm.inference.division import assignments_from_routes, lengths_without, mission_score, new_city_uav
-from hgm.inference.motion_words import choose_motion_words
-from hgm.inference.ordering import insertion_position, pad_routes
-from hgm.inference.planner import PlannerConfig, mission_scale, plan, tables_for
-from hgm.inference.scoring import LevelTables
+from hgm.inference.planning.division import (
+    assignments_from_routes,
+    lengths_without,
+    mission_score,
+    new_city_uav,
+)
+from hgm.inference.planning.motion_words import choose_motion_words
+from hgm.inference.planning.ordering import insertion_position, pad_routes
+from hgm.inference.planning.planner import PlannerConfig, mission_scale, plan, tables_for
+from hgm.inference.planning.scoring import LevelTables
 from hgm.sim.metrics import separations, trajectory_metrics
 from hgm.sim.mission import StaticObstacle
 from hgm.sim.motion import MotionConfig, SwarmState, launch_times, step
@@ -141,11 +146,11 @@ class SimResult:
 
 def _estimator(kind: str) -> Any:
     if kind == "kalman":
-        from hgm.inference.ekf import KalmanFilter
+        from hgm.inference.estimation.ekf import KalmanFilter
 
         return KalmanFilter()
     if kind == "gtsam":
-        from hgm.inference.smoother import FactorGraphSmoother
+        from hgm.inference.estimation.smoother import FactorGraphSmoother
 
         return FactorGraphSmoother()
     return None
@@ -200,7 +205,7 @@ def simulate(scn: Scenario, wm: Any, planner: PlannerConfig | None = None,
     sensor = None
     est = None
     if est_obj is not None:
-        from hgm.inference.sensing import Sensor, SensorConfig
+        from hgm.inference.estimation.sensing import Sensor, SensorConfig
 
         sensor = Sensor(SensorConfig(), seed=scn.seed)
         est = est_obj.init(mission, pos)
@@ -274,7 +279,7 @@ def simulate(scn: Scenario, wm: Any, planner: PlannerConfig | None = None,
             if est_obj is not None:
                 meas = sensor.measure(state.pos, t).z  # type: ignore[union-attr]
                 est = est_obj.update(meas, t, command=state.vel) if t > 0 else est
-                from hgm.inference.collision import collision_risk
+                from hgm.inference.control.collision import collision_risk
 
                 believed = np.asarray(est.mean[:, :2])  # type: ignore[union-attr]
                 risk = collision_risk(est, mission, horizon=10.0, active=airborne)

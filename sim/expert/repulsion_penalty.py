@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from hgm.sim.localsearch import route_arrays
+from hgm.sim.expert.localsearch import route_arrays
 from hgm.sim.metrics import separation_step
 
 

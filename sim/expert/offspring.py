@@ -1,14 +1,14 @@
 """Offspring of GA-RF: crossover and mutation on giant tours, split, local search.
 
 A chromosome is a solution's giant tour (its routes concatenated in polar order,
-:func:`hgm.sim.construction.giant_tour`) together with the split into ``Q`` routes,
+:func:`hgm.sim.expert.construction.giant_tour`) together with the split into ``Q`` routes,
 so crossover and mutation act on allocation and visiting order at once:
 
 1. order crossover (OX) of the two parents' giant tours;
 2. mutation with probability ``mutation_rate``: a random segment reversal or
    1-3 random relocations in the giant tour;
-3. the optimal split of the child tour (:func:`hgm.sim.construction.split`);
-4. the local improvement step (:func:`hgm.sim.localsearch.local_search`).
+3. the optimal split of the child tour (:func:`hgm.sim.expert.construction.split`);
+4. the local improvement step (:func:`hgm.sim.expert.localsearch.local_search`).
 
 :func:`make_children` does this for a whole batch in one compiled call, so a
 generation is evaluated in batch. Randomness comes in as an array of uniform
@@ -21,8 +21,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from hgm.sim.construction import giant_tour, split
-from hgm.sim.localsearch import local_search
+from hgm.sim.expert.construction import giant_tour, split
+from hgm.sim.expert.localsearch import local_search
 
 #: Uniform random numbers one child consumes (columns of ``make_children``'s ``u``).
 UNIFORMS = 19

@@ -12,7 +12,7 @@
 - :func:`sweep_baseline`: the simple baseline of the benchmarks, sweep split at
   several start angles plus intra-route 2-opt/or-opt, best of all.
 
-Node ids follow :mod:`hgm.sim.localsearch` (depot 0, target ``i`` is node ``i + 1``).
+Node ids follow :mod:`hgm.sim.expert.localsearch` (depot 0, target ``i`` is node ``i + 1``).
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ import math
 import numpy as np
 from numba import njit
 
-from hgm.sim.localsearch import EPS, _intra, route_length, route_lists
+from hgm.sim.expert.localsearch import EPS, _intra, route_length, route_lists
 from hgm.sim.mission import Mission
 
 

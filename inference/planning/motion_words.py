@@ -22,8 +22,8 @@ from typing import Any
 
 import numpy as np
 
-from hgm.inference.ordering import Choice
-from hgm.inference.scoring import LevelScore, LevelTables, Weights
+from hgm.inference.planning.ordering import Choice
+from hgm.inference.planning.scoring import LevelScore, LevelTables, Weights
 
 #: Letters per motion word (segments of the leg ahead that one decision covers).
 WORD_LENGTH = 4

@@ -12,7 +12,7 @@ Escape manoeuvres respect the eq. 2 limits: a turn at a constant heading rate
 or the whole horizon and then straight flight, at ``v_max`` or ``v_max / 2``, plus
 hovering; a UAV (nearly) at rest may leave in any of 16 directions. Positions are
 integrated at the control step, the obstacles' circles come from their known paths
-(:func:`hgm.inference.collision.obstacle_tracks`), as in the one-step safety filter.
+(:func:`hgm.inference.control.collision.obstacle_tracks`), as in the one-step safety filter.
 Other UAVs are left to the short-horizon filter: they manoeuvre too, and holding their
 velocity for seconds would see conflicts that never happen.
 """

@@ -33,7 +33,7 @@ import numpy as np
 from scipy.special import ndtr
 
 from hgm.errors import InputError
-from hgm.inference.estimator import Estimate
+from hgm.inference.estimation.estimator import Estimate
 from hgm.sim.mission import Mission
 
 

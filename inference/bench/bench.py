@@ -88,7 +88,7 @@ PAIRS = (("aif", "aif-uniform"), ("aif-kl-only", "aif-uniform-kl-only"),
 
 def _variants(ablations: bool, budget_starts: int = 2) -> dict[str, dict[str, Any]]:
     """Planner variants: PlannerConfig keyword arguments, plus ``uniform`` (operators)."""
-    from hgm.inference.scoring import Weights
+    from hgm.inference.planning.scoring import Weights
 
     out: dict[str, dict[str, Any]] = {"aif": {}}
     if ablations:
@@ -108,10 +108,10 @@ def _variants(ablations: bool, budget_starts: int = 2) -> dict[str, dict[str, An
 def run_planners(mission: Mission, wm: Any, wm_uniform: Any, table: Any, config: BenchConfig,
                  seed: int) -> dict[str, dict[str, Any]]:
     """Plan ``mission`` with every planner; metrics per planner."""
-    from hgm.inference import qlearning as ql
-    from hgm.inference.planner import PlannerConfig, plan
-    from hgm.sim import ortools_mtsp
-    from hgm.sim.garf import GARFConfig, solve
+    from hgm.inference.baselines import qlearning as ql
+    from hgm.inference.planning.planner import PlannerConfig, plan
+    from hgm.sim.baselines import ortools_mtsp
+    from hgm.sim.expert.garf import GARFConfig, solve
 
     out: dict[str, dict[str, Any]] = {}
 
@@ -152,11 +152,11 @@ def run_planners(mission: Mission, wm: Any, wm_uniform: Any, table: Any, config:
 
 def replan_trial(mission: Mission, wm: Any, routes: list[list[int]], seed: int) -> dict[str, Any]:
     """One new target at t = 0 absorbed by eqs. 6 + 8 vs GA-RF on the N + 1 mission."""
-    from hgm.inference.division import new_city_uav
-    from hgm.inference.ordering import insertion_position
-    from hgm.inference.planner import mission_scale, tables_for
-    from hgm.inference.scoring import Weights
-    from hgm.sim.garf import GARFConfig, solve
+    from hgm.inference.planning.division import new_city_uav
+    from hgm.inference.planning.ordering import insertion_position
+    from hgm.inference.planning.planner import mission_scale, tables_for
+    from hgm.inference.planning.scoring import Weights
+    from hgm.sim.expert.garf import GARFConfig, solve
 
     rng = np.random.default_rng(seed + 17)
     new = rng.uniform([0, 0], mission.area)
@@ -355,8 +355,8 @@ def run_bench(wm: Any, demos: list[tuple[Any, list[list[int]]]], config: BenchCo
               progress: Callable[[str], None] | None = None) -> tuple[list[dict], dict]:
     """Run everything; return raw rows and the summary. ``mtsplib``: the instance
     directory, or its instances as loaded by :func:`mtsplib_missions`."""
-    from hgm.inference import qlearning as ql
-    from hgm.inference.planner import plan
+    from hgm.inference.baselines import qlearning as ql
+    from hgm.inference.planning.planner import plan
 
     say = progress or (lambda _m: None)
     # load the instances before any planning: a broken directory fails at once
@@ -382,7 +382,7 @@ def run_bench(wm: Any, demos: list[tuple[Any, list[list[int]]]], config: BenchCo
                 f"{res['ga-rf']['completion_time']:.1f} s, ql {res['qlearning']['completion_time']:.1f} s")
     if instances is not None:
         cfg = replace(config, ablations=False)
-        from hgm.inference.planner import model_geometry
+        from hgm.inference.planning.planner import model_geometry
 
         for name, m, best in instances:
             note = model_geometry(m, wm)[1]

@@ -3,14 +3,14 @@
 ``plan(mission, wm, config)`` runs the levels top-down and returns a :class:`Plan`:
 
 1. **Division (eq. 5).** ``proposals`` divisions are sampled from the mission
-   operator (:func:`~hgm.inference.division.propose_divisions`); each UAV's subset
-   gets a greedy route-level order (:func:`~hgm.inference.route_kernel.build_orders`),
+   operator (:func:`~hgm.inference.planning.division.propose_divisions`); each UAV's subset
+   gets a greedy route-level order (:func:`~hgm.inference.planning.route_kernel.build_orders`),
    and every proposal is scored by ``preference + beta * (A_msn + A_rte)``.
 2. **Refinement.** The ``refine_top`` best proposals are improved by the expert's
    own variation: GA-RF's local search (relocation, exchange, 2-opt* between routes,
    2-opt and or-opt inside them) and ``generations`` rounds of its crossover and
    mutation, with its repulsion penalty on straight-leg separations below ``d_min``
-   (:func:`hgm.sim.garf.improve_plans`), starting from the model's proposals instead
+   (:func:`hgm.sim.expert.garf.improve_plans`), starting from the model's proposals instead
    of GA-RF's own sweep and random starts. The plan kept is the best of the refined
    population on the expert's fitness (completion time + repulsion penalty); among
    plans equal on it, eq. 11's ``preference + beta * (A_msn + A_rte)`` decides.
@@ -25,7 +25,7 @@
 5. **Total (eq. 11).** ``A_total = A_msn + A_rte + A_mot``, reported with its risk /
    information split and the preference beside it.
 
-Each level's :class:`~hgm.inference.ordering.Choice` keeps the scores of its
+Each level's :class:`~hgm.inference.planning.ordering.Choice` keeps the scores of its
 alternatives; ``timing`` holds the seconds spent per level.
 """
 
@@ -38,12 +38,12 @@ from typing import Any
 import numpy as np
 
 from hgm.errors import InputError
-from hgm.inference.division import choose_division, mission_score, propose_divisions
-from hgm.inference.motion_words import choose_motion_words, is_repulsive
-from hgm.inference.ordering import Choice, choose_orders, pad_routes, route_score, tour_lengths
-from hgm.inference.route_kernel import build_orders
-from hgm.inference.scoring import LevelTables, Weights, level_tables, preference
-from hgm.sim.garf import GARFConfig, improve_plans
+from hgm.inference.planning.division import choose_division, mission_score, propose_divisions
+from hgm.inference.planning.motion_words import choose_motion_words, is_repulsive
+from hgm.inference.planning.ordering import Choice, choose_orders, pad_routes, route_score, tour_lengths
+from hgm.inference.planning.route_kernel import build_orders
+from hgm.inference.planning.scoring import LevelTables, Weights, level_tables, preference
+from hgm.sim.expert.garf import GARFConfig, improve_plans
 
 LEVELS = ("mission", "route", "motion")
 
@@ -363,7 +363,7 @@ def clearance_shortfall(mission: Any, routes: list[list[int]]) -> float:
     """Metres by which the closest approach of two UAVs flying their straight legs at
     ``v_max`` falls below ``d_min`` (0 when it does not; near the depot, inside
     ``d0``, separations do not count, as in GA-RF's repulsion penalty)."""
-    from hgm.sim.repulsion_penalty import plan_penalty
+    from hgm.sim.expert.repulsion_penalty import plan_penalty
 
     if mission.uavs < 2 or mission.d_min <= 0:
         return 0.0

@@ -2,10 +2,10 @@
 
 The controller never sees the true states. Each control step (``dt``):
 
-1. the :class:`~hgm.inference.sensing.Sensor` measures the true positions (noise,
+1. the :class:`~hgm.inference.estimation.sensing.Sensor` measures the true positions (noise,
    dropouts, latency);
 2. the estimator turns measurements and the last applied command into an estimate
-   (mode ``"smoothed"``: :class:`~hgm.inference.smoother.FactorGraphSmoother`;
+   (mode ``"smoothed"``: :class:`~hgm.inference.estimation.smoother.FactorGraphSmoother`;
    ``"raw"``: the last measurement, dead-reckoned with the command through dropouts,
    i.e. the potential field alone; ``"truth"``: the true state, an oracle);
 3. goals switch on the *estimated* positions (acceptance radius of
@@ -13,22 +13,22 @@ The controller never sees the true states. Each control step (``dt``):
 4. the potential-field command is one :func:`hgm.sim.motion.step` from the estimate
    (gradient flow of eq. 3 with the eq. 2 limits);
 5. in mode ``"smoothed"`` the collision prediction
-   (:func:`~hgm.inference.collision.collision_risk`) switches UAVs whose conflict
+   (:func:`~hgm.inference.control.collision.collision_risk`) switches UAVs whose conflict
    probability exceeds ``risk_threshold`` to a repulsive motion word (paper eq. 9):
    weaker attraction in the potential field, stronger repulsion factors; the
    smoother's prediction step
-   (:meth:`~hgm.inference.smoother.FactorGraphSmoother.plan`) corrects the command
+   (:meth:`~hgm.inference.estimation.smoother.FactorGraphSmoother.plan`) corrects the command
    jointly for the swarm; on a GTSAM failure the potential-field command is used;
 6. the command is clipped to the hard limits (speed ``v_max``, heading change
    ``phi_max dt``) and, in mode ``"smoothed"``, passed through a safety filter
    (:func:`_safety_filter`: the least-changed command whose next positions keep
    ``d_min`` plus two standard deviations from obstacles and UAVs);
 7. it is applied to the true UAVs with actuation noise and wind, the same model the
-   estimators assume (:mod:`hgm.inference.estimator`).
+   estimators assume (:mod:`hgm.inference.estimation.estimator`).
 
 Two local-minimum remedies act in every mode: near its goal a UAV feels the repulsion
 of fixed obstacles and other UAVs scaled down (``goal_relief``), and a UAV that stops
-making progress gets a detour path (:mod:`hgm.inference.detour`).
+making progress gets a detour path (:mod:`hgm.inference.control.detour`).
 
 A target counts as reached when the controller switches past it while the true
 position is within ``acceptance_radius + reach_slack``.
@@ -48,12 +48,12 @@ from typing import Any
 import numpy as np
 
 from hgm.errors import InputError
-from hgm.inference.collision import collision_risk, obstacle_tracks
-from hgm.inference.detour import detour_path, fixed_circles
-from hgm.inference.escape import REST_SPEED, escape_clearance, escape_velocities
-from hgm.inference.estimator import Estimate, EstimatorConfig, prior_estimate
-from hgm.inference.sensing import Sensor, SensorConfig
-from hgm.inference.smoother import FactorGraphSmoother, PlanConfig
+from hgm.inference.control.collision import collision_risk, obstacle_tracks
+from hgm.inference.control.detour import detour_path, fixed_circles
+from hgm.inference.control.escape import REST_SPEED, escape_clearance, escape_velocities
+from hgm.inference.estimation.estimator import Estimate, EstimatorConfig, prior_estimate
+from hgm.inference.estimation.sensing import Sensor, SensorConfig
+from hgm.inference.estimation.smoother import FactorGraphSmoother, PlanConfig
 from hgm.sim.metrics import check_routes, log_dimensionless_jerk, separations
 from hgm.sim.mission import Mission
 from hgm.sim.motion import MotionConfig, SwarmState, launch_order, step
@@ -83,14 +83,14 @@ class GuardConfig:
     to the goal (the classical fix of goals non-reachable with obstacles nearby, Ge and
     Cui 2000; it also lets two UAVs serve targets closer than ``d0`` apart); a UAV that has
     not come ``stall_progress`` m closer to its goal for ``stall_time`` s gets a detour
-    path (:func:`hgm.inference.detour.detour_path`) whose waypoints it follows,
+    path (:func:`hgm.inference.control.detour.detour_path`) whose waypoints it follows,
     switching within ``waypoint_radius`` m. ``safety_filter``: a command whose next
     position would come closer than ``d_min + margin_sigmas * sd`` (``sd`` the
     estimate's position standard deviation) to an obstacle or another UAV is replaced by
     the least-changed admissible alternative (slower, turned by up to the heading-rate
     limit, or a stop), see :func:`_safety_filter`; ``escape_horizon`` (s, 0: off): near
     a dynamic obstacle the filter also keeps a way out for that long
-    (:mod:`hgm.inference.escape`).
+    (:mod:`hgm.inference.control.escape`).
     ``motion.dt`` is replaced by ``dt``.
     """
 
@@ -452,7 +452,7 @@ def _safety_filter(pos: np.ndarray, v_cmd: np.ndarray, v_prev: np.ndarray, flyin
     taken, else the one with the largest clearance.
 
     With ``escape_steps`` > 0, a UAV whose reach over that many steps meets a dynamic
-    obstacle must also keep a way out (:mod:`hgm.inference.escape`): a command passes
+    obstacle must also keep a way out (:mod:`hgm.inference.control.escape`): a command passes
     only if, after it, some escape manoeuvre keeps ``d_min + margin`` from every
     obstacle for ``escape_steps`` steps; the first candidate passing both tests is
     taken (the candidates then include the first steps of the escape manoeuvres), else

@@ -25,8 +25,8 @@ from typing import Any
 import numpy as np
 
 from hgm.errors import InputError
-from hgm.inference.ordering import Choice, make_choice
-from hgm.inference.scoring import LevelScore, LevelTables, Weights, preference
+from hgm.inference.planning.ordering import Choice, make_choice
+from hgm.inference.planning.scoring import LevelScore, LevelTables, Weights, preference
 
 
 def mission_score(wm: Any, g: Any, assignments: np.ndarray, tables: LevelTables,

@@ -21,7 +21,7 @@ import numpy as np
 from numba import njit
 
 from hgm.errors import InputError
-from hgm.inference.scoring import LevelTables, Weights
+from hgm.inference.planning.scoring import LevelTables, Weights
 
 
 @njit(cache=True)

@@ -4,7 +4,7 @@ One ``IncrementalFixedLagSmoother`` holds every UAV's states ``[x, y, vx, vy]`` 
 short window (``EstimatorConfig.window`` control steps; older states are marginalised).
 
 :meth:`FactorGraphSmoother.update` (the *correction*) adds, per UAV, the motion prior
-from the previous state (C++ linear factor, :func:`hgm.inference.estimator.transition`:
+from the previous state (C++ linear factor, :func:`hgm.inference.estimation.estimator.transition`:
 commanded velocity plus actuation noise and wind, or constant velocity when no command
 is known) and the position measurement (C++ linear factor; dropouts skipped; a delayed
 measurement is attached to the state of the time it was taken).
@@ -34,7 +34,7 @@ import gtsam
 import numpy as np
 
 from hgm.errors import InputError
-from hgm.inference.estimator import (
+from hgm.inference.estimation.estimator import (
     Estimate,
     EstimatorConfig,
     check_positions,
@@ -43,7 +43,7 @@ from hgm.inference.estimator import (
     start_mean,
     transition,
 )
-from hgm.inference.factors import (
+from hgm.inference.estimation.factors import (
     linear_factor,
     obstacle_repulsion_factor,
     speed_limit_factor,
@@ -96,7 +96,7 @@ class PlanConfig:
 
 class FactorGraphSmoother:
     """The GTSAM estimator (module docstring); implements
-    :class:`hgm.inference.estimator.Estimator`."""
+    :class:`hgm.inference.estimation.estimator.Estimator`."""
 
     def __init__(self, config: EstimatorConfig | None = None,
                  plan_config: PlanConfig | None = None) -> None:

@@ -6,7 +6,7 @@ the line to the goal).
 fixed obstacles (static, and dynamic ones parked after their last waypoint) are
 inflated by ``clearance``; the path is shortened by line-of-sight
 and returned as waypoints (the last is the goal). The closed loop
-(:mod:`hgm.inference.guarded_motion`) asks for one when a UAV stops making progress
+(:mod:`hgm.inference.control.guarded_motion`) asks for one when a UAV stops making progress
 toward its goal, and then attracts the UAV to the waypoints in turn.
 """
 

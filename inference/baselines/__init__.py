@@ -1,0 +1,1 @@
+"""Baselines the expert and the planner are compared with."""

@@ -1,0 +1,1 @@
+"""Control: the closed loop, safety filter, escape look-ahead, collision prediction."""

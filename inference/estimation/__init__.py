@@ -1,0 +1,1 @@
+"""State estimation: GTSAM smoothing, Kalman and particle filters, sensing."""

@@ -1,0 +1,1 @@
+"""GA-RF, the expert: chromosome, construction, offspring, local search, repulsion penalty."""
