@@ -57,6 +57,7 @@ from hgm.errors import InputError
 from hgm.sim.metrics import check_routes, route_lengths
 from hgm.sim.mission import Mission
 from hgm.sim.potential import EPS_DISTANCE
+from hgm.sim.site import Site, gust_init, gust_step, wind_at_complex
 
 #: Take-off orders of :class:`MotionConfig` (see :func:`launch_order`).
 LAUNCH_ORDERS = ("longest_first", "index")
@@ -75,7 +76,12 @@ class MotionConfig:
     ``max_time`` (s) cap of a flight, or ``None`` for ``time_factor`` times the
     straight-leg makespan plus the launches plus ``time_margin``;
     ``tangential`` gain of the local-minimum guard (0 disables it);
-    ``min_speed`` (m/s) airborne speed floor.
+    ``min_speed`` (m/s) airborne speed floor (airspeed in wind);
+    ``wind_time_constant`` (s): time constant of each UAV's onboard wind estimate, a
+    first-order low-pass of (observed ground velocity - flown air velocity) that the
+    wind-triangle guidance uses (shorter follows gusts, longer averages them out);
+    ``sensing_range`` (m): a hidden obstacle of the site repels once some UAV has come
+    this close to its boundary (and from then on for the whole swarm).
     """
 
     dt: float = 0.1
@@ -89,16 +95,18 @@ class MotionConfig:
     tangential: float = 0.5
     min_speed: float = 1.0
     launch_order: str = "longest_first"
+    wind_time_constant: float = 5.0
+    sensing_range: float = 150.0
 
     def __post_init__(self) -> None:
         if self.launch_order not in LAUNCH_ORDERS:
             raise InputError(f"motion config 'launch_order' must be one of "
                              f"{', '.join(LAUNCH_ORDERS)}, got {self.launch_order!r}")
-        for key in ("dt", "gain", "acceptance_radius", "time_factor"):
+        for key in ("dt", "gain", "acceptance_radius", "time_factor", "wind_time_constant"):
             v = getattr(self, key)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise InputError(f"motion config {key!r} must be a positive number, got {v!r}")
-        for key in ("launch_interval", "time_margin", "tangential", "min_speed"):
+        for key in ("launch_interval", "time_margin", "tangential", "min_speed", "sensing_range"):
             v = getattr(self, key)
             if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
                 raise InputError(f"motion config {key!r} must be a non-negative number, got {v!r}")
@@ -172,9 +180,8 @@ def _as_xy(z: np.ndarray) -> np.ndarray:
     return np.stack([z.real, z.imag], axis=-1)
 
 
-def _step_complex(
+def _field_velocity(
     z: np.ndarray,
-    w: np.ndarray,
     g: np.ndarray,
     active: np.ndarray,
     cz: np.ndarray,
@@ -182,12 +189,14 @@ def _step_complex(
     depot: complex,
     p: _Params,
     extra: np.ndarray | None,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The vectorised step kernel on complex coordinates (``x + iy``); see :func:`step`.
+    seen: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The velocity the potential field asks for, ``-K grad(U_att + U_rep)`` plus the
+    local-minimum guard, on complex coordinates; see :func:`step`.
 
-    ``z``, ``w``, ``g`` (Q,) positions, velocities, goals; ``cz``, ``cr`` (K,) obstacle
-    centres and radii; ``extra`` (Q,) extra gradient or None.
-    Returns new positions, new velocities, ``U_att`` and ``U_rep`` (Q,).
+    ``z``, ``g`` (Q,) positions and goals; ``cz``, ``cr`` (K,) obstacle centres and
+    radii; ``extra`` (Q,) extra gradient or None; ``seen`` (K,) bool: obstacles that
+    repel (None: all). Returns ``v_cmd``, ``U_att`` and ``U_rep`` (Q,).
     """
     q = z.shape[0]
     # Attraction toward the goals.
@@ -202,7 +211,7 @@ def _step_complex(
     mask = np.empty(s.shape, dtype=bool)
     mask[:, :q] = away[:, None] & away[None, :]
     np.fill_diagonal(mask, False)
-    mask[:, q:] = active[:, None]
+    mask[:, q:] = active[:, None] if seen is None else active[:, None] & seen[None, :]
     s = s * mask
     u_rep = 0.5 * p.k_rep * np.sum(s * s, axis=1)
     fe = (p.k_rep * s / (d * d * np.maximum(dc, EPS_DISTANCE))) * diff  # |dU/dd| * unit vector
@@ -217,7 +226,13 @@ def _step_complex(
     v_cmd = p.gain * (p.k_att * to_goal + force)
     if extra is not None:
         v_cmd = v_cmd - p.gain * extra
-    # Heading-rate limit (eq. 2): rotate the heading toward v_cmd by at most phi_max * dt.
+    return v_cmd, u_att, u_rep
+
+
+def _limit(w: np.ndarray, v_cmd: np.ndarray, active: np.ndarray, p: _Params) -> np.ndarray:
+    """The dynamics limits (eq. 2) on complex velocities: the heading of ``w`` turns
+    toward ``v_cmd`` by at most ``phi_max * dt``; the speed is ``v_cmd``'s component
+    along the new heading clipped to ``[min_speed, v_max]``; inactive UAVs get 0."""
     speed_old = np.abs(w)
     moving = speed_old > 0.0
     lim = p.phi_max * p.dt
@@ -228,8 +243,53 @@ def _step_complex(
     u = np.where(moving, heading_old * np.exp(1j * dh), heading_cmd)
     # Speed limit: the commanded velocity's component along the new heading.
     speed = np.clip((v_cmd * np.conj(u)).real, p.min_speed, p.v_max) * active
-    w_new = speed * u
+    return speed * u
+
+
+def _step_complex(
+    z: np.ndarray,
+    w: np.ndarray,
+    g: np.ndarray,
+    active: np.ndarray,
+    cz: np.ndarray,
+    cr: np.ndarray,
+    depot: complex,
+    p: _Params,
+    extra: np.ndarray | None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The vectorised still-air step kernel on complex coordinates (``x + iy``); see
+    :func:`step`. Returns new positions, new velocities, ``U_att`` and ``U_rep`` (Q,).
+    """
+    v_cmd, u_att, u_rep = _field_velocity(z, g, active, cz, cr, depot, p, extra)
+    w_new = _limit(w, v_cmd, active, p)
     return z + p.dt * w_new, w_new, u_att, u_rep
+
+
+def wind_triangle(v_des: np.ndarray, wind: np.ndarray, v_max: float
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Air velocity (Q,) complex that flies the asked ground velocity ``v_des`` (Q,)
+    in the wind estimate ``wind`` (Q,), airspeed at most ``v_max``.
+
+    Where ``|v_des - wind| <= v_max`` the air velocity is ``v_des - wind`` (the asked
+    ground velocity exactly). Otherwise the cross-track component ``c`` of the wind
+    (relative to the direction of ``v_des``) is cancelled and the rest of the airspeed,
+    ``sqrt(v_max^2 - c^2)``, is put along track (the ground speed is then less than
+    asked); with no cross wind the along-track airspeed is left to the speed limit.
+    Also returns ``limited`` (Q,) bool: the wind cannot be compensated, ``|c| >= v_max``
+    or no forward ground speed (``sqrt(v_max^2 - c^2) + wind_along <= 0``).
+    """
+    s = np.abs(v_des)
+    ut = np.where(s > 0.0, v_des, 1.0) / np.where(s > 0.0, s, 1.0)
+    rel = wind * np.conj(ut)
+    c = rel.imag
+    a2 = v_max * v_max - c * c
+    along = np.sqrt(np.maximum(a2, 0.0))
+    limited = (a2 <= 0.0) | (along + rel.real <= 0.0)
+    air = v_des - wind
+    fix = (np.abs(air) > v_max) & (c != 0.0)
+    if fix.any():
+        air = np.where(fix, (along - 1j * np.clip(c, -v_max, v_max)) * ut, air)
+    return air, limited
 
 
 def step(
@@ -287,6 +347,16 @@ class Flight:
     -1 on the ground (before take-off and after landing); ``done`` (Q,) landing
     time (NaN if the UAV had not landed at the time cap); ``reached`` (N,) bool and
     ``arrival`` (N,) time each target was reached (NaN if never).
+
+    In a site (wind), ``vel`` is the ground velocity; ``air`` (Q, T, 2) the air
+    velocity flown (commanded, after the dynamics limits) at each sample; ``air_mean``
+    (Q, T, 2) its mean over the interval from each sample to the next (0 after the last
+    sample), so that ``pos[:, k+1] = pos[:, k] + record_dt * (air_mean[:, k] + mean
+    wind)`` (what a flight log records); ``wind_limited_s`` (Q,) seconds during which
+    the wind could not be compensated within ``v_max`` (see :func:`wind_triangle`);
+    ``hidden_sensed`` (K,) time each hidden obstacle was first sensed (NaN if never).
+    In still air ``air`` equals ``vel`` and ``wind_limited_s`` is 0. ``None`` only in
+    flights built by other code before these fields existed.
     """
 
     t: np.ndarray
@@ -298,6 +368,15 @@ class Flight:
     done: np.ndarray
     reached: np.ndarray
     arrival: np.ndarray
+    air: np.ndarray | None = None
+    air_mean: np.ndarray | None = None
+    wind_limited_s: np.ndarray | None = None
+    hidden_sensed: np.ndarray | None = None
+
+    @property
+    def wind_limited(self) -> bool:
+        """Some UAV met a wind it could not compensate within ``v_max``."""
+        return bool(self.wind_limited_s is not None and np.any(self.wind_limited_s > 0))
 
     @property
     def n_unreached(self) -> int:
@@ -332,20 +411,25 @@ def launch_times(mission: Mission, routes: Sequence[Sequence[int]], interval: fl
     return out
 
 
-def fly(
-    mission: Mission,
-    routes: Sequence[Sequence[int]],
-    config: MotionConfig | None = None,
-) -> Flight:
-    """Fly ``routes`` (one list of 0-based target indices per UAV) on ``mission``.
+class _Course(NamedTuple):
+    """The per-flight tables of :func:`fly`: goal ``table`` (Q, L) (route targets then
+    the depot), route lengths ``lens``, take-off times ``launch`` (Q,), obstacle
+    centres ``cz`` and radii ``cr`` (static, dynamic, then the site's hidden ones),
+    dynamic waypoints ``wps`` (their rows start at ``n_static``), recorded steps cap."""
 
-    Deterministic: no randomness is involved. See the module docstring for the
-    launch, goal switching, landing and time-cap rules.
-    """
-    config = config or MotionConfig()
-    routes = check_routes(mission, list(routes))
+    table: np.ndarray
+    lens: np.ndarray
+    launch: np.ndarray
+    cz: np.ndarray
+    cr: np.ndarray
+    n_static: int
+    wps: list[np.ndarray]
+    n_steps: int
+
+
+def _course(mission: Mission, routes: list[list[int]], config: MotionConfig,
+            hidden: np.ndarray) -> _Course:
     q = mission.uavs
-    p = _params(mission, config)
     horizon = config.horizon(mission, routes)
     every = config.record_every
     n_steps = int(math.ceil(horizon / config.dt / every - 1e-9)) * every
@@ -353,68 +437,134 @@ def fly(
                         dtype=float).reshape(-1, 3)
     dyn = mission.dynamic_obstacles
     wps = [np.asarray(o.waypoints, dtype=float) for o in dyn]
-    cz = _as_complex(np.vstack([static[:, :2], np.zeros((len(dyn), 2))]))
-    cr = np.concatenate([static[:, 2], [o.radius for o in dyn]])
-    n_static = static.shape[0]
-
+    cz = _as_complex(np.vstack([static[:, :2], np.zeros((len(dyn), 2)), hidden[:, :2]]))
+    cr = np.concatenate([static[:, 2], [o.radius for o in dyn], hidden[:, 2]])
     depot = complex(*mission.depot)
     lens = np.array([len(r) for r in routes])
-    # goal table: row q holds the route's targets then the depot
     table = np.full((q, int(lens.max()) + 1), depot, dtype=complex)
     for i, r in enumerate(routes):
         table[i, : len(r)] = _as_complex(mission.targets[r])
     launch = launch_times(mission, routes, config.launch_interval, config.launch_order)
+    return _Course(table, lens, launch, cz, cr, static.shape[0], wps, n_steps)
 
+
+class _WindFlight:
+    """Wind side of a flight in a site: true wind + OU gust move the UAVs, each UAV's
+    onboard wind estimate (low-pass, ``wind_time_constant``) drives the wind-triangle
+    guidance, hidden obstacles repel once sensed (module docstring of :mod:`hgm.sim.site`).
+    """
+
+    def __init__(self, site: Site, q: int, n_known: int, config: MotionConfig, seed: int) -> None:
+        self.site = site
+        self.rng = np.random.default_rng(seed)
+        self.gust = _as_complex(gust_init((q,), site, self.rng))
+        self.est = np.zeros(q, dtype=complex)
+        self.alpha = -math.expm1(-config.dt / config.wind_time_constant)
+        self.hz, self.hr = _as_complex(site.hidden[:, :2]), site.hidden[:, 2]
+        self.seen = np.concatenate([np.ones(n_known, dtype=bool), np.zeros(self.hr.size, bool)])
+        self.sensed = np.full(self.hr.size, np.nan)
+        self.limited_s = np.zeros(q)
+        self.range = float(config.sensing_range)
+
+    def step(self, z: np.ndarray, a: np.ndarray, goals: np.ndarray, flying: np.ndarray,
+             c: _Course, p: _Params, depot: complex, t: float
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """One step: new positions, air velocities, ground velocities, ``U_att``, ``U_rep``."""
+        if self.hr.size:
+            near = np.abs(z[flying][:, None] - self.hz[None, :]) - self.hr[None, :] <= self.range
+            new = near.any(axis=0) & np.isnan(self.sensed)
+            self.sensed[new] = t
+            self.seen[self.seen.size - self.hr.size:] = np.isfinite(self.sensed)
+        v_des, u_att, u_rep = _field_velocity(z, goals, flying, c.cz, c.cr, depot, p, None,
+                                              self.seen)
+        air_cmd, limited = wind_triangle(v_des, self.est, p.v_max)
+        a_new = _limit(a, air_cmd, flying, p)
+        true = wind_at_complex(self.site, z.real, z.imag) + self.gust
+        g_new = a_new + true * flying
+        self.est = np.where(flying, self.est + self.alpha * (g_new - a_new - self.est), self.est)
+        self.gust = _as_complex(gust_step(_as_xy(self.gust), p.dt, self.site, self.rng))
+        self.limited_s += p.dt * (limited & flying)
+        return z + p.dt * g_new, a_new, g_new, u_att, u_rep
+
+
+def fly(
+    mission: Mission,
+    routes: Sequence[Sequence[int]],
+    config: MotionConfig | None = None,
+    *,
+    site: Site | None = None,
+    seed: int = 0,
+) -> Flight:
+    """Fly ``routes`` (one list of 0-based target indices per UAV) on ``mission``,
+    in still air or in ``site`` (its wind as given: pass :func:`hgm.sim.site.wind_of_day`
+    for a day's wind).
+
+    In still air (``site=None`` or a calm site) deterministic, no randomness. In a
+    site the potential field asks for a ground velocity, the guidance turns it into an
+    air velocity with the wind triangle (:func:`wind_triangle`) on the UAV's own wind
+    estimate, the dynamics limits (eq. 2) apply to the air velocity, and the ground
+    velocity is air velocity + wind(pos) + gust; the gusts draw from ``seed``. See the
+    module docstring for the launch, goal switching, landing and time-cap rules.
+    """
+    config = config or MotionConfig()
+    checked = check_routes(mission, list(routes))
+    return _fly(mission, checked, config, None if site is None or site.is_calm else site, seed)
+
+
+def _fly(mission: Mission, routes: list[list[int]], config: MotionConfig,
+         site: Site | None, seed: int) -> Flight:
+    """The flight loop of :func:`fly`; ``site=None`` takes the still-air kernel."""
+    q, p, every = mission.uavs, _params(mission, config), config.record_every
+    c = _course(mission, routes, config, np.zeros((0, 3)) if site is None else site.hidden)
+    wind = None if site is None else _WindFlight(site, q, c.cz.size - site.hidden.shape[0],
+                                                 config, seed)
+    depot, rows = complex(*mission.depot), np.arange(q)
     z = np.full(q, depot, dtype=complex)
-    w = np.zeros(q, dtype=complex)
+    a = np.zeros(q, dtype=complex)  # air velocity (the state the limits act on)
+    g, acc = a.copy(), a.copy()  # ground velocity; air velocity summed over the interval
     leg = np.zeros(q, dtype=int)
-    landed = lens == 0
+    landed = c.lens == 0
     done = np.where(landed, 0.0, np.nan)
     reached = np.zeros(mission.n_targets, dtype=bool)
     arrival = np.full(mission.n_targets, np.nan)
-    accept = config.acceptance_radius
-    rows = np.arange(q)
     rec: list[tuple[np.ndarray, ...]] = []
-
     k = 0
     while True:
         t = k * config.dt
-        flying = (~landed) & (launch <= t + 1e-9)
-        for j, wp in enumerate(wps):  # dynamic obstacles at time t
-            cz[n_static + j] = complex(np.interp(t, wp[:, 0], wp[:, 1]),
-                                       np.interp(t, wp[:, 0], wp[:, 2]))
-        goals = table[rows, leg]
-        z_new, w_new, u_att, u_rep = _step_complex(z, w, goals, flying, cz, cr, depot, p, None)
-        on_grid = k % every == 0
-        if on_grid:
-            rec.append((z, w, u_att * flying, u_rep * flying, np.where(flying, leg, -1)))
-            if landed.all() or k >= n_steps:
+        flying = (~landed) & (c.launch <= t + 1e-9)
+        for j, wp in enumerate(c.wps):  # dynamic obstacles at time t
+            c.cz[c.n_static + j] = complex(np.interp(t, wp[:, 0], wp[:, 1]),
+                                           np.interp(t, wp[:, 0], wp[:, 2]))
+        goals = c.table[rows, leg]
+        if wind is None:
+            z_new, a_new, u_att, u_rep = _step_complex(z, a, goals, flying, c.cz, c.cr, depot, p,
+                                                       None)
+            g_new = a_new
+        else:
+            z_new, a_new, g_new, u_att, u_rep = wind.step(z, a, goals, flying, c, p, depot, t)
+        if k % every == 0:
+            rec.append((z, g, a, acc / every, u_att * flying, u_rep * flying,
+                        np.where(flying, leg, -1)))
+            acc = np.zeros(q, dtype=complex)
+            if landed.all() or k >= c.n_steps:
                 break
-        z, w = z_new, w_new
+        z, a, g = z_new, a_new, g_new
+        acc = acc + a_new
         k += 1
-        # goal switching / landing on the new positions
-        near = flying & (np.abs(z - goals) <= accept)
-        if near.any():
-            t_new = k * config.dt
-            for u in np.flatnonzero(near).tolist():
-                if leg[u] < lens[u]:
-                    tgt = routes[u][leg[u]]
-                    reached[tgt] = True
-                    arrival[tgt] = t_new
-                    leg[u] += 1
-                else:
-                    landed[u] = True
-                    done[u] = t_new
-                    w[u] = 0.0
-    zs, ws, ua, ur, lg = (np.stack(c, axis=1) for c in zip(*rec, strict=True))
+        near = flying & (np.abs(z - goals) <= config.acceptance_radius)
+        for u in np.flatnonzero(near).tolist():  # goal switching / landing
+            if leg[u] < c.lens[u]:
+                reached[routes[u][leg[u]]] = True
+                arrival[routes[u][leg[u]]] = k * config.dt
+                leg[u] += 1
+            else:
+                landed[u], done[u] = True, k * config.dt
+                a[u] = g[u] = 0.0
+    zs, gs, as_, means, ua, ur, lg = (np.stack(x, axis=1) for x in zip(*rec, strict=True))
+    means = np.concatenate([means[:, 1:], np.zeros((q, 1), dtype=complex)], axis=1)
     return Flight(
-        t=np.arange(len(rec)) * config.record_dt,
-        pos=_as_xy(zs),
-        vel=_as_xy(ws),
-        u_att=ua,
-        u_rep=ur,
-        leg=lg,
-        done=done,
-        reached=reached,
-        arrival=arrival,
+        t=np.arange(len(rec)) * config.record_dt, pos=_as_xy(zs), vel=_as_xy(gs), u_att=ua,
+        u_rep=ur, leg=lg, done=done, reached=reached, arrival=arrival, air=_as_xy(as_),
+        air_mean=_as_xy(means), wind_limited_s=np.zeros(q) if wind is None else wind.limited_s,
+        hidden_sensed=np.zeros(0) if wind is None else wind.sensed,
     )

@@ -89,6 +89,16 @@ class Site:
             getattr(self, name).setflags(write=False)
 
     @property
+    def complex_wind(self) -> np.ndarray:
+        """The wind on the grid as ``u + iv`` (ny, nx) (computed once)."""
+        w = self.__dict__.get("_complex_wind")
+        if w is None:
+            w = self.u + 1j * self.v
+            w.setflags(write=False)
+            object.__setattr__(self, "_complex_wind", w)
+        return w
+
+    @property
     def spacing(self) -> tuple[float, float]:
         """Grid spacing ``(dx, dy)`` (m)."""
         return float(self.x[1] - self.x[0]), float(self.y[1] - self.y[0])
@@ -138,20 +148,23 @@ def wind_at(site: Site, xy: np.ndarray) -> np.ndarray:
     """Bilinear wind (..., 2) at points ``xy`` (..., 2), held at the edge value outside
     the grid (points are clipped to the cell centres' hull)."""
     xy = np.asarray(xy, dtype=float)
-    fx, ix = _frac(site.x, xy[..., 0])
-    fy, iy = _frac(site.y, xy[..., 1])
-    out = np.empty(xy.shape)
-    for k, a in enumerate((site.u, site.v)):
-        a00, a01 = a[iy, ix], a[iy, ix + 1]
-        a10, a11 = a[iy + 1, ix], a[iy + 1, ix + 1]
-        out[..., k] = (1 - fy) * ((1 - fx) * a00 + fx * a01) + fy * ((1 - fx) * a10 + fx * a11)
-    return out
+    w = wind_at_complex(site, xy[..., 0], xy[..., 1])
+    return np.stack([w.real, w.imag], axis=-1)
+
+
+def wind_at_complex(site: Site, px: np.ndarray, py: np.ndarray) -> np.ndarray:
+    """:func:`wind_at` on coordinate arrays ``px``, ``py`` (...), as ``u + iv`` (...)."""
+    fx, ix = _frac(site.x, px)
+    fy, iy = _frac(site.y, py)
+    a = site.complex_wind
+    return (1 - fy) * ((1 - fx) * a[iy, ix] + fx * a[iy, ix + 1]) \
+        + fy * ((1 - fx) * a[iy + 1, ix] + fx * a[iy + 1, ix + 1])
 
 
 def _frac(axis: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Cell index ``i`` (lower corner) and fraction in [0, 1] of ``p`` clipped to ``axis``."""
     d = axis[1] - axis[0]
-    s = np.clip((p - axis[0]) / d, 0.0, axis.size - 1.0)
+    s = np.clip((np.asarray(p, dtype=float) - axis[0]) / d, 0.0, axis.size - 1.0)
     i = np.minimum(s.astype(np.int64), axis.size - 2)
     return s - i, i
 
