@@ -95,7 +95,7 @@ class MotionConfig:
     tangential: float = 0.5
     min_speed: float = 1.0
     launch_order: str = "longest_first"
-    wind_time_constant: float = 5.0
+    wind_time_constant: float = 2.0
     sensing_range: float = 150.0
 
     def __post_init__(self) -> None:
