@@ -26,7 +26,8 @@ from hgm.errors import InputError
 
 #: Subcommand modules, in the order ``hgm --help`` lists them.
 COMMANDS: list[str] = [
-    "quickstart", "demos", "expert", "evaluate", "fit", "diagnose", "plan", "simulate", "bench",
+    "quickstart", "site", "demos", "expert", "evaluate", "fit", "diagnose", "plan", "simulate",
+    "bench",
 ]
 
 
