@@ -42,6 +42,19 @@ goal; after the last target the goal is the depot, and on reaching it the UAV
 lands (inactive: it no longer moves, repels or is repelled). A UAV with an empty
 route never takes off. The flight stops when every UAV has landed or at
 ``max_time`` (the targets still unreached are reported, never an endless loop).
+
+Flight in a site (:mod:`hgm.sim.site`, ``fly(..., site=...)``): the velocity the
+field asks for is a *ground* velocity; the UAV commands an *air* velocity through
+the wind triangle (:func:`wind_triangle`) on its own wind estimate, a first-order
+low-pass (``MotionConfig.wind_time_constant``) of observed ground velocity minus
+flown air velocity (never the site's truth); the limits above act on the air
+velocity (airspeed <= ``v_max``, heading of the air velocity); the ground velocity
+is air velocity + wind(position) + the UAV's OU gust. Time during which the wind
+cannot be compensated is reported (``Flight.wind_limited_s``). Hidden obstacles
+repel as static ones once a UAV has come within ``MotionConfig.sensing_range``.
+A calm site flies through the still-air kernel, exactly as ``site=None``
+(``tests/test_motion_wind.py`` also checks that the wind path with zero wind gives
+the same trajectories array-equal).
 """
 
 from __future__ import annotations
@@ -57,7 +70,7 @@ from hgm.errors import InputError
 from hgm.sim.metrics import check_routes, route_lengths
 from hgm.sim.mission import Mission
 from hgm.sim.potential import EPS_DISTANCE
-from hgm.sim.site import Site, gust_init, gust_step, wind_at_complex
+from hgm.sim.site import Site, check_hidden_clear, gust_init, gust_step, wind_at_complex
 
 #: Take-off orders of :class:`MotionConfig` (see :func:`launch_order`).
 LAUNCH_ORDERS = ("longest_first", "index")
@@ -503,11 +516,15 @@ def fly(
     site the potential field asks for a ground velocity, the guidance turns it into an
     air velocity with the wind triangle (:func:`wind_triangle`) on the UAV's own wind
     estimate, the dynamics limits (eq. 2) apply to the air velocity, and the ground
-    velocity is air velocity + wind(pos) + gust; the gusts draw from ``seed``. See the
+    velocity is air velocity + wind(pos) + gust; the gusts draw from ``seed``. A hidden
+    obstacle covering the depot or a target is an :class:`InputError`
+    (:func:`hgm.sim.site.check_hidden_clear`, as for static obstacles). See the
     module docstring for the launch, goal switching, landing and time-cap rules.
     """
     config = config or MotionConfig()
     checked = check_routes(mission, list(routes))
+    if site is not None:
+        check_hidden_clear(site, mission.depot, mission.targets)
     return _fly(mission, checked, config, None if site is None or site.is_calm else site, seed)
 
 

@@ -221,6 +221,26 @@ def check_covers(site: Site, area_or_points: Any) -> None:
                          f"by {', '.join(out)}")
 
 
+def check_hidden_clear(site: Site, depot: Any, targets: Any, margin: float = 0.0) -> None:
+    """Refuse hidden obstacles that come within ``margin`` m of the depot or a target
+    (``margin = 0``: covering one, the rule missions apply to their static obstacles;
+    a generator that wants every target reachable should use ``d0``, as
+    :func:`hgm.sim.mission.random_mission` does for static obstacles)."""
+    pts = np.vstack([np.asarray(depot, dtype=float).reshape(1, 2),
+                     np.asarray(targets, dtype=float).reshape(-1, 2)])
+    h = site.hidden
+    if h.shape[0] == 0:
+        return
+    gap = np.hypot(pts[:, None, 0] - h[None, :, 0], pts[:, None, 1] - h[None, :, 1]) - h[None, :, 2]
+    bad = np.argwhere(gap <= margin)
+    if bad.size:
+        i, k = (int(v) for v in bad[0])
+        what = "the depot" if i == 0 else f"target {i - 1}"
+        where = "covers" if gap[i, k] <= 0 else f"lies within {margin:g} m of"
+        raise InputError(f"hidden obstacle {k} at ({h[k, 0]:.0f}, {h[k, 1]:.0f}) m, radius "
+                         f"{h[k, 2]:.0f} m, {where} {what}")
+
+
 def check_flyable(site: Site, v_max: float, area: tuple[float, float], n: int = 64) -> None:
     """Refuse a site whose wind exceeds the airspeed ``v_max`` over more than
     :data:`UNFLYABLE_FRACTION` of ``area`` (W, H), sampled on an ``n`` x ``n`` lattice

@@ -177,3 +177,10 @@ def test_motion_config_wind_fields_validated(key, value):
     """New MotionConfig fields reject impossible values with an InputError."""
     with pytest.raises(InputError, match=key):
         MotionConfig(**{key: value})
+
+
+def test_hidden_obstacle_covering_a_target_is_refused():
+    """fly refuses a site whose hidden obstacle covers a target (it could never be reached)."""
+    m = Mission(targets=np.array([[900.0, 500.0]]), uavs=1, depot=np.array([100.0, 500.0]))
+    with pytest.raises(InputError, match="covers target 0"):
+        fly(m, [[0]], site=uniform_site(0.0, 0.0, hidden=[[905.0, 500.0, 20.0]]))

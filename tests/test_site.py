@@ -15,6 +15,7 @@ from hgm.sim.site import (
     Site,
     check_covers,
     check_flyable,
+    check_hidden_clear,
     gust_init,
     gust_step,
     load_site,
@@ -322,3 +323,15 @@ def test_docs_regrid_example_runs(tmp_path):
     lat_c = lat0 + np.degrees(s.y / r)
     assert np.allclose(s.u, 3 + 100 * (lon_c[None, :] - lon0), atol=1e-9)
     assert np.allclose(s.v, -1 + 50 * (lat_c[:, None] - lat0), atol=1e-9)
+
+
+def test_check_hidden_clear():
+    """A hidden obstacle covering a target, or within the margin of the depot, is refused
+    naming both; clear points pass."""
+    s = Site([0.0, 1000.0], [0.0, 1000.0], np.zeros((2, 2)), np.zeros((2, 2)),
+             hidden=[[300.0, 300.0, 20.0], [700.0, 500.0, 30.0]])
+    check_hidden_clear(s, [500.0, 500.0], [[100.0, 100.0], [900.0, 900.0]], margin=50.0)
+    with pytest.raises(InputError, match="hidden obstacle 0 .* covers target 1"):
+        check_hidden_clear(s, [500.0, 500.0], [[100.0, 100.0], [310.0, 300.0]])
+    with pytest.raises(InputError, match="hidden obstacle 1 .* within 200 m of the depot"):
+        check_hidden_clear(s, [500.0, 500.0], [[100.0, 100.0]], margin=200.0)
