@@ -184,3 +184,31 @@ def test_hidden_obstacle_covering_a_target_is_refused():
     m = Mission(targets=np.array([[900.0, 500.0]]), uavs=1, depot=np.array([100.0, 500.0]))
     with pytest.raises(InputError, match="covers target 0"):
         fly(m, [[0]], site=uniform_site(0.0, 0.0, hidden=[[905.0, 500.0, 20.0]]))
+
+
+def test_hidden_obstacle_sensed_by_one_repels_all():
+    """Sensing is shared: UAV 0 passes 15 m from a hidden obstacle (sensing range 20 m)
+    and senses it; UAV 1, passing 34 m away behind it (never within range itself), is
+    then repelled (passes farther than without the obstacle); alone it flies as if the
+    obstacle were absent."""
+    m = Mission(targets=np.array([[950.0, 100.0], [900.0, 240.0]]), uavs=2,
+                depot=np.array([100.0, 100.0]))
+    cfg = MotionConfig(sensing_range=20.0, record_every=1)
+    hidden = uniform_site(0.0, 0.0, hidden=[[500.0, 125.0, 10.0]])
+    empty = uniform_site(0.0, 0.0)
+    both = fly(m, [[0], [1]], cfg, site=hidden)
+
+    def clearance(f, q):
+        return np.min(np.hypot(f.pos[q, :, 0] - 500.0, f.pos[q, :, 1] - 125.0)) - 10.0
+
+    ts = both.hidden_sensed[0]
+    assert np.isfinite(ts)
+    closest_1 = both.t[np.argmin(np.hypot(both.pos[1, :, 0] - 500.0, both.pos[1, :, 1] - 125.0))]
+    assert ts < closest_1
+    free = fly(m, [[0], [1]], cfg, site=empty)
+    assert clearance(both, 1) > clearance(free, 1) + 1.0
+    assert clearance(free, 1) > cfg.sensing_range  # UAV 1 alone could not have sensed it
+    m1 = Mission(targets=np.array([[900.0, 240.0]]), uavs=1, depot=np.array([100.0, 100.0]))
+    alone = fly(m1, [[0]], cfg, site=uniform_site(0.0, 0.0, hidden=[[500.0, 125.0, 10.0]]))
+    assert np.isnan(alone.hidden_sensed[0])
+    assert_same_flight(alone, fly(m1, [[0]], cfg))
