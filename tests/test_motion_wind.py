@@ -187,10 +187,10 @@ def test_hidden_obstacle_covering_a_target_is_refused():
 
 
 def test_hidden_obstacle_sensed_by_one_repels_all():
-    """Sensing is shared: UAV 0 passes 15 m from a hidden obstacle (sensing range 20 m)
-    and senses it; UAV 1, passing 34 m away behind it (never within range itself), is
-    then repelled (passes farther than without the obstacle); alone it flies as if the
-    obstacle were absent."""
+    """Sensing is shared: UAV 0 passes close to a hidden obstacle (sensing range 20 m)
+    and senses it; UAV 1, behind it and without the obstacle passing farther than the
+    sensing range (23 m), is then repelled (passes farther still); flying alone UAV 1
+    never senses it and flies as if the obstacle were absent."""
     m = Mission(targets=np.array([[950.0, 100.0], [900.0, 240.0]]), uavs=2,
                 depot=np.array([100.0, 100.0]))
     cfg = MotionConfig(sensing_range=20.0, record_every=1)
