@@ -287,7 +287,10 @@ def wind_triangle(v_des: np.ndarray, wind: np.ndarray, v_max: float
     ground velocity exactly). Otherwise the cross-track component ``c`` of the wind
     (relative to the direction of ``v_des``) is cancelled and the rest of the airspeed,
     ``sqrt(v_max^2 - c^2)``, is put along track (the ground speed is then less than
-    asked); with no cross wind the along-track airspeed is left to the speed limit.
+    asked): the air velocity points that way, with the magnitude ``|v_des - wind|``
+    (over-asked, as the field's still-air command is, so that the speed limit of
+    :func:`_limit` gives ``v_max`` once the heading is there and during most of a
+    turn); with no cross wind ``v_des - wind`` is left to the speed limit as it is.
     Also returns ``limited`` (Q,) bool: the wind cannot be compensated, ``|c| >= v_max``
     or no forward ground speed (``sqrt(v_max^2 - c^2) + wind_along <= 0``).
     """
@@ -301,7 +304,8 @@ def wind_triangle(v_des: np.ndarray, wind: np.ndarray, v_max: float
     air = v_des - wind
     fix = (np.abs(air) > v_max) & (c != 0.0)
     if fix.any():
-        air = np.where(fix, (along - 1j * np.clip(c, -v_max, v_max)) * ut, air)
+        crab = (along - 1j * np.clip(c, -v_max, v_max)) * ut  # |crab| = v_max
+        air = np.where(fix, (np.abs(air) / v_max) * crab, air)
     return air, limited
 
 

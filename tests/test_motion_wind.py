@@ -55,8 +55,9 @@ def test_wind_triangle_closed_form():
     wind = np.array([3 + 4j, 0 - 6j, 0 + 12j, 0 + 25j, -22 + 0j])
     air, lim = wind_triangle(v_des, wind, 20.0)
     assert abs(air[1] + wind[1] - v_des[1]) < 1e-12  # |5 + 6j| <= 20: exact
-    assert abs(air[2]) == pytest.approx(20.0) and (air[2] + wind[2]).imag == pytest.approx(0.0)
-    assert (air[2] + wind[2]).real == pytest.approx(16.0)  # sqrt(20^2 - 12^2)
+    flown = 20.0 * air[2] / abs(air[2]) + wind[2]  # at full airspeed along the command
+    assert abs(air[2]) == pytest.approx(abs(v_des[2] - wind[2]))  # over-asked as in still air
+    assert flown.imag == pytest.approx(0.0) and flown.real == pytest.approx(16.0)  # 20^2 - 12^2
     assert lim.tolist() == [False, False, False, True, True]
 
 
@@ -81,7 +82,7 @@ def test_uniform_cross_wind_tracks_the_leg():
 def test_tour_time_matches_wind_triangle():
     """A 4-target tour in a uniform 6 m/s wind takes the wind-triangle time (sum of L /
     (w.e + sqrt(v^2 - (w x e)^2)) over legs) within the still-air flight's own overhead
-    over L / v, plus 2 %."""
+    over L / v, plus 1 %."""
     pts = np.array([[800.0, 200.0], [800.0, 800.0], [200.0, 800.0], [200.0, 200.0]])
     m = Mission(targets=pts, uavs=1, depot=np.array([500.0, 500.0]))
     w = 6.0 * np.array([math.cos(0.4), math.sin(0.4)])
@@ -96,7 +97,7 @@ def test_tour_time_matches_wind_triangle():
     windy = fly(m, [[0, 1, 2, 3]], site=uniform_site(*w)).done[0]
     overhead = still / t_still - 1.0
     assert 0 < overhead < 0.1
-    assert windy / t_triangle - 1.0 == pytest.approx(overhead, abs=0.02)
+    assert windy / t_triangle - 1.0 == pytest.approx(overhead, abs=0.01)
     assert windy > still  # a round trip in wind is slower than in still air
 
 
