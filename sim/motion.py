@@ -474,7 +474,7 @@ class _WindFlight:
     def __init__(self, site: Site, q: int, n_known: int, config: MotionConfig, seed: int) -> None:
         self.site = site
         self.rng = np.random.default_rng(seed)
-        self.gust = _as_complex(gust_init((q,), site, self.rng))
+        self.gust = np.ascontiguousarray(gust_init((q,), site, self.rng))  # (Q, 2) real
         self.est = np.zeros(q, dtype=complex)
         self.alpha = -math.expm1(-config.dt / config.wind_time_constant)
         self.hz, self.hr = _as_complex(site.hidden[:, :2]), site.hidden[:, 2]
@@ -487,7 +487,7 @@ class _WindFlight:
              c: _Course, p: _Params, depot: complex, t: float
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """One step: new positions, air velocities, ground velocities, ``U_att``, ``U_rep``."""
-        if self.hr.size:
+        if self.hr.size and not self.seen[self.seen.size - self.hr.size:].all():
             near = np.abs(z[flying][:, None] - self.hz[None, :]) - self.hr[None, :] <= self.range
             new = near.any(axis=0) & np.isnan(self.sensed)
             self.sensed[new] = t
@@ -496,10 +496,10 @@ class _WindFlight:
                                               self.seen)
         air_cmd, limited = wind_triangle(v_des, self.est, p.v_max)
         a_new = _limit(a, air_cmd, flying, p)
-        true = wind_at_complex(self.site, z.real, z.imag) + self.gust
+        true = wind_at_complex(self.site, z.real, z.imag) + self.gust.view(np.complex128)[:, 0]
         g_new = a_new + true * flying
         self.est = np.where(flying, self.est + self.alpha * (g_new - a_new - self.est), self.est)
-        self.gust = _as_complex(gust_step(_as_xy(self.gust), p.dt, self.site, self.rng))
+        self.gust = gust_step(self.gust, p.dt, self.site, self.rng)
         self.limited_s += p.dt * (limited & flying)
         return z + p.dt * g_new, a_new, g_new, u_att, u_rep
 
