@@ -33,6 +33,8 @@ from hgm.fileio import atomic_path
 SITE_KINDS = ("calm", "breezy", "valley", "gusty")
 #: Units accepted for the wind components (CF ``m s-1`` and two common spellings).
 WIND_UNITS = ("m s-1", "m/s", "m s**-1")
+#: Units accepted for the coordinates ``x``, ``y``.
+COORD_UNITS = ("m", "metre", "metres", "meter", "meters")
 #: CF standard names of the two wind components, in (u, v) order.
 WIND_NAMES = ("eastward_wind", "northward_wind")
 #: An area is unflyable when the wind exceeds the airspeed over more than this fraction.
@@ -323,6 +325,10 @@ def site_from_dataset(ds: Any, source: str = "site") -> Site:
     for c in ("x", "y"):
         if c not in ds.coords and c not in ds.variables:
             raise InputError(f"{source}: missing coordinate {c!r} (cell centres in m)")
+        units = ds[c].attrs.get("units")
+        if units not in COORD_UNITS:
+            raise InputError(f"{source}: coordinate {c} units must be one of "
+                             f"{', '.join(COORD_UNITS)}, got {units!r}")
     hidden = _hidden_from(ds, source)
     attrs = {k: ds.attrs[k] for k in ("gust_sd", "gust_time_scale", "daily_strength_sd",
                                       "daily_direction_sd_deg") if k in ds.attrs}
