@@ -321,10 +321,14 @@ def site_from_dataset(ds: Any, source: str = "site") -> Site:
         if units not in WIND_UNITS:
             raise InputError(f"{source}: {name} units must be one of {', '.join(WIND_UNITS)}, "
                              f"got {units!r}")
+        if var.dtype.kind not in "fiu":
+            raise InputError(f"{source}: {name} must be numeric, got dtype {var.dtype}")
         uv.append(np.asarray(var.values, dtype=float))
     for c in ("x", "y"):
         if c not in ds.coords and c not in ds.variables:
             raise InputError(f"{source}: missing coordinate {c!r} (cell centres in m)")
+        if ds[c].dtype.kind not in "fiu":
+            raise InputError(f"{source}: coordinate {c} must be numeric, got dtype {ds[c].dtype}")
         units = ds[c].attrs.get("units")
         if units not in COORD_UNITS:
             raise InputError(f"{source}: coordinate {c} units must be one of "
@@ -351,6 +355,8 @@ def _hidden_from(ds: Any, source: str) -> np.ndarray:
         missing = sorted(set(names) - set(present))
         raise InputError(f"{source}: hidden obstacles need {', '.join(names)}; missing "
                          f"{', '.join(missing)}")
+    if any(ds[n].dtype.kind not in "fiu" for n in names):
+        raise InputError(f"{source}: hidden obstacle variables must be numeric")
     cols = [np.asarray(ds[n].values, dtype=float) for n in names]
     if any(c.ndim != 1 for c in cols) or len({c.size for c in cols}) != 1:
         raise InputError(f"{source}: hidden obstacle arrays must be 1-D of one length, got "

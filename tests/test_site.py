@@ -230,6 +230,8 @@ BAD = [
      "coordinate x units"),
     ("coordinate units missing", lambda ds: ds.assign_coords(y=("y", ds["y"].values)),
      "coordinate y units"),
+    ("text wind", lambda ds: ds.assign(eastward_wind=ds["eastward_wind"].astype(str)),
+     "numeric"),
     ("irregular grid", _irregular, "regular"),
     ("non-increasing grid", _decreasing, "increasing"),
     ("one cell", lambda ds: ds.isel(x=slice(0, 1)), "at least 2 cells"),
