@@ -168,11 +168,24 @@ def test_history_is_monotone_and_callback_sees_it() -> None:
     assert r.cost == pytest.approx(r.history[-1])
 
 
-def test_time_limit_stops_the_run() -> None:
-    """A 0.3 s limit on a huge generation budget returns within 3 s (one generation overshoot)."""
+def test_time_limit_stops_the_run(monkeypatch: pytest.MonkeyPatch) -> None:
+    """With a fake clock that jumps past the 0.3 s limit after generation 5, a run on a
+    huge budget stops after exactly 5 generations and reports the fake clock's time."""
+    import types
+
+    from hgm.sim.expert import garf
+
+    now = [100.0]
+    monkeypatch.setattr(garf, "time", types.SimpleNamespace(perf_counter=lambda: now[0]))
+
+    def tick(generation: int, cost: float) -> None:
+        if generation == 5:
+            now[0] += 1.0
+
     m = random_mission(10, 30, 3)
-    r = solve(m, GARFConfig(generations=10**6, time_limit=0.3), seed=0)
-    assert r.seconds < 3.0 and r.generations < 10**6
+    r = solve(m, GARFConfig(generations=10**6, time_limit=0.3), seed=0, callback=tick)
+    assert r.generations == 5 and len(r.history) == 6
+    assert r.seconds == pytest.approx(1.0, abs=1e-12)
     _check_plan(m, r.routes)
 
 

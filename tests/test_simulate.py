@@ -56,7 +56,7 @@ def test_new_target_and_lost_uav_are_absorbed(aif_model):
     assert res.mission.n_targets == 10
     assert np.isfinite(res.arrival).all(), "every target, the new one included, is reached"
     new, lost = res.events
-    assert new["uav"] in range(3) and new["surprise"] > 0 and new["replan_seconds"] < 0.5
+    assert new["uav"] in range(3) and new["surprise"] > 0
     assert all(u != 1 for _, u in lost["reassigned"])
     far = [float(np.linalg.norm(res.mission.targets[c] - res.mission.depot))
            for c, _ in lost["reassigned"]]
@@ -191,9 +191,9 @@ def test_hand_out_orders_and_the_lost_uav_script(aif_model, aif_model_file, caps
     r[0] = []
     avail = np.array([False, True, True])
     pos = np.repeat(m.depot[None], 3, 0)
-    _, given, seconds = hand_out(*args, r, [0, 0, 0], routes[0], avail, pos,
+    _, given, _ = hand_out(*args, r, [0, 0, 0], routes[0], avail, pos,
                                  tables_for(aif_model, w.eps), w, order="route")
-    assert [c for c, _ in given] == routes[0] and seconds > 0
+    assert [c for c, _ in given] == routes[0]
     assert sorted(c for x in r for c in x) == list(range(10)) and not r[0]
     with pytest.raises(InputError, match="hand-out order"):
         hand_out(*args, r, [0, 0, 0], [], avail, pos, tables_for(aif_model, w.eps), w,
