@@ -2,8 +2,16 @@
 
 from __future__ import annotations
 
+import contextlib
+import os
+import signal
 import subprocess
 import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
 
 from hgm.cli import COMMANDS, build_parser, main
 
@@ -34,19 +42,67 @@ def test_console_script_runs():
     assert out.stdout.startswith("hgm ")
 
 
-def _interrupt(cmd: list[str], cwd, after: float) -> tuple[int, str]:  # noqa: ANN001
-    """Run ``python -m hgm cmd`` in its own process group, send SIGINT to the group
-    ``after`` seconds in (as Ctrl-C does); (exit code, stderr)."""
-    import os
-    import signal
-    import time
+#: Generous bound on every wait of the interrupt tests (a loaded 2-core machine); a
+#: wait that exceeds it fails the test with the reason instead of hanging.
+WAIT = 300.0
 
-    p = subprocess.Popen([sys.executable, "-m", "hgm", *cmd], cwd=cwd, stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True, start_new_session=True)
-    time.sleep(after)
-    os.killpg(p.pid, signal.SIGINT)
-    _, err = p.communicate(timeout=60)
-    return p.returncode, err
+
+def _group(pgid: int) -> list[int]:
+    """Live (non-zombie) processes of process group ``pgid``."""
+    members = []
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                stat = Path(f"/proc/{entry}/stat").read_text()
+            except OSError:
+                continue
+            fields = stat[stat.rindex(")") + 2:].split()  # state, ppid, pgrp, ...
+            if int(fields[2]) == pgid and fields[0] != "Z":
+                members.append(int(entry))
+    return members
+
+
+def _wait_for(what: str, done: Callable[[], bool], p: subprocess.Popen) -> None:
+    """Poll ``done`` until true; fail clearly if ``p`` exits first or after WAIT s."""
+    deadline = time.monotonic() + WAIT
+    while not done():
+        if p.poll() is not None:
+            pytest.fail(f"exited with {p.returncode} before {what}: {p.communicate()[1]}")
+        if time.monotonic() > deadline:
+            pytest.fail(f"no {what} within {WAIT:.0f} s")
+        time.sleep(0.05)
+
+
+def _interrupt(cmd: list[str], cwd: Path, ready: Callable[[], bool] = lambda: True,
+               ) -> tuple[int, str, list[int]]:
+    """Run ``python -m hgm cmd`` in a new session, wait until it has touched its
+    ``HGM_READY_FILE`` (command running, interrupt handler installed) and ``ready()``
+    holds, send SIGINT to its process group (as Ctrl-C does); (exit code, stderr, pids
+    of the group still alive a few seconds after the exit). The group is always killed
+    and the pipes closed, whatever happens."""
+    flag = cwd.parent / f"{cwd.name}.ready"
+    env = {**os.environ, "HGM_READY_FILE": str(flag)}
+    p = subprocess.Popen([sys.executable, "-m", "hgm", *cmd], cwd=cwd, stdin=subprocess.DEVNULL,
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env,
+                         start_new_session=True)
+    try:
+        _wait_for("readiness signal", lambda: flag.exists() and ready(), p)
+        os.killpg(p.pid, signal.SIGINT)
+        try:
+            _, err = p.communicate(timeout=WAIT)
+        except subprocess.TimeoutExpired:
+            pytest.fail(f"still running {WAIT:.0f} s after SIGINT")
+        deadline = time.monotonic() + 10.0  # let killed workers finish dying
+        while _group(p.pid) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        return p.returncode, err, _group(p.pid)
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(p.pid, signal.SIGKILL)
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            p.wait(timeout=WAIT)
+        if p.stderr is not None:
+            p.stderr.close()
 
 
 def test_interrupt_exits_130_in_one_line_and_keeps_the_old_output(tmp_path):
@@ -54,37 +110,34 @@ def test_interrupt_exits_130_in_one_line_and_keeps_the_old_output(tmp_path):
     existing output byte-identical and no temporary file left beside it."""
     from hgm.sim.mission import random_mission, save_mission
 
-    save_mission(random_mission(3, 30, 3), tmp_path / "m.json")
-    old = tmp_path / "plan.json"
+    run = tmp_path / "run"
+    run.mkdir()
+    save_mission(random_mission(3, 30, 3), run / "m.json")
+    old = run / "plan.json"
     old.write_text("previous plan\n")
-    code, err = _interrupt(["expert", "m.json", "-o", "plan.json", "--force",
-                            "--generations", "1000000"], tmp_path, after=6.0)
+    code, err, alive = _interrupt(["expert", "m.json", "-o", "plan.json", "--force",
+                                   "--generations", "1000000"], run)
     lines = err.strip().splitlines()
     assert code == 130, err
     assert lines == ["hgm: interrupted; no output was written or changed"], err
     assert old.read_text() == "previous plan\n"
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.json", "plan.json"]
+    assert sorted(p.name for p in run.iterdir()) == ["m.json", "plan.json"]
+    assert not alive, f"processes left running: {alive}"
 
 
 def test_interrupt_stops_demo_workers(tmp_path):
-    """Ctrl-C while worker processes generate demonstrations: exit 130, one line, the
-    run's folder kept for --resume, and no worker process left behind."""
-    import os
-
-    code, err = _interrupt(["demos", "--missions", "2000", "--targets", "10", "--uavs", "2",
-                            "-o", "d.nc", "--workers", "2", "--chunk-size", "4"],
-                           tmp_path, after=8.0)
+    """Ctrl-C while worker processes generate demonstrations (after the first chunk is
+    written): exit 130, one line, the run's folder kept for --resume, and no worker
+    process left behind."""
+    run = tmp_path / "run"
+    run.mkdir()
+    parts = run / "d.nc.parts"
+    code, err, alive = _interrupt(["demos", "--missions", "2000", "--targets", "10", "--uavs", "2",
+                                   "-o", "d.nc", "--workers", "2", "--chunk-size", "4"], run,
+                                  ready=lambda: any(parts.glob("chunk-*.nc")))
     assert code == 130, err
     assert err.strip().splitlines() == [
         "hgm: interrupted; completed chunks are kept (run again with --resume)"], err
-    assert (tmp_path / "d.nc.parts").is_dir() and not (tmp_path / "d.nc").exists()
-    alive = []
-    for pid in os.listdir("/proc"):
-        if pid.isdigit():
-            try:
-                cwd = os.readlink(f"/proc/{pid}/cwd")
-            except OSError:
-                continue
-            if cwd == str(tmp_path):
-                alive.append(pid)
-    assert not alive, f"processes left running in {tmp_path}: {alive}"
+    assert parts.is_dir() and not (run / "d.nc").exists()
+    assert any(parts.glob("chunk-*.nc")), "the completed chunk is kept"
+    assert not alive, f"processes left running: {alive}"

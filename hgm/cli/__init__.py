@@ -23,6 +23,7 @@ from types import FrameType
 
 from hgm import __version__
 from hgm.errors import InputError
+from hgm.jit_cache import configure as configure_jit_cache
 
 #: Subcommand modules, in the order ``hgm --help`` lists them.
 COMMANDS: list[str] = [
@@ -50,12 +51,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``hgm`` console script."""
+    configure_jit_cache()
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command is None:
         parser.print_help()
         return 2
     previous = _install_interrupt_handler(_interrupt_note(args.command))
+    _signal_ready()
     try:
         return int(args.run(args) or 0)
     except InputError as exc:
@@ -74,6 +77,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     finally:
         if previous is not None:
             signal.signal(signal.SIGINT, previous)
+
+
+def _signal_ready() -> None:
+    """Test hook: create the file named by ``HGM_READY_FILE`` (if set) once the command
+    runs with its interrupt handler installed, so a test sends SIGINT without guessing."""
+    path = os.environ.get("HGM_READY_FILE")
+    if path:
+        with contextlib.suppress(OSError), open(path, "a"):
+            pass
 
 
 def _interrupt_note(command: str) -> str:
