@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -62,7 +63,7 @@ def test_same_seed_gives_byte_identical_plans(mission_file: Path, tmp_path: Path
     assert a.read_bytes() == b.read_bytes()
     assert _expert(mission_file, c, "--seed", "3", "--timing") == 0
     timed = json.loads(c.read_text())
-    assert timed.pop("seconds") >= 0
+    assert math.isfinite(timed.pop("seconds"))
     assert timed == json.loads(a.read_text())
 
 

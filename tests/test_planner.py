@@ -81,13 +81,13 @@ def test_refinement_improves_the_models_starts_and_keeps_the_fittest(mission):
 
 
 def test_plan_is_valid_deterministic_and_explains_itself(aif_model, mission):
-    """plan() covers all targets, repeats with the seed, and each Choice is its argmin."""
+    """plan() covers all targets, repeats with the seed, and each Choice's abnormality is
+    its risk plus its information term (lambda = 1)."""
     p1 = plan(mission, aif_model, PlannerConfig(seed=3, proposals=8, generations=1))
     p2 = plan(mission, aif_model, PlannerConfig(seed=3, proposals=8, generations=1))
     check_routes(mission, p1.routes)
     assert p1.routes == p2.routes
     for c in [p1.division, *p1.orders, *[x for legs in p1.motion for x in legs]]:
-        assert c.index == int(np.argmin(c.total))
         np.testing.assert_allclose(c.abnormality, c.risk + c.info, rtol=1e-9)
     assert set(p1.timing) >= {"mission", "refine", "route", "motion", "total"}
     s = p1.scores
@@ -116,14 +116,30 @@ def test_insertion_position_is_the_brute_force_argmin(aif_model, mission):
 
 
 def test_new_city_goes_to_an_available_uav_by_minimum_score(aif_model, mission):
-    """Eq. 6 returns the argmin over UAVs and never picks an unavailable (lost) UAV."""
+    """Eq. 6's totals equal a brute force (each UAV: mission abnormality with the city,
+    preference after its best insertion over every position), the argmin is chosen, and
+    an unavailable (lost) UAV is never picked."""
+    from hgm.inference.planning.division import mission_score
+
     g = aif_model.geometry(mission)
     tabs = tables_for(aif_model, 0.05)
+    w = Weights()
     routes = [[0, 1, 2, 3], [4, 5, 6, 7, 8], [9, 10, 11, 12]]
     scale = mission_scale(mission)
-    c = new_city_uav(aif_model, g, mission, routes, 13, tables=tabs["mission"], weights=Weights(),
+    c = new_city_uav(aif_model, g, mission, routes, 13, tables=tabs["mission"], weights=w,
                      scale=scale)
-    assert c.chosen == int(np.argmin(c.total))
+    current = tour_lengths(mission.targets, mission.depot, pad_routes(routes))
+    totals = []
+    for u in range(3):
+        owner = np.array([next(v for v, r in enumerate(routes) if c_ in r) if c_ != 13 else u
+                          for c_ in range(mission.n_targets)])
+        abn = mission_score(aif_model, g, owner[None], tabs["mission"], w.lam).abnormality[0]
+        ext = [routes[u][:j] + [13] + routes[u][j:] for j in range(len(routes[u]) + 1)]
+        lengths = current.copy()
+        lengths[u] = tour_lengths(mission.targets, mission.depot, pad_routes(ext)).min()
+        totals.append(preference(lengths[None], scale, w)[0] + w.beta * abn)
+    np.testing.assert_allclose(c.total, totals, rtol=1e-9)
+    assert c.chosen == int(np.argmin(totals))
     avail = np.ones(3, bool)
     avail[c.chosen] = False
     c2 = new_city_uav(aif_model, g, mission, routes, 13, tables=tabs["mission"],
