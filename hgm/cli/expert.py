@@ -12,12 +12,16 @@ across runs); wall-clock time is written only with ``--timing`` (field ``seconds
 from __future__ import annotations
 
 import argparse
+from typing import TYPE_CHECKING
 
 from hgm.cli.common import add_output, add_seed, int_range
 from hgm.fileio import check_distinct, check_writable, write_json_atomic
-from hgm.sim.expert.garf import OBJECTIVES, GARFConfig, GARFResult, solve
+from hgm.sim.expert.config import OBJECTIVES, GARFConfig
 from hgm.sim.metrics import plan_metrics
 from hgm.sim.mission import Mission, load_mission
+
+if TYPE_CHECKING:
+    from hgm.sim.expert.garf import GARFResult
 
 #: Upper limits of the options (larger values only exhaust memory or time).
 MAX_GENERATIONS = 1_000_000
@@ -85,6 +89,8 @@ def run(args: argparse.Namespace) -> int:
         use_all_uavs=not args.allow_idle,
         repulsion_weight=args.repulsion_weight,
     )
+    from hgm.sim.expert.garf import solve  # loads the numba kernels: not at parser time
+
     result = solve(mission, config, seed=args.seed)
     write_json_atomic(out, plan_record(mission, result, config, args.seed, args.timing))
     return 0
