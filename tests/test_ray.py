@@ -55,8 +55,8 @@ def _group_alive(pgid: int) -> bool:
 
 
 def _stop(p: subprocess.Popen) -> None:
-    """SIGTERM the head's process group, SIGKILL what is left after 30 s, reap."""
-    for sig, grace in ((signal.SIGTERM, 30.0), (signal.SIGKILL, 10.0)):
+    """SIGTERM the head's process group, SIGKILL what is left after 10 s, reap."""
+    for sig, grace in ((signal.SIGTERM, 10.0), (signal.SIGKILL, 10.0)):
         with contextlib.suppress(ProcessLookupError):
             os.killpg(p.pid, sig)
         deadline = time.monotonic() + grace
