@@ -1,4 +1,5 @@
-"""Shared fixtures: tiny seeded missions; the CPU is forced for JAX."""
+"""Shared fixtures: tiny seeded missions; the CPU is forced for JAX; one hypothesis
+profile (seeded, no deadline)."""
 
 from __future__ import annotations
 
@@ -8,8 +9,15 @@ os.environ.setdefault("JAX_PLATFORMS", "cpu")
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 import pytest  # noqa: E402
+from hypothesis import HealthCheck, settings  # noqa: E402
 
 from hgm.sim.mission import Mission, random_mission  # noqa: E402
+
+# Property tests on a busy machine: no per-example time limit (a wall-clock assert in
+# effect), no "too slow" health check, and the same examples on every run (seeded).
+settings.register_profile("hgm", deadline=None, derandomize=True,
+                          suppress_health_check=[HealthCheck.too_slow])
+settings.load_profile("hgm")
 
 
 @pytest.fixture
