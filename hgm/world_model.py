@@ -3,8 +3,9 @@
 :class:`WorldModel` bundles the fitted :class:`~hgm.symbolizer.Symbolizer` (to encode
 a new mission and candidate actions into (context, symbol) events) and one
 :class:`Level` per dictionary (rows ``p(symbol | context)`` as posterior samples and
-as closed-form Dirichlet posteriors). The planner's interface is documented in
-/work/worldmodel-api.md; every encoder is vectorised over candidates.
+as closed-form Dirichlet posteriors). What the planner reads of it is the protocol
+:class:`hgm.inference.planning.model_view.PlannerModel`; every encoder is vectorised
+over candidates.
 """
 
 from __future__ import annotations
@@ -17,9 +18,11 @@ from typing import Any
 
 import numpy as np
 
+from hgm import dirichlet
 from hgm.errors import InputError
 from hgm.letters import MissionGeometry, city_letters, mission_geometry
-from hgm.symbolizer import RouteState, Segments, Symbolizer, motion_segments, step_clearance
+from hgm.sim.routes import assignment_from_routes, pad_routes
+from hgm.symbolizer import RouteState, Symbolizer
 
 LEVELS = ("mission", "route", "motion")
 #: Largest accepted deviation from 1 of a sampled operator row's sum (float32 samples).
@@ -45,7 +48,6 @@ class Level:
     counts: np.ndarray
     prior: np.ndarray
     samples: np.ndarray
-    _cache: dict[str, np.ndarray] = field(default_factory=dict, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         c, k = math.prod(self.context_shape), len(self.symbols)
@@ -78,48 +80,20 @@ class Level:
     def n_symbols(self) -> int:
         return len(self.symbols)
 
-    def _cached(self, key: str, fn: Any) -> np.ndarray:
-        if key not in self._cache:
-            self._cache[key] = np.asarray(fn(), dtype=np.float32)
-        return self._cache[key]
-
-    @property
+    @functools.cached_property
     def concentration(self) -> np.ndarray:
-        """(C, K) Dirichlet posterior ``prior + counts``."""
-        return self._cached("conc", lambda: self.prior + self.counts)
+        """(C, K) float32 Dirichlet posterior ``prior + counts``."""
+        return np.asarray(self.prior + self.counts, dtype=np.float32)
 
-    @property
+    @functools.cached_property
     def mean(self) -> np.ndarray:
-        """(C, K) closed-form posterior mean of every row."""
-        a = self.concentration.astype(np.float64)
-        return self._cached("mean", lambda: a / a.sum(-1, keepdims=True))
+        """(C, K) float32 closed-form posterior mean of every row."""
+        return np.asarray(dirichlet.mean(self.concentration), dtype=np.float32)
 
-    @property
+    @functools.cached_property
     def log_mean(self) -> np.ndarray:
-        """(C, K) log posterior-predictive probabilities."""
-        return self._cached("log_mean", lambda: np.log(self.mean.astype(np.float64)))
-
-    @property
-    def expected_log(self) -> np.ndarray:
-        """(C, K) ``E log theta_ck = digamma(a_ck) - digamma(a_c0)``."""
-        from scipy.special import digamma
-
-        a = self.concentration.astype(np.float64)
-        return self._cached("elog", lambda: digamma(a) - digamma(a.sum(-1, keepdims=True)))
-
-    @property
-    def information(self) -> np.ndarray:
-        """(C,) mutual information between the next symbol and the row (closed form)."""
-        from scipy.special import digamma
-
-        def f() -> np.ndarray:
-            a = self.concentration.astype(np.float64)
-            a0 = a.sum(-1, keepdims=True)
-            m = a / a0
-            eh = digamma(a0[:, 0] + 1) - (m * digamma(a + 1)).sum(-1)
-            return np.maximum(-(m * np.log(m)).sum(-1) - eh, 0.0)
-
-        return self._cached("info", f)
+        """(C, K) float32 log posterior-predictive probabilities."""
+        return np.asarray(np.log(self.mean.astype(np.float64)), dtype=np.float32)
 
     def context_index(self, *factors: Any) -> np.ndarray:
         """Flat context index of the factor arrays (broadcast), see ``context_names``."""
@@ -249,48 +223,9 @@ class WorldModel:
                     ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         """Mission- and route-level (ctx, sym) 1-D events of a complete plan."""
         g = self.geometry(mission)
-        n = g.targets.shape[1]
-        assign = np.full((1, n), -1)
-        for q, r in enumerate(routes):
-            assign[0, list(r)] = q
-        mc, ms, _ = self.mission_events(g, assign)
-        width = max([len(r) for r in routes] + [1])
-        orders = np.full((len(routes), width), -1)
-        for q, r in enumerate(routes):
-            orders[q, : len(r)] = r
-        rc, rs, ok = self.route_events(g, orders)
+        mc, ms, _ = self.mission_events(g, assignment_from_routes(routes, g.targets.shape[1]))
+        rc, rs, ok = self.route_events(g, pad_routes(routes))
         return {"mission": (mc.ravel(), ms.ravel()), "route": (rc[ok], rs[ok])}
-
-    def flight_segments(self, mission: Any, flight: Any) -> Segments:
-        """Motion segments of a :class:`hgm.sim.motion.Flight` (row = UAV)."""
-        dt = float(flight.t[1] - flight.t[0]) if len(flight.t) > 1 else 1.0
-        circles = mission.obstacle_circles(0.0)[: len(mission.static_obstacles)]
-        pos = np.asarray(flight.pos, dtype=float)
-        leg = np.asarray(flight.leg)
-        clear = step_clearance(pos[None], leg[None], circles[None])[0]
-        q = pos.shape[0]
-        one = np.ones(q)
-        return motion_segments(pos, np.asarray(flight.vel, dtype=float), np.asarray(flight.u_att),
-                               np.asarray(flight.u_rep), leg, clear, dt, mission.v_max * one,
-                               mission.phi_max * one, mission.d0 * one,
-                               self.symbolizer.config.segment_steps)
-
-    def flight_events(self, mission: Any, routes: Sequence[Sequence[int]], flight: Any
-                      ) -> tuple[np.ndarray, np.ndarray]:
-        """Motion-level (ctx, sym) 1-D events of a flown plan."""
-        k_route = self.symbolizer.config.k_route
-        g = self.geometry(mission)
-        width = max([len(r) for r in routes] + [1])
-        orders = np.full((len(routes), width), -1)
-        for q, r in enumerate(routes):
-            orders[q, : len(r)] = r
-        _, rs, ok = self.route_events(g, orders)
-        rs = np.where(ok, rs, k_route)
-        seg = self.flight_segments(mission, flight)
-        lens = np.array([len(r) for r in routes])
-        inner = seg.leg < lens[seg.row]
-        leg_sym = np.where(inner, rs[seg.row, np.minimum(seg.leg, width - 1)], k_route)
-        return self.symbolizer.motion_events(seg, leg_sym)
 
     @functools.cached_property
     def summary(self) -> dict[str, Any]:

@@ -9,7 +9,7 @@ import pytest
 from scipy.stats import chi2
 
 from hgm.errors import InputError
-from hgm.inference.control.collision import collision_risk, collision_risk_mc, predict_collisions
+from hgm.inference.control.collision import collision_risk, collision_risk_mc
 from hgm.inference.estimation.ekf import KalmanFilter
 from hgm.inference.estimation.estimator import Estimate, EstimatorConfig, check_start, transition
 from hgm.inference.estimation.particle_filter import ParticleFilter
@@ -255,7 +255,7 @@ def test_obstacle_collision_probability_matches_monte_carlo(lateral: float) -> N
 
 def test_collision_risk_masks_and_surprise() -> None:
     """Far-apart UAVs have ~zero risk; inactive UAVs and depot-zone pairs are not
-    counted; surprise is -ln(1 - p); the contract spelling gives the same result."""
+    counted; surprise is -ln(1 - p)."""
     m = _two_uav_mission()
     mean = np.array([[400.0, 500.0, 10.0, 0.0], [600.0, 500.0, -10.0, 0.0]])
     cov = np.stack([np.diag([1.0, 1.0, 0.01, 0.01])] * 2)
@@ -263,8 +263,6 @@ def test_collision_risk_masks_and_surprise() -> None:
     hot = collision_risk(est, m, horizon=15.0)
     assert hot.probability.min() > 0.99
     np.testing.assert_allclose(hot.surprise, -np.log1p(-np.minimum(hot.probability, 1 - 1e-12)))
-    same = predict_collisions(est, 15.0, m)
-    np.testing.assert_array_equal(same.probability, hot.probability)
     off = collision_risk(est, m, horizon=15.0, active=np.array([True, False]))
     assert off.probability.max() == 0.0
     far = Estimate(np.array([[100.0, 900.0, 0.0, 0.0], [900.0, 100.0, 0.0, 0.0]]), cov, 0.0)

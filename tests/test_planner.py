@@ -10,12 +10,13 @@ import pytest
 from hgm.cli import main
 from hgm.inference.planning.division import new_city_uav, propose_divisions
 from hgm.inference.planning.motion_words import choose_motion_words
-from hgm.inference.planning.ordering import insertion_position, pad_routes, route_score, tour_lengths
+from hgm.inference.planning.ordering import insertion_position, route_score, tour_lengths
 from hgm.inference.planning.planner import PlannerConfig, mission_scale, plan, tables_for
 from hgm.inference.planning.route_kernel import build_orders
 from hgm.inference.planning.scoring import Weights, preference
 from hgm.sim.metrics import check_routes
 from hgm.sim.mission import random_mission, save_mission
+from hgm.sim.routes import pad_routes
 
 
 @pytest.fixture(scope="module")

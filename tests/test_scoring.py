@@ -1,24 +1,13 @@
-"""Abnormality scoring (paper eq. 4): closed forms against Monte Carlo, batching, lambda."""
+"""Abnormality scoring (paper eq. 4): closed forms against Monte Carlo, lambda, preference."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
+from hgm.dirichlet import kl, mutual_information
 from hgm.errors import InputError
-from hgm.inference.planning.scoring import (
-    BatchScorer,
-    Weights,
-    _batched_kernel,
-    dirichlet_mutual_information,
-    event_tables,
-    event_tables_mc,
-    kl,
-    level_tables,
-    pad_size,
-    preference,
-    smooth,
-)
+from hgm.inference.planning.scoring import Weights, event_tables, level_tables, preference, smooth
 
 
 def _alpha(seed: int = 0, c: int = 5, k: int = 4) -> np.ndarray:
@@ -31,18 +20,26 @@ def _samples(alpha: np.ndarray, s: int, seed: int = 1) -> np.ndarray:
     return np.stack([rng.dirichlet(a, size=s) for a in alpha], 1)
 
 
+def _event_tables_mc(samples: np.ndarray, eps: float) -> tuple[np.ndarray, np.ndarray]:
+    """Monte Carlo oracle of :func:`event_tables` from posterior samples (S, C, K): ``risk``
+    from the sample mean, ``info`` as ``mean_s KL(theta_s || theta_bar)``."""
+    tb = samples.mean(0)
+    risk = kl(tb[:, None, :], smooth(np.eye(samples.shape[-1]), eps)[None, :, :])
+    return risk, kl(samples, tb[None]).mean(0)
+
+
 def test_mutual_information_matches_monte_carlo():
     """Closed-form I of Dir(alpha) equals mean_s KL(theta_s || mean) within 3 %."""
     alpha = _alpha()
     theta = _samples(alpha, 40000)
     mc = kl(theta, (alpha / alpha.sum(1, keepdims=True))[None]).mean(0)
-    np.testing.assert_allclose(dirichlet_mutual_information(alpha), mc, rtol=0.03)
+    np.testing.assert_allclose(mutual_information(alpha), mc, rtol=0.03)
 
 
 def test_mutual_information_shrinks_like_k_minus_one_over_two_alpha0():
     """With many counts I ~ (K - 1) / (2 alpha_0) (within 5 % at alpha_0 = 4000)."""
     alpha = np.full((1, 5), 800.0)
-    i = dirichlet_mutual_information(alpha)[0]
+    i = mutual_information(alpha)[0]
     assert i == pytest.approx(4 / (2 * 4000.0), rel=0.05)
 
 
@@ -55,38 +52,9 @@ def test_expected_kl_splits_into_risk_plus_information():
     p = smooth(np.eye(k), 0.05)  # row j: the action's symbol j, smoothed
     mc = kl(theta[:, :, None, :], p[None, None]).mean(0)  # (C, K)
     np.testing.assert_allclose(risk + info[:, None], mc, rtol=0.02)
-    r2, i2 = event_tables_mc(theta, eps=0.05)
+    r2, i2 = _event_tables_mc(theta, eps=0.05)
     np.testing.assert_allclose(r2, risk, rtol=0.02)
     np.testing.assert_allclose(i2, info, rtol=0.05)
-
-
-def test_batched_scorer_equals_gathered_tables():
-    """The JAX (candidates x samples) scorer equals the per-event tables summed over events."""
-    alpha = _alpha(4, c=6, k=5)
-    theta = _samples(alpha, 300)
-    scorer = BatchScorer(theta, eps=0.05)
-    rng = np.random.default_rng(0)
-    ctx = rng.integers(0, 6, (7, 9))
-    sym = rng.integers(0, 5, (7, 9))
-    mask = rng.random((7, 9)) < 0.8
-    out = scorer(ctx, sym, mask, lam=1.0)
-    risk, info = event_tables_mc(theta, eps=0.05)
-    np.testing.assert_allclose(out.risk, np.where(mask, risk[ctx, sym], 0).sum(1), rtol=1e-4)
-    np.testing.assert_allclose(out.info, np.where(mask, info[ctx], 0).sum(1), rtol=1e-3, atol=1e-5)
-    # the Monte Carlo mean over samples is exactly risk + info (sample-mean identity)
-    np.testing.assert_allclose(scorer.expected, out.risk + out.info, rtol=1e-4)
-
-
-def test_batched_scorer_compiles_once_per_padded_shape():
-    """Batches of 3 and 6 candidates (both padded to 8) reuse one compilation."""
-    theta = _samples(_alpha(5), 50)
-    scorer = BatchScorer(theta)
-    rng = np.random.default_rng(1)
-    scorer(rng.integers(0, 5, (3, 5)), rng.integers(0, 4, (3, 5)))
-    size = _batched_kernel()._cache_size()
-    scorer(rng.integers(0, 5, (6, 7)), rng.integers(0, 4, (6, 7)))
-    assert _batched_kernel()._cache_size() == size
-    assert pad_size(3) == pad_size(6) == 8 and pad_size(9) == 32
 
 
 def test_lambda_penalises_or_seeks_poorly_known_contexts():
@@ -118,12 +86,10 @@ def test_preference_prefers_shorter_makespan_then_distance():
 
 
 def test_bad_weights_and_samples_are_input_errors():
-    """Invalid weights or sample shapes raise one-line InputErrors."""
+    """Invalid weights or concentrations raise one-line InputErrors."""
     with pytest.raises(InputError, match="eps"):
         Weights(eps=0.0)
     with pytest.raises(InputError, match="beta"):
         Weights(beta=-1.0)
-    with pytest.raises(InputError, match="samples"):
-        BatchScorer(np.ones((3, 4)))
     with pytest.raises(InputError, match="positive"):
-        dirichlet_mutual_information(np.array([[1.0, 0.0]]))
+        mutual_information(np.array([[1.0, 0.0]]))

@@ -31,6 +31,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from hgm.errors import InputError
+from hgm.sim.routes import pad_routes
 
 
 @dataclass(frozen=True)
@@ -78,11 +79,7 @@ def expert_transitions(wm: Any, mission: Any, routes: list[list[int]]) -> list[t
     routes = [list(r) for r in routes if len(r)]
     if not routes:
         return []
-    width = max(len(r) for r in routes)
-    orders = np.full((len(routes), width), -1, dtype=np.int64)
-    for u, r in enumerate(routes):
-        orders[u, : len(r)] = r
-    ctx, sym, valid = wm.route_events(g, orders)
+    ctx, sym, valid = wm.route_events(g, pad_routes(routes))
     scale = _scale(mission)
     out = []
     for u, r in enumerate(routes):

@@ -189,12 +189,6 @@ def collision_risk(est: Estimate, mission: Mission, t: float | None = None,
     return CollisionRisk(total, min_sep, min_clear, pair_p, obs_p, t_max)
 
 
-def predict_collisions(est: Estimate, horizon: float, mission: Mission,
-                       **kwargs: object) -> CollisionRisk:
-    """The contract's spelling of :func:`collision_risk` (argument order of contracts.md)."""
-    return collision_risk(est, mission, None, horizon, **kwargs)  # type: ignore[arg-type]
-
-
 def collision_risk_mc(est: Estimate, mission: Mission, t: float | None = None,
                       horizon: float = 10.0, *, n_samples: int = 20000, n_times: int = 201,
                       seed: int = 0, active: np.ndarray | None = None,

@@ -36,19 +36,19 @@ import numpy as np
 
 from hgm.errors import InputError
 from hgm.inference.planning.division import (
-    assignments_from_routes,
     lengths_without,
     mission_score,
     new_city_uav,
 )
 from hgm.inference.planning.motion_words import choose_motion_words
-from hgm.inference.planning.ordering import insertion_position, pad_routes
+from hgm.inference.planning.ordering import insertion_position
 from hgm.inference.planning.planner import PlannerConfig, mission_scale, plan, tables_for
 from hgm.inference.planning.scoring import LevelTables
 from hgm.sim.metrics import separations, trajectory_metrics
 from hgm.sim.mission import StaticObstacle
 from hgm.sim.motion import MotionConfig, SwarmState, launch_times, step
 from hgm.sim.potential import obstacle_potential, uav_potential
+from hgm.sim.routes import assignment_from_routes, pad_routes
 from hgm.sim.scenario import Scenario
 
 
@@ -179,7 +179,7 @@ def simulate(scn: Scenario, wm: Any, planner: PlannerConfig | None = None,
     mission = scn.mission
     q = mission.uavs
     t_plan = time.perf_counter()
-    p0 = plan(mission, wm, planner)
+    p0 = plan(mission, wm, planner, tabs)
     del t_plan
     routes = [list(r) for r in p0.routes]
     routes_initial = [list(r) for r in routes]
@@ -215,7 +215,7 @@ def simulate(scn: Scenario, wm: Any, planner: PlannerConfig | None = None,
     log: list[dict[str, Any]] = []
     pending_surprise = 0.0
     leg_syms = _leg_symbols(wm, g, routes)
-    a_msn = float(mission_score(wm, g, assignments_from_routes(routes, mission.n_targets)[None],
+    a_msn = float(mission_score(wm, g, assignment_from_routes(routes, mission.n_targets)[None],
                                 tabs["mission"], w.lam).abnormality[0])
     a_rte = _route_abnormality(wm, g, routes, ptr, tabs["route"], w.lam)
     steps_per_decision = max(1, int(round(config.decide_every / scn.dt)))
@@ -259,7 +259,7 @@ def simulate(scn: Scenario, wm: Any, planner: PlannerConfig | None = None,
                 entry["replan_seconds"] = time.perf_counter() - t0
             leg_syms = _leg_symbols(wm, g, routes)
             new_msn = float(mission_score(
-                wm, g, assignments_from_routes(routes, mission.n_targets)[None], tabs["mission"],
+                wm, g, assignment_from_routes(routes, mission.n_targets)[None], tabs["mission"],
                 w.lam).abnormality[0])
             new_rte = _route_abnormality(wm, g, routes, ptr, tabs["route"], w.lam)
             entry["abnormality_before"] = {"mission": a_msn, "route": a_rte}
@@ -466,7 +466,7 @@ def _msn_without(wm: Any, g: Any, mission: Any, routes: list[list[int]], city: i
                  tabs: dict[str, LevelTables], w: Any) -> float:
     """Mission abnormality of the current division before ``city`` is absorbed (the city
     itself counted with nobody's subset: its UAV is the one with the fewest cities)."""
-    a = assignments_from_routes(routes, mission.n_targets)
+    a = assignment_from_routes(routes, mission.n_targets)
     a = np.where(a < 0, int(np.argmin([len(r) for r in routes])), a)
     del city
     return float(mission_score(wm, g, a[None], tabs["mission"], w.lam).abnormality[0])

@@ -27,6 +27,7 @@ import numpy as np
 from hgm.errors import InputError
 from hgm.inference.planning.ordering import Choice, make_choice
 from hgm.inference.planning.scoring import LevelScore, LevelTables, Weights, preference
+from hgm.sim.routes import assignment_from_routes
 
 
 def mission_score(wm: Any, g: Any, assignments: np.ndarray, tables: LevelTables,
@@ -111,14 +112,6 @@ def _largest_remainder(x: np.ndarray, at_least_one: bool) -> np.ndarray:
     return out
 
 
-def assignments_from_routes(routes: list[list[int]], n_targets: int) -> np.ndarray:
-    """(N,) UAV of each target from routes (-1 for unassigned targets)."""
-    a = np.full(n_targets, -1, dtype=np.int64)
-    for q, r in enumerate(routes):
-        a[np.asarray(r, dtype=np.int64)] = q
-    return a
-
-
 def choose_division(wm: Any, g: Any, assignments: np.ndarray, preference: np.ndarray, *,
                     tables: LevelTables, weights: Weights) -> Choice:
     """Eq. 5: the division minimising ``preference + beta * A_msn`` among ``assignments``."""
@@ -147,7 +140,7 @@ def new_city_uav(wm: Any, g: Any, mission: Any, routes: list[list[int]], city: i
     if not avail.any():
         raise InputError("no UAV is available for the new city")
     visited = visited if visited is not None else [0] * q
-    base = assignments_from_routes(routes, n)
+    base = assignment_from_routes(routes, n)
     cands = np.repeat(base[None], q, 0)
     cands[np.arange(q), city] = np.arange(q)
     # phrases with the unassigned (-1) entries ignored by the encoder: give them to the

@@ -29,72 +29,15 @@ from hgm.inference.planning.scoring import LevelScore, LevelTables, Weights
 WORD_LENGTH = 4
 
 
-def candidate_words(wm: Any, leg_symbol: int, tables: LevelTables, lam: float,
-                    length: int = WORD_LENGTH) -> np.ndarray:
-    """Candidate motion words (W, length) for a leg with route symbol ``leg_symbol``."""
-    k = len(wm.levels["motion"].symbols)
-    rep = np.asarray(wm.letter_repulsive, dtype=bool)
-    words = [np.full(length, i) for i in range(k)]
-    cost = tables.cost(lam)
-    start = k  # START letter index in the context
-    for allowed in (np.ones(k, bool), rep):
-        if not allowed.any():
-            continue
-        w = []
-        prev = start
-        for _ in range(length):
-            c = int(wm.motion_context(leg_symbol, 0, prev))
-            row = np.where(allowed, cost[c], np.inf)
-            prev = int(np.argmin(row))
-            w.append(prev)
-        words.append(np.asarray(w))
-    out = np.unique(np.stack(words), axis=0)
-    return out
-
-
-def word_events(wm: Any, leg_symbol: int, words: np.ndarray, threat: int) -> np.ndarray:
-    """Contexts (W, L) of the letters of ``words`` on a leg, with the given threat flag."""
-    k = len(wm.levels["motion"].symbols)
-    prev = np.concatenate([np.full((words.shape[0], 1), k), words[:, :-1]], axis=1)
-    return np.asarray(wm.motion_context(np.full_like(words, leg_symbol), np.full_like(words, threat),
-                                        prev))
-
-
-def choose_motion_word(wm: Any, leg_symbol: int, p_threat: float, *, tables: LevelTables,
-                       weights: Weights, leg_time: float = 0.0, time_scale: float = 1.0,
-                       words: np.ndarray | None = None) -> Choice:
-    """Eq. 9: the motion word minimising expected abnormality (over the predicted threat)
-    plus the preference (time lost by flying slower than ``v_max`` on a leg of
-    ``leg_time`` s, in units of ``time_scale`` s)."""
-    if words is None:
-        words = candidate_words(wm, leg_symbol, tables, weights.lam)
-    p = float(np.clip(p_threat, 0.0, 1.0))
-    valid = np.ones(words.shape, bool)
-    s0 = tables.score(word_events(wm, leg_symbol, words, 0), words, valid, weights.lam)
-    s1 = tables.score(word_events(wm, leg_symbol, words, 1), words, valid, weights.lam)
-    score = LevelScore(*((1 - p) * a + p * b for a, b in zip(s0, s1, strict=True)))
-    cent = np.asarray(wm.letter_centroids)
-    speed = np.clip(cent[words, 0].mean(1), 0.05, 1.0)
-    pref = weights.time * leg_time * (1.0 / speed - 1.0) / max(time_scale, 1e-9)
-    total = pref + weights.beta * score.abnormality
-    rep = np.asarray(wm.letter_repulsive, dtype=bool)[words].mean(1)
-    return Choice([w.tolist() for w in words], score.risk, score.info, score.abnormality, pref,
-                  total, int(np.argmin(total)),
-                  {"repulsive_fraction": rep.tolist(), "speed_factor": speed.tolist(),
-                   "p_threat": p})
-
-
-_CHAINS: dict[tuple[int, float, int], tuple[Any, np.ndarray]] = {}
-
-
 def candidate_table(wm: Any, tables: LevelTables, lam: float,
                     length: int = WORD_LENGTH) -> np.ndarray:
     """Candidate words of every leg symbol, (K_rte + 1, K_mot + 2, length): the constant
-    words and the two decoded chains (all letters / repulsive letters only). Cached."""
-    key = (id(tables.risk), float(lam), int(length))
-    hit = _CHAINS.get(key)
-    if hit is not None and hit[0] is tables.risk:
-        return hit[1]
+    words and the two decoded chains (all letters / repulsive letters only). Kept in
+    ``tables.derived`` (the tables are ``wm``'s motion level)."""
+    key = ("candidate_words", float(lam), int(length))
+    hit = tables.derived.get(key)
+    if hit is not None:
+        return hit
     k = len(wm.levels["motion"].symbols)
     n_leg = wm.symbolizer.config.k_route + 1
     rep = np.asarray(wm.letter_repulsive, dtype=bool)
@@ -112,14 +55,14 @@ def candidate_table(wm: Any, tables: LevelTables, lam: float,
             word[:, t] = prev
         chains.append(word[:, None, :])
     out = np.concatenate([const, *chains], axis=1).astype(np.int64)
-    _CHAINS[key] = (tables.risk, out)
+    tables.derived[key] = out
     return out
 
 
 def choose_motion_words(wm: Any, leg_symbols: np.ndarray, p_threat: np.ndarray, *,
                         tables: LevelTables, weights: Weights, leg_time: np.ndarray,
                         time_scale: float, p_collision: np.ndarray | None = None) -> list[Choice]:
-    """Eq. 9 for ``M`` legs at once (vectorised :func:`choose_motion_word`).
+    """Eq. 9 for ``M`` legs at once (one batch over the legs).
 
     ``p_collision`` (M,): predicted probability of a conflict (coming inside the safety
     distance); the clearance preference charges ``clearance * p * (1 - repulsive

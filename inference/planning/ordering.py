@@ -26,6 +26,7 @@ import numpy as np
 
 from hgm.errors import InputError
 from hgm.inference.planning.scoring import LevelScore, LevelTables, Weights, preference
+from hgm.sim.routes import pad_routes
 
 
 @dataclass(frozen=True)
@@ -102,76 +103,6 @@ def tour_lengths(points: np.ndarray, depot: np.ndarray, orders: np.ndarray) -> n
     return np.where(n > 0, inner + ends, 0.0)
 
 
-def construct_orders(wm: Any, g: Any, members: np.ndarray, *, tables: LevelTables | None,
-                     weights: Weights, scale: float, mode: str = "greedy",
-                     rng: np.random.Generator | None = None) -> np.ndarray:
-    """Visiting orders (R, L) of subsets ``members`` (R, N) bool, -1 padded.
-
-    ``mode="greedy"``: next city = argmin of ``beta * cost[ctx, sym] + distance *
-    leg / scale`` (the per-step score). ``mode="sample"``: next city drawn from the
-    posterior predictive of a posterior sample of the route operator (one sample per
-    row), the probability of a symbol shared equally among the cities emitting it.
-    """
-    members = np.asarray(members, dtype=bool)
-    r, n = members.shape
-    length = int(members.sum(1).max()) if r else 0
-    orders = np.full((r, max(length, 0)), -1, dtype=np.int64)
-    if r == 0 or length == 0:
-        return orders
-    level = wm.levels["route"]
-    st = wm.route_start(g, members)
-    targets = np.asarray(g.targets[0])
-    rows = np.arange(r)
-    if mode == "sample":
-        if rng is None:
-            raise InputError("sampling orders needs a random generator")
-        s = np.asarray(level.samples)
-        theta = s[rng.integers(0, s.shape[0], size=r)]  # (R, C, K)
-    elif mode == "greedy":
-        if tables is None:
-            raise InputError("greedy orders need the route level's tables")
-        cost = tables.cost(weights.lam)
-    else:
-        raise InputError(f"order mode must be 'greedy' or 'sample', got {mode!r}")
-    for t in range(length):
-        active = st.remaining.any(1)
-        if not active.any():
-            break
-        sym = wm.next_symbols(g, st)  # (R, N), -1 where not remaining
-        ctx = wm.route_context_of(st)  # (R,)
-        ok = sym >= 0
-        s_safe = np.where(ok, sym, 0)
-        if mode == "greedy":
-            leg = np.sqrt(((targets[None] - st.pos[:, None]) ** 2).sum(-1))
-            step = weights.beta * cost[ctx[:, None], s_safe] + weights.distance * leg / scale
-            step = np.where(ok, step, np.inf)
-            city = np.argmin(step, axis=1)
-        else:
-            prob = theta[rows[:, None], ctx[:, None], s_safe]  # (R, N)
-            k = level.concentration.shape[1]
-            counts = np.zeros((r, k))
-            np.add.at(counts, (np.repeat(rows, n)[ok.ravel()], sym[ok]), 1.0)
-            share = prob / np.maximum(counts[rows[:, None], s_safe], 1.0)
-            share = np.where(ok, share, 0.0)
-            tot = share.sum(1, keepdims=True)
-            fallback = ok / np.maximum(ok.sum(1, keepdims=True), 1)
-            share = np.where(tot > 0, share / np.where(tot > 0, tot, 1.0), fallback)
-            u = rng.random((r, 1))  # type: ignore[union-attr]
-            city = np.minimum((np.cumsum(share, 1) < u).sum(1), n - 1)
-            city = np.where(ok[rows, city], city, np.argmax(ok, axis=1))
-        chosen_sym = sym[rows, city]
-        city = np.where(active, city, 0)
-        orders[:, t] = np.where(active, city, -1)
-        new = wm.route_advance(g, st, city, np.where(active, chosen_sym, st.prev))
-        # rows already finished keep their state
-        st = type(st)(*(np.where(_bcast(active, a), a, b) for a, b in zip(new, st, strict=True)))
-    return orders
-
-
-def _bcast(mask: np.ndarray, a: np.ndarray) -> np.ndarray:
-    return mask.reshape(mask.shape + (1,) * (np.ndim(a) - 1))
-
-
 def route_score(wm: Any, g: Any, orders: np.ndarray, tables: LevelTables, lam: float) -> LevelScore:
     """Route-level abnormality (risk, info, risk + lam * info) of each order (R, L)."""
     orders = np.asarray(orders, dtype=np.int64)
@@ -180,40 +111,6 @@ def route_score(wm: Any, g: Any, orders: np.ndarray, tables: LevelTables, lam: f
         return LevelScore(z, z, z)
     ctx, sym, valid = wm.route_events(g, orders)
     return tables.score(ctx, sym, valid, lam)
-
-
-def choose_order(wm: Any, g: Any, mission: Any, subset: np.ndarray, *, tables: LevelTables,
-                 weights: Weights, scale: float, n_samples: int = 8,
-                 rng: np.random.Generator | None = None,
-                 extra: list[list[int]] | None = None,
-                 other_lengths: np.ndarray | None = None) -> Choice:
-    """Eq. 7 for one UAV: candidates (the greedy order, ``n_samples`` orders sampled from
-    the route operator, and any ``extra`` orders) scored by route abnormality + the
-    swarm's preference (``other_lengths``: the other UAVs' tour lengths)."""
-    subset = np.asarray(subset, dtype=np.int64)
-    n = mission.n_targets
-    if subset.size == 0:
-        z = np.zeros(1)
-        return Choice([[]], z, z, z, z, z, 0)
-    member = np.zeros((1, n), dtype=bool)
-    member[0, subset] = True
-    rng = rng if rng is not None else np.random.default_rng(0)
-    cands = [construct_orders(wm, g, member, tables=tables, weights=weights, scale=scale)]
-    if n_samples > 0:
-        cands.append(construct_orders(wm, g, np.repeat(member, n_samples, 0), tables=tables,
-                                      weights=weights, scale=scale, mode="sample", rng=rng))
-    if extra:
-        for e in extra:
-            if sorted(e) != sorted(subset.tolist()):
-                raise InputError("an extra order must visit exactly the UAV's subset")
-        cands.append(np.asarray(extra, dtype=np.int64).reshape(len(extra), -1))
-    orders = np.concatenate(cands, 0)
-    orders, first = np.unique(orders, axis=0, return_index=True)
-    orders = orders[np.argsort(first)]
-    score = route_score(wm, g, orders, tables, weights.lam)
-    lengths = tour_lengths(mission.targets, mission.depot, orders)
-    pref = swarm_preference(lengths, other_lengths, scale, weights)
-    return make_choice([[int(c) for c in o if c >= 0] for o in orders], score, pref, weights)
 
 
 def swarm_preference(lengths: np.ndarray, other_lengths: np.ndarray | None, scale: float,
@@ -271,8 +168,8 @@ def remaining_lengths(mission: Any, orders: np.ndarray, fixed_prefix: int,
 
 
 def choose_orders(wm: Any, g: Any, mission: Any, routes: list[list[int]], *,
-                  tables: LevelTables, weights: Weights, scale: float, n_samples: int = 4,
-                  rng: np.random.Generator | None = None) -> list[Choice]:
+                  tables: LevelTables, weights: Weights, scale: float, n_samples: int,
+                  rng: np.random.Generator) -> list[Choice]:
     """Eq. 7 for every UAV at once: each UAV's candidates are its current order, the
     reverse, and ``n_samples`` orders sampled from the route operator (in one batch);
     each is scored by route abnormality + the swarm's preference."""
@@ -280,7 +177,6 @@ def choose_orders(wm: Any, g: Any, mission: Any, routes: list[list[int]], *,
 
     q = len(routes)
     n = mission.n_targets
-    rng = rng if rng is not None else np.random.default_rng(0)
     lens = tour_lengths(mission.targets, mission.depot, pad_routes(routes))
     cand: list[list[list[int]]] = []
     for r in routes:
@@ -320,11 +216,3 @@ def choose_orders(wm: Any, g: Any, mission: Any, routes: list[list[int]], *,
         out.append(make_choice([flat[i] for i in sel], sc, pref[sel], weights))
     return out
 
-
-def pad_routes(routes: list[list[int]]) -> np.ndarray:
-    """Routes as a (R, L) int array, -1 padded (L >= 1)."""
-    length = max((len(r) for r in routes), default=0)
-    out = np.full((len(routes), max(length, 1)), -1, dtype=np.int64)
-    for u, r in enumerate(routes):
-        out[u, : len(r)] = r
-    return out

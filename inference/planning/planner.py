@@ -40,12 +40,12 @@ import numpy as np
 from hgm.errors import InputError
 from hgm.inference.planning.division import choose_division, mission_score, propose_divisions
 from hgm.inference.planning.motion_words import choose_motion_words, is_repulsive
-from hgm.inference.planning.ordering import Choice, choose_orders, pad_routes, route_score, tour_lengths
+from hgm.inference.planning.ordering import Choice, choose_orders, route_score, tour_lengths
 from hgm.inference.planning.route_kernel import build_orders
 from hgm.inference.planning.scoring import LevelTables, Weights, level_tables, preference
 from hgm.sim.expert.garf import GARFConfig, improve_plans
-
-LEVELS = ("mission", "route", "motion")
+from hgm.sim.routes import assignment_from_routes, pad_routes
+from hgm.world_model import LEVELS
 
 
 @dataclass(frozen=True)
@@ -121,17 +121,11 @@ class Plan:
         }
 
 
-_TABLES: dict[tuple[int, float], dict[str, LevelTables]] = {}
-
-
 def tables_for(wm: Any, eps: float) -> dict[str, LevelTables]:
-    """Closed-form per-event tables of every level (cached per model object)."""
-    key = (id(wm), float(eps))
-    if key not in _TABLES:
-        _TABLES[key] = {lvl: level_tables(np.asarray(wm.levels[lvl].concentration, float), eps)
-                        for lvl in LEVELS}
-        _TABLES[key]["_model"] = wm  # type: ignore[assignment]  # keep id() valid
-    return _TABLES[key]
+    """Closed-form per-event tables of every level (about 2 ms for a fitted model; a
+    caller that plans many times builds them once and passes them to :func:`plan`)."""
+    return {lvl: level_tables(np.asarray(wm.levels[lvl].concentration, float), eps)
+            for lvl in LEVELS}
 
 
 def mission_scale(mission: Any) -> float:
@@ -225,15 +219,17 @@ def plan_straight_threat(mission: Any, routes: list[list[int]], radius: float | 
     return outs if isinstance(radius, tuple) else outs[0]
 
 
-def plan(mission: Any, wm: Any, config: PlannerConfig | None = None) -> Plan:
-    """Plan ``mission`` with world model ``wm`` (module docstring)."""
+def plan(mission: Any, wm: Any, config: PlannerConfig | None = None,
+         tables: dict[str, LevelTables] | None = None) -> Plan:
+    """Plan ``mission`` with world model ``wm`` (module docstring); ``tables``: the
+    model's :func:`tables_for` at ``config.weights.eps`` when the caller has them."""
     config = config or PlannerConfig()
     check_fits(mission, wm)
     w = config.weights
     rng = np.random.default_rng(config.seed)
     timing: dict[str, float] = {}
     t0 = time.perf_counter()
-    tabs = tables_for(wm, w.eps)
+    tabs = tables if tables is not None else tables_for(wm, w.eps)
     g, context_note = model_geometry(mission, wm)
     q, n = mission.uavs, mission.n_targets
     scale = mission_scale(mission)
@@ -319,10 +315,7 @@ def plan(mission: Any, wm: Any, config: PlannerConfig | None = None) -> Plan:
     timing["motion"] = time.perf_counter() - t3
     timing["total"] = time.perf_counter() - t0
     # ---- eq. 11
-    assignment = np.full(n, -1, dtype=np.int64)
-    for u, r in enumerate(routes):
-        assignment[r] = u
-    ms = mission_score(wm, g, assignment[None], tabs["mission"], w.lam)
+    ms = mission_score(wm, g, assignment_from_routes(routes, n)[None], tabs["mission"], w.lam)
     rs = route_score(wm, g, pad_routes(routes), tabs["route"], w.lam)
     final_len = tour_lengths(mission.targets, mission.depot, pad_routes(routes))
     pref_final = float(preference(final_len[None], scale, w)[0])
@@ -347,10 +340,7 @@ def _plan_total(wm: Any, g: Any, mission: Any, routes: list[list[int]],
     """Exact ``preference + beta * (A_msn + A_rte)`` of a complete plan (eq. 11 without
     the motion level); the preference's clearance term is the shortfall of the
     straight-leg separation below ``d_min`` (:func:`clearance_shortfall`)."""
-    n = mission.n_targets
-    assignment = np.full(n, -1, dtype=np.int64)
-    for u, r in enumerate(routes):
-        assignment[r] = u
+    assignment = assignment_from_routes(routes, mission.n_targets)
     a = mission_score(wm, g, assignment[None], tabs["mission"], w.lam).abnormality[0]
     padded = pad_routes(routes)
     a += route_score(wm, g, padded, tabs["route"], w.lam).abnormality.sum()
