@@ -22,7 +22,7 @@ from hgm import dirichlet
 from hgm.errors import InputError
 from hgm.letters import MissionGeometry, city_letters, mission_geometry
 from hgm.sim.routes import assignment_from_routes, pad_routes
-from hgm.symbolizer import RouteState, Symbolizer
+from hgm.symbolizer import RouteState, Symbolizer, SymbolizerConfig
 
 LEVELS = ("mission", "route", "motion")
 #: Largest accepted deviation from 1 of a sampled operator row's sum (float32 samples).
@@ -212,11 +212,23 @@ class WorldModel:
         return self.symbolizer.motion_context(leg_symbol, threat, prev_letter)
 
     @property
+    def config(self) -> SymbolizerConfig:
+        """The symbolizer's configuration (bins, vocabulary sizes, threat radius)."""
+        return self.symbolizer.config
+
+    @property
+    def share_edges(self) -> np.ndarray:
+        """Mission-word share bin edges."""
+        return self.symbolizer.share_edges
+
+    @property
     def letter_repulsive(self) -> np.ndarray:
+        """(K_mot,) bool: which motion letters are repulsive."""
         return self.symbolizer.letter_repulsive
 
     @property
     def letter_centroids(self) -> np.ndarray:
+        """(K_mot, 4) motion letter centroids in feature units."""
         return self.symbolizer.letter_centroids
 
     def plan_events(self, mission: Any, routes: Sequence[Sequence[int]]

@@ -31,6 +31,8 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from hgm.errors import InputError
+from hgm.inference.planning.model_view import PlannerModel
+from hgm.sim.mission import Mission
 from hgm.sim.routes import pad_routes
 
 
@@ -63,7 +65,7 @@ class QTable(NamedTuple):
     visits: np.ndarray
 
 
-def _scale(mission: Any) -> float:
+def _scale(mission: Mission) -> float:
     return float(2 * np.linalg.norm(mission.targets - mission.depot, axis=1).mean()) or 1.0
 
 
@@ -73,7 +75,7 @@ def _update(table: QTable, c: int, k: int, r: float, c_next: int | None, cfg: QL
     table.visits[c, k] += 1
 
 
-def expert_transitions(wm: Any, mission: Any, routes: list[list[int]]) -> list[tuple]:
+def expert_transitions(wm: PlannerModel, mission: Mission, routes: list[list[int]]) -> list[tuple]:
     """(ctx, sym, reward, next ctx or None) along each expert route of ``mission``."""
     g = wm.geometry(mission)
     routes = [list(r) for r in routes if len(r)]
@@ -93,7 +95,7 @@ def expert_transitions(wm: Any, mission: Any, routes: list[list[int]]) -> list[t
     return out
 
 
-def rollout(wm: Any, mission: Any, table: QTable, rng: np.random.Generator, epsilon: float,
+def rollout(wm: PlannerModel, mission: Mission, table: QTable, rng: np.random.Generator, epsilon: float,
             learn: QLConfig | None = None) -> list[list[int]]:
     """Build a plan with the (epsilon-greedy) Q policy; with ``learn`` update ``table``."""
     g = wm.geometry(mission)
@@ -138,7 +140,7 @@ def rollout(wm: Any, mission: Any, table: QTable, rng: np.random.Generator, epsi
     return routes
 
 
-def train(wm: Any, demos: list[tuple[Any, list[list[int]]]], config: QLConfig | None = None,
+def train(wm: PlannerModel, demos: list[tuple[Any, list[list[int]]]], config: QLConfig | None = None,
           callback: Any = None) -> QTable:
     """Q-table from ``demos`` [(mission, expert routes)] (module docstring)."""
     config = config or QLConfig()
@@ -171,6 +173,6 @@ def demos_from_file(path: str, limit: int | None = None) -> list[tuple[Any, list
     return out
 
 
-def plan(mission: Any, wm: Any, table: QTable, seed: int = 0) -> list[list[int]]:
+def plan(mission: Mission, wm: PlannerModel, table: QTable, seed: int = 0) -> list[list[int]]:
     """The greedy Q policy's plan of ``mission`` (0-based targets per UAV)."""
     return rollout(wm, mission, table, np.random.default_rng(seed), 0.0)

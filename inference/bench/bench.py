@@ -46,6 +46,7 @@ import numpy as np
 
 from hgm.errors import InputError
 from hgm.fileio import read_json
+from hgm.inference.planning.model_view import PlannerModel
 from hgm.sim.metrics import plan_metrics
 from hgm.sim.mission import Mission, load_mission, random_mission
 
@@ -105,8 +106,8 @@ def _variants(ablations: bool, budget_starts: int = 2) -> dict[str, dict[str, An
     return out
 
 
-def run_planners(mission: Mission, wm: Any, wm_uniform: Any, table: Any, config: BenchConfig,
-                 seed: int) -> dict[str, dict[str, Any]]:
+def run_planners(mission: Mission, wm: PlannerModel, wm_uniform: PlannerModel, table: Any,
+                 config: BenchConfig, seed: int) -> dict[str, dict[str, Any]]:
     """Plan ``mission`` with every planner; metrics per planner."""
     from hgm.inference.baselines import qlearning as ql
     from hgm.inference.planning.planner import PlannerConfig, plan
@@ -150,7 +151,7 @@ def run_planners(mission: Mission, wm: Any, wm_uniform: Any, table: Any, config:
     return out
 
 
-def replan_trial(mission: Mission, wm: Any, routes: list[list[int]], seed: int) -> dict[str, Any]:
+def replan_trial(mission: Mission, wm: PlannerModel, routes: list[list[int]], seed: int) -> dict[str, Any]:
     """One new target at t = 0 absorbed by eqs. 6 + 8 vs GA-RF on the N + 1 mission."""
     from hgm.inference.planning.division import new_city_uav
     from hgm.inference.planning.ordering import insertion_position
@@ -350,7 +351,7 @@ def mtsplib_missions(directory: str | Path) -> list[tuple[str, Mission, float]]:
     return out
 
 
-def run_bench(wm: Any, demos: list[tuple[Any, list[list[int]]]], config: BenchConfig,
+def run_bench(wm: PlannerModel, demos: list[tuple[Any, list[list[int]]]], config: BenchConfig,
               mtsplib: str | Path | Sequence[tuple[str, Mission, float]] | None = None,
               progress: Callable[[str], None] | None = None) -> tuple[list[dict], dict]:
     """Run everything; return raw rows and the summary. ``mtsplib``: the instance

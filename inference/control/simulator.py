@@ -40,12 +40,14 @@ from hgm.inference.planning.division import (
     mission_score,
     new_city_uav,
 )
+from hgm.inference.planning.model_view import PlannerModel
 from hgm.inference.planning.motion_words import choose_motion_words
 from hgm.inference.planning.ordering import insertion_position
 from hgm.inference.planning.planner import PlannerConfig, mission_scale, plan, tables_for
-from hgm.inference.planning.scoring import LevelTables
+from hgm.inference.planning.scoring import LevelTables, Weights
+from hgm.letters import MissionGeometry
 from hgm.sim.metrics import separations, trajectory_metrics
-from hgm.sim.mission import StaticObstacle
+from hgm.sim.mission import Mission, StaticObstacle
 from hgm.sim.motion import MotionConfig, SwarmState, launch_times, step
 from hgm.sim.potential import obstacle_potential, uav_potential
 from hgm.sim.routes import assignment_from_routes, pad_routes
@@ -86,7 +88,7 @@ class SimResult:
     events: list[dict[str, Any]]
     routes_initial: list[list[int]]
     routes: list[list[int]]
-    mission: Any  #: the final mission (with new targets and obstacles)
+    mission: Mission  #: the final mission (with new targets and obstacles)
     done: np.ndarray  #: (Q,) landing time (NaN: not landed / lost)
     arrival: np.ndarray  #: (N_final,) arrival time per target (NaN: never)
     plan_timing: dict[str, float] = field(default_factory=dict)
@@ -156,7 +158,7 @@ def _estimator(kind: str) -> Any:
     return None
 
 
-def _route_abnormality(wm: Any, g: Any, routes: list[list[int]], ptr: list[int],
+def _route_abnormality(wm: PlannerModel, g: MissionGeometry, routes: list[list[int]], ptr: list[int],
                        tab: LevelTables, lam: float) -> float:
     """Abnormality of the remaining parts of the route words."""
     if not any(routes):
@@ -168,7 +170,7 @@ def _route_abnormality(wm: Any, g: Any, routes: list[list[int]], ptr: list[int],
     return float(tab.score(ctx, sym, valid, lam).abnormality.sum())
 
 
-def simulate(scn: Scenario, wm: Any, planner: PlannerConfig | None = None,
+def simulate(scn: Scenario, wm: PlannerModel, planner: PlannerConfig | None = None,
              config: SimConfig | None = None,
              callback: Callable[[float, float], None] | None = None) -> SimResult:
     """Run the scenario (module docstring); ``callback(t, horizon)`` after each sample."""
@@ -194,12 +196,12 @@ def simulate(scn: Scenario, wm: Any, planner: PlannerConfig | None = None,
     done = np.full(q, np.nan)
     arrival = np.full(mission.n_targets, np.nan)
     k_mot = len(wm.levels["motion"].symbols)
-    k_rte = wm.symbolizer.config.k_route
+    k_rte = wm.config.k_route
     words = np.full((q, 4), 0, dtype=np.int64)
     word_rep = np.zeros(q, bool)
     word_abn = np.zeros(q)
     rep_letter = np.asarray(wm.letter_repulsive, bool)
-    threat_r = wm.symbolizer.config.threat_radius * mission.d0
+    threat_r = wm.config.threat_radius * mission.d0
     sense_r = config.sensing_range * mission.d0
     est_obj = _estimator(scn.estimator)
     sensor = None
@@ -380,7 +382,7 @@ def _relaunch(u: int, landed: np.ndarray, done: np.ndarray) -> None:
         done[u] = np.nan
 
 
-def _leg_symbols(wm: Any, g: Any, routes: list[list[int]]) -> list[list[int]]:
+def _leg_symbols(wm: PlannerModel, g: MissionGeometry, routes: list[list[int]]) -> list[list[int]]:
     """Route transition symbol of each leg toward a target, per UAV."""
     if not any(routes):
         return [[] for _ in routes]
@@ -388,7 +390,7 @@ def _leg_symbols(wm: Any, g: Any, routes: list[list[int]]) -> list[list[int]]:
     return [[int(s) for s in sym[u, : len(r)]] for u, r in enumerate(routes)]
 
 
-def _word_abnormality(wm: Any, words: np.ndarray, legs: np.ndarray, p_thr: np.ndarray,
+def _word_abnormality(wm: PlannerModel, words: np.ndarray, legs: np.ndarray, p_thr: np.ndarray,
                       tab: LevelTables, lam: float, k_mot: int) -> np.ndarray:
     """Expected abnormality (over the threat belief) of each UAV's word in force."""
     prev = np.concatenate([np.full((words.shape[0], 1), k_mot), words[:, :-1]], axis=1)
@@ -403,9 +405,9 @@ def _word_abnormality(wm: Any, words: np.ndarray, legs: np.ndarray, p_thr: np.nd
 HAND_OUT_ORDERS = ("farthest", "route")
 
 
-def hand_out(wm: Any, g: Any, mission: Any, routes: list[list[int]], ptr: list[int],
+def hand_out(wm: PlannerModel, g: MissionGeometry, mission: Mission, routes: list[list[int]], ptr: list[int],
              cities: list[int], available: np.ndarray, positions: np.ndarray,
-             tabs: dict[str, LevelTables], w: Any, order: str = "farthest",
+             tabs: dict[str, LevelTables], w: Weights, order: str = "farthest",
              ) -> tuple[float, list[list[int]], float]:
     """A lost UAV's ``cities`` handed out one by one, each by eq. 6 then eq. 8
     (:func:`_absorb`); ``routes`` is updated in place.
@@ -430,9 +432,9 @@ def hand_out(wm: Any, g: Any, mission: Any, routes: list[list[int]], ptr: list[i
     return inc, given, seconds
 
 
-def _absorb(wm: Any, g: Any, mission: Any, routes: list[list[int]], ptr: list[int], city: int,
-            available: np.ndarray, positions: np.ndarray, tabs: dict[str, LevelTables],
-            w: Any, entry: dict[str, Any]) -> float:
+def _absorb(wm: PlannerModel, g: MissionGeometry, mission: Mission, routes: list[list[int]],
+            ptr: list[int], city: int, available: np.ndarray, positions: np.ndarray,
+            tabs: dict[str, LevelTables], w: Weights, entry: dict[str, Any]) -> float:
     """Eq. 6 then eq. 8 for one city; updates ``routes`` in place; returns the surprise
     (abnormality increase) and fills ``entry`` with the decision."""
     scale = mission_scale(mission)
@@ -462,8 +464,8 @@ def _absorb(wm: Any, g: Any, mission: Any, routes: list[list[int]], ptr: list[in
     return inc
 
 
-def _msn_without(wm: Any, g: Any, mission: Any, routes: list[list[int]], city: int,
-                 tabs: dict[str, LevelTables], w: Any) -> float:
+def _msn_without(wm: PlannerModel, g: MissionGeometry, mission: Mission, routes: list[list[int]], city: int,
+                 tabs: dict[str, LevelTables], w: Weights) -> float:
     """Mission abnormality of the current division before ``city`` is absorbed (the city
     itself counted with nobody's subset: its UAV is the one with the fewest cities)."""
     a = assignment_from_routes(routes, mission.n_targets)

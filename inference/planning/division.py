@@ -20,17 +20,18 @@ its own beliefs); the swarm takes the minimum.
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 
 from hgm.errors import InputError
+from hgm.inference.planning.model_view import PlannerModel
 from hgm.inference.planning.ordering import Choice, make_choice
 from hgm.inference.planning.scoring import LevelScore, LevelTables, Weights, preference
+from hgm.letters import MissionGeometry
+from hgm.sim.mission import Mission
 from hgm.sim.routes import assignment_from_routes
 
 
-def mission_score(wm: Any, g: Any, assignments: np.ndarray, tables: LevelTables,
+def mission_score(wm: PlannerModel, g: MissionGeometry, assignments: np.ndarray, tables: LevelTables,
                   lam: float) -> LevelScore:
     """Mission-level abnormality of assignments (B, N) (eq. 5's objective)."""
     ctx, sym, valid = wm.mission_events(g, np.asarray(assignments, dtype=np.int64))
@@ -53,14 +54,14 @@ def _share_values(edges: np.ndarray, bins: np.ndarray, rng: np.random.Generator)
     return lo + (hi - lo) * rng.random(bins.shape)
 
 
-def propose_divisions(wm: Any, g: Any, mission: Any, n: int, rng: np.random.Generator,
-                      use_all_uavs: bool = True) -> np.ndarray:
+def propose_divisions(wm: PlannerModel, g: MissionGeometry, mission: Mission, n: int,
+                      rng: np.random.Generator, use_all_uavs: bool = True) -> np.ndarray:
     """``n`` assignments (n, N) sampled from the mission operator's posterior predictive
     (module docstring): words -> shares -> contiguous angular sectors."""
     if n < 1:
         raise InputError("at least one division must be proposed")
     level = wm.levels["mission"]
-    cfg = wm.symbolizer.config
+    cfg = wm.config
     q = mission.uavs
     n_t = mission.n_targets
     s = np.asarray(level.samples)
@@ -72,10 +73,10 @@ def propose_divisions(wm: Any, g: Any, mission: Any, n: int, rng: np.random.Gene
     words = np.minimum((cum[:, None, :] < u).sum(-1), theta.shape[1] - 1)  # (n, Q)
     empty = words == cfg.k_mission - 1
     share_bin = np.where(empty, 0, words // (cfg.span_bins * cfg.radial_bins))
-    share = _share_values(wm.symbolizer.share_edges, share_bin, rng)
+    share = _share_values(wm.share_edges, share_bin, rng)
     share = np.where(empty, 0.0, share)
     if use_all_uavs:
-        share = np.where(empty, _share_values(wm.symbolizer.share_edges,
+        share = np.where(empty, _share_values(wm.share_edges,
                                               np.zeros_like(share_bin), rng), share)
     share = np.maximum(share, 1e-6)
     counts = _largest_remainder(share / share.sum(1, keepdims=True) * n_t, use_all_uavs)
@@ -112,7 +113,7 @@ def _largest_remainder(x: np.ndarray, at_least_one: bool) -> np.ndarray:
     return out
 
 
-def choose_division(wm: Any, g: Any, assignments: np.ndarray, preference: np.ndarray, *,
+def choose_division(wm: PlannerModel, g: MissionGeometry, assignments: np.ndarray, preference: np.ndarray, *,
                     tables: LevelTables, weights: Weights) -> Choice:
     """Eq. 5: the division minimising ``preference + beta * A_msn`` among ``assignments``."""
     assignments = np.asarray(assignments, dtype=np.int64)
@@ -120,8 +121,8 @@ def choose_division(wm: Any, g: Any, assignments: np.ndarray, preference: np.nda
     return make_choice([a for a in assignments], score, preference, weights)
 
 
-def new_city_uav(wm: Any, g: Any, mission: Any, routes: list[list[int]], city: int, *,
-                 tables: LevelTables, weights: Weights, scale: float,
+def new_city_uav(wm: PlannerModel, g: MissionGeometry, mission: Mission, routes: list[list[int]],
+                 city: int, *, tables: LevelTables, weights: Weights, scale: float,
                  visited: list[int] | None = None, available: np.ndarray | None = None,
                  positions: np.ndarray | None = None) -> Choice:
     """Eq. 6: which UAV serves the new city ``city`` (a target index of ``mission``).
@@ -171,7 +172,7 @@ def new_city_uav(wm: Any, g: Any, mission: Any, routes: list[list[int]], city: i
                        extra_length=extra.tolist())
 
 
-def lengths_without(mission: Any, routes: list[list[int]], visited: list[int] | None,
+def lengths_without(mission: Mission, routes: list[list[int]], visited: list[int] | None,
                     positions: np.ndarray | None) -> np.ndarray:
     """Remaining tour length of each UAV (from its current position / last visited city)."""
     q = len(routes)
@@ -184,7 +185,7 @@ def lengths_without(mission: Any, routes: list[list[int]], visited: list[int] | 
     return out
 
 
-def _remaining_path(mission: Any, route: list[int], start: int,
+def _remaining_path(mission: Mission, route: list[int], start: int,
                     position: np.ndarray | None) -> np.ndarray:
     """Points still to fly: the current position (given, else the last visited city or the
     depot), the route's unvisited cities from ``start`` on, and the depot; shape (M, 2)."""

@@ -18,10 +18,9 @@ preference charges the time a slower word loses on the leg.
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 
+from hgm.inference.planning.model_view import PlannerModel
 from hgm.inference.planning.ordering import Choice
 from hgm.inference.planning.scoring import LevelScore, LevelTables, Weights
 
@@ -29,7 +28,7 @@ from hgm.inference.planning.scoring import LevelScore, LevelTables, Weights
 WORD_LENGTH = 4
 
 
-def candidate_table(wm: Any, tables: LevelTables, lam: float,
+def candidate_table(wm: PlannerModel, tables: LevelTables, lam: float,
                     length: int = WORD_LENGTH) -> np.ndarray:
     """Candidate words of every leg symbol, (K_rte + 1, K_mot + 2, length): the constant
     words and the two decoded chains (all letters / repulsive letters only). Kept in
@@ -39,7 +38,7 @@ def candidate_table(wm: Any, tables: LevelTables, lam: float,
     if hit is not None:
         return hit
     k = len(wm.levels["motion"].symbols)
-    n_leg = wm.symbolizer.config.k_route + 1
+    n_leg = wm.config.k_route + 1
     rep = np.asarray(wm.letter_repulsive, dtype=bool)
     cost = tables.cost(lam)
     legs = np.arange(n_leg)
@@ -59,7 +58,7 @@ def candidate_table(wm: Any, tables: LevelTables, lam: float,
     return out
 
 
-def choose_motion_words(wm: Any, leg_symbols: np.ndarray, p_threat: np.ndarray, *,
+def choose_motion_words(wm: PlannerModel, leg_symbols: np.ndarray, p_threat: np.ndarray, *,
                         tables: LevelTables, weights: Weights, leg_time: np.ndarray,
                         time_scale: float, p_collision: np.ndarray | None = None) -> list[Choice]:
     """Eq. 9 for ``M`` legs at once (one batch over the legs).
@@ -102,7 +101,7 @@ def choose_motion_words(wm: Any, leg_symbols: np.ndarray, p_threat: np.ndarray, 
     return out
 
 
-def is_repulsive(wm: Any, word: list[int]) -> bool:
+def is_repulsive(wm: PlannerModel, word: list[int]) -> bool:
     """True when most letters of ``word`` are repulsive."""
     rep = np.asarray(wm.letter_repulsive, dtype=bool)
     return bool(rep[np.asarray(word, dtype=np.int64)].mean() > 0.5)

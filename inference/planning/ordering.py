@@ -25,7 +25,10 @@ from typing import Any
 import numpy as np
 
 from hgm.errors import InputError
+from hgm.inference.planning.model_view import PlannerModel
 from hgm.inference.planning.scoring import LevelScore, LevelTables, Weights, preference
+from hgm.letters import MissionGeometry
+from hgm.sim.mission import Mission
 from hgm.sim.routes import pad_routes
 
 
@@ -103,7 +106,8 @@ def tour_lengths(points: np.ndarray, depot: np.ndarray, orders: np.ndarray) -> n
     return np.where(n > 0, inner + ends, 0.0)
 
 
-def route_score(wm: Any, g: Any, orders: np.ndarray, tables: LevelTables, lam: float) -> LevelScore:
+def route_score(wm: PlannerModel, g: MissionGeometry, orders: np.ndarray, tables: LevelTables,
+                lam: float) -> LevelScore:
     """Route-level abnormality (risk, info, risk + lam * info) of each order (R, L)."""
     orders = np.asarray(orders, dtype=np.int64)
     if orders.shape[1] == 0:
@@ -123,7 +127,7 @@ def swarm_preference(lengths: np.ndarray, other_lengths: np.ndarray | None, scal
     return preference(full, scale, weights)
 
 
-def insertion_position(wm: Any, g: Any, mission: Any, order: list[int], city: int, *,
+def insertion_position(wm: PlannerModel, g: MissionGeometry, mission: Mission, order: list[int], city: int, *,
                        tables: LevelTables, weights: Weights, scale: float,
                        fixed_prefix: int = 0, other_lengths: np.ndarray | None = None,
                        start: np.ndarray | None = None) -> Choice:
@@ -149,7 +153,7 @@ def insertion_position(wm: Any, g: Any, mission: Any, order: list[int], city: in
     return make_choice(positions, score, pref, weights, orders=orders, lengths=lengths)
 
 
-def remaining_lengths(mission: Any, orders: np.ndarray, fixed_prefix: int,
+def remaining_lengths(mission: Mission, orders: np.ndarray, fixed_prefix: int,
                       start: np.ndarray | None) -> np.ndarray:
     """Length still to fly of each order (R, L): from ``start`` (or the last visited city,
     or the depot) through ``orders[:, fixed_prefix:]`` back to the depot."""
@@ -167,7 +171,7 @@ def remaining_lengths(mission: Any, orders: np.ndarray, fixed_prefix: int,
     return out
 
 
-def choose_orders(wm: Any, g: Any, mission: Any, routes: list[list[int]], *,
+def choose_orders(wm: PlannerModel, g: MissionGeometry, mission: Mission, routes: list[list[int]], *,
                   tables: LevelTables, weights: Weights, scale: float, n_samples: int,
                   rng: np.random.Generator) -> list[Choice]:
     """Eq. 7 for every UAV at once: each UAV's candidates are its current order, the

@@ -39,11 +39,14 @@ import numpy as np
 
 from hgm.errors import InputError
 from hgm.inference.planning.division import choose_division, mission_score, propose_divisions
+from hgm.inference.planning.model_view import PlannerModel
 from hgm.inference.planning.motion_words import choose_motion_words, is_repulsive
 from hgm.inference.planning.ordering import Choice, choose_orders, route_score, tour_lengths
 from hgm.inference.planning.route_kernel import build_orders
 from hgm.inference.planning.scoring import LevelTables, Weights, level_tables, preference
+from hgm.letters import MissionGeometry
 from hgm.sim.expert.garf import GARFConfig, improve_plans
+from hgm.sim.mission import Mission
 from hgm.sim.routes import assignment_from_routes, pad_routes
 from hgm.world_model import LEVELS
 
@@ -121,19 +124,19 @@ class Plan:
         }
 
 
-def tables_for(wm: Any, eps: float) -> dict[str, LevelTables]:
+def tables_for(wm: PlannerModel, eps: float) -> dict[str, LevelTables]:
     """Closed-form per-event tables of every level (about 2 ms for a fitted model; a
     caller that plans many times builds them once and passes them to :func:`plan`)."""
     return {lvl: level_tables(np.asarray(wm.levels[lvl].concentration, float), eps)
             for lvl in LEVELS}
 
 
-def mission_scale(mission: Any) -> float:
+def mission_scale(mission: Mission) -> float:
     """Length scale of a mission: twice the mean depot-target distance."""
     return float(2 * np.linalg.norm(mission.targets - mission.depot, axis=1).mean()) or 1.0
 
 
-def model_geometry(mission: Any, wm: Any) -> tuple[Any, dict[str, Any]]:
+def model_geometry(mission: Mission, wm: PlannerModel) -> tuple[Any, dict[str, Any]]:
     """The mission's geometry with a mission context the model has, and a note.
 
     A mission with more UAVs than the model's largest ``q`` context is mapped to the
@@ -165,7 +168,7 @@ def model_geometry(mission: Any, wm: Any) -> tuple[Any, dict[str, Any]]:
     return g, note
 
 
-def check_fits(mission: Any, wm: Any, allow_unseen: bool = True) -> None:
+def check_fits(mission: Mission, wm: PlannerModel, allow_unseen: bool = True) -> None:
     """InputError when the mission cannot be encoded (no target or no UAV) or, unless
     ``allow_unseen``, its mission context ``D`` (Q, N/Q, spread), after the mapping of
     :func:`model_geometry`, has no example in the demonstrations."""
@@ -181,7 +184,7 @@ def check_fits(mission: Any, wm: Any, allow_unseen: bool = True) -> None:
                 f"pass --allow-unseen to plan with the prior alone")
 
 
-def plan_straight_threat(mission: Any, routes: list[list[int]], radius: float | tuple[float, ...],
+def plan_straight_threat(mission: Mission, routes: list[list[int]], radius: float | tuple[float, ...],
                          dt: float = 1.0) -> list[np.ndarray] | list[list[np.ndarray]]:
     """Per UAV, per leg (targets then the return): 1.0 when another UAV (flying its
     straight legs at v_max) or an obstacle comes within ``radius`` during the leg.
@@ -219,7 +222,7 @@ def plan_straight_threat(mission: Any, routes: list[list[int]], radius: float | 
     return outs if isinstance(radius, tuple) else outs[0]
 
 
-def plan(mission: Any, wm: Any, config: PlannerConfig | None = None,
+def plan(mission: Mission, wm: PlannerModel, config: PlannerConfig | None = None,
          tables: dict[str, LevelTables] | None = None) -> Plan:
     """Plan ``mission`` with world model ``wm`` (module docstring); ``tables``: the
     model's :func:`tables_for` at ``config.weights.eps`` when the caller has them."""
@@ -286,9 +289,9 @@ def plan(mission: Any, wm: Any, config: PlannerConfig | None = None,
     a_mot = np.zeros(3)
     if config.motion:
         threat, conflict = plan_straight_threat(
-            mission, routes, (wm.symbolizer.config.threat_radius * mission.d0, mission.d0))
+            mission, routes, (wm.config.threat_radius * mission.d0, mission.d0))
         _, sym, _ = wm.route_events(g, pad_routes(routes))
-        k_rte = wm.symbolizer.config.k_route
+        k_rte = wm.config.k_route
         leg_sym: list[int] = []
         p_thr: list[float] = []
         p_col: list[float] = []
@@ -335,7 +338,7 @@ def plan(mission: Any, wm: Any, config: PlannerConfig | None = None,
     return Plan(routes, division, order_choices, motion_choices, scores, timing, info)
 
 
-def _plan_total(wm: Any, g: Any, mission: Any, routes: list[list[int]],
+def _plan_total(wm: PlannerModel, g: MissionGeometry, mission: Mission, routes: list[list[int]],
                 tabs: dict[str, LevelTables], w: Weights, scale: float) -> float:
     """Exact ``preference + beta * (A_msn + A_rte)`` of a complete plan (eq. 11 without
     the motion level); the preference's clearance term is the shortfall of the
@@ -349,7 +352,7 @@ def _plan_total(wm: Any, g: Any, mission: Any, routes: list[list[int]],
     return float(preference(lengths[None], scale, w, short)[0] + w.beta * a)
 
 
-def clearance_shortfall(mission: Any, routes: list[list[int]]) -> float:
+def clearance_shortfall(mission: Mission, routes: list[list[int]]) -> float:
     """Metres by which the closest approach of two UAVs flying their straight legs at
     ``v_max`` falls below ``d_min`` (0 when it does not; near the depot, inside
     ``d0``, separations do not count, as in GA-RF's repulsion penalty)."""

@@ -15,13 +15,13 @@ the route operator (a symbol's probability shared among the cities emitting it).
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 from numba import njit
 
 from hgm.errors import InputError
+from hgm.inference.planning.model_view import PlannerModel
 from hgm.inference.planning.scoring import LevelTables, Weights
+from hgm.letters import MissionGeometry
 
 
 @njit(cache=True)
@@ -125,8 +125,8 @@ def _build(targets, depot, radius, members, span, heading0, cost, theta, sample_
             t += 1
 
 
-def build_orders(wm: Any, g: Any, members: np.ndarray, *, tables: LevelTables, weights: Weights,
-                 scale: float, mode: str = "greedy", rng: np.random.Generator | None = None,
+def build_orders(wm: PlannerModel, g: MissionGeometry, members: np.ndarray, *, tables: LevelTables,
+                 weights: Weights, scale: float, mode: str = "greedy", rng: np.random.Generator | None = None,
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Orders (R, L) (-1 padded) of subsets ``members`` (R, N), with the contexts and
     symbols (R, L) they emit (0 on padding). See the module docstring for the modes."""
@@ -138,7 +138,7 @@ def build_orders(wm: Any, g: Any, members: np.ndarray, *, tables: LevelTables, w
     sym = np.zeros((r, max(length, 1)), np.int64)
     if r == 0 or length == 0:
         return orders, ctx, sym
-    cfg = wm.symbolizer.config
+    cfg = wm.config
     st = wm.route_start(g, members)
     level = wm.levels["route"]
     if mode == "greedy":

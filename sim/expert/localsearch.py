@@ -68,6 +68,34 @@ def _max_excl(L: np.ndarray, a: int, b: int) -> float:
 
 
 @njit(cache=True)
+def reverse_segment(seq: np.ndarray, lo: int, hi: int) -> None:
+    """Reverse ``seq[lo..hi]`` in place (2-opt's move; GA-RF's reversal mutation)."""
+    while lo < hi:
+        t = seq[lo]
+        seq[lo] = seq[hi]
+        seq[hi] = t
+        lo += 1
+        hi -= 1
+
+
+@njit(cache=True)
+def _swap_segment(out, R, x, i, kx, nx, y, j, ky):  # noqa: ANN001, ANN202
+    """Route ``x`` (``nx`` targets) with its segment ``R[x, i:i+kx]`` replaced by route
+    ``y``'s segment ``R[y, j:j+ky]``, written into ``out``; returns its length."""
+    w = 0
+    for t in range(i):
+        out[w] = R[x, t]
+        w += 1
+    for t in range(j, j + ky):
+        out[w] = R[y, t]
+        w += 1
+    for t in range(i + kx, nx):
+        out[w] = R[x, t]
+        w += 1
+    return w
+
+
+@njit(cache=True)
 def _intra(route: np.ndarray, n: int, D: np.ndarray, seq: np.ndarray) -> float:
     """2-opt and or-opt on one route to a local optimum (in place); return its length."""
     if n < 2:
@@ -90,14 +118,7 @@ def _intra(route: np.ndarray, n: int, D: np.ndarray, seq: np.ndarray) -> float:
                 d = seq[j + 1]
                 delta = D[a, c] + D[b, d] - dab - D[c, d]
                 if delta < -EPS:
-                    lo = i + 1
-                    hi = j
-                    while lo < hi:
-                        t = seq[lo]
-                        seq[lo] = seq[hi]
-                        seq[hi] = t
-                        lo += 1
-                        hi -= 1
+                    reverse_segment(seq, i + 1, j)
                     improved = True
                     b = seq[i + 1]
                     dab = D[a, b]
@@ -270,27 +291,9 @@ def _exchange(R, cnt, L, D, wa, wb, buf, a, i):  # noqa: ANN001
                     s2 = sm - L[a] - L[b] + la_new + lb_new
                     if _better(m2, s2, ms, sm, wa, wb):
                         # rebuild both routes
-                        w = 0
-                        for t in range(i):
-                            buf[w] = R[a, t]
-                            w += 1
-                        for t in range(j, j + k2):
-                            buf[w] = R[b, t]
-                            w += 1
-                        for t in range(i + k1, na):
-                            buf[w] = R[a, t]
-                            w += 1
-                        w2 = 0
+                        w = _swap_segment(buf, R, a, i, k1, na, b, j, k2)
                         tmp = buf[R.shape[1]:]
-                        for t in range(j):
-                            tmp[w2] = R[b, t]
-                            w2 += 1
-                        for t in range(i, i + k1):
-                            tmp[w2] = R[a, t]
-                            w2 += 1
-                        for t in range(j + k2, nb):
-                            tmp[w2] = R[b, t]
-                            w2 += 1
+                        w2 = _swap_segment(tmp, R, b, j, k2, nb, a, i, k1)
                         _write_pair(R, cnt, a, buf, w, b, tmp, w2)
                         return a, b
     return -1, -1

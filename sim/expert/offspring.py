@@ -22,7 +22,7 @@ import numpy as np
 from numba import njit
 
 from hgm.sim.expert.construction import giant_tour, split
-from hgm.sim.expert.localsearch import local_search
+from hgm.sim.expert.localsearch import local_search, reverse_segment
 
 #: Uniform random numbers one child consumes (columns of ``make_children``'s ``u``).
 UNIFORMS = 19
@@ -59,13 +59,7 @@ def _mutate(g: np.ndarray, u: np.ndarray) -> None:
         return
     if u[0] < 0.5:
         i = int(u[1] * (n - 1))
-        j = min(n - 1, i + 1 + int(u[2] * max(1, n // 4)))
-        while i < j:
-            t = g[i]
-            g[i] = g[j]
-            g[j] = t
-            i += 1
-            j -= 1
+        reverse_segment(g, i, min(n - 1, i + 1 + int(u[2] * max(1, n // 4))))
     else:
         for r in range(1 + int(u[1] * 3)):
             i = int(u[2 + 2 * r] * n)
