@@ -43,7 +43,7 @@ from hgm.inference.planning.division import (
 from hgm.inference.planning.model_view import PlannerModel
 from hgm.inference.planning.motion_words import choose_motion_words
 from hgm.inference.planning.ordering import insertion_position
-from hgm.inference.planning.planner import PlannerConfig, mission_scale, plan, tables_for
+from hgm.inference.planning.planner import Plan, PlannerConfig, mission_scale, plan, tables_for
 from hgm.inference.planning.scoring import LevelTables, Weights
 from hgm.letters import MissionGeometry
 from hgm.sim.metrics import separations, trajectory_metrics
@@ -170,39 +170,107 @@ def _route_abnormality(wm: PlannerModel, g: MissionGeometry, routes: list[list[i
     return float(tab.score(ctx, sym, valid, lam).abnormality.sum())
 
 
+@dataclass(eq=False)
+class _Run:
+    """The loop's state, updated in place by the steps of :func:`simulate`."""
+
+    wm: PlannerModel
+    tabs: dict[str, LevelTables]
+    w: Weights
+    config: SimConfig
+    mission: Mission
+    g: MissionGeometry
+    routes: list[list[int]]
+    state: SwarmState
+    launch: np.ndarray
+    est_obj: Any
+    sensor: Any
+    est: Any
+    ptr: list[int]
+    landed: np.ndarray
+    lost: np.ndarray
+    done: np.ndarray
+    arrival: np.ndarray
+    words: np.ndarray
+    word_rep: np.ndarray
+    word_abn: np.ndarray
+    leg_syms: list[list[int]]
+    a_msn: float
+    a_rte: float
+    pending_surprise: float = 0.0
+    log: list[dict[str, Any]] = field(default_factory=list)
+    rec: dict[str, list[Any]] = field(default_factory=lambda: {
+        k: [] for k in ("t", "pos", "est", "air", "rep", "msn", "rte", "mot", "surprise")})
+
+    def mission_abnormality(self) -> float:
+        """Abnormality of the current division's mission phrase."""
+        a = assignment_from_routes(self.routes, self.mission.n_targets)
+        return float(mission_score(self.wm, self.g, a[None], self.tabs["mission"],
+                                   self.w.lam).abnormality[0])
+
+    def route_abnormality(self) -> float:
+        """Abnormality of the remaining parts of the route words."""
+        return _route_abnormality(self.wm, self.g, self.routes, self.ptr, self.tabs["route"],
+                                  self.w.lam)
+
+
 def simulate(scn: Scenario, wm: PlannerModel, planner: PlannerConfig | None = None,
              config: SimConfig | None = None,
              callback: Callable[[float, float], None] | None = None) -> SimResult:
     """Run the scenario (module docstring); ``callback(t, horizon)`` after each sample."""
     planner = planner or PlannerConfig(seed=scn.seed)
     config = config or SimConfig()
+    run, p0 = _start(scn, wm, planner, config)
+    routes_initial = [list(r) for r in run.routes]
+    mcfg = MotionConfig(dt=scn.dt, record_every=1, acceptance_radius=config.acceptance_radius)
+    events = list(scn.events)
+    steps_per_decision = max(1, int(round(config.decide_every / scn.dt)))
+    n_steps = int(np.ceil(scn.horizon / scn.dt))
+    for k in range(n_steps + 1):
+        t = k * scn.dt
+        while events and events[0].time <= t + 1e-9:
+            _apply_event(run, events.pop(0))
+        airborne = (t >= run.launch) & ~run.landed & ~run.lost
+        goals = np.empty((run.mission.uavs, 2))
+        for u in range(run.mission.uavs):
+            r = run.routes[u]
+            goals[u] = run.mission.targets[r[run.ptr[u]]] if run.ptr[u] < len(r) \
+                else run.mission.depot
+        new_abn = _decide_words(run, t, airborne, goals) if k % steps_per_decision == 0 \
+            else run.word_abn
+        extra = _repulsive_extra(run, t, airborne, goals)
+        if k % scn.record_every == 0:  # record before stepping
+            _record(run, t, airborne, k % (scn.record_every * 10) == 0)
+            if callback is not None:
+                callback(t, scn.horizon)
+        run.word_abn = np.where(airborne, new_abn, 0.0)
+        run.state, _, _ = step(run.state, goals, run.mission, mcfg, airborne, extra)
+        _arrivals(run, airborne, goals)
+        if (run.landed | run.lost).all() and not events:
+            break
+    rec = run.rec
+    return SimResult(
+        t=np.asarray(rec["t"]), pos=np.stack(rec["pos"], 1),
+        est=None if run.est is None else np.stack(rec["est"], 1),
+        airborne=np.stack(rec["air"], 1), repulsive=np.stack(rec["rep"], 1),
+        abnormality={"mission": np.asarray(rec["msn"]), "route": np.asarray(rec["rte"]),
+                     "motion": np.asarray(rec["mot"])},
+        surprise=np.asarray(rec["surprise"]), events=run.log, routes_initial=routes_initial,
+        routes=run.routes, mission=run.mission, done=run.done, arrival=run.arrival,
+        plan_timing=p0.timing)
+
+
+def _start(scn: Scenario, wm: PlannerModel, planner: PlannerConfig, config: SimConfig
+           ) -> tuple[_Run, Plan]:
+    """The initial plan (eqs. 5, 7, 9, 11) and the loop's state before take-off."""
     w = planner.weights
     tabs = tables_for(wm, w.eps)
     mission = scn.mission
     q = mission.uavs
-    t_plan = time.perf_counter()
     p0 = plan(mission, wm, planner, tabs)
-    del t_plan
     routes = [list(r) for r in p0.routes]
-    routes_initial = [list(r) for r in routes]
     g = wm.geometry(mission)
-    mcfg = MotionConfig(dt=scn.dt, record_every=1, acceptance_radius=config.acceptance_radius)
     pos = np.repeat(mission.depot[None], q, 0).astype(float)
-    state = SwarmState(pos, np.zeros((q, 2)), 0.0)
-    launch = launch_times(mission, routes, config.launch_interval)
-    ptr = [0] * q
-    landed = np.zeros(q, bool)
-    lost = np.zeros(q, bool)
-    done = np.full(q, np.nan)
-    arrival = np.full(mission.n_targets, np.nan)
-    k_mot = len(wm.levels["motion"].symbols)
-    k_rte = wm.config.k_route
-    words = np.full((q, 4), 0, dtype=np.int64)
-    word_rep = np.zeros(q, bool)
-    word_abn = np.zeros(q)
-    rep_letter = np.asarray(wm.letter_repulsive, bool)
-    threat_r = wm.config.threat_radius * mission.d0
-    sense_r = config.sensing_range * mission.d0
     est_obj = _estimator(scn.estimator)
     sensor = None
     est = None
@@ -211,167 +279,177 @@ def simulate(scn: Scenario, wm: PlannerModel, planner: PlannerConfig | None = No
 
         sensor = Sensor(SensorConfig(), seed=scn.seed)
         est = est_obj.init(mission, pos)
-    rec: dict[str, list[Any]] = {k: [] for k in ("t", "pos", "est", "air", "rep", "msn", "rte",
-                                                 "mot", "surprise")}
-    events = list(scn.events)
-    log: list[dict[str, Any]] = []
-    pending_surprise = 0.0
-    leg_syms = _leg_symbols(wm, g, routes)
-    a_msn = float(mission_score(wm, g, assignment_from_routes(routes, mission.n_targets)[None],
-                                tabs["mission"], w.lam).abnormality[0])
-    a_rte = _route_abnormality(wm, g, routes, ptr, tabs["route"], w.lam)
-    steps_per_decision = max(1, int(round(config.decide_every / scn.dt)))
-    n_steps = int(np.ceil(scn.horizon / scn.dt))
-    for k in range(n_steps + 1):
-        t = k * scn.dt
-        # ---------------------------------------------------------------- events
-        while events and events[0].time <= t + 1e-9:
-            ev = events.pop(0)
-            entry: dict[str, Any] = ev.to_json()
-            t0 = time.perf_counter()
-            if ev.kind == "new_target":
-                mission = mission.replace(targets=np.vstack([mission.targets, [ev.position]]))
-                arrival = np.append(arrival, np.nan)
-                g = wm.geometry(mission)
-                entry["encode_seconds"] = time.perf_counter() - t0
-                city = mission.n_targets - 1
-                inc = _absorb(wm, g, mission, routes, ptr, city, ~lost, state.pos, tabs, w,
-                              entry)
-                _relaunch(entry["uav"], landed, done)
-                pending_surprise += inc
-            elif ev.kind == "obstacle":
-                obs = StaticObstacle(ev.position, float(ev.radius))  # type: ignore[arg-type]
-                mission = mission.replace(static_obstacles=(*mission.static_obstacles, obs))
-            else:
-                u = int(ev.uav)  # type: ignore[arg-type]
-                lost[u] = True
-                orphans = routes[u][ptr[u]:]
-                routes[u] = routes[u][:ptr[u]]
-                inc, given, seconds = hand_out(wm, g, mission, routes, ptr, orphans, ~lost,
-                                               state.pos, tabs, w)
-                for _, v in given:
-                    _relaunch(v, landed, done)
-                entry["decision_seconds"] = seconds
-                entry["reassigned"] = given
-                entry["surprise"] = inc
-                pending_surprise += inc
-            if "decision_seconds" in entry:  # eqs. 6 + 8 (+ encoding the new city)
-                entry["replan_seconds"] = entry["decision_seconds"] + entry.get("encode_seconds", 0.0)
-            else:
-                entry["replan_seconds"] = time.perf_counter() - t0
-            leg_syms = _leg_symbols(wm, g, routes)
-            new_msn = float(mission_score(
-                wm, g, assignment_from_routes(routes, mission.n_targets)[None], tabs["mission"],
-                w.lam).abnormality[0])
-            new_rte = _route_abnormality(wm, g, routes, ptr, tabs["route"], w.lam)
-            entry["abnormality_before"] = {"mission": a_msn, "route": a_rte}
-            entry["abnormality_after"] = {"mission": new_msn, "route": new_rte}
-            a_msn, a_rte = new_msn, new_rte
-            log.append(entry)
-        # ---------------------------------------------------------------- who flies
-        airborne = (t >= launch) & ~landed & ~lost
-        goals = np.empty((q, 2))
-        for u in range(q):
-            goals[u] = mission.targets[routes[u][ptr[u]]] if ptr[u] < len(routes[u]) \
-                else mission.depot
-        # ---------------------------------------------------------------- beliefs + eq. 9
-        if k % steps_per_decision == 0:
-            believed = state.pos.copy()
-            p_col = np.zeros(q)
-            if est_obj is not None:
-                meas = sensor.measure(state.pos, t).z  # type: ignore[union-attr]
-                est = est_obj.update(meas, t, command=state.vel) if t > 0 else est
-                from hgm.inference.control.collision import collision_risk
+    run = _Run(wm, tabs, w, config, mission, g, routes, SwarmState(pos, np.zeros((q, 2)), 0.0),
+               launch_times(mission, routes, config.launch_interval), est_obj, sensor, est,
+               ptr=[0] * q, landed=np.zeros(q, bool), lost=np.zeros(q, bool),
+               done=np.full(q, np.nan), arrival=np.full(mission.n_targets, np.nan),
+               words=np.full((q, 4), 0, dtype=np.int64), word_rep=np.zeros(q, bool),
+               word_abn=np.zeros(q), leg_syms=_leg_symbols(wm, g, routes), a_msn=0.0,
+               a_rte=0.0)
+    run.a_msn = run.mission_abnormality()
+    run.a_rte = run.route_abnormality()
+    return run, p0
 
-                believed = np.asarray(est.mean[:, :2])  # type: ignore[union-attr]
-                risk = collision_risk(est, mission, horizon=10.0, active=airborne)
-                p_col = np.nan_to_num(np.asarray(risk.probability, float))
-            p_thr = np.zeros(q)
-            p_conf = np.zeros(q)
-            circles = mission.obstacle_circles(t)
-            for u in range(q):
-                if not airborne[u]:
-                    continue
-                near = 0.0
-                conf = 0.0
-                others = [v for v in range(q) if v != u and airborne[v]]
-                if others:
-                    d = np.linalg.norm(believed[others] - state.pos[u], axis=1)
-                    near = float((d < threat_r).any())
-                    conf = float((d < mission.d0).any())
-                if circles.shape[0]:
-                    dc = np.linalg.norm(circles[:, :2] - state.pos[u], axis=1) - circles[:, 2]
-                    near = max(near, float(((dc < threat_r) & (dc < sense_r)).any()))
-                    conf = max(conf, float((dc < mission.d0).any()))
-                if np.linalg.norm(state.pos[u] - mission.depot) < mission.d0:
-                    near = conf = 0.0  # take-off / landing zone is sequenced, not a threat
-                p_thr[u] = max(near, float(p_col[u]))
-                p_conf[u] = max(conf, float(p_col[u]))
-            legs = np.array([leg_syms[u][ptr[u]] if ptr[u] < len(routes[u]) else k_rte
-                             for u in range(q)])
-            leg_time = np.linalg.norm(goals - state.pos, axis=1) / mission.v_max
-            # the word in force, scored with the new beliefs (the prediction error) ...
-            old = _word_abnormality(wm, words, legs, p_thr, tabs["motion"], w.lam, k_mot)
-            choices = choose_motion_words(wm, legs, p_thr, tables=tabs["motion"], weights=w,
-                                          leg_time=leg_time, time_scale=mission_scale(mission)
-                                          / mission.v_max, p_collision=p_conf)
-            for u, c in enumerate(choices):
-                words[u] = c.chosen
-                word_rep[u] = bool(rep_letter[words[u]].mean() > 0.5)
-            word_abn = np.where(airborne, old, 0.0)
-            new_abn = np.array([c.abnormality[c.index] for c in choices])
-        else:
-            new_abn = word_abn
-        # ---------------------------------------------------------------- motion
-        extra = None
-        if word_rep.any():
-            circles = mission.obstacle_circles(t)
-            _, g_obs = obstacle_potential(state.pos, circles, mission.d0, mission.k_rep)
-            _, g_uav = uav_potential(state.pos, mission.d0, mission.k_rep, airborne)
-            # a repulsive word strengthens the field, except on the final approach to the
-            # goal (a target close to an obstacle must stay reachable)
-            far = np.linalg.norm(goals - state.pos, axis=1) > 2 * mission.d0
-            extra = (config.repulsive_gain - 1.0) * (g_obs + g_uav) * (word_rep & far)[:, None]
-        # record before stepping
-        if k % scn.record_every == 0:
-            rec["t"].append(t)
-            rec["pos"].append(state.pos.copy())
-            rec["est"].append(None if est is None else np.asarray(est.mean[:, :2]).copy())
-            rec["air"].append(airborne.copy())
-            rec["rep"].append(word_rep & airborne)
-            rec["msn"].append(a_msn)
-            rec["rte"].append(_route_abnormality(wm, g, routes, ptr, tabs["route"], w.lam)
-                              if k % (scn.record_every * 10) == 0 or not rec["rte"] else rec["rte"][-1])
-            rec["mot"].append(float(np.where(airborne, word_abn, 0.0).sum()))
-            rec["surprise"].append(pending_surprise)
-            pending_surprise = 0.0
-            if callback is not None:
-                callback(t, scn.horizon)
-        word_abn = np.where(airborne, new_abn, 0.0)
-        state, _, _ = step(state, goals, mission, mcfg, airborne, extra)
-        # ---------------------------------------------------------------- arrivals
-        for u in range(q):
-            if not airborne[u]:
-                continue
-            if np.linalg.norm(state.pos[u] - goals[u]) <= config.acceptance_radius:
-                if ptr[u] < len(routes[u]):
-                    arrival[routes[u][ptr[u]]] = state.t
-                    ptr[u] += 1
-                else:
-                    landed[u] = True
-                    done[u] = state.t
-                    state.pos[u] = mission.depot
-        if (landed | lost).all() and not events:
-            break
-    t_arr = np.asarray(rec["t"])
-    est_arr = None if est is None else np.stack(rec["est"], 1)
-    return SimResult(
-        t=t_arr, pos=np.stack(rec["pos"], 1), est=est_arr, airborne=np.stack(rec["air"], 1),
-        repulsive=np.stack(rec["rep"], 1),
-        abnormality={"mission": np.asarray(rec["msn"]), "route": np.asarray(rec["rte"]),
-                     "motion": np.asarray(rec["mot"])},
-        surprise=np.asarray(rec["surprise"]), events=log, routes_initial=routes_initial,
-        routes=routes, mission=mission, done=done, arrival=arrival, plan_timing=p0.timing)
+
+def _apply_event(run: _Run, ev: Any) -> None:
+    """One scenario event: a new target (eq. 6 + eq. 8), an obstacle, or a lost UAV whose
+    remaining targets are handed out; logs it with its surprise and the abnormality of
+    the mission and route levels before and after."""
+    wm, tabs, w = run.wm, run.tabs, run.w
+    entry: dict[str, Any] = ev.to_json()
+    t0 = time.perf_counter()
+    if ev.kind == "new_target":
+        run.mission = run.mission.replace(targets=np.vstack([run.mission.targets, [ev.position]]))
+        run.arrival = np.append(run.arrival, np.nan)
+        run.g = wm.geometry(run.mission)
+        entry["encode_seconds"] = time.perf_counter() - t0
+        city = run.mission.n_targets - 1
+        inc = _absorb(wm, run.g, run.mission, run.routes, run.ptr, city, ~run.lost,
+                      run.state.pos, tabs, w, entry)
+        _relaunch(entry["uav"], run.landed, run.done)
+        run.pending_surprise += inc
+    elif ev.kind == "obstacle":
+        obs = StaticObstacle(ev.position, float(ev.radius))
+        run.mission = run.mission.replace(static_obstacles=(*run.mission.static_obstacles, obs))
+    else:
+        u = int(ev.uav)
+        run.lost[u] = True
+        orphans = run.routes[u][run.ptr[u]:]
+        run.routes[u] = run.routes[u][:run.ptr[u]]
+        inc, given, seconds = hand_out(wm, run.g, run.mission, run.routes, run.ptr, orphans,
+                                       ~run.lost, run.state.pos, tabs, w)
+        for _, v in given:
+            _relaunch(v, run.landed, run.done)
+        entry["decision_seconds"] = seconds
+        entry["reassigned"] = given
+        entry["surprise"] = inc
+        run.pending_surprise += inc
+    if "decision_seconds" in entry:  # eqs. 6 + 8 (+ encoding the new city)
+        entry["replan_seconds"] = entry["decision_seconds"] + entry.get("encode_seconds", 0.0)
+    else:
+        entry["replan_seconds"] = time.perf_counter() - t0
+    run.leg_syms = _leg_symbols(wm, run.g, run.routes)
+    new_msn = run.mission_abnormality()
+    new_rte = run.route_abnormality()
+    entry["abnormality_before"] = {"mission": run.a_msn, "route": run.a_rte}
+    entry["abnormality_after"] = {"mission": new_msn, "route": new_rte}
+    run.a_msn, run.a_rte = new_msn, new_rte
+    run.log.append(entry)
+
+
+def _threats(run: _Run, t: float, airborne: np.ndarray, believed: np.ndarray,
+             p_col: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per UAV, the predicted probability of a threat (another UAV or a sensed obstacle
+    within the threat radius) and of a conflict (within ``d0``), at least ``p_col``."""
+    mission = run.mission
+    q = mission.uavs
+    threat_r = run.wm.config.threat_radius * mission.d0
+    sense_r = run.config.sensing_range * mission.d0
+    p_thr = np.zeros(q)
+    p_conf = np.zeros(q)
+    circles = mission.obstacle_circles(t)
+    pos = run.state.pos
+    for u in range(q):
+        if not airborne[u]:
+            continue
+        near = 0.0
+        conf = 0.0
+        others = [v for v in range(q) if v != u and airborne[v]]
+        if others:
+            d = np.linalg.norm(believed[others] - pos[u], axis=1)
+            near = float((d < threat_r).any())
+            conf = float((d < mission.d0).any())
+        if circles.shape[0]:
+            dc = np.linalg.norm(circles[:, :2] - pos[u], axis=1) - circles[:, 2]
+            near = max(near, float(((dc < threat_r) & (dc < sense_r)).any()))
+            conf = max(conf, float((dc < mission.d0).any()))
+        if np.linalg.norm(pos[u] - mission.depot) < mission.d0:
+            near = conf = 0.0  # take-off / landing zone is sequenced, not a threat
+        p_thr[u] = max(near, float(p_col[u]))
+        p_conf[u] = max(conf, float(p_col[u]))
+    return p_thr, p_conf
+
+
+def _decide_words(run: _Run, t: float, airborne: np.ndarray, goals: np.ndarray) -> np.ndarray:
+    """Beliefs (sensing, the estimator and its collision prediction) and eq. 9 for every
+    UAV: the words in force are re-scored with the new beliefs (the prediction error,
+    into ``run.word_abn``) and replaced; returns the new words' abnormality."""
+    wm, w, mission = run.wm, run.w, run.mission
+    q = mission.uavs
+    believed = run.state.pos.copy()
+    p_col = np.zeros(q)
+    if run.est_obj is not None:
+        meas = run.sensor.measure(run.state.pos, t).z
+        run.est = run.est_obj.update(meas, t, command=run.state.vel) if t > 0 else run.est
+        from hgm.inference.control.collision import collision_risk
+
+        believed = np.asarray(run.est.mean[:, :2])
+        risk = collision_risk(run.est, mission, horizon=10.0, active=airborne)
+        p_col = np.nan_to_num(np.asarray(risk.probability, float))
+    p_thr, p_conf = _threats(run, t, airborne, believed, p_col)
+    k_rte = wm.config.k_route
+    legs = np.array([run.leg_syms[u][run.ptr[u]] if run.ptr[u] < len(run.routes[u]) else k_rte
+                     for u in range(q)])
+    leg_time = np.linalg.norm(goals - run.state.pos, axis=1) / mission.v_max
+    # the word in force, scored with the new beliefs (the prediction error) ...
+    old = _word_abnormality(wm, run.words, legs, p_thr, run.tabs["motion"], w.lam,
+                            len(wm.levels["motion"].symbols))
+    choices = choose_motion_words(wm, legs, p_thr, tables=run.tabs["motion"], weights=w,
+                                  leg_time=leg_time, time_scale=mission_scale(mission)
+                                  / mission.v_max, p_collision=p_conf)
+    rep_letter = np.asarray(wm.letter_repulsive, bool)
+    for u, c in enumerate(choices):
+        run.words[u] = c.chosen
+        run.word_rep[u] = bool(rep_letter[run.words[u]].mean() > 0.5)
+    run.word_abn = np.where(airborne, old, 0.0)
+    return np.array([c.abnormality[c.index] for c in choices])
+
+
+def _repulsive_extra(run: _Run, t: float, airborne: np.ndarray, goals: np.ndarray
+                     ) -> np.ndarray | None:
+    """The extra repulsive gradient of the UAVs flying a repulsive word (None: none is)."""
+    if not run.word_rep.any():
+        return None
+    mission, state = run.mission, run.state
+    circles = mission.obstacle_circles(t)
+    _, g_obs = obstacle_potential(state.pos, circles, mission.d0, mission.k_rep)
+    _, g_uav = uav_potential(state.pos, mission.d0, mission.k_rep, airborne)
+    # a repulsive word strengthens the field, except on the final approach to the goal
+    # (a target close to an obstacle must stay reachable)
+    far = np.linalg.norm(goals - state.pos, axis=1) > 2 * mission.d0
+    return (run.config.repulsive_gain - 1.0) * (g_obs + g_uav) * (run.word_rep & far)[:, None]
+
+
+def _record(run: _Run, t: float, airborne: np.ndarray, rescore_route: bool) -> None:
+    """One recorded sample (the route abnormality re-scored every tenth sample)."""
+    rec = run.rec
+    rec["t"].append(t)
+    rec["pos"].append(run.state.pos.copy())
+    rec["est"].append(None if run.est is None else np.asarray(run.est.mean[:, :2]).copy())
+    rec["air"].append(airborne.copy())
+    rec["rep"].append(run.word_rep & airborne)
+    rec["msn"].append(run.a_msn)
+    rec["rte"].append(run.route_abnormality() if rescore_route or not rec["rte"]
+                      else rec["rte"][-1])
+    rec["mot"].append(float(np.where(airborne, run.word_abn, 0.0).sum()))
+    rec["surprise"].append(run.pending_surprise)
+    run.pending_surprise = 0.0
+
+
+def _arrivals(run: _Run, airborne: np.ndarray, goals: np.ndarray) -> None:
+    """Targets reached (next goal) and UAVs back at the depot (landed)."""
+    state = run.state
+    for u in range(run.mission.uavs):
+        if not airborne[u]:
+            continue
+        if np.linalg.norm(state.pos[u] - goals[u]) <= run.config.acceptance_radius:
+            if run.ptr[u] < len(run.routes[u]):
+                run.arrival[run.routes[u][run.ptr[u]]] = state.t
+                run.ptr[u] += 1
+            else:
+                run.landed[u] = True
+                run.done[u] = state.t
+                state.pos[u] = run.mission.depot
 
 
 def _relaunch(u: int, landed: np.ndarray, done: np.ndarray) -> None:

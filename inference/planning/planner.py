@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -222,6 +222,17 @@ def plan_straight_threat(mission: Mission, routes: list[list[int]], radius: floa
     return outs if isinstance(radius, tuple) else outs[0]
 
 
+class _Setting(NamedTuple):
+    """What every level of one :func:`plan` call reads."""
+
+    mission: Mission
+    wm: PlannerModel
+    g: MissionGeometry
+    tabs: dict[str, LevelTables]
+    w: Weights
+    scale: float
+
+
 def plan(mission: Mission, wm: PlannerModel, config: PlannerConfig | None = None,
          tables: dict[str, LevelTables] | None = None) -> Plan:
     """Plan ``mission`` with world model ``wm`` (module docstring); ``tables``: the
@@ -234,10 +245,38 @@ def plan(mission: Mission, wm: PlannerModel, config: PlannerConfig | None = None
     t0 = time.perf_counter()
     tabs = tables if tables is not None else tables_for(wm, w.eps)
     g, context_note = model_geometry(mission, wm)
+    st = _Setting(mission, wm, g, tabs, w, mission_scale(mission))
+    division, orders = _mission_level(st, config.proposals, rng)
+    timing["mission"] = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    routes, refined = _refine(st, config, division, orders)
+    timing["refine"] = time.perf_counter() - t1
+    # ---- route level (eq. 7) per UAV
+    t2 = time.perf_counter()
+    order_choices = choose_orders(wm, g, mission, routes, tables=tabs["route"], weights=w,
+                                  scale=st.scale, n_samples=config.order_samples, rng=rng)
+    routes = [[int(x) for x in c.chosen] for c in order_choices]
+    timing["route"] = time.perf_counter() - t2
+    t3 = time.perf_counter()
+    motion_choices: list[list[Choice]] = []
+    a_mot = np.zeros(3)
+    if config.motion:
+        motion_choices, a_mot = _motion_level(st, routes)
+    timing["motion"] = time.perf_counter() - t3
+    timing["total"] = time.perf_counter() - t0
+    scores = _final_scores(st, routes, a_mot)
+    n_rep = sum(is_repulsive(wm, c.chosen) for legs in motion_choices for c in legs)
+    info = {"refined": refined, "repulsive_legs": int(n_rep), **context_note}
+    return Plan(routes, division, order_choices, motion_choices, scores, timing, info)
+
+
+def _mission_level(st: _Setting, proposals: int, rng: np.random.Generator
+                   ) -> tuple[Choice, np.ndarray]:
+    """Eq. 5: ``proposals`` divisions from the operator, each UAV's greedy order, scored
+    by ``preference + beta * (A_msn + A_rte)``; the choice and the orders (B * Q, L)."""
+    mission, wm, g, tabs, w, scale = st
     q, n = mission.uavs, mission.n_targets
-    scale = mission_scale(mission)
-    # ---- mission level (eq. 5): proposals from the operator, greedy orders, scores
-    assign = propose_divisions(wm, g, mission, config.proposals, rng)
+    assign = propose_divisions(wm, g, mission, proposals, rng)
     members = (assign[:, None, :] == np.arange(q)[None, :, None]).reshape(-1, n)
     orders, octx, osym = build_orders(wm, g, members, tables=tabs["route"], weights=w,
                                       scale=scale)
@@ -246,79 +285,86 @@ def plan(mission: Mission, wm: PlannerModel, config: PlannerConfig | None = None
     pref = preference(lengths, scale, w)
     division = choose_division(wm, g, assign, pref + w.beta * a_rte, tables=tabs["mission"],
                                weights=w)
-    timing["mission"] = time.perf_counter() - t0
-    # ---- refinement: the expert's variation on the model's best proposals
-    t1 = time.perf_counter()
-    refined: dict[str, Any] = {}
-    if config.refine and (w.time > 0 or w.distance > 0):
-        top = np.argsort(division.total, kind="stable")[: config.refine_top]
-        starts = [[[int(c) for c in row if c >= 0] for row in orders[b * q:(b + 1) * q]]
-                  for b in top]
-        # the expert's objective that matches the preference: completion time (total
-        # distance breaking ties) unless only the distance is preferred
-        objective = "makespan" if w.time > 0 else "total"
-        gcfg = GARFConfig(objective=objective, population=len(starts), offspring=config.offspring,
-                          generations=config.generations,
-                          restart_generations=config.generations + 1, elite=1)
-        population = improve_plans(mission, starts, gcfg, seed=config.seed)
-        # the expert's fitness (completion time + repulsion penalty) first; among plans
-        # equal on it, eq. 11's score (the world model's abnormality) decides
-        fit = np.array([f for _, f in population])
-        tied = np.flatnonzero(fit <= fit.min() + 1e-6 * max(abs(fit.min()), 1.0))
-        totals = [_plan_total(wm, g, mission, population[i][0], tabs, w, scale) for i in tied]
-        k = int(tied[int(np.argmin(totals))])
-        routes = population[k][0]
-        refined = {"starts": [int(b) for b in top],
-                   "start_totals": [float(division.total[b]) for b in top],
-                   "population_fitness": [float(f) for f in fit], "tied": len(tied),
-                   "chosen": k, "chosen_total": float(min(totals))}
-    else:  # no refinement (or no outcome preference to refine on): the best proposal
-        # as the world model built it and eq. 5 chose it
+    return division, orders
+
+
+def _refine(st: _Setting, config: PlannerConfig, division: Choice, orders: np.ndarray
+            ) -> tuple[list[list[int]], dict[str, Any]]:
+    """The expert's variation on the model's best proposals (module docstring, step 2):
+    the routes kept and what the refinement did (empty when it did not run)."""
+    mission, wm, g, tabs, w, scale = st
+    q = mission.uavs
+    if not (config.refine and (w.time > 0 or w.distance > 0)):
+        # no refinement (or no outcome preference to refine on): the best proposal as
+        # the world model built it and eq. 5 chose it
         b = int(division.index)
-        routes = [[int(c) for c in row if c >= 0] for row in orders[b * q:(b + 1) * q]]
-    timing["refine"] = time.perf_counter() - t1
-    # ---- route level (eq. 7) per UAV
-    t2 = time.perf_counter()
-    order_choices = choose_orders(wm, g, mission, routes, tables=tabs["route"], weights=w,
-                                  scale=scale, n_samples=config.order_samples, rng=rng)
-    routes = [[int(x) for x in c.chosen] for c in order_choices]
-    timing["route"] = time.perf_counter() - t2
-    # ---- motion level (eq. 9)
-    t3 = time.perf_counter()
-    motion_choices: list[list[Choice]] = []
+        return [[int(c) for c in row if c >= 0] for row in orders[b * q:(b + 1) * q]], {}
+    top = np.argsort(division.total, kind="stable")[: config.refine_top]
+    starts = [[[int(c) for c in row if c >= 0] for row in orders[b * q:(b + 1) * q]]
+              for b in top]
+    # the expert's objective that matches the preference: completion time (total
+    # distance breaking ties) unless only the distance is preferred
+    objective = "makespan" if w.time > 0 else "total"
+    gcfg = GARFConfig(objective=objective, population=len(starts), offspring=config.offspring,
+                      generations=config.generations,
+                      restart_generations=config.generations + 1, elite=1)
+    population = improve_plans(mission, starts, gcfg, seed=config.seed)
+    # the expert's fitness (completion time + repulsion penalty) first; among plans
+    # equal on it, eq. 11's score (the world model's abnormality) decides
+    fit = np.array([f for _, f in population])
+    tied = np.flatnonzero(fit <= fit.min() + 1e-6 * max(abs(fit.min()), 1.0))
+    totals = [_plan_total(wm, g, mission, population[i][0], tabs, w, scale) for i in tied]
+    k = int(tied[int(np.argmin(totals))])
+    refined = {"starts": [int(b) for b in top],
+               "start_totals": [float(division.total[b]) for b in top],
+               "population_fitness": [float(f) for f in fit], "tied": len(tied),
+               "chosen": k, "chosen_total": float(min(totals))}
+    return population[k][0], refined
+
+
+def _motion_level(st: _Setting, routes: list[list[int]]
+                  ) -> tuple[list[list[Choice]], np.ndarray]:
+    """Eq. 9 on every leg (targets then the return), the threat predicted from the
+    planned straight legs; per-UAV choices and the summed (risk, info, abnormality)."""
+    mission, wm, g, tabs, w, scale = st
+    threat, conflict = plan_straight_threat(
+        mission, routes, (wm.config.threat_radius * mission.d0, mission.d0))
+    _, sym, _ = wm.route_events(g, pad_routes(routes))
+    k_rte = wm.config.k_route
+    leg_sym: list[int] = []
+    p_thr: list[float] = []
+    p_col: list[float] = []
+    leg_t: list[float] = []
+    owner: list[int] = []
+    for u, r in enumerate(routes):
+        if not r:
+            continue
+        pts = np.vstack([mission.depot, mission.targets[r], mission.depot])
+        leg_t.extend(np.linalg.norm(np.diff(pts, axis=0), axis=1) / mission.v_max)
+        leg_sym.extend([int(x) for x in sym[u, : len(r)]] + [k_rte])
+        p_thr.extend(threat[u])
+        p_col.extend(conflict[u])
+        owner.extend([u] * (len(r) + 1))
+    chosen = choose_motion_words(wm, np.asarray(leg_sym), np.asarray(p_thr),
+                                 tables=tabs["motion"], weights=w,
+                                 leg_time=np.asarray(leg_t), time_scale=scale / mission.v_max,
+                                 p_collision=np.asarray(p_col))
+    motion_choices: list[list[Choice]] = [[] for _ in range(mission.uavs)]
     a_mot = np.zeros(3)
-    if config.motion:
-        threat, conflict = plan_straight_threat(
-            mission, routes, (wm.config.threat_radius * mission.d0, mission.d0))
-        _, sym, _ = wm.route_events(g, pad_routes(routes))
-        k_rte = wm.config.k_route
-        leg_sym: list[int] = []
-        p_thr: list[float] = []
-        p_col: list[float] = []
-        leg_t: list[float] = []
-        owner: list[int] = []
-        for u, r in enumerate(routes):
-            if not r:
-                continue
-            pts = np.vstack([mission.depot, mission.targets[r], mission.depot])
-            leg_t.extend(np.linalg.norm(np.diff(pts, axis=0), axis=1) / mission.v_max)
-            leg_sym.extend([int(x) for x in sym[u, : len(r)]] + [k_rte])
-            p_thr.extend(threat[u])
-            p_col.extend(conflict[u])
-            owner.extend([u] * (len(r) + 1))
-        chosen = choose_motion_words(wm, np.asarray(leg_sym), np.asarray(p_thr),
-                                     tables=tabs["motion"], weights=w,
-                                     leg_time=np.asarray(leg_t), time_scale=scale / mission.v_max,
-                                     p_collision=np.asarray(p_col))
-        motion_choices = [[] for _ in range(q)]
-        for u, c in zip(owner, chosen, strict=True):
-            motion_choices[u].append(c)
-            i = c.index
-            a_mot += [c.risk[i], c.info[i], c.abnormality[i]]
-    timing["motion"] = time.perf_counter() - t3
-    timing["total"] = time.perf_counter() - t0
-    # ---- eq. 11
-    ms = mission_score(wm, g, assignment_from_routes(routes, n)[None], tabs["mission"], w.lam)
+    for u, c in zip(owner, chosen, strict=True):
+        motion_choices[u].append(c)
+        i = c.index
+        a_mot += [c.risk[i], c.info[i], c.abnormality[i]]
+    return motion_choices, a_mot
+
+
+def _final_scores(st: _Setting, routes: list[list[int]], a_mot: np.ndarray
+                  ) -> dict[str, dict[str, float]]:
+    """Eq. 11: every level's risk / information / abnormality of the final plan, their
+    total and the preference beside it."""
+    mission, wm, g, tabs, w, scale = st
+    ms = mission_score(wm, g, assignment_from_routes(routes, mission.n_targets)[None],
+                       tabs["mission"], w.lam)
     rs = route_score(wm, g, pad_routes(routes), tabs["route"], w.lam)
     final_len = tour_lengths(mission.targets, mission.depot, pad_routes(routes))
     pref_final = float(preference(final_len[None], scale, w)[0])
@@ -333,9 +379,7 @@ def plan(mission: Mission, wm: PlannerModel, config: PlannerConfig | None = None
     scores["total"] = {"abnormality": a_total, "preference": pref_final,
                        "score": pref_final + w.beta * a_total,
                        "lambda": w.lam, "beta": w.beta}
-    n_rep = sum(is_repulsive(wm, c.chosen) for legs in motion_choices for c in legs)
-    info = {"refined": refined, "repulsive_legs": int(n_rep), **context_note}
-    return Plan(routes, division, order_choices, motion_choices, scores, timing, info)
+    return scores
 
 
 def _plan_total(wm: PlannerModel, g: MissionGeometry, mission: Mission, routes: list[list[int]],
