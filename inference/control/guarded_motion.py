@@ -38,10 +38,11 @@ position is within ``acceptance_radius + reach_slack``.
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -540,7 +541,6 @@ def _safety_filter(pos: np.ndarray, v_cmd: np.ndarray, v_prev: np.ndarray, flyin
     q = pos.shape[0]
     away = np.linalg.norm(pos - mission.depot, axis=1) >= depot_zone
     mult = dt * np.arange(1, steps + 1)  # (S,)
-    max_turn = mission.phi_max * dt
     changed = 0
 
     def clearance(i: int, cand: np.ndarray) -> np.ndarray:
@@ -573,48 +573,65 @@ def _safety_filter(pos: np.ndarray, v_cmd: np.ndarray, v_prev: np.ndarray, flyin
         return escape_clearance(pos[i] + dt * cand, cand, long_tracks, mission.v_max,
                                 mission.phi_max, dt, d_min, float(margin[i]))
 
-    dirs = np.stack([np.cos(np.arange(8) * np.pi / 4), np.sin(np.arange(8) * np.pi / 4)], 1)
     for i in np.flatnonzero(flying).tolist():
         now = clearance(i, v[i][None])[0]
         way_out = viability(i, v[i][None])[0]
         if now >= 0 and way_out >= 0:
             continue
-        cands = [0.5 * v[i], 0.25 * v[i]]
-        for ang in (max_turn, -max_turn):
-            c, s_ = np.cos(ang), np.sin(ang)
-            rot = np.array([c * v[i][0] - s_ * v[i][1], s_ * v[i][0] + c * v[i][1]])
-            cands += [rot, 0.5 * rot]
-        cands.append(np.zeros(2))
-        if np.linalg.norm(v_prev[i]) < REST_SPEED:
-            cands += list(mission.v_max * dirs) + list(0.5 * mission.v_max * dirs)
-        if escape_at[i]:  # the commands that start an escape manoeuvre
-            cands += list(escape_velocities(pos[i], v_prev[i], mission.v_max, mission.phi_max, dt))
-        cand = np.asarray(cands)
-        cl = clearance(i, cand)
-        if now >= 0 and way_out < 0:  # admissible now, but heading into a trap
-            cand = np.vstack([v[i][None], cand])
-            cl = np.concatenate([[now], cl])
-            esc = viability(i, cand)
-            ok = np.flatnonzero((cl >= 0) & (esc >= 0))
-            if ok.size:
-                pick = int(ok[0])
-            else:
-                safe = np.flatnonzero(cl >= 0)
-                pick = int(safe[np.argmax(esc[safe])])
-            if pick > 0:
-                v[i] = cand[pick]
-                changed += 1
-            continue
-        ok = np.flatnonzero(cl >= 0)
-        if ok.size and escape_at[i]:
-            esc = viability(i, cand[ok])
-            good = ok[esc >= 0]
-            ok = good if good.size else ok[[int(np.argmax(esc))]]
-        pick = int(ok[0]) if ok.size else int(np.argmax(cl))
-        if cl[pick] > now:
-            v[i] = cand[pick]
+        cand = _candidates(pos[i], v[i], v_prev[i], mission, dt, bool(escape_at[i]))
+        new = _choose(v[i], cand, now, way_out, clearance(i, cand),
+                      functools.partial(viability, i), bool(escape_at[i]))
+        if new is not None:
+            v[i] = new
             changed += 1
     return v, changed
+
+
+#: Headings tried for a UAV at rest (its heading is free).
+_REST_DIRECTIONS = np.stack([np.cos(np.arange(8) * np.pi / 4), np.sin(np.arange(8) * np.pi / 4)], 1)
+
+
+def _candidates(pos: np.ndarray, v: np.ndarray, v_prev: np.ndarray, mission: Mission,
+                dt: float, escape: bool) -> np.ndarray:
+    """Alternatives to a failing command ``v``, in order of preference (see
+    :func:`_safety_filter`): slower, turned by +-phi_max dt at full and half speed, a
+    stop, at rest every heading, and the first steps of the escape manoeuvres."""
+    max_turn = mission.phi_max * dt
+    cands = [0.5 * v, 0.25 * v]
+    for ang in (max_turn, -max_turn):
+        c, s_ = np.cos(ang), np.sin(ang)
+        rot = np.array([c * v[0] - s_ * v[1], s_ * v[0] + c * v[1]])
+        cands += [rot, 0.5 * rot]
+    cands.append(np.zeros(2))
+    if np.linalg.norm(v_prev) < REST_SPEED:
+        cands += list(mission.v_max * _REST_DIRECTIONS) + list(0.5 * mission.v_max * _REST_DIRECTIONS)
+    if escape:  # the commands that start an escape manoeuvre
+        cands += list(escape_velocities(pos, v_prev, mission.v_max, mission.phi_max, dt))
+    return np.asarray(cands)
+
+
+def _choose(v: np.ndarray, cand: np.ndarray, now: float, way_out: float, cl: np.ndarray,
+            viability: Callable[[np.ndarray], np.ndarray], escape: bool) -> np.ndarray | None:
+    """The command that replaces ``v`` (clearance ``now``, escape clearance ``way_out``)
+    among ``cand`` (clearances ``cl``), or None to keep it (see :func:`_safety_filter`)."""
+    if now >= 0 and way_out < 0:  # admissible now, but heading into a trap
+        cand = np.vstack([v[None], cand])
+        cl = np.concatenate([[now], cl])
+        esc = viability(cand)
+        ok = np.flatnonzero((cl >= 0) & (esc >= 0))
+        if ok.size:
+            pick = int(ok[0])
+        else:
+            safe = np.flatnonzero(cl >= 0)
+            pick = int(safe[np.argmax(esc[safe])])
+        return cand[pick] if pick > 0 else None
+    ok = np.flatnonzero(cl >= 0)
+    if ok.size and escape:
+        esc = viability(cand[ok])
+        good = ok[esc >= 0]
+        ok = good if good.size else ok[[int(np.argmax(esc))]]
+    pick = int(ok[0]) if ok.size else int(np.argmax(cl))
+    return cand[pick] if cl[pick] > now else None
 
 
 def _escape_watch(pos: np.ndarray, flying: np.ndarray, mission: Mission, dyn: np.ndarray,

@@ -227,6 +227,73 @@ class FactorGraphSmoother:
         return best if abs(self._times[best] - t_meas) <= tol + 1e-9 else None
 
     # --------------------------------------------------------------------- prediction
+    def _motion_factors(self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values,
+                        stamps: dict[int, float], ref: np.ndarray, u_ref: np.ndarray,
+                        dt: float, active: np.ndarray, turn: np.ndarray) -> None:
+        """The next state of every UAV: kinematics, attraction to its reference point and,
+        for flying UAVs, the speed (and, when moving, heading-rate) limits."""
+        m, pc = self._mission, self.plan_config
+        assert m is not None
+        k, kn = self._k, self._k + 1
+        i2, z2 = np.eye(2), np.zeros((2, 2))
+        a_prev = -np.block([[i2, z2], [z2, i2]])
+        a_next = np.block([[i2, -dt * i2], [z2, i2]])
+        sdv = pc.accel * dt
+        kin_cov = np.diag([pc.sigma_kin**2] * 2 + [sdv**2] * 2)
+        att_cov = np.eye(2) * pc.sigma_att**2
+        for q in range(self._q):
+            ka, kb = self._key(q, k), self._key(q, kn)
+            graph.add(linear_factor([ka, kb], [a_prev, a_next], np.zeros(4), kin_cov))
+            graph.add(linear_factor([kb], [_H_POS], ref[q], att_cov))
+            values.insert(kb, np.concatenate([ref[q], u_ref[q]]))
+            stamps[kb] = float(kn)
+            if active[q]:
+                graph.add(speed_limit_factor(kb, m.v_max, pc.speed_sigma))
+                if turn[q]:
+                    graph.add(turn_limit_factor(ka, kb, m.phi_max * dt, pc.turn_sigma))
+
+    def _uav_repulsion(self, graph: gtsam.NonlinearFactorGraph, now: np.ndarray,
+                       ref: np.ndarray, sig: np.ndarray, repel: np.ndarray, gain: np.ndarray,
+                       d0: float) -> int:
+        """UAV-UAV repulsion factors between the ``repel`` UAVs closer than ``d0`` (plus
+        their margins) now or at their reference points; returns how many."""
+        pc, kn = self.plan_config, self._k + 1
+        idx = np.flatnonzero(repel)
+        n_uav = 0
+        if idx.size > 1:
+            d_now = np.linalg.norm(now[idx][:, None] - now[idx][None], axis=-1)
+            d_nxt = np.linalg.norm(ref[idx][:, None] - ref[idx][None], axis=-1)
+            marg = pc.margin_sigmas * np.hypot(sig[idx][:, None], sig[idx][None])
+            near = (np.minimum(d_now, d_nxt) - marg) < d0
+            for a, b in zip(*np.nonzero(np.triu(near, 1)), strict=True):
+                qa, qb = int(idx[a]), int(idx[b])
+                kr = pc.k_rep * max(gain[qa], gain[qb])
+                graph.add(uav_repulsion_factor(self._key(qa, kn), self._key(qb, kn), d0, kr,
+                                               float(marg[a, b])))
+                n_uav += 1
+        return n_uav
+
+    def _obstacle_repulsion(self, graph: gtsam.NonlinearFactorGraph, ref: np.ndarray, sig: np.ndarray,
+                            active: np.ndarray, gain: np.ndarray, d0: float,
+                            t_next: float) -> int:
+        """Obstacle repulsion factors of the flying UAVs whose reference point comes within
+        ``d0`` (plus the margin) of an obstacle at ``t_next``; returns how many."""
+        m, pc, kn = self._mission, self.plan_config, self._k + 1
+        assert m is not None
+        circles = m.obstacle_circles(t_next)
+        n_obs = 0
+        fly = np.flatnonzero(active)
+        if circles.shape[0] and fly.size:
+            d = (np.linalg.norm(ref[fly][:, None] - circles[None, :, :2], axis=-1)
+                 - circles[None, :, 2] - pc.margin_sigmas * sig[fly][:, None])
+            for a, o in zip(*np.nonzero(d < d0), strict=True):
+                q = int(fly[a])
+                graph.add(obstacle_repulsion_factor(self._key(q, kn), circles[o], d0,
+                                                    pc.k_rep * gain[q],
+                                                    float(pc.margin_sigmas * sig[q])))
+                n_obs += 1
+        return n_obs
+
     def plan(self, u_ref: np.ndarray, t_next: float, active: np.ndarray | None = None,
              repel: np.ndarray | None = None, gain: np.ndarray | None = None,
              turn: np.ndarray | None = None) -> np.ndarray | None:
@@ -256,7 +323,7 @@ class FactorGraphSmoother:
         gain = np.ones(self._q) if gain is None else np.asarray(gain, dtype=float)
         moving = np.linalg.norm(self._last.vel, axis=1) >= 1.0
         turn = moving if turn is None else np.asarray(turn, bool)
-        k, kn = self._k, self._k + 1
+        kn = self._k + 1
         d0 = pc.d0_scale * m.d0
         if d0 <= m.d_min:
             raise InputError(f"plan safety distance {d0} must exceed d_min ({m.d_min})")
@@ -265,49 +332,9 @@ class FactorGraphSmoother:
         graph = gtsam.NonlinearFactorGraph()
         values = gtsam.Values()
         stamps: dict[int, float] = {}
-        i2, z2 = np.eye(2), np.zeros((2, 2))
-        a_prev = -np.block([[i2, z2], [z2, i2]])
-        a_next = np.block([[i2, -dt * i2], [z2, i2]])
-        sdv = pc.accel * dt
-        kin_cov = np.diag([pc.sigma_kin**2] * 2 + [sdv**2] * 2)
-        att_cov = np.eye(2) * pc.sigma_att**2
-        for q in range(self._q):
-            ka, kb = self._key(q, k), self._key(q, kn)
-            graph.add(linear_factor([ka, kb], [a_prev, a_next], np.zeros(4), kin_cov))
-            graph.add(linear_factor([kb], [_H_POS], ref[q], att_cov))
-            values.insert(kb, np.concatenate([ref[q], u_ref[q]]))
-            stamps[kb] = float(kn)
-            if active[q]:
-                graph.add(speed_limit_factor(kb, m.v_max, pc.speed_sigma))
-                if turn[q]:
-                    graph.add(turn_limit_factor(ka, kb, m.phi_max * dt, pc.turn_sigma))
-        idx = np.flatnonzero(repel)
-        n_uav = 0
-        if idx.size > 1:
-            now = est.pos[idx]
-            nxt = ref[idx]
-            d_now = np.linalg.norm(now[:, None] - now[None], axis=-1)
-            d_nxt = np.linalg.norm(nxt[:, None] - nxt[None], axis=-1)
-            marg = pc.margin_sigmas * np.hypot(sig[idx][:, None], sig[idx][None])
-            near = (np.minimum(d_now, d_nxt) - marg) < d0
-            for a, b in zip(*np.nonzero(np.triu(near, 1)), strict=True):
-                qa, qb = int(idx[a]), int(idx[b])
-                kr = pc.k_rep * max(gain[qa], gain[qb])
-                graph.add(uav_repulsion_factor(self._key(qa, kn), self._key(qb, kn), d0, kr,
-                                               float(marg[a, b])))
-                n_uav += 1
-        circles = m.obstacle_circles(float(t_next))
-        n_obs = 0
-        fly = np.flatnonzero(active)
-        if circles.shape[0] and fly.size:
-            d = (np.linalg.norm(ref[fly][:, None] - circles[None, :, :2], axis=-1)
-                 - circles[None, :, 2] - pc.margin_sigmas * sig[fly][:, None])
-            for a, o in zip(*np.nonzero(d < d0), strict=True):
-                q = int(fly[a])
-                graph.add(obstacle_repulsion_factor(self._key(q, kn), circles[o], d0,
-                                                    pc.k_rep * gain[q],
-                                                    float(pc.margin_sigmas * sig[q])))
-                n_obs += 1
+        self._motion_factors(graph, values, stamps, ref, u_ref, dt, active, turn)
+        n_uav = self._uav_repulsion(graph, est.pos, ref, sig, repel, gain, d0)
+        n_obs = self._obstacle_repulsion(graph, ref, sig, active, gain, d0, float(t_next))
         self.factor_counts = {"uav_repulsion": n_uav, "obstacle_repulsion": n_obs}
         try:
             self._smoother.update(graph, values, stamps)  # type: ignore[arg-type]
