@@ -1,6 +1,6 @@
 """The symbolizer: demonstrations -> mission, route and motion words (paper 3.2).
 
-Fitted once on the demonstrations (:func:`fit_symbolizer`), then applied unchanged
+Fitted once on the demonstrations (:func:`hgm.demo_words.fit_symbolizer`), then applied unchanged
 to unseen missions. Every encoder is vectorised numpy over a leading batch axis.
 
 Mission word (one UAV's subset ``C_q``, the paper's ``W^(mission)_q``):

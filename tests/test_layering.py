@@ -1,4 +1,6 @@
-"""Structure: dependencies flow sim -> model -> inference -> CLI; packaging lists every package."""
+"""Structure: dependencies flow sim -> model -> inference -> CLI; inside inference, planning
+and estimation stand alone; the planner reads the model through its interface; short functions;
+packaging lists every package."""
 
 from __future__ import annotations
 
@@ -65,3 +67,95 @@ def test_every_package_directory_is_installed():
             continue
         found.add(".".join([mapping[top], *rel.parts[1:]]))
     assert found == listed
+
+
+def _subpackage_imports(folder: str) -> list[tuple[str, str]]:
+    """(file, imported hgm.inference.* module) of every file below ``inference/<folder>``."""
+    return [(p.name, n) for p in sorted((ROOT / "inference" / folder).rglob("*.py"))
+            for n in _hgm_imports(p) if n.startswith("hgm.inference.")]
+
+
+def test_planning_imports_neither_control_nor_estimation():
+    """inference/planning decides from the world model alone: it imports no closed loop
+    (control), no estimator, no benchmark and no baseline."""
+    bad = [(f, n) for f, n in _subpackage_imports("planning")
+           if not n.startswith("hgm.inference.planning")]
+    assert not bad, bad
+
+
+def test_estimation_imports_neither_planning_nor_control():
+    """inference/estimation (filters, smoother, sensing) knows nothing of the planner or
+    the closed loops that use it."""
+    bad = [(f, n) for f, n in _subpackage_imports("estimation")
+           if not n.startswith("hgm.inference.estimation")]
+    assert not bad, bad
+
+
+def _attribute_uses(path: Path, name: str) -> list[int]:
+    return [node.lineno for node in ast.walk(ast.parse(path.read_text()))
+            if isinstance(node, ast.Attribute) and node.attr == name]
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "inference").rglob("*.py")), ids=lambda p: p.name)
+def test_inference_reads_the_world_model_through_its_interface(path):
+    """No module of inference/ reaches into the world model's symbolizer or private
+    attributes: what it reads is inference.planning.model_view.PlannerModel."""
+    lines = _attribute_uses(path, "symbolizer")
+    private = [node.lineno for node in ast.walk(ast.parse(path.read_text()))
+               if isinstance(node, ast.Attribute) and node.attr.startswith("_")
+               and not node.attr.startswith("__") and node.attr not in ("_replace", "_asdict")
+               and not (isinstance(node.value, ast.Name) and node.value.id in ("self", "cls"))]
+    assert not lines and not private, f"{path.name}: symbolizer at {lines}, private at {private}"
+
+
+def _id_calls(path: Path) -> list[int]:
+    return [node.lineno for node in ast.walk(ast.parse(path.read_text()))
+            if isinstance(node, ast.Call) and isinstance(node.func, ast.Name)
+            and node.func.id == "id"]
+
+
+def test_no_caches_keyed_on_object_ids():
+    """No code in hgm/, sim/ or inference/ keys anything on id() (a cache keyed on an
+    object's id outlives the object and can answer for another one)."""
+    bad = {f"{p.relative_to(ROOT)}:{line}" for d in ("hgm", "sim", "inference")
+           for p in (ROOT / d).rglob("*.py") for line in _id_calls(p)}
+    assert not bad, sorted(bad)
+
+
+#: Longest function allowed (lines, decorators excluded) outside numba kernels.
+MAX_FUNCTION_LINES = 80
+#: Functions still over the limit, in files other work owns. This list must only
+#: shrink: remove an entry when its function is split; never add one.
+LONG_FUNCTIONS_ALLOWED = {
+    "sim/demos.py:generate_demos",
+    "sim/demos.py:check_demos",
+    "sim/mission.py:random_mission",
+    "sim/mission.py:_validate",
+    "sim/motion.py:fly",
+}
+
+
+def _long_functions() -> dict[str, int]:
+    out = {}
+    for d in ("hgm", "sim", "inference"):
+        for p in sorted((ROOT / d).rglob("*.py")):
+            for node in ast.walk(ast.parse(p.read_text())):
+                if not isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                    continue
+                if any("jit" in ast.unparse(dec) for dec in node.decorator_list):
+                    continue  # numba kernels: one loop nest, kept whole for the compiler
+                n = node.end_lineno - node.lineno + 1  # type: ignore[operator]
+                if n > MAX_FUNCTION_LINES:
+                    out[f"{p.relative_to(ROOT)}:{node.name}"] = n
+    return out
+
+
+def test_no_function_over_80_lines():
+    """Outside numba kernels no function of hgm/, sim/ or inference/ is longer than 80
+    lines, apart from the listed ones (which must shrink, and an entry goes once its
+    function is short: the list names no function that no longer needs it)."""
+    long = _long_functions()
+    assert set(long) <= LONG_FUNCTIONS_ALLOWED, {k: v for k, v in long.items()
+                                                 if k not in LONG_FUNCTIONS_ALLOWED}
+    stale = LONG_FUNCTIONS_ALLOWED - set(long)
+    assert not stale, f"split already, remove from LONG_FUNCTIONS_ALLOWED: {sorted(stale)}"

@@ -15,7 +15,7 @@ attraction toward the reference point of the chosen motion word (``U_att``), the
 paper's repulsion factors (eq. 3) to the other UAVs' next states and to static and
 dynamic obstacles at the next time, only for pairs inside ``d0`` (gating), and soft
 speed and heading-rate limits (eq. 2). Solving it gives a corrected velocity command
-for the whole swarm at once. At the next :meth:`update` the temporary factors are
+for the whole swarm at once. At the next :meth:`FactorGraphSmoother.update` the temporary factors are
 removed and replaced by the motion prior of the command actually applied.
 
 Numerical failures inside GTSAM (``RuntimeError``, e.g. an indeterminate system) are
@@ -166,7 +166,7 @@ class FactorGraphSmoother:
 
     @property
     def estimate(self) -> Estimate:
-        """The last estimate returned by :meth:`update`."""
+        """The last estimate returned by :meth:`FactorGraphSmoother.update`."""
         return self._last
 
     # --------------------------------------------------------------------- correction

@@ -23,8 +23,8 @@ from __future__ import annotations
 import numpy as np
 
 from hgm.errors import InputError
+from hgm.inference.planning.choice import Choice, make_choice
 from hgm.inference.planning.model_view import PlannerModel
-from hgm.inference.planning.ordering import Choice, make_choice
 from hgm.inference.planning.scoring import LevelScore, LevelTables, Weights, preference
 from hgm.letters import MissionGeometry
 from hgm.sim.mission import Mission

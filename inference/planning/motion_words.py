@@ -20,8 +20,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from hgm.inference.planning.choice import Choice
 from hgm.inference.planning.model_view import PlannerModel
-from hgm.inference.planning.ordering import Choice
 from hgm.inference.planning.scoring import LevelScore, LevelTables, Weights
 
 #: Letters per motion word (segments of the leg ahead that one decision covers).

@@ -25,7 +25,7 @@
 5. **Total (eq. 11).** ``A_total = A_msn + A_rte + A_mot``, reported with its risk /
    information split and the preference beside it.
 
-Each level's :class:`~hgm.inference.planning.ordering.Choice` keeps the scores of its
+Each level's :class:`~hgm.inference.planning.choice.Choice` keeps the scores of its
 alternatives; ``timing`` holds the seconds spent per level.
 """
 
@@ -38,10 +38,11 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from hgm.errors import InputError
+from hgm.inference.planning.choice import Choice
 from hgm.inference.planning.division import choose_division, mission_score, propose_divisions
 from hgm.inference.planning.model_view import PlannerModel
 from hgm.inference.planning.motion_words import choose_motion_words, is_repulsive
-from hgm.inference.planning.ordering import Choice, choose_orders, route_score, tour_lengths
+from hgm.inference.planning.ordering import choose_orders, route_score, tour_lengths
 from hgm.inference.planning.route_kernel import build_orders
 from hgm.inference.planning.scoring import LevelTables, Weights, level_tables, preference
 from hgm.letters import MissionGeometry

@@ -2,7 +2,7 @@
 
 A solution is held as three arrays: ``R`` (Q, N) int64, route ``q`` being the node
 ids ``R[q, :cnt[q]]`` (node 0 is the depot, target ``i`` is node ``i + 1``, as in
-:meth:`Mission.distance_matrix`), ``cnt`` (Q,) and the closed tour lengths ``L`` (Q,).
+:meth:`hgm.sim.mission.Mission.distance_matrix`), ``cnt`` (Q,) and the closed tour lengths ``L`` (Q,).
 
 The objective is ``wa * max(L) + wb * sum(L)`` (``wa = 1, wb = 0``: makespan, the
 last UAV back at the depot; ``wa = 0, wb = 1``: total distance), compared
