@@ -268,7 +268,7 @@ class Symbolizer:
                           st.heading[:, None, 0] * d[..., 0] + st.heading[:, None, 1] * d[..., 1])
         cur_r = np.sqrt(((st.pos - g.depot[0]) ** 2).sum(-1))
         out = g.radius[0][None] > cur_r[:, None] + 1e-9
-        sym = _route_symbol(rank, np.digitize(turn, c.turn_edges), out, c)
+        sym = route_symbol(rank, np.digitize(turn, c.turn_edges), out, c.rank_bins, c.n_turn)
         return np.where(st.remaining, sym, -1).astype(np.int32)
 
     def route_context_of(self, st: RouteState) -> np.ndarray:
@@ -382,10 +382,12 @@ def start_heading(depot: np.ndarray, targets: np.ndarray, member: np.ndarray) ->
     return np.where(n > 1e-9, d / np.maximum(n, 1e-12), np.array([1.0, 0.0]))
 
 
-def _route_symbol(rank: np.ndarray, turn_bin: np.ndarray, out: np.ndarray,
-                  c: SymbolizerConfig) -> np.ndarray:
-    r = np.minimum(rank, c.rank_bins - 1)
-    return (r * c.n_turn + turn_bin) * 2 + out.astype(int)
+def route_symbol(rank: np.ndarray, turn_bin: np.ndarray, out: np.ndarray, rank_bins: int,
+                 n_turn: int) -> np.ndarray:
+    """Route transition symbol of a city: ``(min(rank, rank_bins - 1) * n_turn + turn_bin)
+    * 2 + outward`` (the numba route kernel of the planner computes the same, tested)."""
+    r = np.minimum(rank, rank_bins - 1)
+    return (r * n_turn + turn_bin) * 2 + out.astype(int)
 
 
 def route_symbols(depot: np.ndarray, targets: np.ndarray, orders: np.ndarray,
@@ -424,9 +426,7 @@ def route_symbols(depot: np.ndarray, targets: np.ndarray, orders: np.ndarray,
     chosen = np.sqrt((d**2).sum(-1))
     rank = (remaining & (dist < chosen[..., None] - 1e-9)).sum(-1)
     n_rem = remaining.sum(-1)
-    cfg_turn = np.digitize(turn, turn_edges)
-    n_turn = len(turn_edges) + 1
-    sym = (np.minimum(rank, rank_bins - 1) * n_turn + cfg_turn) * 2 + out.astype(int)
+    sym = route_symbol(rank, np.digitize(turn, turn_edges), out, rank_bins, len(turn_edges) + 1)
     return np.where(ok, sym, -1), np.where(ok, n_rem, 0)
 
 

@@ -18,7 +18,7 @@ from hgm.errors import InputError
 from hgm.inference.estimation.estimator import (
     Estimate,
     EstimatorConfig,
-    check_positions,
+    check_update,
     prior_estimate,
     start_mean,
     transition,
@@ -45,8 +45,7 @@ class KalmanFilter:
         """Predict to ``t`` (with the command if given) and correct with ``meas``."""
         if self._est is None:
             raise InputError("filter.update called before init")
-        z = check_positions(meas, self._q, "measurements", allow_nan=True)
-        u = None if command is None else check_positions(command, self._q, "command")
+        z, u = check_update(meas, command, self._q)
         est = self._est
         dt = float(t) - est.t
         if not dt > 0:

@@ -141,6 +141,14 @@ def check_positions(x: np.ndarray, q: int, name: str, allow_nan: bool = False) -
     return a
 
 
+def check_update(meas: np.ndarray, command: np.ndarray | None, q: int
+                 ) -> tuple[np.ndarray, np.ndarray | None]:
+    """An estimator update's measurements (q, 2), NaN rows for dropouts, and optional
+    command (q, 2), checked (:func:`check_positions`)."""
+    z = check_positions(meas, q, "measurements", allow_nan=True)
+    return z, None if command is None else check_positions(command, q, "command")
+
+
 def check_start(mission: Mission, pos0: np.ndarray) -> np.ndarray:
     """Validate estimator start positions: shape, finite, inside the area, and not
     inside a static obstacle or a dynamic obstacle at the start."""

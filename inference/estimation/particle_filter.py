@@ -16,7 +16,7 @@ from hgm.errors import InputError
 from hgm.inference.estimation.estimator import (
     Estimate,
     EstimatorConfig,
-    check_positions,
+    check_update,
     start_mean,
     transition,
 )
@@ -60,8 +60,7 @@ class ParticleFilter:
         """Propagate to ``t``, weight by ``meas`` and resample where needed."""
         if self._x is None:
             raise InputError("filter.update called before init")
-        z = check_positions(meas, self._q, "measurements", allow_nan=True)
-        u = None if command is None else check_positions(command, self._q, "command")
+        z, u = check_update(meas, command, self._q)
         dt = float(t) - self._t
         if not dt > 0:
             raise InputError(f"update time {t} must be after the previous one ({self._t})")

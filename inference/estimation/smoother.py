@@ -38,6 +38,7 @@ from hgm.inference.estimation.estimator import (
     Estimate,
     EstimatorConfig,
     check_positions,
+    check_update,
     cv_predict,
     prior_estimate,
     start_mean,
@@ -175,8 +176,7 @@ class FactorGraphSmoother:
         """Correction step (module docstring); returns the filtered estimate at ``t``."""
         if self._mission is None:
             raise InputError("smoother.update called before init")
-        z = check_positions(meas, self._q, "measurements", allow_nan=True)
-        u = None if command is None else check_positions(command, self._q, "command")
+        z, u = check_update(meas, command, self._q)
         t = float(t)
         prev = self._last
         dt = t - prev.t
