@@ -267,7 +267,7 @@ def _start(scn: Scenario, wm: PlannerModel, planner: PlannerConfig, config: SimC
     tabs = tables_for(wm, w.eps)
     mission = scn.mission
     q = mission.uavs
-    p0 = plan(mission, wm, planner, tabs)
+    p0 = plan(mission, wm, planner)  # (mission, wm, config): experiments patch this call
     routes = [list(r) for r in p0.routes]
     g = wm.geometry(mission)
     pos = np.repeat(mission.depot[None], q, 0).astype(float)
