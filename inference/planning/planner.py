@@ -25,7 +25,7 @@
 5. **Total (eq. 11).** ``A_total = A_msn + A_rte + A_mot``, reported with its risk /
    information split and the preference beside it.
 
-Each level's :class:`~hgm.inference.planning.ordering.Choice` keeps the scores of its
+Each level's :class:`~hgm.inference.planning.choice.Choice` keeps the scores of its
 alternatives; ``timing`` holds the seconds spent per level.
 """
 
@@ -33,19 +33,23 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from hgm.errors import InputError
+from hgm.inference.planning.choice import Choice
 from hgm.inference.planning.division import choose_division, mission_score, propose_divisions
+from hgm.inference.planning.model_view import PlannerModel
 from hgm.inference.planning.motion_words import choose_motion_words, is_repulsive
-from hgm.inference.planning.ordering import Choice, choose_orders, pad_routes, route_score, tour_lengths
+from hgm.inference.planning.ordering import choose_orders, route_score, tour_lengths
 from hgm.inference.planning.route_kernel import build_orders
 from hgm.inference.planning.scoring import LevelTables, Weights, level_tables, preference
+from hgm.letters import MissionGeometry
 from hgm.sim.expert.garf import GARFConfig, improve_plans
-
-LEVELS = ("mission", "route", "motion")
+from hgm.sim.mission import Mission
+from hgm.sim.routes import assignment_from_routes, pad_routes
+from hgm.world_model import LEVELS
 
 
 @dataclass(frozen=True)
@@ -121,25 +125,19 @@ class Plan:
         }
 
 
-_TABLES: dict[tuple[int, float], dict[str, LevelTables]] = {}
+def tables_for(wm: PlannerModel, eps: float) -> dict[str, LevelTables]:
+    """Closed-form per-event tables of every level (about 2 ms for a fitted model; a
+    caller that plans many times builds them once and passes them to :func:`plan`)."""
+    return {lvl: level_tables(np.asarray(wm.levels[lvl].concentration, float), eps)
+            for lvl in LEVELS}
 
 
-def tables_for(wm: Any, eps: float) -> dict[str, LevelTables]:
-    """Closed-form per-event tables of every level (cached per model object)."""
-    key = (id(wm), float(eps))
-    if key not in _TABLES:
-        _TABLES[key] = {lvl: level_tables(np.asarray(wm.levels[lvl].concentration, float), eps)
-                        for lvl in LEVELS}
-        _TABLES[key]["_model"] = wm  # type: ignore[assignment]  # keep id() valid
-    return _TABLES[key]
-
-
-def mission_scale(mission: Any) -> float:
+def mission_scale(mission: Mission) -> float:
     """Length scale of a mission: twice the mean depot-target distance."""
     return float(2 * np.linalg.norm(mission.targets - mission.depot, axis=1).mean()) or 1.0
 
 
-def model_geometry(mission: Any, wm: Any) -> tuple[Any, dict[str, Any]]:
+def model_geometry(mission: Mission, wm: PlannerModel) -> tuple[Any, dict[str, Any]]:
     """The mission's geometry with a mission context the model has, and a note.
 
     A mission with more UAVs than the model's largest ``q`` context is mapped to the
@@ -171,7 +169,7 @@ def model_geometry(mission: Any, wm: Any) -> tuple[Any, dict[str, Any]]:
     return g, note
 
 
-def check_fits(mission: Any, wm: Any, allow_unseen: bool = True) -> None:
+def check_fits(mission: Mission, wm: PlannerModel, allow_unseen: bool = True) -> None:
     """InputError when the mission cannot be encoded (no target or no UAV) or, unless
     ``allow_unseen``, its mission context ``D`` (Q, N/Q, spread), after the mapping of
     :func:`model_geometry`, has no example in the demonstrations."""
@@ -187,7 +185,7 @@ def check_fits(mission: Any, wm: Any, allow_unseen: bool = True) -> None:
                 f"pass --allow-unseen to plan with the prior alone")
 
 
-def plan_straight_threat(mission: Any, routes: list[list[int]], radius: float | tuple[float, ...],
+def plan_straight_threat(mission: Mission, routes: list[list[int]], radius: float | tuple[float, ...],
                          dt: float = 1.0) -> list[np.ndarray] | list[list[np.ndarray]]:
     """Per UAV, per leg (targets then the return): 1.0 when another UAV (flying its
     straight legs at v_max) or an obstacle comes within ``radius`` during the leg.
@@ -225,20 +223,61 @@ def plan_straight_threat(mission: Any, routes: list[list[int]], radius: float | 
     return outs if isinstance(radius, tuple) else outs[0]
 
 
-def plan(mission: Any, wm: Any, config: PlannerConfig | None = None) -> Plan:
-    """Plan ``mission`` with world model ``wm`` (module docstring)."""
+class _Setting(NamedTuple):
+    """What every level of one :func:`plan` call reads."""
+
+    mission: Mission
+    wm: PlannerModel
+    g: MissionGeometry
+    tabs: dict[str, LevelTables]
+    w: Weights
+    scale: float
+
+
+def plan(mission: Mission, wm: PlannerModel, config: PlannerConfig | None = None,
+         tables: dict[str, LevelTables] | None = None) -> Plan:
+    """Plan ``mission`` with world model ``wm`` (module docstring); ``tables``: the
+    model's :func:`tables_for` at ``config.weights.eps`` when the caller has them."""
     config = config or PlannerConfig()
     check_fits(mission, wm)
     w = config.weights
     rng = np.random.default_rng(config.seed)
     timing: dict[str, float] = {}
     t0 = time.perf_counter()
-    tabs = tables_for(wm, w.eps)
+    tabs = tables if tables is not None else tables_for(wm, w.eps)
     g, context_note = model_geometry(mission, wm)
+    st = _Setting(mission, wm, g, tabs, w, mission_scale(mission))
+    division, orders = _mission_level(st, config.proposals, rng)
+    timing["mission"] = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    routes, refined = _refine(st, config, division, orders)
+    timing["refine"] = time.perf_counter() - t1
+    # ---- route level (eq. 7) per UAV
+    t2 = time.perf_counter()
+    order_choices = choose_orders(wm, g, mission, routes, tables=tabs["route"], weights=w,
+                                  scale=st.scale, n_samples=config.order_samples, rng=rng)
+    routes = [[int(x) for x in c.chosen] for c in order_choices]
+    timing["route"] = time.perf_counter() - t2
+    t3 = time.perf_counter()
+    motion_choices: list[list[Choice]] = []
+    a_mot = np.zeros(3)
+    if config.motion:
+        motion_choices, a_mot = _motion_level(st, routes)
+    timing["motion"] = time.perf_counter() - t3
+    timing["total"] = time.perf_counter() - t0
+    scores = _final_scores(st, routes, a_mot)
+    n_rep = sum(is_repulsive(wm, c.chosen) for legs in motion_choices for c in legs)
+    info = {"refined": refined, "repulsive_legs": int(n_rep), **context_note}
+    return Plan(routes, division, order_choices, motion_choices, scores, timing, info)
+
+
+def _mission_level(st: _Setting, proposals: int, rng: np.random.Generator
+                   ) -> tuple[Choice, np.ndarray]:
+    """Eq. 5: ``proposals`` divisions from the operator, each UAV's greedy order, scored
+    by ``preference + beta * (A_msn + A_rte)``; the choice and the orders (B * Q, L)."""
+    mission, wm, g, tabs, w, scale = st
     q, n = mission.uavs, mission.n_targets
-    scale = mission_scale(mission)
-    # ---- mission level (eq. 5): proposals from the operator, greedy orders, scores
-    assign = propose_divisions(wm, g, mission, config.proposals, rng)
+    assign = propose_divisions(wm, g, mission, proposals, rng)
     members = (assign[:, None, :] == np.arange(q)[None, :, None]).reshape(-1, n)
     orders, octx, osym = build_orders(wm, g, members, tables=tabs["route"], weights=w,
                                       scale=scale)
@@ -247,82 +286,86 @@ def plan(mission: Any, wm: Any, config: PlannerConfig | None = None) -> Plan:
     pref = preference(lengths, scale, w)
     division = choose_division(wm, g, assign, pref + w.beta * a_rte, tables=tabs["mission"],
                                weights=w)
-    timing["mission"] = time.perf_counter() - t0
-    # ---- refinement: the expert's variation on the model's best proposals
-    t1 = time.perf_counter()
-    refined: dict[str, Any] = {}
-    if config.refine and (w.time > 0 or w.distance > 0):
-        top = np.argsort(division.total, kind="stable")[: config.refine_top]
-        starts = [[[int(c) for c in row if c >= 0] for row in orders[b * q:(b + 1) * q]]
-                  for b in top]
-        # the expert's objective that matches the preference: completion time (total
-        # distance breaking ties) unless only the distance is preferred
-        objective = "makespan" if w.time > 0 else "total"
-        gcfg = GARFConfig(objective=objective, population=len(starts), offspring=config.offspring,
-                          generations=config.generations,
-                          restart_generations=config.generations + 1, elite=1)
-        population = improve_plans(mission, starts, gcfg, seed=config.seed)
-        # the expert's fitness (completion time + repulsion penalty) first; among plans
-        # equal on it, eq. 11's score (the world model's abnormality) decides
-        fit = np.array([f for _, f in population])
-        tied = np.flatnonzero(fit <= fit.min() + 1e-6 * max(abs(fit.min()), 1.0))
-        totals = [_plan_total(wm, g, mission, population[i][0], tabs, w, scale) for i in tied]
-        k = int(tied[int(np.argmin(totals))])
-        routes = population[k][0]
-        refined = {"starts": [int(b) for b in top],
-                   "start_totals": [float(division.total[b]) for b in top],
-                   "population_fitness": [float(f) for f in fit], "tied": len(tied),
-                   "chosen": k, "chosen_total": float(min(totals))}
-    else:  # no refinement (or no outcome preference to refine on): the best proposal
-        # as the world model built it and eq. 5 chose it
+    return division, orders
+
+
+def _refine(st: _Setting, config: PlannerConfig, division: Choice, orders: np.ndarray
+            ) -> tuple[list[list[int]], dict[str, Any]]:
+    """The expert's variation on the model's best proposals (module docstring, step 2):
+    the routes kept and what the refinement did (empty when it did not run)."""
+    mission, wm, g, tabs, w, scale = st
+    q = mission.uavs
+    if not (config.refine and (w.time > 0 or w.distance > 0)):
+        # no refinement (or no outcome preference to refine on): the best proposal as
+        # the world model built it and eq. 5 chose it
         b = int(division.index)
-        routes = [[int(c) for c in row if c >= 0] for row in orders[b * q:(b + 1) * q]]
-    timing["refine"] = time.perf_counter() - t1
-    # ---- route level (eq. 7) per UAV
-    t2 = time.perf_counter()
-    order_choices = choose_orders(wm, g, mission, routes, tables=tabs["route"], weights=w,
-                                  scale=scale, n_samples=config.order_samples, rng=rng)
-    routes = [[int(x) for x in c.chosen] for c in order_choices]
-    timing["route"] = time.perf_counter() - t2
-    # ---- motion level (eq. 9)
-    t3 = time.perf_counter()
-    motion_choices: list[list[Choice]] = []
-    a_mot = np.zeros(3)
-    if config.motion:
-        threat, conflict = plan_straight_threat(
-            mission, routes, (wm.symbolizer.config.threat_radius * mission.d0, mission.d0))
-        _, sym, _ = wm.route_events(g, pad_routes(routes))
-        k_rte = wm.symbolizer.config.k_route
-        leg_sym: list[int] = []
-        p_thr: list[float] = []
-        p_col: list[float] = []
-        leg_t: list[float] = []
-        owner: list[int] = []
-        for u, r in enumerate(routes):
-            if not r:
-                continue
-            pts = np.vstack([mission.depot, mission.targets[r], mission.depot])
-            leg_t.extend(np.linalg.norm(np.diff(pts, axis=0), axis=1) / mission.v_max)
-            leg_sym.extend([int(x) for x in sym[u, : len(r)]] + [k_rte])
-            p_thr.extend(threat[u])
-            p_col.extend(conflict[u])
-            owner.extend([u] * (len(r) + 1))
-        chosen = choose_motion_words(wm, np.asarray(leg_sym), np.asarray(p_thr),
-                                     tables=tabs["motion"], weights=w,
-                                     leg_time=np.asarray(leg_t), time_scale=scale / mission.v_max,
-                                     p_collision=np.asarray(p_col))
-        motion_choices = [[] for _ in range(q)]
-        for u, c in zip(owner, chosen, strict=True):
-            motion_choices[u].append(c)
-            i = c.index
-            a_mot += [c.risk[i], c.info[i], c.abnormality[i]]
-    timing["motion"] = time.perf_counter() - t3
-    timing["total"] = time.perf_counter() - t0
-    # ---- eq. 11
-    assignment = np.full(n, -1, dtype=np.int64)
+        return [[int(c) for c in row if c >= 0] for row in orders[b * q:(b + 1) * q]], {}
+    top = np.argsort(division.total, kind="stable")[: config.refine_top]
+    starts = [[[int(c) for c in row if c >= 0] for row in orders[b * q:(b + 1) * q]]
+              for b in top]
+    # the expert's objective that matches the preference: completion time (total
+    # distance breaking ties) unless only the distance is preferred
+    objective = "makespan" if w.time > 0 else "total"
+    gcfg = GARFConfig(objective=objective, population=len(starts), offspring=config.offspring,
+                      generations=config.generations,
+                      restart_generations=config.generations + 1, elite=1)
+    population = improve_plans(mission, starts, gcfg, seed=config.seed)
+    # the expert's fitness (completion time + repulsion penalty) first; among plans
+    # equal on it, eq. 11's score (the world model's abnormality) decides
+    fit = np.array([f for _, f in population])
+    tied = np.flatnonzero(fit <= fit.min() + 1e-6 * max(abs(fit.min()), 1.0))
+    totals = [_plan_total(wm, g, mission, population[i][0], tabs, w, scale) for i in tied]
+    k = int(tied[int(np.argmin(totals))])
+    refined = {"starts": [int(b) for b in top],
+               "start_totals": [float(division.total[b]) for b in top],
+               "population_fitness": [float(f) for f in fit], "tied": len(tied),
+               "chosen": k, "chosen_total": float(min(totals))}
+    return population[k][0], refined
+
+
+def _motion_level(st: _Setting, routes: list[list[int]]
+                  ) -> tuple[list[list[Choice]], np.ndarray]:
+    """Eq. 9 on every leg (targets then the return), the threat predicted from the
+    planned straight legs; per-UAV choices and the summed (risk, info, abnormality)."""
+    mission, wm, g, tabs, w, scale = st
+    threat, conflict = plan_straight_threat(
+        mission, routes, (wm.config.threat_radius * mission.d0, mission.d0))
+    _, sym, _ = wm.route_events(g, pad_routes(routes))
+    k_rte = wm.config.k_route
+    leg_sym: list[int] = []
+    p_thr: list[float] = []
+    p_col: list[float] = []
+    leg_t: list[float] = []
+    owner: list[int] = []
     for u, r in enumerate(routes):
-        assignment[r] = u
-    ms = mission_score(wm, g, assignment[None], tabs["mission"], w.lam)
+        if not r:
+            continue
+        pts = np.vstack([mission.depot, mission.targets[r], mission.depot])
+        leg_t.extend(np.linalg.norm(np.diff(pts, axis=0), axis=1) / mission.v_max)
+        leg_sym.extend([int(x) for x in sym[u, : len(r)]] + [k_rte])
+        p_thr.extend(threat[u])
+        p_col.extend(conflict[u])
+        owner.extend([u] * (len(r) + 1))
+    chosen = choose_motion_words(wm, np.asarray(leg_sym), np.asarray(p_thr),
+                                 tables=tabs["motion"], weights=w,
+                                 leg_time=np.asarray(leg_t), time_scale=scale / mission.v_max,
+                                 p_collision=np.asarray(p_col))
+    motion_choices: list[list[Choice]] = [[] for _ in range(mission.uavs)]
+    a_mot = np.zeros(3)
+    for u, c in zip(owner, chosen, strict=True):
+        motion_choices[u].append(c)
+        i = c.index
+        a_mot += [c.risk[i], c.info[i], c.abnormality[i]]
+    return motion_choices, a_mot
+
+
+def _final_scores(st: _Setting, routes: list[list[int]], a_mot: np.ndarray
+                  ) -> dict[str, dict[str, float]]:
+    """Eq. 11: every level's risk / information / abnormality of the final plan, their
+    total and the preference beside it."""
+    mission, wm, g, tabs, w, scale = st
+    ms = mission_score(wm, g, assignment_from_routes(routes, mission.n_targets)[None],
+                       tabs["mission"], w.lam)
     rs = route_score(wm, g, pad_routes(routes), tabs["route"], w.lam)
     final_len = tour_lengths(mission.targets, mission.depot, pad_routes(routes))
     pref_final = float(preference(final_len[None], scale, w)[0])
@@ -337,20 +380,15 @@ def plan(mission: Any, wm: Any, config: PlannerConfig | None = None) -> Plan:
     scores["total"] = {"abnormality": a_total, "preference": pref_final,
                        "score": pref_final + w.beta * a_total,
                        "lambda": w.lam, "beta": w.beta}
-    n_rep = sum(is_repulsive(wm, c.chosen) for legs in motion_choices for c in legs)
-    info = {"refined": refined, "repulsive_legs": int(n_rep), **context_note}
-    return Plan(routes, division, order_choices, motion_choices, scores, timing, info)
+    return scores
 
 
-def _plan_total(wm: Any, g: Any, mission: Any, routes: list[list[int]],
+def _plan_total(wm: PlannerModel, g: MissionGeometry, mission: Mission, routes: list[list[int]],
                 tabs: dict[str, LevelTables], w: Weights, scale: float) -> float:
     """Exact ``preference + beta * (A_msn + A_rte)`` of a complete plan (eq. 11 without
     the motion level); the preference's clearance term is the shortfall of the
     straight-leg separation below ``d_min`` (:func:`clearance_shortfall`)."""
-    n = mission.n_targets
-    assignment = np.full(n, -1, dtype=np.int64)
-    for u, r in enumerate(routes):
-        assignment[r] = u
+    assignment = assignment_from_routes(routes, mission.n_targets)
     a = mission_score(wm, g, assignment[None], tabs["mission"], w.lam).abnormality[0]
     padded = pad_routes(routes)
     a += route_score(wm, g, padded, tabs["route"], w.lam).abnormality.sum()
@@ -359,7 +397,7 @@ def _plan_total(wm: Any, g: Any, mission: Any, routes: list[list[int]],
     return float(preference(lengths[None], scale, w, short)[0] + w.beta * a)
 
 
-def clearance_shortfall(mission: Any, routes: list[list[int]]) -> float:
+def clearance_shortfall(mission: Mission, routes: list[list[int]]) -> float:
     """Metres by which the closest approach of two UAVs flying their straight legs at
     ``v_max`` falls below ``d_min`` (0 when it does not; near the depot, inside
     ``d0``, separations do not count, as in GA-RF's repulsion penalty)."""
