@@ -19,6 +19,7 @@ ranges (:data:`RANGES`, :data:`MAX_COORDINATE`, :data:`MAX_TIME`,
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -63,6 +64,10 @@ RANGES: dict[str, tuple[float, float, str]] = {
 MAX_TARGETS = 10_000
 MAX_UAVS = 1_000
 MAX_OBSTACLES = 1_000
+#: Most worker processes any command starts: 4 per core, at least 64.
+MAX_WORKERS = max(64, 4 * (os.cpu_count() or 1))
+#: Most timed events of a scenario.
+MAX_EVENTS = 100_000
 #: Largest random seed anywhere in hgm (seeds are stored as signed 64-bit integers).
 MAX_SEED = 2**63 - 1
 #: Largest ``|x|``, ``|y|`` (m) of an obstacle centre or a dynamic obstacle's waypoint
@@ -385,6 +390,7 @@ def mission_from_dict(data: Any, source: str = "mission") -> Mission:
     uavs = data["uavs"]
     if not isinstance(uavs, int) or isinstance(uavs, bool):
         raise InputError(f"mission field 'uavs' must be an integer, got {uavs!r}")
+    _check_counts(data, source)
     name = data.get("name", None)
     if name is not None and not isinstance(name, str):
         raise InputError("mission field 'name' must be a string")
@@ -405,6 +411,17 @@ def mission_from_dict(data: Any, source: str = "mission") -> Mission:
     kwargs["static_obstacles"] = _static(data.get("static_obstacles", []))
     kwargs["dynamic_obstacles"] = _dynamic(data.get("dynamic_obstacles", []))
     return Mission(**kwargs)
+
+
+def _check_counts(data: dict[str, Any], source: str) -> None:
+    """Refuse more UAVs, targets or obstacles than hgm supports, before any array is built."""
+    for key, most in (("uavs", MAX_UAVS), ("targets", MAX_TARGETS),
+                      ("static_obstacles", MAX_OBSTACLES), ("dynamic_obstacles", MAX_OBSTACLES)):
+        v = data.get(key)
+        n = v if isinstance(v, int) else len(v) if isinstance(v, list | tuple) else 0
+        if n > most:
+            raise InputError(f"{source} has {n} {key.replace('_', ' ')}; at most {most} "
+                             f"are supported")
 
 
 def load_mission(path: str | Path, what: str = "mission file") -> Mission:

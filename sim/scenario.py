@@ -41,7 +41,6 @@ earlier), a UAV lost twice or all UAVs lost are rejected with a one-line
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -49,7 +48,9 @@ from typing import Any
 import numpy as np
 
 from hgm.errors import InputError
+from hgm.fileio import load_structured
 from hgm.sim.mission import (
+    MAX_EVENTS,
     MAX_OBSTACLES,
     MAX_SEED,
     MAX_TARGETS,
@@ -250,6 +251,8 @@ def scenario_from_dict(data: Any, base: Path | str = ".") -> Scenario:
     raw = data.get("events", [])
     if not isinstance(raw, list):
         raise InputError("scenario 'events' must be an array of tables ([[events]])")
+    if len(raw) > MAX_EVENTS:
+        raise InputError(f"scenario has {len(raw)} events; at most {MAX_EVENTS} are supported")
     events = []
     for i, e in enumerate(raw):
         if not isinstance(e, dict):
@@ -293,14 +296,5 @@ def scenario_from_dict(data: Any, base: Path | str = ".") -> Scenario:
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario TOML file (one-line errors)."""
     p = Path(path)
-    try:
-        text = p.read_text()
-    except FileNotFoundError:
-        raise InputError(f"scenario file {p} not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"cannot read scenario file {p}: {exc}") from None
-    try:
-        data = tomllib.loads(text)
-    except ValueError as exc:  # TOMLDecodeError, or an integer of more than 4300 digits
-        raise InputError(f"scenario file {p} is not valid TOML ({exc})") from None
+    data = load_structured(p, "scenario file", "TOML")
     return scenario_from_dict(data, p.parent)

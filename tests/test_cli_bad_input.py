@@ -327,21 +327,32 @@ def test_outputs_that_are_not_regular_files_or_not_file_names(tmp_path: Path,
     assert stat.S_ISFIFO(fifo.stat().st_mode)
 
 
-def test_new_output_dir_is_removed_when_the_run_does_not_complete(tmp_path: Path) -> None:
-    """An output directory the run created goes again on a failure or an interrupt's
-    cleanup (remove_pending); an existing one stays."""
+def test_new_output_dir_is_staged_and_swapped_in_whole(tmp_path: Path) -> None:
+    """An output directory is built beside the target: a failure or an interrupt's cleanup
+    (remove_pending) leaves the target as it was (missing, or with its old files); success
+    replaces the command's own old outputs and keeps the user's other files."""
     from hgm.fileio import _PENDING_DIRS, new_output_dir, remove_pending
 
-    with pytest.raises(RuntimeError), new_output_dir(tmp_path / "a") as out:
-        (out / "half.csv").write_text("x")
+    with pytest.raises(RuntimeError), new_output_dir(tmp_path / "a") as stage:
+        (stage / "half.csv").write_text("x")
         raise RuntimeError("stopped")
-    assert not (tmp_path / "a").exists()
-    with new_output_dir(tmp_path / "b") as out:  # what the interrupt handler sees
-        (out / "half.csv").write_text("x")
-        assert out in _PENDING_DIRS
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+    with pytest.raises(SystemExit), new_output_dir(tmp_path / "b") as stage:
+        (stage / "half.csv").write_text("x")
+        assert stage in _PENDING_DIRS  # what the interrupt handler sees
         remove_pending()
-    assert not (tmp_path / "b").exists()
-    (tmp_path / "c").mkdir()
-    with pytest.raises(RuntimeError), new_output_dir(tmp_path / "c"):
+        raise SystemExit(130)
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+    c = tmp_path / "c"
+    c.mkdir()
+    for name, text in (("keep.txt", "mine"), ("operator_old.png", "old model"), ("m.csv", "old")):
+        (c / name).write_text(text)
+    with pytest.raises(RuntimeError), new_output_dir(c, owned=["m.csv", "operator_*.png"]) as st:
+        (st / "m.csv").write_text("new")
         raise RuntimeError("stopped")
-    assert (tmp_path / "c").is_dir()
+    assert {p.name: p.read_text() for p in c.iterdir()} == {
+        "keep.txt": "mine", "operator_old.png": "old model", "m.csv": "old"}
+    with new_output_dir(c, owned=["m.csv", "operator_*.png"]) as st:
+        (st / "m.csv").write_text("new")
+    assert {p.name: p.read_text() for p in c.iterdir()} == {"keep.txt": "mine", "m.csv": "new"}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c"]

@@ -18,7 +18,7 @@ import os
 import signal
 import sys
 import threading
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from types import FrameType
 
 from hgm import __version__
@@ -49,20 +49,27 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``hgm`` console script."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if args.command is None:
-        parser.print_help()
-        return 2
-    previous = _install_interrupt_handler(_interrupt_note(args.command))
+    """Entry point of the ``hgm`` console script.
+
+    The SIGINT handler is installed first, before the subcommands (and their heavy
+    imports) load, so a Ctrl-C at any moment exits 130 with one line. The outputs
+    (``-o`` and ``--png``) are locked for the whole run (:func:`_locked_outputs`)."""
+    note = ["no output was written or changed"]
+    previous = _install_interrupt_handler(note)
     try:
-        return int(args.run(args) or 0)
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        if args.command is None:
+            parser.print_help()
+            return 2
+        note[0] = _interrupt_note(args.command)
+        with _locked_outputs(args):
+            return int(args.run(args) or 0)
     except InputError as exc:
         sys.stderr.write(f"hgm: error: {exc}\n")
         return 2
     except KeyboardInterrupt:  # raised by code that installed its own handler
-        sys.stderr.write(f"hgm: interrupted; {_interrupt_note(args.command)}\n")
+        sys.stderr.write(f"hgm: interrupted; {note[0]}\n")
         return 130
     except Exception as exc:  # noqa: BLE001 - last-resort guard, never a traceback
         if os.environ.get("HGM_DEBUG"):
@@ -76,20 +83,42 @@ def main(argv: Sequence[str] | None = None) -> int:
             signal.signal(signal.SIGINT, previous)
 
 
+@contextlib.contextmanager
+def _locked_outputs(args: argparse.Namespace) -> Iterator[None]:
+    """Check the outputs' names and directories, then hold each one's lock
+    (:func:`hgm.fileio.output_lock`) while the command runs: a second run writing the
+    same output is refused at once."""
+    from hgm.fileio import check_output_name, check_parent_dir, output_lock
+
+    outputs = [getattr(args, key, None) for key in ("output", "png")]
+    with contextlib.ExitStack() as stack:
+        paths = []
+        for o in outputs:
+            if o is None:
+                continue
+            check_output_name(o)
+            check_parent_dir(o)
+            paths.append(os.path.abspath(o))
+        for out in sorted(set(paths)):
+            stack.enter_context(output_lock(out))
+        yield
+
+
 def _interrupt_note(command: str) -> str:
     """What an interrupted ``command`` leaves behind."""
     if command == "demos":
-        return "completed chunks are kept (run again with --resume)"
+        return "completed chunks are kept (run the same command with --resume to continue)"
     if command == "quickstart":
         return "the outputs of the steps completed so far are kept"
     if command in ("diagnose", "simulate", "bench"):
-        return "no partial file was left (a new output directory was removed)"
+        return "the output directory was left as it was (no partial output)"
     return "no output was written or changed"
 
 
-def _install_interrupt_handler(note: str) -> signal.Handlers | None:
-    """Make SIGINT exit at once through :func:`_interrupted` (main thread only);
-    returns the previous handler to restore, or None when none was installed.
+def _install_interrupt_handler(note: list[str]) -> signal.Handlers | None:
+    """Make SIGINT exit at once through :func:`_interrupted` with the message ``note[0]``
+    (main thread only); returns the previous handler to restore, or None when none was
+    installed.
 
     Exiting without unwinding is deliberate: a KeyboardInterrupt raised inside JAX's
     or numba's callbacks is swallowed ("Exception ignored in ...") or leaves native
@@ -102,7 +131,7 @@ def _install_interrupt_handler(note: str) -> signal.Handlers | None:
     pid = os.getpid()
 
     def handler(signum: int, frame: FrameType | None) -> None:
-        _interrupted(note, main_process=os.getpid() == pid)
+        _interrupted(note[0], main_process=os.getpid() == pid)
 
     previous = signal.signal(signal.SIGINT, handler)
     return previous  # type: ignore[return-value]

@@ -80,14 +80,15 @@ def run(args: argparse.Namespace) -> int:
             sys.stderr.write(msg + "\n")
 
     rows, summary = run_bench(wm, demos, config, mtsplib=mtsplib, progress=say)
-    with new_output_dir(out):  # a new directory is removed if the run stops here
+    # built beside DIR and swapped in whole: DIR never holds a partial or mixed run
+    with new_output_dir(out, owned=OUTPUTS) as stage:
         for r in rows:
             for p in r["planners"].values():
                 p.pop("routes", None)
-        write_json_atomic(out / "raw.json", {"config": vars(config) if hasattr(config, "__dict__")
+        write_json_atomic(stage / "raw.json", {"config": vars(config) if hasattr(config, "__dict__")
                                              else {}, "rows": rows, "summary": summary})
-        write_text_atomic(out / "bench.md", markdown(summary))
-        write_text_atomic(out / "bench.csv", csv_text(summary))
+        write_text_atomic(stage / "bench.md", markdown(summary))
+        write_text_atomic(stage / "bench.csv", csv_text(summary))
         from hgm.inference.figures import bar_chart
 
         for metric, label in (("completion_time", "completion time (s)"),
@@ -95,5 +96,5 @@ def run(args: argparse.Namespace) -> int:
             table = {g: {p: tab[p][metric] for p in tab if not p.startswith("_")}
                      for g, tab in summary.items() if g != "mtsplib"}
             if table:
-                bar_chart(table, metric, out / f"{metric}.png", label)
+                bar_chart(table, metric, stage / f"{metric}.png", label)
     return 0

@@ -6,10 +6,13 @@ import argparse
 import math
 from collections.abc import Callable
 
-from hgm.sim.mission import MAX_OBSTACLES, MAX_SEED, MAX_TARGETS, MAX_UAVS
+from hgm.sim.mission import MAX_OBSTACLES, MAX_SEED, MAX_TARGETS, MAX_UAVS, MAX_WORKERS
 
-#: Most worker processes a command starts.
-MAX_WORKERS = 1_024
+#: Largest magnitude of a weight option (--lambda, --beta, --mix-weight, ...): far beyond
+#: any useful value, small enough that no score overflows to infinity.
+MAX_WEIGHT = 1.0e6
+#: Longest time option (s).
+MAX_SECONDS = 1.0e7
 __all__ = ["MAX_OBSTACLES", "MAX_SEED", "MAX_TARGETS", "MAX_UAVS", "MAX_WORKERS"]
 
 
@@ -44,6 +47,13 @@ def int_range(low: int, high: int) -> Callable[[str], int]:
     return parse
 
 
+def add_workers(p: argparse.ArgumentParser) -> None:
+    """``--workers N``: worker processes, 1 to :data:`MAX_WORKERS` (4 per core, at least 64)."""
+    p.add_argument("--workers", type=int_range(1, MAX_WORKERS), default=None,
+                   help=f"worker processes, at most {MAX_WORKERS} (4 per core, at least 64; "
+                        f"default: all cores)")
+
+
 def _float(text: str) -> float:
     try:
         return float(text)
@@ -51,9 +61,21 @@ def _float(text: str) -> float:
         raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
 
 
-def non_negative_float(text: str) -> float:
-    """argparse type: a finite number >= 0."""
-    v = _float(text)
-    if not (v >= 0 and math.isfinite(v)):
-        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text}")
-    return v
+def number(low: float, high: float) -> Callable[[str], float]:
+    """argparse type: a finite number in [``low``, ``high``] (``nan``, ``inf`` and values
+    that overflow, such as ``1e309``, refused); the error names both limits."""
+
+    def parse(text: str) -> float:
+        v = _float(text)
+        if not (math.isfinite(v) and low <= v <= high):
+            raise argparse.ArgumentTypeError(f"expected a finite number from {low:g} to "
+                                             f"{high:g}, got {text}")
+        return v
+
+    return parse
+
+
+#: argparse type: a finite number from 0 to MAX_SECONDS.
+non_negative_float = number(0.0, MAX_SECONDS)
+#: argparse type: a weight, a finite number of magnitude at most MAX_WEIGHT.
+weight = number(-MAX_WEIGHT, MAX_WEIGHT)

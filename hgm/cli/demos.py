@@ -10,9 +10,9 @@ from hgm.cli.common import (
     MAX_OBSTACLES,
     MAX_TARGETS,
     MAX_UAVS,
-    MAX_WORKERS,
     add_output,
     add_seed,
+    add_workers,
     int_range,
 )
 from hgm.errors import InputError
@@ -46,8 +46,7 @@ def add_parser(sub: Any) -> None:
                    help="continue an interrupted run of the same output and options")
     p.add_argument("--chunk-size", type=int_range(1, MAX_CHUNK), default=50,
                    help=f"missions per written chunk, at most {MAX_CHUNK} (default 50)")
-    p.add_argument("--workers", type=int_range(1, MAX_WORKERS), default=None,
-                   help=f"worker processes, at most {MAX_WORKERS} (default: all cores)")
+    add_workers(p)
     p.add_argument("--ray", metavar="ADDRESS", default=None,
                    help="run the missions as Ray tasks on the cluster at ADDRESS "
                         "(e.g. 'auto'; needs pip install 'hgm[ray]')")

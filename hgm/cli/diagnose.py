@@ -35,8 +35,9 @@ def run(args: argparse.Namespace) -> int:
     check_output_dir(out, names, force=True)  # with --force: no output name is a directory
     check_distinct({"model": args.model}, [out / name for name in names])
     load_model(args.model)  # validate the whole model before creating anything
-    with new_output_dir(out):  # no half-filled new directory is left behind
-        summary = diagnose(args.model, out, seed=args.seed)
+    # built beside DIR and swapped in whole: DIR never mixes two models' outputs
+    with new_output_dir(out, owned=[*names, "operator_*.png"]) as stage:
+        summary = diagnose(args.model, stage, seed=args.seed)
     print(format_summary(summary))
     print(f"wrote {out}/diagnostics.csv, summary.json, trace.png, posterior.png, operator_*.png")
     return 0

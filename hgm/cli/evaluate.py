@@ -9,11 +9,10 @@ metrics are recomputed by :func:`hgm.sim.metrics.plan_metrics` (straight legs at
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 
 from hgm.errors import InputError
-from hgm.fileio import read_json
+from hgm.fileio import dumps_json, read_json
 from hgm.sim.metrics import plan_metrics
 from hgm.sim.mission import load_mission
 
@@ -32,5 +31,5 @@ def run(args: argparse.Namespace) -> int:
     if not isinstance(plan, dict) or "routes" not in plan:
         raise InputError(f"plan file {args.plan} must be a JSON object with a 'routes' list")
     metrics = plan_metrics(mission, plan["routes"])
-    sys.stdout.write(json.dumps(metrics, indent=1) + "\n")
+    sys.stdout.write(dumps_json(metrics) + "\n")
     return 0

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import argparse
 
-from hgm.cli.common import add_output, add_seed, int_range
+from hgm.cli.common import MAX_WEIGHT, add_output, add_seed, int_range, non_negative_float, number
 from hgm.fileio import check_distinct, check_writable, write_json_atomic
 from hgm.sim.expert.garf import OBJECTIVES, GARFConfig, GARFResult, solve
 from hgm.sim.metrics import plan_metrics
@@ -30,7 +30,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("mission", help="mission JSON file")
     add_output(p, help="plan JSON file to write")
     add_seed(p)
-    p.add_argument("--time-limit", type=float, default=None, metavar="SECONDS",
+    p.add_argument("--time-limit", type=non_negative_float, default=None, metavar="SECONDS",
                    help="stop after this many seconds (makes the run machine-dependent)")
     d = GARFConfig()
     p.add_argument("--generations", type=int_range(0, MAX_GENERATIONS), default=d.generations,
@@ -40,9 +40,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                         f"(default {d.population})")
     p.add_argument("--objective", choices=OBJECTIVES, default=d.objective,
                    help="makespan (default: the last UAV back), total distance, or mixed")
-    p.add_argument("--mix-weight", type=float, default=d.mix_weight,
+    p.add_argument("--mix-weight", type=number(0.0, 1.0), default=d.mix_weight,
                    help=f"weight of the total distance in 'mixed' (default {d.mix_weight})")
-    p.add_argument("--repulsion-weight", type=float, default=d.repulsion_weight,
+    p.add_argument("--repulsion-weight", type=number(0.0, MAX_WEIGHT), default=d.repulsion_weight,
                    help=f"weight of the separation penalty (default {d.repulsion_weight})")
     p.add_argument("--allow-idle", action="store_true",
                    help="let some UAVs stay at the depot (default: every UAV flies)")

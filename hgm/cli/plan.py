@@ -21,7 +21,7 @@ from __future__ import annotations
 import argparse
 import time
 
-from hgm.cli.common import add_output, add_seed, int_range
+from hgm.cli.common import MAX_WEIGHT, add_output, add_seed, int_range, number, weight
 from hgm.errors import InputError
 from hgm.fileio import check_distinct, check_writable, write_json_atomic
 
@@ -46,10 +46,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                    help="demonstrations to train the Q-learning baseline on (--planner qlearning)")
     p.add_argument("--episodes", type=int_range(0, MAX_EPISODES), default=60,
                    help=f"online Q-learning episodes, at most {MAX_EPISODES} (default 60)")
-    p.add_argument("--lambda", dest="lam", type=float, default=1.0,
-                   help="information weight: +1 expected abnormality (default), -1 expected "
-                        "free energy, 0 plug-in")
-    p.add_argument("--beta", type=float, default=None,
+    p.add_argument("--lambda", dest="lam", type=weight, default=1.0,
+                   help=f"information weight, |lambda| <= {MAX_WEIGHT:g}: +1 expected "
+                        f"abnormality (default), -1 expected free energy, 0 plug-in")
+    p.add_argument("--beta", type=number(0.0, MAX_WEIGHT), default=None,
                    help="weight of the abnormality against the outcome preference")
     p.add_argument("--proposals", type=int_range(1, MAX_PROPOSALS), default=32,
                    help=f"divisions sampled from the mission operator, at most {MAX_PROPOSALS} "

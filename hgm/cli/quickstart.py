@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from hgm.cli import quickstart_aif
-from hgm.cli.common import MAX_WORKERS, add_seed, int_range
+from hgm.cli.common import add_seed, add_workers
 from hgm.fileio import atomic_path, check_output_dir
 
 #: The built-in mission set: small enough for about a minute on 2 cores.
@@ -133,8 +133,7 @@ def add_parser(sub: Any) -> None:
     p.add_argument("-o", "--output", default="quickstart", help="output directory (default quickstart)")
     p.add_argument("--force", action="store_true", help="overwrite existing files in the directory")
     add_seed(p)
-    p.add_argument("--workers", type=int_range(1, MAX_WORKERS), default=None,
-                   help=f"worker processes, at most {MAX_WORKERS} (default: all cores)")
+    add_workers(p)
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(run=run)
 

@@ -79,29 +79,30 @@ def run(args: argparse.Namespace) -> int:
     # as in hgm plan: refuse a mission context the demonstrations never had
     check_fits(scn.mission, wm, allow_unseen=args.allow_unseen)
     res = simulate(scn, wm, PlannerConfig(seed=scn.seed))
-    with new_output_dir(out):  # a new directory is removed if the run stops here
+    # built beside DIR and swapped in whole: DIR never holds a partial or mixed run
+    with new_output_dir(out, owned=OUTPUTS) as stage:
         metrics = res.metrics()
         metrics.update(scenario=str(args.scenario), seed=scn.seed, estimator=scn.estimator,
                        routes_initial=res.routes_initial, routes=res.routes,
                        mission=res.mission.to_json())
-        write_json_atomic(out / "metrics.json", metrics)
+        write_json_atomic(stage / "metrics.json", metrics)
         buf = io.BytesIO()
         arrays = {"t": res.t, "pos": res.pos, "airborne": res.airborne, "repulsive": res.repulsive}
         if res.est is not None:
             arrays["est"] = res.est
         np.savez_compressed(buf, **arrays)
-        with atomic_path(out / "trajectories.npz", suffix=".npz") as tmp:
+        with atomic_path(stage / "trajectories.npz", suffix=".npz") as tmp:
             tmp.write_bytes(buf.getvalue())
         lines = ["t,mission,route,motion,surprise"]
         for i in range(res.t.size):
             lines.append(f"{res.t[i]:.2f},{res.abnormality['mission'][i]:.6g},"
                          f"{res.abnormality['route'][i]:.6g},{res.abnormality['motion'][i]:.6g},"
                          f"{res.surprise[i]:.6g}")
-        write_text_atomic(out / "abnormality.csv", "\n".join(lines) + "\n")
+        write_text_atomic(stage / "abnormality.csv", "\n".join(lines) + "\n")
         if not args.no_figures:
             from hgm.inference.figures import save_run_figures
 
-            save_run_figures(res, out)
+            save_run_figures(res, stage)
     replans = [e for e in res.events if "replan_seconds" in e]
     replan = (f", {len(replans)} replanning event(s), slowest "
               f"{max(e['replan_seconds'] for e in replans) * 1e3:.1f} ms" if replans else "")

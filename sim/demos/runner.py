@@ -46,13 +46,10 @@ from hgm.sim.demos.schema import (
     stack_records,
     write_dataset,
 )
+from hgm.sim.mission import MAX_WORKERS
 
 if TYPE_CHECKING:
     import xarray as xr
-
-#: Most worker processes: 4 per core, at least 64.
-MAX_WORKERS = max(64, 4 * (os.cpu_count() or 1))
-
 
 @dataclass(frozen=True)
 class DemosSummary:
