@@ -107,7 +107,7 @@ def _locked_outputs(args: argparse.Namespace) -> Iterator[None]:
 def _interrupt_note(command: str) -> str:
     """What an interrupted ``command`` leaves behind."""
     if command == "demos":
-        return "completed chunks are kept (run the same command with --resume to continue)"
+        return "completed chunks are kept (run again with --resume)"
     if command == "quickstart":
         return "the outputs of the steps completed so far are kept"
     if command in ("diagnose", "simulate", "bench"):
