@@ -147,9 +147,30 @@ def _encoding(ds: xr.Dataset) -> dict[str, dict[str, Any]]:
 
 
 
+#: Attribute holding the digest of every other attribute (HDF5 checksums only the data).
+DIGEST = "attrs_sha256"
+
+
+def _plain(v: Any) -> Any:
+    return v.tolist() if isinstance(v, np.ndarray | np.generic) else v
+
+
+def attrs_digest(ds: xr.Dataset) -> str:
+    """SHA-256 of the file's attributes (except :data:`DIGEST`): seed, configuration, dt
+    and schema, the metadata that changes what the data mean (the variables'
+    descriptions are left out)."""
+    import hashlib
+    import json
+
+    meta = {k: _plain(v) for k, v in ds.attrs.items() if k != DIGEST}
+    return hashlib.sha256(json.dumps(meta, sort_keys=True, default=str).encode()).hexdigest()
+
+
 def write_dataset(ds: xr.Dataset, path: Path, attrs: dict[str, Any]) -> None:
-    """Write ``ds`` with ``attrs`` to ``path`` atomically, checksummed and compressed."""
+    """Write ``ds`` with ``attrs`` to ``path`` atomically, compressed, its data checksummed
+    (fletcher32) and its attributes digested (:data:`DIGEST`)."""
     ds = ds.assign_attrs(attrs)
+    ds = ds.assign_attrs({DIGEST: attrs_digest(ds)})
     with atomic_path(path, suffix=".nc") as tmp:
         ds.to_netcdf(tmp, engine="h5netcdf", encoding=_encoding(ds))
 
@@ -182,6 +203,9 @@ def load_demos(path: str | os.PathLike[str]) -> xr.Dataset:
     if version != SCHEMA_VERSION:
         raise InputError(f"{p} has demos schema version {np.asarray(version).tolist()!r}; this "
                          f"hgm reads version {SCHEMA_VERSION} (regenerate it with hgm demos)")
+    if DIGEST in ds.attrs and ds.attrs[DIGEST] != attrs_digest(ds):
+        raise InputError(f"demos file {p} is corrupted: its attributes do not match their "
+                         f"checksum (regenerate it with hgm demos)")
     missing = [name for name in VARIABLES if name not in ds]
     if missing:
         raise InputError(f"{p} lacks the demos variable {missing[0]!r}")
