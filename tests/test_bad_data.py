@@ -224,7 +224,7 @@ def _set(name: str, index: tuple, value: float):  # noqa: ANN202
     def change(ds):  # noqa: ANN001, ANN202
         a = ds[name].values.copy()
         a[index] = value
-        return ds.assign({name: (ds[name].dims, a)})
+        return ds.assign({name: ds[name].copy(data=a)})  # attributes (and digest) kept
     return change
 
 

@@ -42,6 +42,7 @@ from hgm.sim.demos.schema import (
     SCHEMA,
     SCHEMA_VERSION,
     VARIABLES,
+    open_loaded,
     pad_dataset,
     stack_records,
     write_dataset,
@@ -308,20 +309,17 @@ def _read_chunk(path: Path, rid: str, c: int, missions: range, load: bool = True
     """The chunk file at ``path`` (loaded, checksums verified, if ``load``), after
     checking that it opens, belongs to the run ``rid`` as its chunk ``c`` and holds the
     missions ``missions`` with every variable; one-line InputError otherwise."""
-    import xarray as xr
-
     fix = "delete it and rerun with --resume to regenerate it"
     try:
-        with xr.open_dataset(path, engine="h5netcdf", decode_times=False,
-                             decode_timedelta=False) as ds:
-            a = ds.attrs
-            label = (str(a.get("run_id")), _int_attr(a, "chunk"), _int_attr(a, "mission_start"),
-                     _int_attr(a, "mission_stop"))
-            ok = ds.sizes.get("mission") == len(missions) and all(v in ds for v in VARIABLES)
-            data = ds.load() if load and ok else None
-    except Exception as exc:  # noqa: BLE001 - truncated, corrupted or not netCDF
-        raise InputError(f"the finished chunk {path} cannot be read ({type(exc).__name__}): "
+        ds = open_loaded(path, "chunk", load=load)
+    except InputError:
+        raise InputError(f"the finished chunk {path} cannot be read (corrupted or truncated): "
                          f"{fix}") from None
+    a = ds.attrs
+    label = (str(a.get("run_id")), _int_attr(a, "chunk"), _int_attr(a, "mission_start"),
+             _int_attr(a, "mission_stop"))
+    ok = ds.sizes.get("mission") == len(missions) and all(v in ds for v in VARIABLES)
+    data = ds if load and ok else None
     if label[0] != rid:
         raise InputError(f"the finished chunk {path} belongs to another run (another seed or "
                          f"configuration): {fix}")

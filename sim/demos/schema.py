@@ -156,13 +156,14 @@ def _plain(v: Any) -> Any:
 
 
 def attrs_digest(ds: xr.Dataset) -> str:
-    """SHA-256 of the file's attributes (except :data:`DIGEST`): seed, configuration, dt
-    and schema, the metadata that changes what the data mean (the variables'
-    descriptions are left out)."""
+    """SHA-256 of the file's attributes (except :data:`DIGEST`: seed, configuration, dt,
+    schema) and of every variable's attributes."""
     import hashlib
     import json
 
-    meta = {k: _plain(v) for k, v in ds.attrs.items() if k != DIGEST}
+    meta = {"file": {k: _plain(v) for k, v in ds.attrs.items() if k != DIGEST},
+            "variables": {n: {k: _plain(v) for k, v in ds[n].attrs.items()}
+                          for n in sorted(map(str, ds.data_vars))}}
     return hashlib.sha256(json.dumps(meta, sort_keys=True, default=str).encode()).hexdigest()
 
 
@@ -175,22 +176,33 @@ def write_dataset(ds: xr.Dataset, path: Path, attrs: dict[str, Any]) -> None:
         ds.to_netcdf(tmp, engine="h5netcdf", encoding=_encoding(ds))
 
 
-def open_loaded(path: str | os.PathLike[str], what: str) -> xr.Dataset:
-    """The netCDF file ``path`` read into memory; a missing, non-regular, truncated or
-    corrupted file (a checksum mismatch, damaged HDF5 metadata) is one InputError."""
+def open_loaded(path: str | os.PathLike[str], what: str, load: bool = True) -> xr.Dataset:
+    """The netCDF file ``path`` (read into memory if ``load``; else only its metadata,
+    the file closed); a missing, non-regular, truncated or corrupted file (a checksum
+    mismatch, damaged HDF5 metadata) is one InputError. A half-opened damaged file's
+    complaints on closing are silenced (they would print past the one error line)."""
+    import gc
+    import sys
+
     import xarray as xr
 
     p = check_input_file(path, what)
+    reason = ""
+    hook = sys.unraisablehook
+    sys.unraisablehook = lambda unraisable: None
     try:
-        with xr.open_dataset(p, engine="h5netcdf", decode_times=False,
-                             decode_timedelta=False) as ds:
-            return ds.load()
-    except InputError:
-        raise
-    except Exception as exc:  # noqa: BLE001 - h5py/h5netcdf raise many types on damage
-        reason = str(exc).splitlines()[0][:120] if str(exc) else type(exc).__name__
-        raise InputError(f"{what} {p} is not a readable netCDF file (corrupted or not netCDF: "
-                         f"{reason})") from None
+        try:
+            with xr.open_dataset(p, engine="h5netcdf", decode_times=False,
+                                 decode_timedelta=False) as ds:
+                return ds.load() if load else ds
+        except Exception as exc:  # noqa: BLE001 - h5py/h5netcdf raise many types on damage
+            reason = str(exc).splitlines()[0][:120] if str(exc) else type(exc).__name__
+        gc.collect()  # the half-opened file goes now, while its complaints are silenced
+    finally:
+        sys.unraisablehook = hook
+    raise InputError(f"{what} {p} is not a readable netCDF file (corrupted or not netCDF: "
+                     f"{reason})")
+
 
 def load_demos(path: str | os.PathLike[str]) -> xr.Dataset:
     """Read a demos file into memory, checking its schema, version and contents
