@@ -609,3 +609,28 @@ def test_stale_staging_directory_of_a_dead_run_is_cleaned(tmp_path):
         (stage / "metrics.json").write_text("{}")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["other", "sim"]
     assert (tmp_path / "other" / "keep.txt").read_text() == "mine"
+
+
+def test_an_interrupted_diagnose_force_leaves_the_directory_as_it_was(inputs, tmp_path, capsys,
+                                                                       monkeypatch):
+    """`hgm diagnose --force` stopped by Ctrl-C half-way through writing: exit 130 and the
+    output directory holds exactly the old model's files (never a mix of two models)."""
+    import hgm.diagnose
+    import hgm.model_file
+
+    out = tmp_path / "diag"
+    out.mkdir()
+    (out / "summary.json").write_text("old model")
+    (out / "operator_route.png").write_text("old model")
+    before = _snapshot(out)
+
+    def half_way(model, out_dir, seed=0):  # noqa: ANN001, ANN202
+        (Path(out_dir) / "summary.json").write_text("new model")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(hgm.model_file, "load_model", lambda path: None)
+    monkeypatch.setattr(hgm.diagnose, "diagnose", half_way)
+    code, err = _run(["diagnose", str(inputs["model"]), "-o", str(out), "--force"], capsys)
+    assert code == 130 and len(err) == 1 and err[0].startswith("hgm: interrupted;"), err
+    assert _snapshot(out) == before
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".diag")) == []
