@@ -183,3 +183,19 @@ def test_ray_missing_gives_clear_error(tmp_path):
     """--ray without the ray package raises a one-line InputError naming the extra."""
     with pytest.raises(InputError, match=r"hgm\[ray\]"):
         generate_demos(tmp_path / "demos.nc", tiny(missions=1), ray_address="auto")
+
+
+def test_every_variable_is_checksummed_and_the_attributes_digested(reference, tmp_path):
+    """Each data variable of a demos file carries HDF5's fletcher32 filter; editing an
+    attribute (here the seed) without updating the digest is refused as corrupted."""
+    import h5py
+
+    from hgm.sim.demos import VARIABLES
+
+    _, path = reference
+    with h5py.File(path, "r") as f:
+        assert {n for n in VARIABLES if f[n].fletcher32} == set(VARIABLES)
+    edited = tmp_path / "edited.nc"
+    load_demos(path).assign_attrs(seed=99).to_netcdf(edited, engine="h5netcdf")
+    with pytest.raises(InputError, match="do not match their checksum"):
+        load_demos(edited)
