@@ -500,7 +500,8 @@ def _swap(stage: Path, out: Path, aside: Path) -> None:
 def remove_pending() -> None:
     """Remove every temporary file :func:`atomic_path` has not renamed yet and every
     staging directory of :func:`new_output_dir` (restoring a directory moved aside
-    mid-swap), for a process about to exit without unwinding (an interrupt)."""
+    mid-swap), and the lock files of the outputs held, for a process about to exit
+    without unwinding (an interrupt; the locks themselves end with the process)."""
     for tmp in list(_PENDING):
         with contextlib.suppress(OSError):
             tmp.unlink()
@@ -511,6 +512,9 @@ def remove_pending() -> None:
                 os.rename(aside, out)
         shutil.rmtree(stage, ignore_errors=True)
         _PENDING_DIRS.pop(stage, None)
+    for held in list(_LOCKS):  # held until exit; the lock files go with this run
+        with contextlib.suppress(OSError):
+            os.unlink(lock_path(held))
 
 
 def _umask() -> int:
