@@ -298,8 +298,11 @@ def check_distinct(inputs: Mapping[str, str | os.PathLike[str] | None],
 def _same_file(a: Path, b: Path) -> bool:
     try:
         return os.path.samefile(a, b)
-    except OSError:  # one does not exist (yet): compare the paths
-        return a.resolve() == b.resolve()
+    except OSError:  # one does not exist (yet) or is a symlink loop: compare the paths
+        try:
+            return a.resolve() == b.resolve()
+        except (OSError, RuntimeError):  # a symlink loop (RuntimeError before Python 3.13)
+            return os.path.abspath(a) == os.path.abspath(b)
 
 
 # ---- locks and stale temporaries ---------------------------------------------------------

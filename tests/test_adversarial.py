@@ -392,7 +392,17 @@ def _fifo(path: Path) -> None:
     os.mkfifo(path)
 
 
+def _symlink_loop(path: Path) -> None:
+    path.symlink_to(path)
+
+
+def _huge_uav_count(path: Path) -> None:
+    path.write_text('{"depot": [0, 0], "uavs": ' + "9" * 400 + ', "targets": [[1, 1]]}')
+
+
 MISSION_INPUTS: dict[str, tuple[Callable[[Path], None], str]] = {
+    "symlink-loop": (_symlink_loop, "cannot read"),
+    "huge-uav-count": (_huge_uav_count, "at most"),
     "deep-json": (_deep_json, "nested too deeply"),
     "deeper-than-limit": (_moderately_deep_json, "nested too deeply"),
     "too-many-targets": (_too_many_targets, "at most"),
@@ -491,12 +501,13 @@ def test_too_many_workers(command, inputs, tmp_path, capsys):
     _refused([*argv, "--workers", "1024" if MAX_WORKERS < 1024 else "0"], capsys)
 
 
+@pytest.mark.parametrize("target", ["nowhere", "itself"])
 @pytest.mark.parametrize("command", ["expert", "demos", "fit", "simulate"])
-def test_a_dangling_symlink_output_needs_force(command, inputs, tmp_path, capsys):
-    """A symbolic link to nothing as -o counts as an existing output: refused without
-    --force, and the link is still there."""
+def test_a_dangling_symlink_output_needs_force(command, target, inputs, tmp_path, capsys):
+    """A symbolic link to nothing (or to itself) as -o counts as an existing output:
+    refused without --force, and the link is still there."""
     link = tmp_path / "link.out"
-    link.symlink_to(tmp_path / "nowhere")
+    link.symlink_to(tmp_path / "nowhere" if target == "nowhere" else link)
     _refused(_commands(inputs, str(link))[command], capsys)
     assert link.is_symlink() and not (tmp_path / "nowhere").exists()
 
