@@ -334,6 +334,14 @@ def test_unwritable_outputs_are_refused_before_work(command, case, inputs, tmp_p
     assert _snapshot(tmp_path) == before
 
 
+@pytest.mark.parametrize("png", ["/proc/hgm-adversarial.png", "", "{tmp}/" + "p" * 250 + ".png"])
+def test_an_unwritable_png_output_is_refused(png, inputs, tmp_path, capsys):
+    """hgm plan's second output (--png) is checked like -o: exit 2 before any work."""
+    _refused(["plan", str(inputs["mission"]), "--model", str(inputs["model"]), "-o",
+              str(tmp_path / "p.json"), "--png", png.format(tmp=tmp_path)], capsys)
+    assert not (tmp_path / "p.json").exists()
+
+
 @pytest.mark.parametrize("command", ["expert", "plan", "demos", "fit"])
 def test_a_directory_where_a_file_is_expected(command, inputs, tmp_path, capsys):
     """A directory as a file output is refused even with --force; it stays a directory."""
@@ -439,9 +447,14 @@ def test_devices_as_inputs(command, device, inputs, tmp_path, capsys):
     _refused(argv, capsys, "not a regular file")
 
 
-@pytest.mark.parametrize("make", [_deep_toml, _fifo, _too_large])
+def _device_mission(path: Path) -> None:
+    path.write_text('[mission]\nfile = "/dev/zero"\n')
+
+
+@pytest.mark.parametrize("make", [_deep_toml, _fifo, _too_large, _device_mission])
 def test_hostile_scenario_files(make, inputs, tmp_path, capsys):
-    """Deep TOML, a FIFO or an oversized scenario: exit 2, one line."""
+    """Deep TOML, a FIFO, an oversized scenario or one whose mission file is a device:
+    exit 2, one line."""
     bad = tmp_path / "bad.toml"
     make(bad)
     _refused(["simulate", str(bad), "--model", str(inputs["model"]), "-o", str(tmp_path / "o")],
