@@ -261,15 +261,10 @@ def check_demos(ds: xr.Dataset, source: str = "demonstrations") -> None:
     a = {name: ds[name].values for name in VARIABLES}
 
     def check(name: str, ok: np.ndarray, what: str, values: np.ndarray | None = None) -> None:
-        """InputError for the first mission where ``ok`` (leading axis: mission) fails."""
-        per_mission = ok.reshape(ok.shape[0], -1).all(1)
-        if not per_mission.all():
-            m = int(np.argmin(per_mission))
-            value = "" if values is None else f" is {values[m]:g},"
-            raise InputError(f"{source}: {name} of mission {m}{value} {what}")
+        _check_missions(source, name, ok, what, values)
 
     n_t, n_u, n_o = (a[k].astype(np.int64) for k in ("n_targets", "n_uavs", "n_obstacles"))
-    t_dim, u_dim, s_dim = ds.sizes["target"], ds.sizes["uav"], ds.sizes["step"]
+    t_dim, u_dim = ds.sizes["target"], ds.sizes["uav"]
     check("n_targets", (n_t >= 1) & (n_t <= t_dim),
           f"outside 1..{t_dim} targets (the target dimension)", n_t)
     check("n_uavs", (n_u >= 1) & (n_u <= np.minimum(n_t, u_dim)),
@@ -289,6 +284,28 @@ def check_demos(ds: xr.Dataset, source: str = "demonstrations") -> None:
     good = ((np.abs(obst[..., :2]) <= MAX_COORDINATE).all(-1) & (obst[..., 2] > 0)
             & (obst[..., 2] <= RANGES["radius"][1]))
     check("obstacles", good | ~obst_ok, "are not finite circles of supported size")
+    _check_routes_and_motion(ds, a, source, n_t, target_ok, uav_ok)
+
+
+def _check_missions(source: str, name: str, ok: np.ndarray, what: str,
+                    values: np.ndarray | None = None) -> None:
+    """InputError for the first mission where ``ok`` (leading axis: mission) fails."""
+    per_mission = ok.reshape(ok.shape[0], -1).all(1)
+    if not per_mission.all():
+        m = int(np.argmin(per_mission))
+        value = "" if values is None else f" is {values[m]:g},"
+        raise InputError(f"{source}: {name} of mission {m}{value} {what}")
+
+
+def _check_routes_and_motion(ds: xr.Dataset, a: dict[str, np.ndarray], source: str,
+                             n_t: np.ndarray, target_ok: np.ndarray, uav_ok: np.ndarray
+                             ) -> None:
+    """The route and motion part of :func:`check_demos`."""
+
+    def check(name: str, ok: np.ndarray, what: str, values: np.ndarray | None = None) -> None:
+        _check_missions(source, name, ok, what, values)
+
+    t_dim, s_dim = ds.sizes["target"], ds.sizes["step"]
     # routes: route_len target indices per UAV, each target once, as assignment says
     rl = a["route_len"].astype(np.int64)
     check("route_len", ((rl >= 0) & (rl <= ds.sizes["stop"])) | ~uav_ok,
