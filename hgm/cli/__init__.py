@@ -2,10 +2,13 @@
 
 Each subcommand lives in its own module ``hgm.cli.<name>`` exposing
 ``add_parser(subparsers)`` and ``run(args) -> int``; :data:`COMMANDS` lists them in
-help order. Every user error (:class:`~hgm.errors.InputError`, argparse misuse)
-exits with code 2 and one line on stderr; an interrupted run (SIGINT, Ctrl-C) prints
+help order. Every output (``-o``, ``--png``) is name-checked (not empty, not too
+long, in a writable directory) and locked for the whole run
+(:func:`hgm.fileio.output_lock`: a second run writing it exits 2 at once). Every
+user error (:class:`~hgm.errors.InputError`, argparse misuse) exits with code 2 and
+one line on stderr; an interrupted run (SIGINT, Ctrl-C) prints
 one line, removes the temporary files of outputs not yet complete and exits 130 at
-once (:func:`_interrupted`); an unexpected failure prints one line (set
+once (:func:`_interrupted`; its handler is installed before anything else loads); an unexpected failure prints one line (set
 ``HGM_DEBUG=1`` for the traceback) and exits 1.
 """
 
