@@ -8,8 +8,9 @@ long, in a writable directory) and locked for the whole run
 user error (:class:`~hgm.errors.InputError`, argparse misuse) exits with code 2 and
 one line on stderr; an interrupted run (SIGINT, Ctrl-C) prints
 one line, removes the temporary files of outputs not yet complete and exits 130 at
-once (:func:`_interrupted`; its handler is installed before anything else loads); an unexpected failure prints one line (set
-``HGM_DEBUG=1`` for the traceback) and exits 1.
+once (:func:`_interrupted`; its handler is installed before anything else loads);
+an unexpected failure prints one line (set ``HGM_DEBUG=1`` for the traceback) and
+exits 1.
 """
 
 from __future__ import annotations
