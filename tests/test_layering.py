@@ -127,11 +127,8 @@ MAX_FUNCTION_LINES = 80
 #: Functions still over the limit, in files other work owns. This list must only
 #: shrink: remove an entry when its function is split; never add one.
 LONG_FUNCTIONS_ALLOWED = {
-    "sim/demos.py:generate_demos",
-    "sim/demos.py:check_demos",
     "sim/mission.py:random_mission",
     "sim/mission.py:_validate",
-    "sim/motion.py:fly",
 }
 
 
