@@ -70,6 +70,43 @@ def route_lengths(mission: Mission, routes: Routes) -> np.ndarray:
     return out
 
 
+def check_cost_matrix(mission: Mission, cost: Any, what: str = "cost matrix") -> np.ndarray:
+    """A leg-cost matrix for ``mission`` as a C-contiguous float64 copy: shape (N+1, N+1)
+    (node 0 the depot, target ``i`` node ``i + 1``), finite, non-negative, zero diagonal;
+    asymmetric allowed (``cost[i, j]`` is the leg i -> j)."""
+    n = mission.n_targets + 1
+    try:
+        c = np.array(cost, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InputError(f"{what} must be an array of numbers") from None
+    if c.shape != (n, n):
+        raise InputError(f"{what} must have shape ({n}, {n}) for {n - 1} targets and the "
+                         f"depot, got {c.shape}")
+    if not np.all(np.isfinite(c)):
+        raise InputError(f"{what} must be finite")
+    if np.any(c < 0):
+        raise InputError(f"{what} must be non-negative")
+    if np.any(np.diag(c) != 0):
+        raise InputError(f"{what} must have a zero diagonal")
+    return np.ascontiguousarray(c)
+
+
+def route_costs(cost: np.ndarray, routes: Routes) -> np.ndarray:
+    """Closed tour cost depot -> targets -> depot of each UAV on the leg-cost matrix
+    ``cost`` (node 0 the depot, target ``i`` node ``i + 1``; asymmetric allowed), (Q,)."""
+    from hgm.sim.expert.localsearch import route_length  # the kernels' own sum; loads numba
+
+    D = np.ascontiguousarray(cost, dtype=np.float64)
+    out = np.zeros(len(routes))
+    for q, r in enumerate(routes):
+        nodes = np.asarray(list(r), dtype=np.int64) + 1
+        if nodes.size and (nodes.min() < 1 or nodes.max() >= D.shape[0]):
+            raise InputError(f"route {q} visits a target outside the {D.shape[0] - 1} of the "
+                             f"cost matrix")
+        out[q] = route_length(nodes, nodes.size, D)
+    return out
+
+
 def sample_routes(mission: Mission, routes: Routes, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Positions of every UAV flying its straight-leg route at ``v_max``.
 

@@ -13,6 +13,9 @@
   several start angles plus intra-route 2-opt/or-opt, best of all.
 
 Node ids follow :mod:`hgm.sim.expert.localsearch` (depot 0, target ``i`` is node ``i + 1``).
+``D`` is any leg-cost matrix (asymmetric allowed): the split sums each route's legs
+in the order they are flown, so it stays exact; the sweep and the giant-tour order
+use the positions only.
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ import numpy as np
 from numba import njit
 
 from hgm.sim.expert.localsearch import EPS, _intra, route_length, route_lists
+from hgm.sim.metrics import check_cost_matrix
 from hgm.sim.mission import Mission
 
 
@@ -140,8 +144,9 @@ def nearest_neighbour_tour(D: np.ndarray) -> np.ndarray:
 @njit(cache=True)
 def _optimise_tour(tour: np.ndarray, D: np.ndarray) -> np.ndarray:
     seq = np.empty(tour.shape[0] + 2, dtype=np.int64)
+    pre = np.empty((2, tour.shape[0] + 2))
     t = tour.copy()
-    _intra(t, t.shape[0], D, seq)
+    _intra(t, t.shape[0], D, seq, pre)
     return t
 
 
@@ -153,15 +158,18 @@ def tsp_tour(D: np.ndarray) -> np.ndarray:
 @njit(cache=True)
 def _polish(R: np.ndarray, cnt: np.ndarray, L: np.ndarray, D: np.ndarray) -> None:
     seq = np.empty(R.shape[1] + 2, dtype=np.int64)
+    pre = np.empty((2, R.shape[1] + 2))
     for q in range(R.shape[0]):
-        L[q] = _intra(R[q], cnt[q], D, seq)
+        L[q] = _intra(R[q], cnt[q], D, seq, pre)
 
 
 def sweep_baseline(mission: Mission, starts: int | None = None,
-                   objective: str = "makespan") -> list[list[int]]:
+                   objective: str = "makespan", cost: np.ndarray | None = None,
+                   ) -> list[list[int]]:
     """Sweep split + intra-route 2-opt/or-opt, best over ``starts`` start angles
-    (default: one per target); 0-based target indices per UAV."""
-    D = mission.distance_matrix()
+    (default: one per target); 0-based target indices per UAV. ``cost``: a leg-cost
+    matrix ((N+1, N+1), asymmetric allowed) instead of the distances."""
+    D = mission.distance_matrix() if cost is None else check_cost_matrix(mission, cost)
     Q, N = mission.uavs, mission.n_targets
     wa, wb = (0.0, 1.0) if objective == "total" else (1.0, 0.0)
     d = mission.targets - mission.depot

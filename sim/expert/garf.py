@@ -24,6 +24,16 @@ The cost (metres) is the longest tour (``"makespan"``: the completion time times
 ``(1 - mix_weight) * makespan + mix_weight * total`` (``"mixed"``). It never calls
 another solver. With ``time_limit=None`` a run is a deterministic function of
 ``(mission, config, seed)``.
+
+Any leg-cost matrix may replace the distances: :func:`solve` and
+:func:`improve_plans` take ``cost`` ((N+1, N+1), node 0 the depot, target ``i``
+node ``i + 1``; say the predicted flight times in a wind field, asymmetric
+allowed), and the objective, the reported lengths and the fitness are then in the
+cost's unit; every neighbourhood of the local search costs reversed segments
+exactly on an asymmetric matrix. The repulsion penalty still times the straight
+legs at ``v_max`` unless ``leg_times`` ((N+1, N+1) seconds) gives each leg's flight
+time (:func:`hgm.sim.expert.repulsion_penalty.timed_separation_penalty`). With
+neither, GA-RF is the straight-line solver above, bit for bit.
 """
 
 from __future__ import annotations
@@ -39,8 +49,8 @@ from hgm.errors import InputError
 from hgm.sim.expert.construction import sweep_order, tsp_tour
 from hgm.sim.expert.localsearch import local_search, route_arrays, route_lists
 from hgm.sim.expert.offspring import UNIFORMS, improve_giant, make_children
-from hgm.sim.expert.repulsion_penalty import batch_penalty, separation_penalty
-from hgm.sim.metrics import check_routes, separation_step
+from hgm.sim.expert.repulsion_penalty import batch_penalty, timed_separation_penalty
+from hgm.sim.metrics import check_cost_matrix, check_routes, separation_step
 from hgm.sim.mission import Mission
 
 OBJECTIVES = ("makespan", "total", "mixed")
@@ -109,7 +119,9 @@ class GARFConfig:
 @dataclass(frozen=True)
 class GARFResult:
     """The best plan found. ``routes``: 0-based target indices per UAV; lengths in
-    metres; ``penalty``: repulsion penalty (m^2 s, before weighting); ``cost``: the
+    metres (in the cost matrix's unit when :func:`solve` was given one); ``penalty``:
+    repulsion penalty (m^2 s, before weighting); ``min_separation``: on the straight
+    legs at ``v_max`` or on the given leg times; ``cost``: the
     fitness (objective + weighted penalty); ``history``: best fitness after the
     initial population and after every generation; ``seconds``: wall-clock time."""
 
@@ -183,11 +195,14 @@ def _select(R, cnt, L, pen, wa, wb, weight, size) -> _Population:  # noqa: ANN00
 
 
 class _Problem:
-    """A mission as GA-RF sees it: distances, weights and the repulsion penalty."""
+    """A mission as GA-RF sees it: leg costs, weights and the repulsion penalty."""
 
-    def __init__(self, mission: Mission, config: GARFConfig) -> None:
+    def __init__(self, mission: Mission, config: GARFConfig, cost: np.ndarray | None = None,
+                 leg_times: np.ndarray | None = None) -> None:
         self.mission, self.config = mission, config
-        self.D = mission.distance_matrix()
+        self.D = mission.distance_matrix() if cost is None else check_cost_matrix(mission, cost)
+        self.times = np.zeros((0, 0)) if leg_times is None else check_cost_matrix(
+            mission, leg_times, "leg times")
         self.pts = mission.points
         self.Q, self.N = mission.uavs, mission.n_targets
         self.wa, self.wb = _weights(config)
@@ -200,7 +215,7 @@ class _Problem:
         if not self.penalised:
             return np.zeros(R.shape[0])
         m = self.mission
-        return batch_penalty(R, cnt, self.pts, m.v_max, m.d_min, m.d0, self.dt)
+        return batch_penalty(R, cnt, self.pts, self.times, m.v_max, m.d_min, m.d0, self.dt)
 
     def from_giants(self, giants: list[np.ndarray]) -> _Arrays:
         B = len(giants)
@@ -278,29 +293,38 @@ def _evolve(prob: _Problem, pop: _Population, rng: np.random.Generator, t0: floa
 
 
 def improve_plans(mission: Mission, starts: Sequence[Sequence[Sequence[int]]],
-                  config: GARFConfig, seed: int = 0) -> list[tuple[list[list[int]], float]]:
+                  config: GARFConfig, seed: int = 0, cost: np.ndarray | None = None,
+                  leg_times: np.ndarray | None = None,
+                  ) -> list[tuple[list[list[int]], float]]:
     """GA-RF's variation applied to given plans instead of its own initial population.
 
     Every start plan (0-based targets per UAV) is improved by the local search, the
     best ``config.population`` distinct ones form the population, and
     ``config.generations`` generations run as in :func:`solve`. Returns the final
     population as ``(routes, fitness)`` pairs, best first (fitness = objective +
-    weighted repulsion penalty, in metres). Deterministic in ``seed``.
+    weighted repulsion penalty, in metres or the unit of ``cost``); ``cost`` and
+    ``leg_times`` as in :func:`solve`. Deterministic in ``seed``.
     """
     if not isinstance(mission, Mission):
         raise InputError("GA-RF needs a Mission")
     if not starts:
         raise InputError("improve_plans needs at least one start plan")
     t0 = time.perf_counter()
-    prob = _Problem(mission, config)
+    prob = _Problem(mission, config, cost, leg_times)
     pop = _select(*prob.from_routes(starts), prob.wa, prob.wb, prob.weight, config.population)
     pop, _, _ = _evolve(prob, pop, np.random.default_rng(seed), t0)
     return [(prob.routes(pop, i), float(pop.fit[i])) for i in range(pop.fit.size)]
 
 
 def solve(mission: Mission, config: GARFConfig | None = None, seed: int = 0,
-          callback: Callable[[int, float], None] | None = None) -> GARFResult:
-    """Run GA-RF on ``mission``; ``callback(generation, best_cost)`` after every generation."""
+          callback: Callable[[int, float], None] | None = None,
+          cost: np.ndarray | None = None, leg_times: np.ndarray | None = None) -> GARFResult:
+    """Run GA-RF on ``mission``; ``callback(generation, best_cost)`` after every generation.
+
+    ``cost`` ((N+1, N+1), node 0 the depot; finite, non-negative, zero diagonal,
+    asymmetric allowed) replaces the straight-line distances in the objective;
+    ``leg_times`` ((N+1, N+1) seconds) times the legs of the repulsion penalty instead
+    of ``v_max`` (module docstring). Both None: today's straight-line GA-RF."""
     if not isinstance(mission, Mission):
         raise InputError("GA-RF needs a Mission")
     config = GARFConfig() if config is None else config
@@ -308,7 +332,7 @@ def solve(mission: Mission, config: GARFConfig | None = None, seed: int = 0,
         raise InputError(f"GA-RF seed must be an integer, got {seed!r}")
     t0 = time.perf_counter()
     rng = np.random.default_rng(seed)
-    prob = _Problem(mission, config)
+    prob = _Problem(mission, config, cost, leg_times)
     N, Q = prob.N, prob.Q
     D, pts = prob.D, prob.pts
     wa, wb, weight = prob.wa, prob.wb, prob.weight
@@ -327,8 +351,8 @@ def solve(mission: Mission, config: GARFConfig | None = None, seed: int = 0,
     R, cnt, L = pop.R[0], pop.cnt[0], pop.L[0]
     routes = route_lists(R, cnt)
     if Q > 1:
-        pen, min_sep = separation_penalty(R, cnt, pts, mission.v_max, mission.d_min,
-                                          mission.d0, dt)
+        pen, min_sep = timed_separation_penalty(R, cnt, pts, prob.times, mission.v_max,
+                                                mission.d_min, mission.d0, dt)
     else:
         pen, min_sep = 0.0, float("inf")
     return GARFResult(

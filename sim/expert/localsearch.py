@@ -20,6 +20,16 @@ Neighbourhoods (first improvement, repeated to a local optimum):
 - 2-opt* (tail exchange), in both orientations.
 
 ``allow_empty = False`` keeps every route non-empty (every UAV flies).
+
+``D`` is any non-negative cost matrix with a zero diagonal, asymmetric allowed
+(``D[i, j]`` is the cost of the leg i -> j: metres for the straight-line
+distances, seconds for predicted leg times). Every move whose result flies a
+segment backwards adds the exact change of that segment's cost, read from prefix
+sums of the route's leg costs in both directions (``_prefix``) or summed over the
+1-3 legs of a short segment, so every delta is exact on an asymmetric matrix and
+O(1) for 2-opt. On a symmetric matrix those corrections are an exact ``0.0`` (the
+two prefix sums are equal bit for bit), so the search takes the same steps as
+with the symmetric formulas alone.
 """
 
 from __future__ import annotations
@@ -68,8 +78,34 @@ def _max_excl(L: np.ndarray, a: int, b: int) -> float:
 
 
 @njit(cache=True)
-def _intra(route: np.ndarray, n: int, D: np.ndarray, seq: np.ndarray) -> float:
-    """2-opt and or-opt on one route to a local optimum (in place); return its length."""
+def _prefix(seq: np.ndarray, m: int, D: np.ndarray, pre: np.ndarray, start: int) -> None:
+    """Leg-cost prefix sums of ``seq[:m]`` in both directions, from index ``start + 1`` on:
+    ``pre[0, k] = sum_{t<k} D[seq[t], seq[t+1]]`` (forward) and
+    ``pre[1, k] = sum_{t<k} D[seq[t+1], seq[t]]`` (the same legs flown backwards)."""
+    if start == 0:
+        pre[0, 0] = 0.0
+        pre[1, 0] = 0.0
+    for k in range(start + 1, m):
+        pre[0, k] = pre[0, k - 1] + D[seq[k - 1], seq[k]]
+        pre[1, k] = pre[1, k - 1] + D[seq[k], seq[k - 1]]
+
+
+@njit(cache=True)
+def _flip(seq: np.ndarray, lo: int, k: int, D: np.ndarray) -> float:
+    """Cost change of flying the ``k`` nodes ``seq[lo:lo+k]`` backwards (their inner legs)."""
+    fw = 0.0
+    rv = 0.0
+    for t in range(lo, lo + k - 1):
+        fw += D[seq[t], seq[t + 1]]
+        rv += D[seq[t + 1], seq[t]]
+    return rv - fw
+
+
+@njit(cache=True)
+def _intra(route: np.ndarray, n: int, D: np.ndarray, seq: np.ndarray,
+           pre: np.ndarray) -> float:
+    """2-opt and or-opt on one route to a local optimum (in place); return its length.
+    ``seq`` (n + 2,) and ``pre`` (2, n + 2) are work buffers."""
     if n < 2:
         return route_length(route, n, D)
     m = n + 2
@@ -77,10 +113,13 @@ def _intra(route: np.ndarray, n: int, D: np.ndarray, seq: np.ndarray) -> float:
     for k in range(n):
         seq[k + 1] = route[k]
     seq[n + 1] = 0
+    F = pre[0]
+    B = pre[1]
     improved = True
     while improved:
         improved = False
-        # 2-opt: reverse seq[i+1..j]
+        # 2-opt: reverse seq[i+1..j]; its inner legs change direction
+        _prefix(seq, m, D, pre, 0)
         for i in range(0, m - 3):
             a = seq[i]
             b = seq[i + 1]
@@ -88,7 +127,8 @@ def _intra(route: np.ndarray, n: int, D: np.ndarray, seq: np.ndarray) -> float:
             for j in range(i + 2, m - 1):
                 c = seq[j]
                 d = seq[j + 1]
-                delta = D[a, c] + D[b, d] - dab - D[c, d]
+                delta = (D[a, c] + D[b, d] - dab - D[c, d]
+                         + ((B[j] - B[i + 1]) - (F[j] - F[i + 1])))
                 if delta < -EPS:
                     lo = i + 1
                     hi = j
@@ -101,6 +141,7 @@ def _intra(route: np.ndarray, n: int, D: np.ndarray, seq: np.ndarray) -> float:
                     improved = True
                     b = seq[i + 1]
                     dab = D[a, b]
+                    _prefix(seq, m, D, pre, i)
         # or-opt: move seq[i..i+k-1] between seq[j] and seq[j+1]
         for k in range(1, 4):
             if k >= n:
@@ -112,6 +153,7 @@ def _intra(route: np.ndarray, n: int, D: np.ndarray, seq: np.ndarray) -> float:
                 last = seq[i + k - 1]
                 nx = seq[i + k]
                 gain = D[p, f] + D[last, nx] - D[p, nx]
+                flip = _flip(seq, i, k, D)
                 best = -EPS
                 bj = -1
                 brev = False
@@ -126,7 +168,7 @@ def _intra(route: np.ndarray, n: int, D: np.ndarray, seq: np.ndarray) -> float:
                         best = d1
                         bj = j
                         brev = False
-                    d2 = D[x, last] + D[f, y] - dxy - gain
+                    d2 = D[x, last] + D[f, y] - dxy - gain + flip
                     if d2 < best:
                         best = d2
                         bj = j
@@ -181,8 +223,10 @@ def _relocate(R, cnt, L, D, wa, wb, allow_empty, buf, a, i):  # noqa: ANN001
         last = R[a, i + k - 1]
         nx = _node(R, a, i + k, na)
         inner = 0.0
+        inner_r = 0.0  # the same legs flown backwards
         for t in range(i, i + k - 1):
             inner += D[R[a, t], R[a, t + 1]]
+            inner_r += D[R[a, t + 1], R[a, t]]
         la_new = L[a] - D[p, f] - D[last, nx] - inner + D[p, nx]
         if na == k:
             la_new = 0.0
@@ -206,7 +250,7 @@ def _relocate(R, cnt, L, D, wa, wb, allow_empty, buf, a, i):  # noqa: ANN001
                     else:
                         if k == 1:
                             continue
-                        lb_new = L[b] - dxy + D[x, last] + inner + D[f, y]
+                        lb_new = L[b] - dxy + D[x, last] + inner_r + D[f, y]
                     m2 = max(rest, max(la_new, lb_new))
                     s2 = sm - L[a] - L[b] + la_new + lb_new
                     if _better(m2, s2, best_ms, best_sm, wa, wb):
@@ -236,6 +280,7 @@ def _relocate(R, cnt, L, D, wa, wb, allow_empty, buf, a, i):  # noqa: ANN001
 def _exchange(R, cnt, L, D, wa, wb, buf, a, i):  # noqa: ANN001
     """Cross-exchange of the segment of 1-2 targets starting at position ``i`` of
     route ``a`` with a segment of 1-2 targets of another route (swap for 1-1).
+    Both segments keep their orientation, so the deltas hold on any cost matrix.
 
     Applies the first improving move; returns the changed routes or (-1, -1)."""
     Q = R.shape[0]
@@ -297,18 +342,22 @@ def _exchange(R, cnt, L, D, wa, wb, buf, a, i):  # noqa: ANN001
 
 
 @njit(cache=True)
-def _two_opt_star(R, cnt, L, D, wa, wb, allow_empty, buf, P):  # noqa: ANN001
-    """Tail exchange between two routes, both orientations; first improving move."""
+def _two_opt_star(R, cnt, L, D, wa, wb, allow_empty, buf, P, Pr):  # noqa: ANN001
+    """Tail exchange between two routes, both orientations; first improving move.
+    The second orientation flies a head and a tail backwards: their costs come from
+    the backward prefix sums ``Pr``."""
     Q = R.shape[0]
     ms = L.max()
     sm = L.sum()
-    # prefix lengths: P[q, i] = depot -> R[q, 0..i-1]
+    # prefix lengths: P[q, i] = depot -> R[q, 0..i-1]; Pr[q, i] = R[q, i-1] -> .. -> depot
     for q in range(Q):
         P[q, 0] = 0.0
+        Pr[q, 0] = 0.0
         n = cnt[q]
         for i in range(1, n + 1):
             prev = 0 if i == 1 else R[q, i - 2]
             P[q, i] = P[q, i - 1] + D[prev, R[q, i - 1]]
+            Pr[q, i] = Pr[q, i - 1] + D[R[q, i - 1], prev]
     for a in range(Q):
         na = cnt[a]
         for b in range(a + 1, Q):
@@ -319,6 +368,12 @@ def _two_opt_star(R, cnt, L, D, wa, wb, allow_empty, buf, P):  # noqa: ANN001
                 ai = _node(R, a, i, na)
                 pa = P[a, i]
                 sa = L[a] - pa - (D[ai1, ai] if na > 0 else 0.0)  # length from ai to end
+                # the same tail flown backwards (depot -> R[a, na-1] -> .. -> ai)
+                sa_r = sa
+                if i < na:
+                    last_a = R[a, na - 1]
+                    sa_r = sa + (((Pr[a, na] - Pr[a, i + 1]) - (P[a, na] - P[a, i + 1]))
+                                 + (D[0, last_a] - D[last_a, 0]))
                 for j in range(0, nb + 1):
                     if (i == 0 and j == 0) or (i == na and j == nb):
                         continue
@@ -337,8 +392,8 @@ def _two_opt_star(R, cnt, L, D, wa, wb, allow_empty, buf, P):  # noqa: ANN001
                             # a[:i] + rev(b[:j]), rev(a[i:]) + b[j:]
                             n1 = i + j
                             n2 = na - i + nb - j
-                            la_new = pa + D[ai1, bj1] + pb if n1 > 0 else 0.0
-                            lb_new = sa + D[ai, bj] + sb if n2 > 0 else 0.0
+                            la_new = pa + D[ai1, bj1] + Pr[b, j] if n1 > 0 else 0.0
+                            lb_new = sa_r + D[ai, bj] + sb if n2 > 0 else 0.0
                         if not allow_empty and (n1 == 0 or n2 == 0):
                             continue
                         m2 = max(rest, max(la_new, lb_new))
@@ -406,11 +461,13 @@ def local_search(R: np.ndarray, cnt: np.ndarray, L: np.ndarray, D: np.ndarray,
     Q, N = R.shape
     seq = np.empty(N + 2, dtype=R.dtype)
     buf = np.empty(2 * N, dtype=R.dtype)
+    pre = np.empty((2, N + 2))
     P = np.empty((Q, N + 1))
+    Pr = np.empty((Q, N + 1))
     rid = np.zeros(N + 1, dtype=np.int64)
     pos = np.zeros(N + 1, dtype=np.int64)
     for q in range(Q):
-        L[q] = _intra(R[q], cnt[q], D, seq)
+        L[q] = _intra(R[q], cnt[q], D, seq, pre)
         _locate(R, cnt, q, rid, pos)
     moves = 0
     improved = True
@@ -425,18 +482,18 @@ def local_search(R: np.ndarray, cnt: np.ndarray, L: np.ndarray, D: np.ndarray,
                 if a >= 0:
                     moves += 1
                     improved = True
-                    L[a] = _intra(R[a], cnt[a], D, seq)
-                    L[b] = _intra(R[b], cnt[b], D, seq)
+                    L[a] = _intra(R[a], cnt[a], D, seq, pre)
+                    L[b] = _intra(R[b], cnt[b], D, seq, pre)
                     _locate(R, cnt, a, rid, pos)
                     _locate(R, cnt, b, rid, pos)
         while moves < max_moves:
-            a, b = _two_opt_star(R, cnt, L, D, wa, wb, allow_empty, buf, P)
+            a, b = _two_opt_star(R, cnt, L, D, wa, wb, allow_empty, buf, P, Pr)
             if a < 0:
                 break
             moves += 1
             improved = True
-            L[a] = _intra(R[a], cnt[a], D, seq)
-            L[b] = _intra(R[b], cnt[b], D, seq)
+            L[a] = _intra(R[a], cnt[a], D, seq, pre)
+            L[b] = _intra(R[b], cnt[b], D, seq, pre)
             _locate(R, cnt, a, rid, pos)
             _locate(R, cnt, b, rid, pos)
     return moves

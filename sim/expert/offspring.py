@@ -13,7 +13,9 @@ so crossover and mutation act on allocation and visiting order at once:
 :func:`make_children` does this for a whole batch in one compiled call, so a
 generation is evaluated in batch. Randomness comes in as an array of uniform
 numbers drawn by the caller's seeded generator, so a batch is a deterministic
-function of its inputs.
+function of its inputs. ``D`` is any leg-cost matrix (asymmetric allowed); the
+crossover and mutation only reorder targets, the split and the local search cost
+them (:mod:`hgm.sim.expert.localsearch`).
 """
 
 from __future__ import annotations

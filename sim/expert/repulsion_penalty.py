@@ -13,6 +13,11 @@ squared intrusion below ``d_min``,
 a hinge version of the inter-UAV term of paper eq. 3 that is zero for any plan
 that keeps ``d_min``; the minimum separation over the grid is returned with it,
 and equals ``plan_metrics(...)["min_separation"]`` for the same plan.
+
+:func:`timed_separation_penalty` takes per-leg flight times instead (say the
+predicted times in a wind field): each leg is still the straight segment, flown at
+the constant ground speed that takes its given time; with no times (a (0, 0)
+array) it is :func:`separation_penalty` exactly.
 """
 
 from __future__ import annotations
@@ -25,7 +30,7 @@ import numpy as np
 from numba import njit
 
 from hgm.sim.expert.localsearch import route_arrays
-from hgm.sim.metrics import separation_step
+from hgm.sim.metrics import check_cost_matrix, separation_step
 
 
 @njit(cache=True)
@@ -33,7 +38,18 @@ def separation_penalty(R: np.ndarray, cnt: np.ndarray, pts: np.ndarray, v_max: f
                        d_min: float, d0: float, dt: float) -> tuple[float, float]:
     """Penalty ``P`` and minimum separation (``inf`` if no pair is ever measured)
     of the solution ``R`` (Q, N) node ids, ``cnt`` (Q,); ``pts`` (N+1, 2), depot first."""
+    return timed_separation_penalty(R, cnt, pts, np.zeros((0, 0)), v_max, d_min, d0, dt)
+
+
+@njit(cache=True)
+def timed_separation_penalty(R: np.ndarray, cnt: np.ndarray, pts: np.ndarray,
+                             times: np.ndarray, v_max: float, d_min: float, d0: float,
+                             dt: float) -> tuple[float, float]:
+    """:func:`separation_penalty` with the leg i -> j taking ``times[i, j]`` seconds
+    (node ids; ``times`` of shape (0, 0): straight legs at ``v_max``). Internally a
+    leg's "arc" is its time times ``v_max``, so both cases share one clock."""
     Q = R.shape[0]
+    timed = times.shape[0] > 0
     nmax = 0
     for q in range(Q):
         nmax = max(nmax, cnt[q])
@@ -46,7 +62,10 @@ def separation_penalty(R: np.ndarray, cnt: np.ndarray, pts: np.ndarray, v_max: f
             nxt = R[q, k] if k < n else 0
             dx = pts[nxt, 0] - pts[prev, 0]
             dy = pts[nxt, 1] - pts[prev, 1]
-            arc[q, k + 1] = arc[q, k] + math.sqrt(dx * dx + dy * dy)
+            if timed:
+                arc[q, k + 1] = arc[q, k] + times[prev, nxt] * v_max
+            else:
+                arc[q, k + 1] = arc[q, k] + math.sqrt(dx * dx + dy * dy)
             prev = nxt
         horizon = max(horizon, arc[q, n + 1])
     horizon /= v_max
@@ -94,18 +113,22 @@ def separation_penalty(R: np.ndarray, cnt: np.ndarray, pts: np.ndarray, v_max: f
 
 
 @njit(cache=True)
-def batch_penalty(R: np.ndarray, cnt: np.ndarray, pts: np.ndarray, v_max: float,
-                  d_min: float, d0: float, dt: float) -> np.ndarray:
-    """:func:`separation_penalty` over a batch ``R`` (B, Q, N), ``cnt`` (B, Q): (B,)."""
+def batch_penalty(R: np.ndarray, cnt: np.ndarray, pts: np.ndarray, times: np.ndarray,
+                  v_max: float, d_min: float, d0: float, dt: float) -> np.ndarray:
+    """:func:`timed_separation_penalty` over a batch ``R`` (B, Q, N), ``cnt`` (B, Q): (B,)."""
     out = np.empty(R.shape[0])
     for i in range(R.shape[0]):
-        out[i] = separation_penalty(R[i], cnt[i], pts, v_max, d_min, d0, dt)[0]
+        out[i] = timed_separation_penalty(R[i], cnt[i], pts, times, v_max, d_min, d0, dt)[0]
     return out
 
 
-def plan_penalty(mission: Any, routes: Sequence[Sequence[int]]) -> tuple[float, float]:
-    """:func:`separation_penalty` of a plan (0-based routes) on the grid of
-    :func:`hgm.sim.metrics.separation_step`: (penalty, minimum separation)."""
+def plan_penalty(mission: Any, routes: Sequence[Sequence[int]],
+                 leg_times: np.ndarray | None = None) -> tuple[float, float]:
+    """:func:`timed_separation_penalty` of a plan (0-based routes) on the grid of
+    :func:`hgm.sim.metrics.separation_step`: (penalty, minimum separation); ``leg_times``
+    (N+1, N+1) seconds, or None for straight legs at ``v_max``."""
     R, cnt = route_arrays(routes, mission.n_targets)
-    return separation_penalty(R, cnt, mission.points, mission.v_max, mission.d_min, mission.d0,
-                              separation_step(mission))
+    times = np.zeros((0, 0)) if leg_times is None else check_cost_matrix(
+        mission, leg_times, "leg times")
+    return timed_separation_penalty(R, cnt, mission.points, times, mission.v_max,
+                                    mission.d_min, mission.d0, separation_step(mission))
