@@ -102,6 +102,42 @@ def _flip(seq: np.ndarray, lo: int, k: int, D: np.ndarray) -> float:
 
 
 @njit(cache=True)
+def _reversal_delta(seq: np.ndarray, D: np.ndarray, pre: np.ndarray, i: int, j: int) -> float:
+    """Cost change of reversing ``seq[i+1..j]`` (2-opt), exact on any cost matrix: the two
+    new legs minus the two old ones plus the segment's backward-minus-forward cost from
+    the prefix sums ``pre`` of :func:`_prefix`."""
+    a = seq[i]
+    b = seq[i + 1]
+    c = seq[j]
+    d = seq[j + 1]
+    return (D[a, c] + D[b, d] - D[a, b] - D[c, d]
+            + ((pre[1, j] - pre[1, i + 1]) - (pre[0, j] - pre[0, i + 1])))
+
+
+@njit(cache=True)
+def _removal_gain(seq: np.ndarray, D: np.ndarray, i: int, k: int) -> float:
+    """Cost saved by cutting ``seq[i..i+k-1]`` out and joining its neighbours."""
+    p = seq[i - 1]
+    nx = seq[i + k]
+    return D[p, seq[i]] + D[seq[i + k - 1], nx] - D[p, nx]
+
+
+@njit(cache=True)
+def _insertion_delta(seq: np.ndarray, D: np.ndarray, i: int, k: int, j: int, gain: float,
+                     flip: float, rev: bool) -> float:
+    """Cost change of moving ``seq[i..i+k-1]`` between ``seq[j]`` and ``seq[j+1]`` (or-opt,
+    ``j`` outside ``i-1..i+k-1``), backwards if ``rev``; ``gain`` from
+    :func:`_removal_gain`, ``flip`` from :func:`_flip`."""
+    f = seq[i]
+    last = seq[i + k - 1]
+    x = seq[j]
+    y = seq[j + 1]
+    if rev:
+        return D[x, last] + D[f, y] - D[x, y] - gain + flip
+    return D[x, f] + D[last, y] - D[x, y] - gain
+
+
+@njit(cache=True)
 def _intra(route: np.ndarray, n: int, D: np.ndarray, seq: np.ndarray,
            pre: np.ndarray) -> float:
     """2-opt and or-opt on one route to a local optimum (in place); return its length.
@@ -113,23 +149,14 @@ def _intra(route: np.ndarray, n: int, D: np.ndarray, seq: np.ndarray,
     for k in range(n):
         seq[k + 1] = route[k]
     seq[n + 1] = 0
-    F = pre[0]
-    B = pre[1]
     improved = True
     while improved:
         improved = False
         # 2-opt: reverse seq[i+1..j]; its inner legs change direction
         _prefix(seq, m, D, pre, 0)
         for i in range(0, m - 3):
-            a = seq[i]
-            b = seq[i + 1]
-            dab = D[a, b]
             for j in range(i + 2, m - 1):
-                c = seq[j]
-                d = seq[j + 1]
-                delta = (D[a, c] + D[b, d] - dab - D[c, d]
-                         + ((B[j] - B[i + 1]) - (F[j] - F[i + 1])))
-                if delta < -EPS:
+                if _reversal_delta(seq, D, pre, i, j) < -EPS:
                     lo = i + 1
                     hi = j
                     while lo < hi:
@@ -139,8 +166,6 @@ def _intra(route: np.ndarray, n: int, D: np.ndarray, seq: np.ndarray,
                         lo += 1
                         hi -= 1
                     improved = True
-                    b = seq[i + 1]
-                    dab = D[a, b]
                     _prefix(seq, m, D, pre, i)
         # or-opt: move seq[i..i+k-1] between seq[j] and seq[j+1]
         for k in range(1, 4):
@@ -148,11 +173,7 @@ def _intra(route: np.ndarray, n: int, D: np.ndarray, seq: np.ndarray,
                 break
             i = 1
             while i + k - 1 <= n:
-                p = seq[i - 1]
-                f = seq[i]
-                last = seq[i + k - 1]
-                nx = seq[i + k]
-                gain = D[p, f] + D[last, nx] - D[p, nx]
+                gain = _removal_gain(seq, D, i, k)
                 flip = _flip(seq, i, k, D)
                 best = -EPS
                 bj = -1
@@ -160,15 +181,12 @@ def _intra(route: np.ndarray, n: int, D: np.ndarray, seq: np.ndarray,
                 for j in range(0, m - 1):
                     if j >= i - 1 and j <= i + k - 1:
                         continue
-                    x = seq[j]
-                    y = seq[j + 1]
-                    dxy = D[x, y]
-                    d1 = D[x, f] + D[last, y] - dxy - gain
+                    d1 = _insertion_delta(seq, D, i, k, j, gain, flip, False)
                     if d1 < best:
                         best = d1
                         bj = j
                         brev = False
-                    d2 = D[x, last] + D[f, y] - dxy - gain + flip
+                    d2 = _insertion_delta(seq, D, i, k, j, gain, flip, True)
                     if d2 < best:
                         best = d2
                         bj = j
@@ -210,7 +228,8 @@ def _relocate(R, cnt, L, D, wa, wb, allow_empty, buf, a, i):  # noqa: ANN001
     """Move the segment of 1-3 targets starting at position ``i`` of route ``a``
     (either orientation) to its best place in another route, if that improves.
 
-    Returns the two changed routes' indices or (-1, -1)."""
+    Returns the two changed routes' indices (their entries of ``L`` set to the new
+    lengths the move's delta predicts) or (-1, -1)."""
     Q = R.shape[0]
     ms = L.max()
     sm = L.sum()
@@ -232,6 +251,7 @@ def _relocate(R, cnt, L, D, wa, wb, allow_empty, buf, a, i):  # noqa: ANN001
             la_new = 0.0
         best_ms = ms
         best_sm = sm
+        best_lb = 0.0
         bb = -1
         bj = -1
         brev = False
@@ -256,6 +276,7 @@ def _relocate(R, cnt, L, D, wa, wb, allow_empty, buf, a, i):  # noqa: ANN001
                     if _better(m2, s2, best_ms, best_sm, wa, wb):
                         best_ms = m2
                         best_sm = s2
+                        best_lb = lb_new
                         bb = b
                         bj = j
                         brev = rev == 1
@@ -272,6 +293,8 @@ def _relocate(R, cnt, L, D, wa, wb, allow_empty, buf, a, i):  # noqa: ANN001
             for t in range(i + k, na):
                 R[a, t - k] = R[a, t]
             cnt[a] = na - k
+            L[a] = la_new  # the lengths the move was chosen on (tests check them)
+            L[bb] = best_lb
             return a, bb
     return -1, -1
 
@@ -282,7 +305,8 @@ def _exchange(R, cnt, L, D, wa, wb, buf, a, i):  # noqa: ANN001
     route ``a`` with a segment of 1-2 targets of another route (swap for 1-1).
     Both segments keep their orientation, so the deltas hold on any cost matrix.
 
-    Applies the first improving move; returns the changed routes or (-1, -1)."""
+    Applies the first improving move; returns the changed routes (their entries of ``L``
+    set to the predicted new lengths) or (-1, -1)."""
     Q = R.shape[0]
     ms = L.max()
     sm = L.sum()
@@ -337,13 +361,16 @@ def _exchange(R, cnt, L, D, wa, wb, buf, a, i):  # noqa: ANN001
                             tmp[w2] = R[b, t]
                             w2 += 1
                         _write_pair(R, cnt, a, buf, w, b, tmp, w2)
+                        L[a] = la_new  # the lengths the move was chosen on
+                        L[b] = lb_new
                         return a, b
     return -1, -1
 
 
 @njit(cache=True)
 def _two_opt_star(R, cnt, L, D, wa, wb, allow_empty, buf, P, Pr):  # noqa: ANN001
-    """Tail exchange between two routes, both orientations; first improving move.
+    """Tail exchange between two routes, both orientations; first improving move (returns
+    and ``L`` as in :func:`_exchange`).
     The second orientation flies a head and a tail backwards: their costs come from
     the backward prefix sums ``Pr``."""
     Q = R.shape[0]
@@ -426,6 +453,8 @@ def _two_opt_star(R, cnt, L, D, wa, wb, allow_empty, buf, P, Pr):  # noqa: ANN00
                                     tmp[w2] = R[b, t]
                                     w2 += 1
                             _write_pair(R, cnt, a, buf, w, b, tmp, w2)
+                            L[a] = la_new  # the lengths the move was chosen on
+                            L[b] = lb_new
                             return a, b
     return -1, -1
 
