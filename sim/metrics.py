@@ -70,9 +70,11 @@ def route_lengths(mission: Mission, routes: Routes) -> np.ndarray:
     return out
 
 
-def check_cost_matrix(mission: Mission, cost: Any, what: str = "cost matrix") -> np.ndarray:
+def check_cost_matrix(mission: Mission, cost: Any, what: str = "cost matrix",
+                      allow_inf: bool = False) -> np.ndarray:
     """A leg-cost matrix for ``mission`` as a C-contiguous float64 copy: shape (N+1, N+1)
-    (node 0 the depot, target ``i`` node ``i + 1``), finite, non-negative, zero diagonal;
+    (node 0 the depot, target ``i`` node ``i + 1``), finite (``+inf`` off the diagonal
+    too if ``allow_inf``: a leg that cannot be flown), non-negative, zero diagonal;
     asymmetric allowed (``cost[i, j]`` is the leg i -> j)."""
     n = mission.n_targets + 1
     try:
@@ -82,8 +84,8 @@ def check_cost_matrix(mission: Mission, cost: Any, what: str = "cost matrix") ->
     if c.shape != (n, n):
         raise InputError(f"{what} must have shape ({n}, {n}) for {n - 1} targets and the "
                          f"depot, got {c.shape}")
-    if not np.all(np.isfinite(c)):
-        raise InputError(f"{what} must be finite")
+    if np.any(np.isnan(c)) or (not allow_inf and np.any(np.isinf(c))):
+        raise InputError(f"{what} must be finite" + (" or +inf" if allow_inf else ""))
     if np.any(c < 0):
         raise InputError(f"{what} must be non-negative")
     if np.any(np.diag(c) != 0):

@@ -99,7 +99,9 @@ def test_two_opt_delta_equals_recomputed_cost(kind: str) -> None:
             for j in range(i + 2, m - 1):
                 new = seq.copy()
                 new[i + 1:j + 1] = seq[i + 1:j + 1][::-1]
-                delta = _reversal_delta(seq, C, pre, i, j)
+                delta = _reversal_delta(C, seq[i], seq[i + 1], seq[j], seq[j + 1],
+                                        C[seq[i], seq[i + 1]], pre[0, j] - pre[0, i + 1],
+                                        pre[1, j] - pre[1, i + 1])
                 assert delta == pytest.approx(tour(C, new[1:-1]) - base, abs=TOL)
 
 
@@ -154,7 +156,7 @@ def test_intra_reaches_a_true_local_optimum(kind: str) -> None:
         C = random_cost(rng, n, kind)
         route = (rng.permutation(n) + 1).astype(np.int64)
         start = tour(C, route)
-        got = _intra(route, n, C, np.empty(n + 2, dtype=np.int64), np.empty((2, n + 2)))
+        got = _intra(route, n, C, np.empty(n + 2, dtype=np.int64), np.empty((2, n + 2)), True)
         assert sorted(route) == list(range(1, n + 1))
         assert got == pytest.approx(tour(C, route), abs=TOL)
         assert got <= start + TOL
@@ -173,7 +175,9 @@ def test_corrections_vanish_bitwise_on_a_symmetric_matrix() -> None:
     for i in range(8):
         for j in range(i + 2, 10):
             a, b, c, d = seq[i], seq[i + 1], seq[j], seq[j + 1]
-            assert _reversal_delta(seq, D, pre, i, j) == D[a, c] + D[b, d] - D[a, b] - D[c, d]
+            got = _reversal_delta(D, a, b, c, d, D[a, b], pre[0, j] - pre[0, i + 1],
+                                  pre[1, j] - pre[1, i + 1])
+            assert got == D[a, c] + D[b, d] - D[a, b] - D[c, d]
 
 
 # ---------------------------------------------------------------- inter-route moves
@@ -511,10 +515,40 @@ def _bad_matrices(n: int) -> list[object]:
 
 @pytest.mark.parametrize("which", ["cost", "leg_times"])
 def test_bad_matrices_rejected(which: str) -> None:
-    """A cost or leg-time matrix of the wrong shape, non-finite, negative, with a non-zero
-    diagonal or not numeric raises a one-line InputError."""
+    """A cost or leg-time matrix of the wrong shape, NaN, negative, with a non-zero
+    diagonal or not numeric raises a one-line InputError; so do infinite leg times."""
     m = random_mission(0, 5, 2)
-    for bad in _bad_matrices(5):
+    bads = _bad_matrices(5)
+    if which == "leg_times":
+        inf = np.ones((6, 6)) - np.eye(6)
+        inf[3, 4] = np.inf
+        bads.append(inf)
+    for bad in bads:
         with pytest.raises(InputError) as exc:
             solve(m, TINY, seed=0, **{which: bad})
         assert "\n" not in str(exc.value)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_unflyable_legs_are_avoided_when_possible(seed: int) -> None:
+    """With some +inf legs GA-RF still reaches the exhaustive optimum over plans that fly
+    none of them (1e-9), and reports finite lengths."""
+    rng = np.random.default_rng(300 + seed)
+    C = random_cost(rng, 6, "wind")
+    off = ~np.eye(7, dtype=bool)
+    C[off & (rng.random((7, 7)) < 0.25)] = np.inf
+    r = solve(_mission(seed, 6, 2), TINY, seed=seed, cost=C)
+    best = exhaustive(C, 2, "makespan")
+    assert np.isfinite(best)
+    assert r.makespan_length == pytest.approx(best, abs=TOL)
+
+
+def test_a_target_that_cannot_be_reached_gives_infinite_lengths() -> None:
+    """If every leg into one target is +inf, the plan still visits every target once and
+    reports infinite makespan and total (no silent finite stand-in)."""
+    C = random_cost(np.random.default_rng(8), 5, "uniform")
+    C[:, 3] = np.inf
+    C[3, 3] = 0.0
+    r = solve(_mission(8, 5, 2), TINY, seed=0, cost=C)
+    assert sorted(i for q in r.routes for i in q) == list(range(5))
+    assert math.isinf(r.makespan_length) and math.isinf(r.total_length)

@@ -25,7 +25,7 @@ import math
 import numpy as np
 from numba import njit
 
-from hgm.sim.expert.localsearch import EPS, _intra, route_length, route_lists
+from hgm.sim.expert.localsearch import EPS, _asymmetric, _intra, route_length, route_lists
 from hgm.sim.metrics import check_cost_matrix
 from hgm.sim.mission import Mission
 
@@ -146,7 +146,7 @@ def _optimise_tour(tour: np.ndarray, D: np.ndarray) -> np.ndarray:
     seq = np.empty(tour.shape[0] + 2, dtype=np.int64)
     pre = np.empty((2, tour.shape[0] + 2))
     t = tour.copy()
-    _intra(t, t.shape[0], D, seq, pre)
+    _intra(t, t.shape[0], D, seq, pre, _asymmetric(D))
     return t
 
 
@@ -159,8 +159,9 @@ def tsp_tour(D: np.ndarray) -> np.ndarray:
 def _polish(R: np.ndarray, cnt: np.ndarray, L: np.ndarray, D: np.ndarray) -> None:
     seq = np.empty(R.shape[1] + 2, dtype=np.int64)
     pre = np.empty((2, R.shape[1] + 2))
+    asym = _asymmetric(D)
     for q in range(R.shape[0]):
-        L[q] = _intra(R[q], cnt[q], D, seq, pre)
+        L[q] = _intra(R[q], cnt[q], D, seq, pre, asym)
 
 
 def sweep_baseline(mission: Mission, starts: int | None = None,

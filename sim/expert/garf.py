@@ -33,7 +33,11 @@ cost's unit; every neighbourhood of the local search costs reversed segments
 exactly on an asymmetric matrix. The repulsion penalty still times the straight
 legs at ``v_max`` unless ``leg_times`` ((N+1, N+1) seconds) gives each leg's flight
 time (:func:`hgm.sim.expert.repulsion_penalty.timed_separation_penalty`). With
-neither, GA-RF is the straight-line solver above, bit for bit.
+neither, GA-RF is the straight-line solver above, bit for bit. A ``+inf`` leg in
+``cost`` (one that cannot be flown, as :func:`hgm.sim.leg_times.leg_time_matrix`
+marks them) is searched as a finite cost above that of any plan without such a leg,
+so GA-RF avoids them whenever a plan can; a plan that cannot reports infinite
+lengths.
 """
 
 from __future__ import annotations
@@ -50,7 +54,7 @@ from hgm.sim.expert.construction import sweep_order, tsp_tour
 from hgm.sim.expert.localsearch import local_search, route_arrays, route_lists
 from hgm.sim.expert.offspring import UNIFORMS, improve_giant, make_children
 from hgm.sim.expert.repulsion_penalty import batch_penalty, timed_separation_penalty
-from hgm.sim.metrics import check_cost_matrix, check_routes, separation_step
+from hgm.sim.metrics import check_cost_matrix, check_routes, route_costs, separation_step
 from hgm.sim.mission import Mission
 
 OBJECTIVES = ("makespan", "total", "mixed")
@@ -194,13 +198,28 @@ def _select(R, cnt, L, pen, wa, wb, weight, size) -> _Population:  # noqa: ANN00
     return _Population(*pop.take(idx), wa, wb, weight)
 
 
+def _searchable(mission: Mission, cost: Any) -> tuple[np.ndarray, bool]:
+    """The checked cost matrix with every ``+inf`` leg replaced by a cost above any plan
+    that flies no such leg (at most N + Q legs of the largest finite cost); (matrix, any
+    replaced)."""
+    c = check_cost_matrix(mission, cost, allow_inf=True)
+    inf = np.isinf(c)
+    if not inf.any():
+        return c, False
+    top = float(c[~inf].max(initial=0.0))
+    c[inf] = (mission.n_targets + mission.uavs + 1) * max(top, 1.0)
+    return c, True
+
+
 class _Problem:
     """A mission as GA-RF sees it: leg costs, weights and the repulsion penalty."""
 
     def __init__(self, mission: Mission, config: GARFConfig, cost: np.ndarray | None = None,
                  leg_times: np.ndarray | None = None) -> None:
         self.mission, self.config = mission, config
-        self.D = mission.distance_matrix() if cost is None else check_cost_matrix(mission, cost)
+        self.D, self.forbidden = mission.distance_matrix(), False
+        if cost is not None:
+            self.D, self.forbidden = _searchable(mission, cost)
         self.times = np.zeros((0, 0)) if leg_times is None else check_cost_matrix(
             mission, leg_times, "leg times")
         self.pts = mission.points
@@ -302,8 +321,9 @@ def improve_plans(mission: Mission, starts: Sequence[Sequence[Sequence[int]]],
     best ``config.population`` distinct ones form the population, and
     ``config.generations`` generations run as in :func:`solve`. Returns the final
     population as ``(routes, fitness)`` pairs, best first (fitness = objective +
-    weighted repulsion penalty, in metres or the unit of ``cost``); ``cost`` and
-    ``leg_times`` as in :func:`solve`. Deterministic in ``seed``.
+    weighted repulsion penalty, in metres or the unit of ``cost``, a ``+inf`` leg
+    counted at its finite stand-in); ``cost`` and ``leg_times`` as in :func:`solve`.
+    Deterministic in ``seed``.
     """
     if not isinstance(mission, Mission):
         raise InputError("GA-RF needs a Mission")
@@ -321,10 +341,11 @@ def solve(mission: Mission, config: GARFConfig | None = None, seed: int = 0,
           cost: np.ndarray | None = None, leg_times: np.ndarray | None = None) -> GARFResult:
     """Run GA-RF on ``mission``; ``callback(generation, best_cost)`` after every generation.
 
-    ``cost`` ((N+1, N+1), node 0 the depot; finite, non-negative, zero diagonal,
-    asymmetric allowed) replaces the straight-line distances in the objective;
-    ``leg_times`` ((N+1, N+1) seconds) times the legs of the repulsion penalty instead
-    of ``v_max`` (module docstring). Both None: today's straight-line GA-RF."""
+    ``cost`` ((N+1, N+1), node 0 the depot; non-negative, zero diagonal, ``+inf`` for a
+    leg that cannot be flown, asymmetric allowed) replaces the straight-line distances
+    in the objective; ``leg_times`` ((N+1, N+1) finite seconds) times the legs of the
+    repulsion penalty instead of ``v_max`` (module docstring). Both None: today's
+    straight-line GA-RF."""
     if not isinstance(mission, Mission):
         raise InputError("GA-RF needs a Mission")
     config = GARFConfig() if config is None else config
@@ -350,6 +371,8 @@ def solve(mission: Mission, config: GARFConfig | None = None, seed: int = 0,
     pop, history, gen = _evolve(prob, pop, rng, t0, callback)
     R, cnt, L = pop.R[0], pop.cnt[0], pop.L[0]
     routes = route_lists(R, cnt)
+    if prob.forbidden:  # the lengths on the given costs: inf where a plan flies such a leg
+        L = route_costs(np.asarray(cost, dtype=np.float64), routes)
     if Q > 1:
         pen, min_sep = timed_separation_penalty(R, cnt, pts, prob.times, mission.v_max,
                                                 mission.d_min, mission.d0, dt)

@@ -78,6 +78,17 @@ def _max_excl(L: np.ndarray, a: int, b: int) -> float:
 
 
 @njit(cache=True)
+def _asymmetric(D: np.ndarray) -> bool:
+    """Does ``D`` differ from its transpose anywhere?"""
+    n = D.shape[0]
+    for i in range(n):
+        for j in range(i + 1, n):
+            if D[i, j] != D[j, i]:
+                return True
+    return False
+
+
+@njit(cache=True)
 def _prefix(seq: np.ndarray, m: int, D: np.ndarray, pre: np.ndarray, start: int) -> None:
     """Leg-cost prefix sums of ``seq[:m]`` in both directions, from index ``start + 1`` on:
     ``pre[0, k] = sum_{t<k} D[seq[t], seq[t+1]]`` (forward) and
@@ -102,16 +113,14 @@ def _flip(seq: np.ndarray, lo: int, k: int, D: np.ndarray) -> float:
 
 
 @njit(cache=True)
-def _reversal_delta(seq: np.ndarray, D: np.ndarray, pre: np.ndarray, i: int, j: int) -> float:
-    """Cost change of reversing ``seq[i+1..j]`` (2-opt), exact on any cost matrix: the two
-    new legs minus the two old ones plus the segment's backward-minus-forward cost from
-    the prefix sums ``pre`` of :func:`_prefix`."""
-    a = seq[i]
-    b = seq[i + 1]
-    c = seq[j]
-    d = seq[j + 1]
-    return (D[a, c] + D[b, d] - D[a, b] - D[c, d]
-            + ((pre[1, j] - pre[1, i + 1]) - (pre[0, j] - pre[0, i + 1])))
+def _reversal_delta(D: np.ndarray, a: int, b: int, c: int, d: int, dab: float, fw: float,
+                    rv: float) -> float:
+    """Cost change of reversing ``seq[i+1..j]`` (2-opt; ``a, b = seq[i], seq[i+1]``,
+    ``c, d = seq[j], seq[j+1]``, ``dab = D[a, b]``), exact on any cost matrix: the two new
+    legs minus the two old ones plus the segment's backward cost ``rv`` minus its forward
+    cost ``fw`` (from the prefix sums of :func:`_prefix`: ``fw = pre[0, j] - pre[0, i+1]``,
+    ``rv = pre[1, j] - pre[1, i+1]``)."""
+    return D[a, c] + D[b, d] - dab - D[c, d] + (rv - fw)
 
 
 @njit(cache=True)
@@ -138,10 +147,12 @@ def _insertion_delta(seq: np.ndarray, D: np.ndarray, i: int, k: int, j: int, gai
 
 
 @njit(cache=True)
-def _intra(route: np.ndarray, n: int, D: np.ndarray, seq: np.ndarray,
-           pre: np.ndarray) -> float:
+def _intra(route: np.ndarray, n: int, D: np.ndarray, seq: np.ndarray, pre: np.ndarray,
+           asym: bool) -> float:
     """2-opt and or-opt on one route to a local optimum (in place); return its length.
-    ``seq`` (n + 2,) and ``pre`` (2, n + 2) are work buffers."""
+    ``seq`` (n + 2,) and ``pre`` (2, n + 2) are work buffers; ``asym`` (``_asymmetric(D)``)
+    adds the reversed segments' corrections, which are exactly 0.0 on a symmetric ``D``
+    (skipping them there only saves time)."""
     if n < 2:
         return route_length(route, n, D)
     m = n + 2
@@ -153,10 +164,18 @@ def _intra(route: np.ndarray, n: int, D: np.ndarray, seq: np.ndarray,
     while improved:
         improved = False
         # 2-opt: reverse seq[i+1..j]; its inner legs change direction
-        _prefix(seq, m, D, pre, 0)
+        if asym:
+            _prefix(seq, m, D, pre, 0)
         for i in range(0, m - 3):
+            a = seq[i]
+            b = seq[i + 1]
+            dab = D[a, b]
+            f0 = pre[0, i + 1] if asym else 0.0
+            r0 = pre[1, i + 1] if asym else 0.0
             for j in range(i + 2, m - 1):
-                if _reversal_delta(seq, D, pre, i, j) < -EPS:
+                fw = pre[0, j] - f0 if asym else 0.0
+                rv = pre[1, j] - r0 if asym else 0.0
+                if _reversal_delta(D, a, b, seq[j], seq[j + 1], dab, fw, rv) < -EPS:
                     lo = i + 1
                     hi = j
                     while lo < hi:
@@ -166,7 +185,12 @@ def _intra(route: np.ndarray, n: int, D: np.ndarray, seq: np.ndarray,
                         lo += 1
                         hi -= 1
                     improved = True
-                    _prefix(seq, m, D, pre, i)
+                    b = seq[i + 1]
+                    dab = D[a, b]
+                    if asym:
+                        _prefix(seq, m, D, pre, i)
+                        f0 = pre[0, i + 1]
+                        r0 = pre[1, i + 1]
         # or-opt: move seq[i..i+k-1] between seq[j] and seq[j+1]
         for k in range(1, 4):
             if k >= n:
@@ -174,7 +198,7 @@ def _intra(route: np.ndarray, n: int, D: np.ndarray, seq: np.ndarray,
             i = 1
             while i + k - 1 <= n:
                 gain = _removal_gain(seq, D, i, k)
-                flip = _flip(seq, i, k, D)
+                flip = _flip(seq, i, k, D) if asym else 0.0
                 best = -EPS
                 bj = -1
                 brev = False
@@ -491,12 +515,13 @@ def local_search(R: np.ndarray, cnt: np.ndarray, L: np.ndarray, D: np.ndarray,
     seq = np.empty(N + 2, dtype=R.dtype)
     buf = np.empty(2 * N, dtype=R.dtype)
     pre = np.empty((2, N + 2))
+    asym = _asymmetric(D)
     P = np.empty((Q, N + 1))
     Pr = np.empty((Q, N + 1))
     rid = np.zeros(N + 1, dtype=np.int64)
     pos = np.zeros(N + 1, dtype=np.int64)
     for q in range(Q):
-        L[q] = _intra(R[q], cnt[q], D, seq, pre)
+        L[q] = _intra(R[q], cnt[q], D, seq, pre, asym)
         _locate(R, cnt, q, rid, pos)
     moves = 0
     improved = True
@@ -511,8 +536,8 @@ def local_search(R: np.ndarray, cnt: np.ndarray, L: np.ndarray, D: np.ndarray,
                 if a >= 0:
                     moves += 1
                     improved = True
-                    L[a] = _intra(R[a], cnt[a], D, seq, pre)
-                    L[b] = _intra(R[b], cnt[b], D, seq, pre)
+                    L[a] = _intra(R[a], cnt[a], D, seq, pre, asym)
+                    L[b] = _intra(R[b], cnt[b], D, seq, pre, asym)
                     _locate(R, cnt, a, rid, pos)
                     _locate(R, cnt, b, rid, pos)
         while moves < max_moves:
@@ -521,8 +546,8 @@ def local_search(R: np.ndarray, cnt: np.ndarray, L: np.ndarray, D: np.ndarray,
                 break
             moves += 1
             improved = True
-            L[a] = _intra(R[a], cnt[a], D, seq, pre)
-            L[b] = _intra(R[b], cnt[b], D, seq, pre)
+            L[a] = _intra(R[a], cnt[a], D, seq, pre, asym)
+            L[b] = _intra(R[b], cnt[b], D, seq, pre, asym)
             _locate(R, cnt, a, rid, pos)
             _locate(R, cnt, b, rid, pos)
     return moves
