@@ -127,7 +127,11 @@ def test_or_opt_delta_equals_recomputed_cost(kind: str) -> None:
                     at = j + 1 if j < i else j + 1 - k
                     for rev in (False, True):
                         new = rest[:at] + (seg[::-1] if rev else seg) + rest[at:]
-                        delta = _insertion_delta(seq, C, i, k, j, gain, flip, rev)
+                        x, y, f, last = seq[j], seq[j + 1], seq[i], seq[i + k - 1]
+                        if rev:
+                            delta = _insertion_delta(C, x, y, C[x, y], last, f, gain) + flip
+                        else:
+                            delta = _insertion_delta(C, x, y, C[x, y], f, last, gain)
                         assert delta == pytest.approx(tour(C, new[1:-1]) - base, abs=TOL)
 
 

@@ -132,18 +132,13 @@ def _removal_gain(seq: np.ndarray, D: np.ndarray, i: int, k: int) -> float:
 
 
 @njit(cache=True)
-def _insertion_delta(seq: np.ndarray, D: np.ndarray, i: int, k: int, j: int, gain: float,
-                     flip: float, rev: bool) -> float:
-    """Cost change of moving ``seq[i..i+k-1]`` between ``seq[j]`` and ``seq[j+1]`` (or-opt,
-    ``j`` outside ``i-1..i+k-1``), backwards if ``rev``; ``gain`` from
-    :func:`_removal_gain`, ``flip`` from :func:`_flip`."""
-    f = seq[i]
-    last = seq[i + k - 1]
-    x = seq[j]
-    y = seq[j + 1]
-    if rev:
-        return D[x, last] + D[f, y] - D[x, y] - gain + flip
-    return D[x, f] + D[last, y] - D[x, y] - gain
+def _insertion_delta(D: np.ndarray, x: int, y: int, dxy: float, f: int, last: int,
+                     gain: float) -> float:
+    """Cost change of moving the segment ``f .. last`` (cut out with saving ``gain``, from
+    :func:`_removal_gain`) between ``x`` and ``y`` (``dxy = D[x, y]``) in its own
+    orientation (or-opt). Backwards it is this with ``f`` and ``last`` swapped plus the
+    segment's :func:`_flip`."""
+    return D[x, f] + D[last, y] - dxy - gain
 
 
 @njit(cache=True)
@@ -173,9 +168,14 @@ def _intra(route: np.ndarray, n: int, D: np.ndarray, seq: np.ndarray, pre: np.nd
             f0 = pre[0, i + 1] if asym else 0.0
             r0 = pre[1, i + 1] if asym else 0.0
             for j in range(i + 2, m - 1):
-                fw = pre[0, j] - f0 if asym else 0.0
-                rv = pre[1, j] - r0 if asym else 0.0
-                if _reversal_delta(D, a, b, seq[j], seq[j + 1], dab, fw, rv) < -EPS:
+                c = seq[j]
+                d = seq[j + 1]
+                if asym:
+                    delta = _reversal_delta(D, a, b, c, d, dab, pre[0, j] - f0,
+                                            pre[1, j] - r0)
+                else:  # the same with rv - fw == 0.0
+                    delta = D[a, c] + D[b, d] - dab - D[c, d]
+                if delta < -EPS:
                     lo = i + 1
                     hi = j
                     while lo < hi:
@@ -197,6 +197,8 @@ def _intra(route: np.ndarray, n: int, D: np.ndarray, seq: np.ndarray, pre: np.nd
                 break
             i = 1
             while i + k - 1 <= n:
+                f = seq[i]
+                last = seq[i + k - 1]
                 gain = _removal_gain(seq, D, i, k)
                 flip = _flip(seq, i, k, D) if asym else 0.0
                 best = -EPS
@@ -205,12 +207,17 @@ def _intra(route: np.ndarray, n: int, D: np.ndarray, seq: np.ndarray, pre: np.nd
                 for j in range(0, m - 1):
                     if j >= i - 1 and j <= i + k - 1:
                         continue
-                    d1 = _insertion_delta(seq, D, i, k, j, gain, flip, False)
+                    x = seq[j]
+                    y = seq[j + 1]
+                    dxy = D[x, y]
+                    d1 = _insertion_delta(D, x, y, dxy, f, last, gain)
                     if d1 < best:
                         best = d1
                         bj = j
                         brev = False
-                    d2 = _insertion_delta(seq, D, i, k, j, gain, flip, True)
+                    d2 = _insertion_delta(D, x, y, dxy, last, f, gain)
+                    if asym:
+                        d2 += flip
                     if d2 < best:
                         best = d2
                         bj = j
