@@ -168,6 +168,24 @@ def test_intra_reaches_a_true_local_optimum(kind: str) -> None:
         assert best >= got - 1e-6
 
 
+def test_prefix_update_after_a_reversal_equals_a_full_recompute() -> None:
+    """After reversing seq[i+1..j], recomputing the prefix sums from i (as 2-opt does) gives
+    the full recomputation's forward and backward sums exactly."""
+    rng = np.random.default_rng(11)
+    C = random_cost(rng, 8, "uniform")
+    for _ in range(20):
+        seq = np.concatenate([[0], rng.permutation(8) + 1, [0]]).astype(np.int64)
+        pre, ref = np.empty((2, 10)), np.empty((2, 10))
+        _prefix(seq, 10, C, pre, 0)
+        i = int(rng.integers(0, 7))
+        j = int(rng.integers(i + 2, 9))
+        seq[i + 1:j + 1] = seq[i + 1:j + 1][::-1].copy()
+        _prefix(seq, 10, C, pre, i)
+        _prefix(seq, 10, C, ref, 0)
+        np.testing.assert_array_equal(pre, ref)
+        assert pre[0, 9] == pytest.approx(tour(C, seq[1:-1]), abs=TOL)
+
+
 def test_corrections_vanish_bitwise_on_a_symmetric_matrix() -> None:
     """On the (exactly symmetric) distance matrix the 2-opt delta equals the symmetric
     formula bit for bit, so cost=None searches exactly as before the asymmetric terms."""
