@@ -142,6 +142,105 @@ def _insertion_delta(D: np.ndarray, x: int, y: int, dxy: float, f: int, last: in
 
 
 @njit(cache=True)
+def _two_opt_pass(seq: np.ndarray, m: int, D: np.ndarray, pre: np.ndarray,
+                  asym: bool) -> bool:
+    """One sweep of 2-opt over ``seq[:m]`` (reverse ``seq[i+1..j]``, whose inner legs change
+    direction), applying every improving reversal; did it apply one?"""
+    improved = False
+    if asym:
+        _prefix(seq, m, D, pre, 0)
+    for i in range(0, m - 3):
+        a = seq[i]
+        b = seq[i + 1]
+        dab = D[a, b]
+        f0 = pre[0, i + 1] if asym else 0.0
+        r0 = pre[1, i + 1] if asym else 0.0
+        for j in range(i + 2, m - 1):
+            c = seq[j]
+            d = seq[j + 1]
+            if asym:
+                delta = _reversal_delta(D, a, b, c, d, dab, pre[0, j] - f0, pre[1, j] - r0)
+            else:  # the same with rv - fw == 0.0
+                delta = D[a, c] + D[b, d] - dab - D[c, d]
+            if delta < -EPS:
+                lo = i + 1
+                hi = j
+                while lo < hi:
+                    t = seq[lo]
+                    seq[lo] = seq[hi]
+                    seq[hi] = t
+                    lo += 1
+                    hi -= 1
+                improved = True
+                b = seq[i + 1]
+                dab = D[a, b]
+                if asym:
+                    _prefix(seq, m, D, pre, i)
+                    f0 = pre[0, i + 1]
+                    r0 = pre[1, i + 1]
+    return improved
+
+
+@njit(cache=True)
+def _or_opt_pass(seq: np.ndarray, n: int, D: np.ndarray, asym: bool) -> bool:
+    """One sweep of or-opt over the route ``seq[:n+2]`` (move ``seq[i..i+k-1]``, k = 1-3,
+    to its best place between ``seq[j]`` and ``seq[j+1]``, either orientation); did it
+    apply a move?"""
+    improved = False
+    m = n + 2
+    for k in range(1, 4):
+        if k >= n:
+            break
+        i = 1
+        while i + k - 1 <= n:
+            f = seq[i]
+            last = seq[i + k - 1]
+            gain = _removal_gain(seq, D, i, k)
+            flip = _flip(seq, i, k, D) if asym else 0.0
+            best = -EPS
+            bj = -1
+            brev = False
+            for j in range(0, m - 1):
+                if j >= i - 1 and j <= i + k - 1:
+                    continue
+                x = seq[j]
+                y = seq[j + 1]
+                dxy = D[x, y]
+                d1 = _insertion_delta(D, x, y, dxy, f, last, gain)
+                if d1 < best:
+                    best = d1
+                    bj = j
+                    brev = False
+                d2 = _insertion_delta(D, x, y, dxy, last, f, gain)
+                if asym:
+                    d2 += flip
+                if d2 < best:
+                    best = d2
+                    bj = j
+                    brev = True
+            if bj >= 0:
+                seg = seq[i:i + k].copy()
+                if brev:
+                    seg = seg[::-1].copy()
+                if bj < i:
+                    # shift seq[bj+1 .. i-1] right by k
+                    for t in range(i - 1, bj, -1):
+                        seq[t + k] = seq[t]
+                    for t in range(k):
+                        seq[bj + 1 + t] = seg[t]
+                else:
+                    # shift seq[i+k .. bj] left by k
+                    for t in range(i + k, bj + 1):
+                        seq[t - k] = seq[t]
+                    for t in range(k):
+                        seq[bj - k + 1 + t] = seg[t]
+                improved = True
+            else:
+                i += 1
+    return improved
+
+
+@njit(cache=True)
 def _intra(route: np.ndarray, n: int, D: np.ndarray, seq: np.ndarray, pre: np.ndarray,
            asym: bool) -> float:
     """2-opt and or-opt on one route to a local optimum (in place); return its length.
@@ -150,97 +249,14 @@ def _intra(route: np.ndarray, n: int, D: np.ndarray, seq: np.ndarray, pre: np.nd
     (skipping them there only saves time)."""
     if n < 2:
         return route_length(route, n, D)
-    m = n + 2
     seq[0] = 0
     for k in range(n):
         seq[k + 1] = route[k]
     seq[n + 1] = 0
     improved = True
     while improved:
-        improved = False
-        # 2-opt: reverse seq[i+1..j]; its inner legs change direction
-        if asym:
-            _prefix(seq, m, D, pre, 0)
-        for i in range(0, m - 3):
-            a = seq[i]
-            b = seq[i + 1]
-            dab = D[a, b]
-            f0 = pre[0, i + 1] if asym else 0.0
-            r0 = pre[1, i + 1] if asym else 0.0
-            for j in range(i + 2, m - 1):
-                c = seq[j]
-                d = seq[j + 1]
-                if asym:
-                    delta = _reversal_delta(D, a, b, c, d, dab, pre[0, j] - f0,
-                                            pre[1, j] - r0)
-                else:  # the same with rv - fw == 0.0
-                    delta = D[a, c] + D[b, d] - dab - D[c, d]
-                if delta < -EPS:
-                    lo = i + 1
-                    hi = j
-                    while lo < hi:
-                        t = seq[lo]
-                        seq[lo] = seq[hi]
-                        seq[hi] = t
-                        lo += 1
-                        hi -= 1
-                    improved = True
-                    b = seq[i + 1]
-                    dab = D[a, b]
-                    if asym:
-                        _prefix(seq, m, D, pre, i)
-                        f0 = pre[0, i + 1]
-                        r0 = pre[1, i + 1]
-        # or-opt: move seq[i..i+k-1] between seq[j] and seq[j+1]
-        for k in range(1, 4):
-            if k >= n:
-                break
-            i = 1
-            while i + k - 1 <= n:
-                f = seq[i]
-                last = seq[i + k - 1]
-                gain = _removal_gain(seq, D, i, k)
-                flip = _flip(seq, i, k, D) if asym else 0.0
-                best = -EPS
-                bj = -1
-                brev = False
-                for j in range(0, m - 1):
-                    if j >= i - 1 and j <= i + k - 1:
-                        continue
-                    x = seq[j]
-                    y = seq[j + 1]
-                    dxy = D[x, y]
-                    d1 = _insertion_delta(D, x, y, dxy, f, last, gain)
-                    if d1 < best:
-                        best = d1
-                        bj = j
-                        brev = False
-                    d2 = _insertion_delta(D, x, y, dxy, last, f, gain)
-                    if asym:
-                        d2 += flip
-                    if d2 < best:
-                        best = d2
-                        bj = j
-                        brev = True
-                if bj >= 0:
-                    seg = seq[i:i + k].copy()
-                    if brev:
-                        seg = seg[::-1].copy()
-                    if bj < i:
-                        # shift seq[bj+1 .. i-1] right by k
-                        for t in range(i - 1, bj, -1):
-                            seq[t + k] = seq[t]
-                        for t in range(k):
-                            seq[bj + 1 + t] = seg[t]
-                    else:
-                        # shift seq[i+k .. bj] left by k
-                        for t in range(i + k, bj + 1):
-                            seq[t - k] = seq[t]
-                        for t in range(k):
-                            seq[bj - k + 1 + t] = seg[t]
-                    improved = True
-                else:
-                    i += 1
+        improved = _two_opt_pass(seq, n + 2, D, pre, asym)
+        improved = _or_opt_pass(seq, n, D, asym) or improved
     for k in range(n):
         route[k] = seq[k + 1]
     return route_length(route, n, D)
@@ -457,37 +473,46 @@ def _two_opt_star(R, cnt, L, D, wa, wb, allow_empty, buf, P, Pr):  # noqa: ANN00
                         m2 = max(rest, max(la_new, lb_new))
                         s2 = sm - L[a] - L[b] + la_new + lb_new
                         if _better(m2, s2, ms, sm, wa, wb):
-                            tmp = buf[R.shape[1]:]
-                            w = 0
-                            w2 = 0
-                            for t in range(i):
-                                buf[w] = R[a, t]
-                                w += 1
-                            if var == 0:
-                                for t in range(j, nb):
-                                    buf[w] = R[b, t]
-                                    w += 1
-                                for t in range(j):
-                                    tmp[w2] = R[b, t]
-                                    w2 += 1
-                                for t in range(i, na):
-                                    tmp[w2] = R[a, t]
-                                    w2 += 1
-                            else:
-                                for t in range(j - 1, -1, -1):
-                                    buf[w] = R[b, t]
-                                    w += 1
-                                for t in range(na - 1, i - 1, -1):
-                                    tmp[w2] = R[a, t]
-                                    w2 += 1
-                                for t in range(j, nb):
-                                    tmp[w2] = R[b, t]
-                                    w2 += 1
-                            _write_pair(R, cnt, a, buf, w, b, tmp, w2)
+                            _tail_exchange(R, cnt, buf, a, b, i, j, var)
                             L[a] = la_new  # the lengths the move was chosen on
                             L[b] = lb_new
                             return a, b
     return -1, -1
+
+
+@njit(cache=True)
+def _tail_exchange(R, cnt, buf, a, b, i, j, var):  # noqa: ANN001
+    """Apply a 2-opt* move: ``var`` 0 gives a[:i] + b[j:] and b[:j] + a[i:], ``var`` 1
+    gives a[:i] + rev(b[:j]) and rev(a[i:]) + b[j:]."""
+    na = cnt[a]
+    nb = cnt[b]
+    tmp = buf[R.shape[1]:]
+    w = 0
+    w2 = 0
+    for t in range(i):
+        buf[w] = R[a, t]
+        w += 1
+    if var == 0:
+        for t in range(j, nb):
+            buf[w] = R[b, t]
+            w += 1
+        for t in range(j):
+            tmp[w2] = R[b, t]
+            w2 += 1
+        for t in range(i, na):
+            tmp[w2] = R[a, t]
+            w2 += 1
+    else:
+        for t in range(j - 1, -1, -1):
+            buf[w] = R[b, t]
+            w += 1
+        for t in range(na - 1, i - 1, -1):
+            tmp[w2] = R[a, t]
+            w2 += 1
+        for t in range(j, nb):
+            tmp[w2] = R[b, t]
+            w2 += 1
+    _write_pair(R, cnt, a, buf, w, b, tmp, w2)
 
 
 @njit(cache=True)
