@@ -24,6 +24,20 @@ The cost (metres) is the longest tour (``"makespan"``: the completion time times
 ``(1 - mix_weight) * makespan + mix_weight * total`` (``"mixed"``). It never calls
 another solver. With ``time_limit=None`` a run is a deterministic function of
 ``(mission, config, seed)``.
+
+Any leg-cost matrix may replace the distances: :func:`solve` and
+:func:`improve_plans` take ``cost`` ((N+1, N+1), node 0 the depot, target ``i``
+node ``i + 1``; say the predicted flight times in a wind field, asymmetric
+allowed), and the objective, the reported lengths and the fitness are then in the
+cost's unit; every neighbourhood of the local search costs reversed segments
+exactly on an asymmetric matrix. The repulsion penalty still times the straight
+legs at ``v_max`` unless ``leg_times`` ((N+1, N+1) seconds) gives each leg's flight
+time (:func:`hgm.sim.expert.repulsion_penalty.timed_separation_penalty`). With
+neither, GA-RF is the straight-line solver above, bit for bit. A ``+inf`` leg in
+``cost`` (one that cannot be flown, as :func:`hgm.sim.leg_times.leg_time_matrix`
+marks them) is searched as a finite cost above that of any plan without such a leg,
+so GA-RF avoids them whenever a plan can; a plan that cannot reports infinite
+lengths.
 """
 
 from __future__ import annotations
@@ -31,6 +45,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -39,8 +54,8 @@ from hgm.sim.expert.config import GARFConfig
 from hgm.sim.expert.construction import sweep_order, tsp_tour
 from hgm.sim.expert.localsearch import local_search, route_arrays, route_lists
 from hgm.sim.expert.offspring import UNIFORMS, improve_giant, make_children
-from hgm.sim.expert.repulsion_penalty import batch_penalty, separation_penalty
-from hgm.sim.metrics import check_routes, separation_step
+from hgm.sim.expert.repulsion_penalty import batch_penalty, timed_separation_penalty
+from hgm.sim.metrics import check_cost_matrix, check_routes, route_costs, separation_step
 from hgm.sim.mission import Mission
 
 __all__ = ["GARFConfig", "GARFResult", "improve_plans", "solve"]
@@ -49,7 +64,9 @@ __all__ = ["GARFConfig", "GARFResult", "improve_plans", "solve"]
 @dataclass(frozen=True)
 class GARFResult:
     """The best plan found. ``routes``: 0-based target indices per UAV; lengths in
-    metres; ``penalty``: repulsion penalty (m^2 s, before weighting); ``cost``: the
+    metres (in the cost matrix's unit when :func:`solve` was given one); ``penalty``:
+    repulsion penalty (m^2 s, before weighting); ``min_separation``: on the straight
+    legs at ``v_max`` or on the given leg times; ``cost``: the
     fitness (objective + weighted penalty); ``history``: best fitness after the
     initial population and after every generation; ``seconds``: wall-clock time."""
 
@@ -113,12 +130,30 @@ def _select(R, cnt, L, pen, wa, wb, weight, size) -> _Population:  # noqa: ANN00
     return _Population(*pop.take(idx), wa, wb, weight)
 
 
-class _Problem:
-    """A mission as GA-RF sees it: distances, weights and the repulsion penalty."""
+def _searchable(mission: Mission, cost: Any) -> tuple[np.ndarray, bool]:
+    """The checked cost matrix with every ``+inf`` leg replaced by a cost above any plan
+    that flies no such leg (at most N + Q legs of the largest finite cost); (matrix, any
+    replaced)."""
+    c = check_cost_matrix(mission, cost, allow_inf=True)
+    inf = np.isinf(c)
+    if not inf.any():
+        return c, False
+    top = float(c[~inf].max(initial=0.0))
+    c[inf] = (mission.n_targets + mission.uavs + 1) * max(top, 1.0)
+    return c, True
 
-    def __init__(self, mission: Mission, config: GARFConfig) -> None:
+
+class _Problem:
+    """A mission as GA-RF sees it: leg costs, weights and the repulsion penalty."""
+
+    def __init__(self, mission: Mission, config: GARFConfig, cost: np.ndarray | None = None,
+                 leg_times: np.ndarray | None = None) -> None:
         self.mission, self.config = mission, config
-        self.D = mission.distance_matrix()
+        self.D, self.forbidden = mission.distance_matrix(), False
+        if cost is not None:
+            self.D, self.forbidden = _searchable(mission, cost)
+        self.times = np.zeros((0, 0)) if leg_times is None else check_cost_matrix(
+            mission, leg_times, "leg times")
         self.pts = mission.points
         self.Q, self.N = mission.uavs, mission.n_targets
         self.wa, self.wb = _weights(config)
@@ -131,7 +166,7 @@ class _Problem:
         if not self.penalised:
             return np.zeros(R.shape[0])
         m = self.mission
-        return batch_penalty(R, cnt, self.pts, m.v_max, m.d_min, m.d0, self.dt)
+        return batch_penalty(R, cnt, self.pts, self.times, m.v_max, m.d_min, m.d0, self.dt)
 
     def from_giants(self, giants: list[np.ndarray]) -> _Arrays:
         B = len(giants)
@@ -209,29 +244,40 @@ def _evolve(prob: _Problem, pop: _Population, rng: np.random.Generator, t0: floa
 
 
 def improve_plans(mission: Mission, starts: Sequence[Sequence[Sequence[int]]],
-                  config: GARFConfig, seed: int = 0) -> list[tuple[list[list[int]], float]]:
+                  config: GARFConfig, seed: int = 0, cost: np.ndarray | None = None,
+                  leg_times: np.ndarray | None = None,
+                  ) -> list[tuple[list[list[int]], float]]:
     """GA-RF's variation applied to given plans instead of its own initial population.
 
     Every start plan (0-based targets per UAV) is improved by the local search, the
     best ``config.population`` distinct ones form the population, and
     ``config.generations`` generations run as in :func:`solve`. Returns the final
     population as ``(routes, fitness)`` pairs, best first (fitness = objective +
-    weighted repulsion penalty, in metres). Deterministic in ``seed``.
+    weighted repulsion penalty, in metres or the unit of ``cost``, a ``+inf`` leg
+    counted at its finite stand-in); ``cost`` and ``leg_times`` as in :func:`solve`.
+    Deterministic in ``seed``.
     """
     if not isinstance(mission, Mission):
         raise InputError("GA-RF needs a Mission")
     if not starts:
         raise InputError("improve_plans needs at least one start plan")
     t0 = time.perf_counter()
-    prob = _Problem(mission, config)
+    prob = _Problem(mission, config, cost, leg_times)
     pop = _select(*prob.from_routes(starts), prob.wa, prob.wb, prob.weight, config.population)
     pop, _, _ = _evolve(prob, pop, np.random.default_rng(seed), t0)
     return [(prob.routes(pop, i), float(pop.fit[i])) for i in range(pop.fit.size)]
 
 
 def solve(mission: Mission, config: GARFConfig | None = None, seed: int = 0,
-          callback: Callable[[int, float], None] | None = None) -> GARFResult:
-    """Run GA-RF on ``mission``; ``callback(generation, best_cost)`` after every generation."""
+          callback: Callable[[int, float], None] | None = None,
+          cost: np.ndarray | None = None, leg_times: np.ndarray | None = None) -> GARFResult:
+    """Run GA-RF on ``mission``; ``callback(generation, best_cost)`` after every generation.
+
+    ``cost`` ((N+1, N+1), node 0 the depot; non-negative, zero diagonal, ``+inf`` for a
+    leg that cannot be flown, asymmetric allowed) replaces the straight-line distances
+    in the objective; ``leg_times`` ((N+1, N+1) finite seconds) times the legs of the
+    repulsion penalty instead of ``v_max`` (module docstring). Both None: today's
+    straight-line GA-RF."""
     if not isinstance(mission, Mission):
         raise InputError("GA-RF needs a Mission")
     config = GARFConfig() if config is None else config
@@ -239,7 +285,7 @@ def solve(mission: Mission, config: GARFConfig | None = None, seed: int = 0,
         raise InputError(f"GA-RF seed must be an integer, got {seed!r}")
     t0 = time.perf_counter()
     rng = np.random.default_rng(seed)
-    prob = _Problem(mission, config)
+    prob = _Problem(mission, config, cost, leg_times)
     N, Q = prob.N, prob.Q
     D, pts = prob.D, prob.pts
     wa, wb, weight = prob.wa, prob.wb, prob.weight
@@ -257,9 +303,11 @@ def solve(mission: Mission, config: GARFConfig | None = None, seed: int = 0,
     pop, history, gen = _evolve(prob, pop, rng, t0, callback)
     R, cnt, L = pop.R[0], pop.cnt[0], pop.L[0]
     routes = route_lists(R, cnt)
+    if prob.forbidden:  # the lengths on the given costs: inf where a plan flies such a leg
+        L = route_costs(np.asarray(cost, dtype=np.float64), routes)
     if Q > 1:
-        pen, min_sep = separation_penalty(R, cnt, pts, mission.v_max, mission.d_min,
-                                          mission.d0, dt)
+        pen, min_sep = timed_separation_penalty(R, cnt, pts, prob.times, mission.v_max,
+                                                mission.d_min, mission.d0, dt)
     else:
         pen, min_sep = 0.0, float("inf")
     return GARFResult(
