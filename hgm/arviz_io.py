@@ -28,16 +28,47 @@ def build(groups: Mapping[str, xr.Dataset]) -> Any:
     return az.InferenceData(**kw)
 
 
+def _encoding(ds: xr.Dataset) -> dict[str, dict[str, Any]]:
+    """netCDF encoding of every variable: zlib and the fletcher32 checksum (strings as
+    char arrays: HDF5 filters do not apply to variable-length strings)."""
+    enc: dict[str, dict[str, Any]] = {}
+    for name, var in ds.variables.items():
+        enc[str(name)] = {"zlib": True, "fletcher32": True}
+        if var.dtype.kind in "UO":
+            enc[str(name)]["dtype"] = "S1"
+    return enc
+
+
 def write_netcdf(idata: Any, path: str | Path) -> None:
-    """Write ``idata`` to ``path`` as netCDF4 via h5netcdf (compressed)."""
-    idata.to_netcdf(str(path), engine="h5netcdf", compress=True)
+    """Write ``idata`` to ``path`` as netCDF4 via h5netcdf, one HDF5 group per arviz group,
+    every variable compressed and checksummed (what ``InferenceData.to_netcdf`` does,
+    plus the checksums)."""
+    mode = "w"
+    for group in idata.groups():
+        ds = getattr(idata, group)
+        ds.to_netcdf(str(path), mode=mode, group=group, engine="h5netcdf",
+                     encoding=_encoding(ds))
+        mode = "a"
 
 
-def read_netcdf(path: str | Path) -> Any:
-    """Read an InferenceData from netCDF (loads every group into memory)."""
-    idata = az.from_netcdf(str(path), engine="h5netcdf")
-    for g in idata.groups():
-        getattr(idata, g).load()
+#: What a damaged or foreign file raises while h5py/h5netcdf/xarray read it.
+READ_ERRORS = (OSError, ValueError, KeyError, IndexError, TypeError, RuntimeError,
+               AttributeError, EOFError, OverflowError, UnicodeError)
+
+
+def read_netcdf(path: str | Path, what: str = "file") -> Any:
+    """Read an InferenceData from netCDF, loading (and so checksum-verifying) every group;
+    any read failure is a one-line InputError naming ``what`` and the file."""
+    from hgm.errors import InputError
+
+    try:
+        idata = az.from_netcdf(str(path), engine="h5netcdf")
+        for g in idata.groups():
+            getattr(idata, g).load()
+    except READ_ERRORS as exc:
+        detail = str(exc).strip().splitlines()[0][:120] if str(exc).strip() else ""
+        why = f"{type(exc).__name__}: {detail}" if detail else type(exc).__name__
+        raise InputError(f"{what} {path} is not readable (damaged or not netCDF: {why})") from None
     return idata
 
 

@@ -3,6 +3,8 @@
 - Convergence: r_hat, bulk and tail ESS of every NUTS hyperparameter (table + CSV).
 - Plots: traces and posteriors of the hyperparameters, heatmaps of the posterior-mean
   transition operators (PNG).
+- Dictionaries: the most frequent mission, phrase, route and motion words of the
+  demonstrations (paper 3.2), with their symbol names and frequencies.
 - Held-out log predictive density: the model file keeps the counts of a held-out
   set of missions apart from the training counts. The hierarchical model is refitted
   on the training counts only and scores every held-out event by its posterior
@@ -109,6 +111,32 @@ def start_contexts(wm: Any) -> dict[str, np.ndarray]:
     return out
 
 
+#: Most frequent words of each dictionary reported by :func:`diagnose`.
+TOP_WORDS = 10
+
+
+def top_words(idata: Any, wm: Any, n: int = TOP_WORDS) -> dict[str, Any]:
+    """The ``n`` most frequent words of every dictionary: name -> {n_distinct, n_total,
+    top: [{word, symbols, count, frequency}]}; ``symbols`` spells the word's symbol
+    indices with the level's symbol names (phrases: mission words joined by ``+``)."""
+    from hgm.model_file import read_dictionaries
+
+    level_of = {"mission": "mission", "phrase": "mission", "route": "route", "motion": "motion"}
+    out: dict[str, Any] = {}
+    for name, d in read_dictionaries(idata).items():
+        names = wm.levels[level_of.get(name, name)].symbols
+
+        def spell(word: str, names: tuple[str, ...] = names) -> str:
+            return " + ".join(" ".join(names[int(i)] for i in part.split(".") if i)
+                              for part in word.split("+"))
+
+        top = [{"word": str(w), "symbols": spell(str(w)), "count": int(c),
+                "frequency": float(c) / max(d.n_total, 1)}
+               for w, c in zip(d.words[:n], d.counts[:n], strict=True)]
+        out[name] = {"n_distinct": int(d.n_distinct), "n_total": int(d.n_total), "top": top}
+    return out
+
+
 def output_names() -> list[str]:
     """The files :func:`diagnose` writes into its output directory."""
     from hgm.fit import LEVELS
@@ -132,14 +160,13 @@ def diagnose(model_path: str | Path, out_dir: str | Path, seed: int = 0,
     out = Path(out_dir)
     idata = read_idata(model_path)
     wm = model_from_idata(idata, source=f"model file {model_path}")
-    hyper = [v for v in idata.posterior.data_vars if v.startswith("log_alpha_")]
+    hyper = list(idata.posterior.data_vars)
     table = arviz_io.diagnostics(idata, hyper)
     write_text_atomic(out / "diagnostics.csv", table.to_csv())
-    alphas = [v for v in hyper if v.startswith("log_alpha_")]
     with atomic_path(out / "trace.png", suffix=".png") as tmp:
         arviz_io.save_trace_plot(idata, hyper, tmp)
     with atomic_path(out / "posterior.png", suffix=".png") as tmp:
-        arviz_io.save_posterior_plot(idata, alphas, tmp)
+        arviz_io.save_posterior_plot(idata, hyper, tmp)
     for lvl in LEVELS:
         L = wm.levels[lvl]
         used = L.counts.sum(-1) > 0
@@ -169,6 +196,7 @@ def diagnose(model_path: str | Path, out_dir: str | Path, seed: int = 0,
         "divergences": int(np.asarray(idata.sample_stats["diverging"]).sum())
         if "sample_stats" in idata.groups() else 0,
         "held_out": {k: v.to_json() for k, v in scores.items()},
+        "dictionaries": top_words(idata, wm),
     }
     write_json_atomic(out / "summary.json", summary)
     summary["table"] = table
@@ -188,6 +216,10 @@ def format_summary(summary: dict[str, Any]) -> str:
                      f"laplace {h['laplace_per_word']:9.3f}  add-1/2 {h['half_per_word']:9.3f}  "
                      f"uniform {h['uniform_per_word']:9.3f}  gain vs laplace "
                      f"{h['gain_vs_laplace_per_word']:+.3f}")
+    lines.append("most frequent words (share of all words; symbol names):")
+    for name, d in summary["dictionaries"].items():
+        words = "; ".join(f"{w['frequency']:.1%} {w['symbols']}" for w in d["top"][:3])
+        lines.append(f"  {name:8s} {d['n_distinct']:6d} distinct of {d['n_total']:7d}: {words}")
     return "\n".join(lines)
 
 

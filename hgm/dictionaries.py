@@ -3,7 +3,8 @@
 A word is written as its symbol indices joined by ``.`` (mission phrases join the
 sorted mission words with ``+``). Each dictionary keeps the ``max_words`` most
 frequent words with their counts plus the number of distinct words and of
-occurrences, so the model file stays small. The count tensors of the transition
+occurrences, so the model file stays small; ``hgm diagnose`` reports the most frequent
+words (:func:`hgm.diagnose.top_words`). The count tensors of the transition
 operators are built in :func:`hgm.fit.fit_world_model` with
 :func:`hgm.operators.count_matrix`.
 """
@@ -26,11 +27,6 @@ class Dictionary(NamedTuple):
     counts: np.ndarray
     n_distinct: int
     n_total: int
-
-    def frequency(self, word: str) -> float:
-        """Relative frequency of ``word`` (0 if not among the kept words)."""
-        hit = np.flatnonzero(self.words == word)
-        return float(self.counts[hit[0]] / self.n_total) if hit.size else 0.0
 
 
 def _dictionary(words: list[str], max_words: int) -> Dictionary:

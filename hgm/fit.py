@@ -4,7 +4,10 @@
 :func:`fit_world_model` runs the whole pipeline on a demonstrations Dataset:
 symbolizer fitted on all demonstrations, counts split into a training part and a
 held-out part (for ``hgm diagnose``'s held-out log predictive), hyperparameters
-fitted on all counts, ``S`` posterior samples of every operator row.
+fitted on all counts, ``S`` posterior samples of every operator row (sample ``s`` of
+every level drawn given the same NUTS draw, recorded as its (chain, draw)), and the
+pointwise log-likelihood of every observed operator row under every NUTS draw (for
+``az.loo`` / ``az.compare``).
 
 Chains: NUTS runs ``chains`` chains; with ``numpyro.set_host_device_count(chains)``
 called before JAX starts (the CLI does), ``chain_method="parallel"`` runs one chain per
@@ -75,9 +78,11 @@ class FitResult(NamedTuple):
     """Everything the model file holds.
 
     counts / counts_train / counts_holdout: dict level -> (C, K); hyper: NUTS posterior;
-    prior: dict level -> (K,) posterior-mean ``alpha * beta``; samples: dict level ->
-    (S, C, K) float32; symbolizer; dictionaries (hgm.dictionaries.Dictionaries or None);
-    info: dict of timings and sizes.
+    prior: dict level -> (C, K) posterior-mean ``E[alpha] beta``; samples: dict level ->
+    (S, C, K) float32; sample_draw: (chain (S,), draw (S,)) the NUTS draw each operator
+    sample was drawn given; loglik: dict level -> (rows (R,), (chains, draws, R)) of
+    :func:`pointwise_loglik`; symbolizer; dictionaries (dict name ->
+    :class:`hgm.dictionaries.Dictionary`, or None); info: dict of timings and sizes.
     """
 
     counts: dict[str, np.ndarray]
@@ -86,6 +91,8 @@ class FitResult(NamedTuple):
     hyper: HyperPosterior
     prior: dict[str, np.ndarray]
     samples: dict[str, np.ndarray]
+    sample_draw: tuple[np.ndarray, np.ndarray]
+    loglik: dict[str, tuple[np.ndarray, np.ndarray]]
     symbolizer: Symbolizer | None
     dictionaries: Any
     config: FitConfig
@@ -148,19 +155,30 @@ def alpha_draws(hyper: HyperPosterior, level: str) -> np.ndarray:
     return np.exp(hyper.draws[f"log_alpha_{level}"].reshape(-1).astype(np.float64))
 
 
+def sample_draws(n_chains: int, n_draws: int, n_samples: int) -> tuple[np.ndarray, np.ndarray]:
+    """(chain (S,), draw (S,)) of the NUTS draws the ``S`` operator samples are drawn given:
+    ``S`` flat indices spread evenly over all chains' draws (chain-major)."""
+    idx = np.linspace(0, n_chains * n_draws - 1, n_samples).round().astype(int)
+    chain, draw = np.divmod(idx, n_draws)
+    return chain, draw
+
+
 def draw_operators(counts: dict[str, np.ndarray], hyper: HyperPosterior, n_samples: int,
                    seed: int) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
     """``S`` exact conjugate draws ``theta_s ~ Dir(alpha_s beta + n)`` per level.
 
     Returns (samples level -> (S, C, K) float32, prior level -> (C, K) = E[alpha] beta).
-    The hyper-draw ``s`` is taken evenly over all chains' draws.
+    Sample ``s`` of every level is drawn given the same NUTS draw (:func:`sample_draws`),
+    so it is one coherent sample of the whole model.
     """
     rng = np.random.default_rng(seed)
     samples, prior = {}, {}
     for lvl, n in counts.items():
         alpha = alpha_draws(hyper, lvl)
         base = hyper.base[lvl]
-        idx = np.linspace(0, alpha.shape[0] - 1, n_samples).round().astype(int)
+        n_chains, n_draws = hyper.draws[f"log_alpha_{lvl}"].shape
+        chain, draw = sample_draws(n_chains, n_draws, n_samples)
+        idx = chain * n_draws + draw
         out = np.empty((n_samples, *n.shape), dtype=np.float32)
         for i, s in enumerate(idx):
             g = np.maximum(rng.standard_gamma(alpha[s] * base + n), 1e-30)
@@ -168,6 +186,23 @@ def draw_operators(counts: dict[str, np.ndarray], hyper: HyperPosterior, n_sampl
         samples[lvl] = out
         prior[lvl] = alpha.mean() * base
     return samples, prior
+
+
+def pointwise_loglik(counts: dict[str, np.ndarray], hyper: HyperPosterior
+                     ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Log-likelihood of every observed operator row under every NUTS draw, per level.
+
+    ``log DirMult(n_c | alpha_{chain,draw} beta_c)`` (:func:`hgm.generative.row_loglik`):
+    level -> (observed context indices (R,), (chains, draws, R) float64).
+    """
+    from hgm.generative import row_loglik
+
+    out = {}
+    for lvl, n in counts.items():
+        shape = hyper.draws[f"log_alpha_{lvl}"].shape
+        rows, ll = row_loglik(n, hyper.base[lvl], alpha_draws(hyper, lvl))
+        out[lvl] = (rows, ll.reshape(*shape, rows.size))
+    return out
 
 
 def fit_counts(counts: dict[str, np.ndarray], config: FitConfig | None = None,
@@ -222,11 +257,14 @@ def fit_world_model(ds: Any, symbolizer_config: SymbolizerConfig | None = None,
         counts[lvl] = c_train[lvl] + c_hold[lvl]
     say(f"symbolized in {t2 - t1:.1f} s; running NUTS ({config.chains} chains)")
     hyper, samples, prior = fit_counts(counts, config, seed, parent_groups(shapes))
+    loglik = pointwise_loglik(counts, hyper)
     t3 = time.perf_counter()
     dictionaries = build_dictionaries(words, sym)
     info = {"n_missions": int(raw.mission_ctx.shape[0]), "seconds_symbolize": t2 - t0,
             "seconds_nuts": hyper.seconds, "seconds_total": t3 - t0,
             "n_holdout": int(held.sum())}
     say(f"NUTS done in {hyper.seconds:.1f} s")
-    return FitResult(counts, c_train, c_hold, hyper, prior, samples, sym, dictionaries, config,
-                     info)
+    n_chains, n_draws = hyper.draws[f"log_alpha_{LEVELS[0]}"].shape
+    draws = sample_draws(n_chains, n_draws, config.samples)
+    return FitResult(counts, c_train, c_hold, hyper, prior, samples, draws, loglik, sym,
+                     dictionaries, config, info)

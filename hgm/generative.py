@@ -94,3 +94,40 @@ def model(stats: Mapping[str, LevelStats]) -> None:
 def hyper_names(levels: list[str]) -> list[str]:
     """Names of the NUTS-sampled hyperparameters of ``levels``."""
     return [f"log_alpha_{lvl}" for lvl in levels]
+
+
+#: NUTS draws per block in :func:`row_loglik` (bounds its memory: block x pairs floats).
+_DRAW_BLOCK = 128
+
+
+def row_loglik(counts: np.ndarray, base: np.ndarray, alpha: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """Pointwise log-likelihood of the observed rows: ``log DirMult(n_c | alpha_d beta_c)``.
+
+    counts (C, K) and base (C, K) the base measure ``beta_c`` of every context; alpha (D,)
+    concentration draws. Returns (rows (R,) the contexts with counts, (D, R) float64), each
+    entry a full log pmf (multinomial coefficient included), from the nonzero counts only:
+    ``lgamma(N+1) - sum lgamma(n_k+1) + lgamma(A) - lgamma(A+N) + sum lgamma(a_k+n_k) -
+    lgamma(a_k)`` with ``a = alpha_d beta_c``, ``A = sum_k a_k``.
+    """
+    from scipy.special import gammaln
+
+    n = np.rint(np.asarray(counts, dtype=np.float64)).astype(np.int64)
+    tot = n.sum(1)
+    rows = np.flatnonzero(tot > 0)
+    r_of, k_of = np.nonzero(n[rows])  # row-major: r_of is sorted, every row present
+    cnt = n[rows][r_of, k_of].astype(np.float64)
+    b = np.asarray(base, dtype=np.float64)[rows]
+    b_pair, b_sum, n_row = b[r_of, k_of], b.sum(1), tot[rows].astype(np.float64)
+    starts = np.searchsorted(r_of, np.arange(rows.size))
+    coef = gammaln(n_row + 1) - np.bincount(r_of, gammaln(cnt + 1), minlength=rows.size)
+    a = np.asarray(alpha, dtype=np.float64)
+    out = np.empty((a.size, rows.size))
+    for lo in range(0, a.size, _DRAW_BLOCK):
+        ab = a[lo:lo + _DRAW_BLOCK, None]
+        ak = ab * b_pair
+        pairs = gammaln(ak + cnt) - gammaln(ak)
+        summed = np.add.reduceat(pairs, starts, axis=1) if rows.size else pairs[:, :0]
+        a0 = ab * b_sum
+        out[lo:lo + _DRAW_BLOCK] = coef + gammaln(a0) - gammaln(a0 + n_row) + summed
+    return rows, out

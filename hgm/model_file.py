@@ -1,24 +1,36 @@
-"""The model file: an arviz InferenceData in netCDF, schema ``hgm.model`` version 1.
+"""The model file: an arviz InferenceData in netCDF, schema ``hgm.model`` version 2.
 
-Groups:
+Groups (arviz conventions: every variable of ``posterior``, ``sample_stats`` and
+``log_likelihood`` is on (chain, draw), so ``az.summary``, ``az.plot_trace``,
+``az.plot_posterior``, ``az.loo`` and ``az.compare`` work on the file as it is):
 
 - ``posterior``: NUTS draws of the hyperparameters ``log_alpha_<level>`` (chain, draw)
-  (see :mod:`hgm.generative`); the operator samples
-  ``theta_<level>`` (sample, <level>_context, <level>_symbol) float32 and the
-  posterior-mean prior pseudo-counts ``prior_<level>`` (<level>_context, <level>_symbol).
+  (see :mod:`hgm.generative`).
 - ``sample_stats``: diverging, n_steps, acceptance_rate, energy (chain, draw).
+- ``log_likelihood``: ``operator_rows`` (chain, draw, row): ``log DirMult(n_c | alpha
+  beta_c)`` of every observed operator row of every level under every draw
+  (:func:`hgm.generative.row_loglik`); the coordinates ``row_level`` and
+  ``row_context`` (row,) name the level and flat context index of each row.
+- ``posterior_operators`` (custom): the operator samples ``theta_<level>`` (sample,
+  <level>_context, <level>_symbol) float32 the planner uses; sample ``s`` of every level
+  is one draw of the whole model given the NUTS draw (``sample_chain[s]``,
+  ``sample_draw[s]``) of the posterior group.
+- ``prior_operators`` (custom): the posterior-mean prior pseudo-counts ``prior_<level>``
+  = ``E[alpha] beta`` (<level>_context, <level>_symbol).
 - ``observed_data``: ``counts_<level>``, ``counts_train_<level>``, ``counts_holdout_<level>``
   (<level>_context, <level>_symbol) int32 (train + holdout = counts).
 - ``constant_data``: the symbolizer's fitted arrays (bin edges, feature scaling,
   k-means centroids), the empirical base measures ``base_<level>`` and the dictionaries
-  (most frequent words and counts).
+  (most frequent words ``dict_<name>_words`` and their counts, read by ``hgm diagnose``).
 
 Every group carries the attrs ``schema``, ``schema_version``; ``constant_data`` also
-holds ``symbolizer_config``, ``fit_config``, ``info`` and ``levels`` (JSON).
-:func:`load_model` validates all of it and raises :class:`InputError` on a file of
-the wrong kind, version or shape, or with impossible values (non-finite symbolizer
-arrays; operator samples that are not probability rows, negative counts, non-positive
-prior: see :class:`~hgm.world_model.Level`); nothing is ever written by loading.
+holds ``symbolizer_config``, ``fit_config``, ``info``, ``levels`` and ``dictionaries``
+(JSON). Every variable is written with HDF5's fletcher32 checksum, so corrupted data is
+refused on reading. :func:`load_model` validates all of it and raises
+:class:`InputError` on a file of the wrong kind, version or shape, or with impossible
+values (non-finite symbolizer arrays; operator samples that are not probability rows,
+negative counts, non-positive prior: see :class:`~hgm.world_model.Level`); nothing is
+ever written by loading.
 """
 
 from __future__ import annotations
@@ -35,7 +47,10 @@ from hgm.fileio import atomic_path
 from hgm.world_model import LEVELS, Level, WorldModel
 
 SCHEMA = "hgm.model"
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+#: Groups :func:`read_idata` requires (sample_stats and log_likelihood are for arviz only).
+REQUIRED_GROUPS = ("posterior", "posterior_operators", "prior_operators", "observed_data",
+                   "constant_data")
 _SYMBOLIZER_ARRAYS = ("share_edges", "span_edges", "radial_edges", "feature_mean",
                       "feature_std", "centroids")
 
@@ -44,31 +59,40 @@ def _attrs() -> dict[str, Any]:
     return {"schema": SCHEMA, "schema_version": SCHEMA_VERSION}
 
 
-def to_groups(result: Any) -> dict[str, xr.Dataset]:
-    """The InferenceData groups of a :class:`hgm.fit.FitResult` (see module docstring)."""
-    sym = result.symbolizer
-    post: dict[str, Any] = {}
-    for name, v in result.hyper.draws.items():
-        lvl = name.split("_", 2)[-1] if name.startswith("log_alpha") else name.split("_", 1)[1]
-        dims = ("chain", "draw") if v.ndim == 2 else ("chain", "draw", f"{lvl}_symbol")
-        post[name] = (dims, np.asarray(v))
-    for lvl in LEVELS:
-        post[f"theta_{lvl}"] = (("sample", f"{lvl}_context", f"{lvl}_symbol"),
-                                np.asarray(result.samples[lvl], dtype=np.float32))
-        post[f"prior_{lvl}"] = ((f"{lvl}_context", f"{lvl}_symbol"),
-                                np.asarray(result.prior[lvl], np.float64))
-    n_chain, n_draw = next(iter(result.hyper.draws.values())).shape[:2]
+def _draw_groups(result: Any) -> dict[str, xr.Dataset]:
+    """posterior, sample_stats and log_likelihood: everything on (chain, draw)."""
+    hyper = result.hyper
+    n_chain, n_draw = next(iter(hyper.draws.values())).shape[:2]
     coords = {"chain": np.arange(n_chain), "draw": np.arange(n_draw)}
-    posterior = xr.Dataset(post, coords=coords, attrs=_attrs())
-    stats = xr.Dataset({k: (("chain", "draw"), np.asarray(v)) for k, v in result.hyper.stats.items()},
-                       coords=coords, attrs=_attrs())
-    obs: dict[str, Any] = {}
-    for lvl in LEVELS:
-        for key, src in (("counts", result.counts), ("counts_train", result.counts_train),
-                         ("counts_holdout", result.counts_holdout)):
-            obs[f"{key}_{lvl}"] = ((f"{lvl}_context", f"{lvl}_symbol"),
-                                   np.asarray(np.rint(src[lvl]), dtype=np.int32))
-    observed = xr.Dataset(obs, attrs=_attrs())
+    post = {name: (("chain", "draw"), np.asarray(v)) for name, v in hyper.draws.items()}
+    stats = {k: (("chain", "draw"), np.asarray(v)) for k, v in hyper.stats.items()}
+    rows = [result.loglik[lvl] for lvl in LEVELS]
+    loglik = np.concatenate([ll for _, ll in rows], axis=-1)
+    row_coords = {"row_level": ("row", np.concatenate([np.full(r.size, lvl) for lvl, (r, _)
+                                                       in zip(LEVELS, rows, strict=True)])),
+                  "row_context": ("row", np.concatenate([r for r, _ in rows]).astype(np.int64))}
+    return {"posterior": xr.Dataset(post, coords=coords, attrs=_attrs()),
+            "sample_stats": xr.Dataset(stats, coords=coords, attrs=_attrs()),
+            "log_likelihood": xr.Dataset({"operator_rows": (("chain", "draw", "row"), loglik)},
+                                         coords={**coords, **row_coords}, attrs=_attrs())}
+
+
+def _operator_groups(result: Any) -> dict[str, xr.Dataset]:
+    """posterior_operators (theta samples with their NUTS draw) and prior_operators."""
+    chain, draw = result.sample_draw
+    theta = {f"theta_{lvl}": (("sample", f"{lvl}_context", f"{lvl}_symbol"),
+                              np.asarray(result.samples[lvl], dtype=np.float32)) for lvl in LEVELS}
+    prior = {f"prior_{lvl}": ((f"{lvl}_context", f"{lvl}_symbol"),
+                              np.asarray(result.prior[lvl], np.float64)) for lvl in LEVELS}
+    coords = {"sample_chain": ("sample", np.asarray(chain, np.int64)),
+              "sample_draw": ("sample", np.asarray(draw, np.int64))}
+    return {"posterior_operators": xr.Dataset(theta, coords=coords, attrs=_attrs()),
+            "prior_operators": xr.Dataset(prior, attrs=_attrs())}
+
+
+def _constant_data(result: Any) -> xr.Dataset:
+    """Symbolizer arrays, base measures, dictionaries and the JSON attrs."""
+    sym = result.symbolizer
     const: dict[str, Any] = {}
     arrays = sym.to_arrays()
     for k in _SYMBOLIZER_ARRAYS:
@@ -78,7 +102,7 @@ def to_groups(result: Any) -> dict[str, xr.Dataset]:
         const[f"base_{lvl}"] = ((f"{lvl}_context", f"{lvl}_symbol"), np.asarray(b, np.float32))
     dict_sizes = {}
     for name, d in (result.dictionaries or {}).items():
-        const[f"dict_{name}_words"] = ((f"dict_{name}",), np.asarray(d.words, dtype=object))
+        const[f"dict_{name}_words"] = ((f"dict_{name}",), np.asarray(d.words, dtype=str))
         const[f"dict_{name}_counts"] = ((f"dict_{name}",), np.asarray(d.counts, dtype=np.int64))
         dict_sizes[name] = {"n_distinct": int(d.n_distinct), "n_total": int(d.n_total)}
     levels = {lvl: {"context_shape": list(sym.context_shapes()[lvl]),
@@ -88,9 +112,20 @@ def to_groups(result: Any) -> dict[str, xr.Dataset]:
              "fit_config": json.dumps(result.config.to_json()),
              "info": json.dumps(result.info), "levels": json.dumps(levels),
              "dictionaries": json.dumps(dict_sizes)}
-    constant = xr.Dataset(const, attrs=attrs)
-    return {"posterior": posterior, "sample_stats": stats, "observed_data": observed,
-            "constant_data": constant}
+    return xr.Dataset(const, attrs=attrs)
+
+
+def to_groups(result: Any) -> dict[str, xr.Dataset]:
+    """The InferenceData groups of a :class:`hgm.fit.FitResult` (see module docstring)."""
+    obs: dict[str, Any] = {}
+    for lvl in LEVELS:
+        for key, src in (("counts", result.counts), ("counts_train", result.counts_train),
+                         ("counts_holdout", result.counts_holdout)):
+            obs[f"{key}_{lvl}"] = ((f"{lvl}_context", f"{lvl}_symbol"),
+                                   np.asarray(np.rint(src[lvl]), dtype=np.int32))
+    return {**_draw_groups(result), **_operator_groups(result),
+            "observed_data": xr.Dataset(obs, attrs=_attrs()),
+            "constant_data": _constant_data(result)}
 
 
 _CONTEXT_NAMES = {"mission": ("q", "n_per_uav", "spread"), "route": ("span", "remaining", "prev"),
@@ -122,20 +157,23 @@ def read_idata(path: str | Path) -> Any:
         raise InputError(f"model file {p} is a directory")
     if p.stat().st_size == 0:
         raise InputError(f"model file {p} is empty")
-    try:
-        idata = arviz_io.read_netcdf(p)
-    except Exception as exc:  # noqa: BLE001 - any reader failure means a bad file
-        raise InputError(f"{p} is not a readable model file ({type(exc).__name__})") from None
+    idata = arviz_io.read_netcdf(p, what="model file")
     groups = set(idata.groups())
-    for g in ("posterior", "observed_data", "constant_data"):
-        if g not in groups:
-            raise InputError(f"{p} is not an hgm model file (no {g} group)")
+    if "constant_data" not in groups:
+        raise InputError(f"{p} is not an hgm model file (no constant_data group)")
     attrs = idata.constant_data.attrs
     if attrs.get("schema") != SCHEMA:
         raise InputError(f"{p} is not an hgm model file (schema {attrs.get('schema')!r})")
-    if int(attrs.get("schema_version", -1)) != SCHEMA_VERSION:
-        raise InputError(f"{p} has model schema version {attrs.get('schema_version')}; "
-                         f"this hgm reads version {SCHEMA_VERSION}")
+    if str(attrs.get("schema_version")) != str(SCHEMA_VERSION):
+        raise InputError(f"{p} has model schema version {attrs.get('schema_version')}; this "
+                         f"hgm reads version {SCHEMA_VERSION}: fit it again with hgm fit")
+    for g in REQUIRED_GROUPS:
+        if g not in groups:
+            raise InputError(f"{p} is not a complete hgm model file (no {g} group)")
+    bad = [v for v in idata.posterior.data_vars
+           if idata.posterior[v].dims[:2] != ("chain", "draw")]
+    if bad:
+        raise InputError(f"{p}: posterior variable {bad[0]!r} is not on (chain, draw)")
     return idata
 
 
@@ -155,15 +193,15 @@ def model_from_idata(idata: Any, source: str = "model") -> WorldModel:
             raise InputError("symbolizer_feature_std must be positive")
         levels_meta = json.loads(const.attrs["levels"])
         sym = Symbolizer(cfg, **arrays)
-        post, obs = idata.posterior, idata.observed_data
+        ops, pri, obs = idata.posterior_operators, idata.prior_operators, idata.observed_data
         levels = {}
         for lvl in LEVELS:
             meta = levels_meta[lvl]
             levels[lvl] = Level(lvl, tuple(meta["context_names"]), tuple(meta["context_shape"]),
                                 tuple(meta["symbols"]),
                                 np.asarray(obs[f"counts_{lvl}"].values, dtype=np.float64),
-                                np.asarray(post[f"prior_{lvl}"].values, dtype=np.float64),
-                                np.asarray(post[f"theta_{lvl}"].values, dtype=np.float32))
+                                np.asarray(pri[f"prior_{lvl}"].values, dtype=np.float64),
+                                np.asarray(ops[f"theta_{lvl}"].values, dtype=np.float32))
     except KeyError as exc:
         raise InputError(f"{source} is missing {exc.args[0]!r}") from None
     except (ValueError, TypeError) as exc:
@@ -173,6 +211,22 @@ def model_from_idata(idata: Any, source: str = "model") -> WorldModel:
     meta = {"info": json.loads(const.attrs.get("info", "{}")),
             "fit_config": json.loads(const.attrs.get("fit_config", "{}")), "source": source}
     return WorldModel(sym, levels, meta)
+
+
+def read_dictionaries(idata: Any) -> dict[str, Any]:
+    """The dictionaries of a validated InferenceData: name -> :class:`~hgm.dictionaries.Dictionary`
+    (names from the ``dictionaries`` attr; InputError if its arrays are missing)."""
+    from hgm.dictionaries import Dictionary
+
+    const = idata.constant_data
+    try:
+        sizes = json.loads(const.attrs.get("dictionaries", "{}"))
+        return {name: Dictionary(np.asarray(const[f"dict_{name}_words"].values, dtype=str),
+                                 np.asarray(const[f"dict_{name}_counts"].values, dtype=np.int64),
+                                 int(s["n_distinct"]), int(s["n_total"]))
+                for name, s in sizes.items()}
+    except (KeyError, ValueError, TypeError) as exc:
+        raise InputError(f"model file dictionaries are malformed ({exc})") from None
 
 
 def load_model(path: str | Path) -> WorldModel:

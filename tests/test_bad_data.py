@@ -199,10 +199,10 @@ def _negate(a):  # noqa: ANN001, ANN202
 
 
 @pytest.mark.parametrize(("group", "var", "fn", "match"), [
-    ("posterior", "theta_route", _nan_all, "route operator samples (theta_route) hold NaN"),
-    ("posterior", "theta_mission", _negate, "theta_mission) hold values outside [0, 1]"),
-    ("posterior", "theta_motion", _bump_first, "theta_motion): row 0 of sample 0 does not sum"),
-    ("posterior", "prior_route", _nan_all, "prior_route"),
+    ("posterior_operators", "theta_route", _nan_all, "route operator samples (theta_route) hold NaN"),
+    ("posterior_operators", "theta_mission", _negate, "theta_mission) hold values outside [0, 1]"),
+    ("posterior_operators", "theta_motion", _bump_first, "theta_motion): row 0 of sample 0 does not sum"),
+    ("prior_operators", "prior_route", _nan_all, "prior_route"),
     ("observed_data", "counts_motion", _negate, "counts_motion"),
     ("constant_data", "symbolizer_centroids", _nan_all, "symbolizer_centroids holds non-finite"),
 ])

@@ -79,12 +79,13 @@ def demos_path(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def model_path(demos_path) -> Path:
-    """`hgm fit` run through the CLI with a tiny NUTS budget."""
+    """`hgm fit` run through the CLI with a small NUTS budget (2 chains x 500 draws: enough
+    for the README's r_hat <= 1.01 and bulk ESS >= 400 on three scalar hyperparameters)."""
     from hgm.cli import main
 
     out = demos_path.parent / "model.nc"
     rc = main(["fit", str(demos_path), "-o", str(out), "--samples", "20", "--chains", "2",
-               "--warmup", "80", "--draws", "80", "--holdout", "0.25", "--quiet"])
+               "--warmup", "300", "--draws", "500", "--holdout", "0.25", "--quiet"])
     assert rc == 0
     return out
 
@@ -99,7 +100,8 @@ def test_model_file_round_trip_is_exact(model_path, tmp_path):
     idata = read_idata(model_path)
     for lvl in ("mission", "route", "motion"):
         L = wm.levels[lvl]
-        np.testing.assert_array_equal(L.samples, idata.posterior[f"theta_{lvl}"].values)
+        np.testing.assert_array_equal(L.samples,
+                                      idata.posterior_operators[f"theta_{lvl}"].values)
         np.testing.assert_array_equal(L.counts, idata.observed_data[f"counts_{lvl}"].values)
         assert L.samples.dtype == np.float32
         assert L.samples.shape[0] == 20
@@ -186,16 +188,57 @@ def test_cli_diagnose_bad_inputs_exit_2(demos_path, model_path, tmp_path, capsys
     assert _cli(["diagnose", str(model_path), "-o", str(tmp_path / "exists")]) == 2
 
 
-def test_cli_diagnose_writes_tables_and_plots(model_path, tmp_path, capsys):
-    """hgm diagnose writes the r_hat/ESS CSV, the plots and the held-out scores."""
+@pytest.fixture(scope="module")
+def diagnosed(model_path) -> tuple[Path, str]:
+    """`hgm diagnose` run once through the CLI: (output directory, printed text)."""
+    import contextlib
+    import io
+
+    out = model_path.parent / "diag"
+    text = io.StringIO()
+    with contextlib.redirect_stdout(text):
+        assert _cli(["diagnose", str(model_path), "-o", str(out)]) == 0
+    return out, text.getvalue()
+
+
+def test_cli_diagnose_writes_tables_and_plots(diagnosed):
+    """hgm diagnose writes the r_hat/ESS CSV, the plots, the held-out scores and the top
+    words; the README's convergence thresholds hold: r_hat <= 1.01, bulk ESS >= 400, no
+    divergence, on every hyperparameter of the CSV."""
     import json
 
-    out = tmp_path / "diag"
-    assert _cli(["diagnose", str(model_path), "-o", str(out)]) == 0
+    import pandas as pd
+
+    out, text = diagnosed
     for name in ("diagnostics.csv", "summary.json", "trace.png", "posterior.png",
                  "operator_route.png"):
         assert (out / name).stat().st_size > 0
     s = json.loads((out / "summary.json").read_text())
     assert set(s["held_out"]) == {"mission", "route", "motion"}
-    assert "r_hat" in (out / "diagnostics.csv").read_text()
-    assert "held-out" in capsys.readouterr().out
+    table = pd.read_csv(out / "diagnostics.csv", index_col=0)
+    assert sorted(table.index) == ["log_alpha_mission", "log_alpha_motion", "log_alpha_route"]
+    assert table["r_hat"].max() <= 1.01 and s["r_hat_max"] == table["r_hat"].max()
+    assert table["ess_bulk"].min() >= 400 and s["ess_bulk_min"] == table["ess_bulk"].min()
+    assert s["divergences"] == 0
+    assert "held-out" in text and "most frequent words" in text
+
+
+def test_diagnose_reports_the_dictionaries(model_path, diagnosed):
+    """The dictionaries written by the fit are read back by hgm diagnose: 12 missions give
+    12 mission phrases and 12..24 route words (one per UAV with targets), counts sorted,
+    frequencies summing to at most 1, every word spelled with its level's symbol names."""
+    import json
+
+    import hgm
+
+    d = json.loads((diagnosed[0] / "summary.json").read_text())["dictionaries"]
+    assert set(d) == {"mission", "phrase", "route", "motion"}
+    assert d["phrase"]["n_total"] == 12 and 12 <= d["route"]["n_total"] <= 24
+    wm = hgm.load_model(model_path)
+    for name, lvl in (("route", "route"), ("motion", "motion"), ("mission", "mission")):
+        counts = [w["count"] for w in d[name]["top"]]
+        assert counts == sorted(counts, reverse=True) and counts
+        assert sum(w["frequency"] for w in d[name]["top"]) <= 1 + 1e-12
+        top = d[name]["top"][0]
+        names = wm.levels[lvl].symbols
+        assert top["symbols"] == " ".join(names[int(i)] for i in top["word"].split("."))
