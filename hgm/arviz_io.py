@@ -59,9 +59,15 @@ READ_ERRORS = (OSError, ValueError, KeyError, IndexError, TypeError, RuntimeErro
 def read_netcdf(path: str | Path, what: str = "file") -> Any:
     """Read an InferenceData from netCDF, loading (and so checksum-verifying) every group;
     any read failure is a one-line InputError naming ``what`` and the file."""
+    import h5py
+
     from hgm.errors import InputError
 
     try:
+        # h5py first: h5netcdf leaves a half-built File behind when the root attributes are
+        # unreadable, whose __del__ then raises (an unraisable AttributeError)
+        with h5py.File(str(path), "r") as f:
+            dict(f.attrs)
         idata = az.from_netcdf(str(path), engine="h5netcdf")
         for g in idata.groups():
             getattr(idata, g).load()

@@ -190,17 +190,19 @@ def draw_operators(counts: dict[str, np.ndarray], hyper: HyperPosterior, n_sampl
 
 def pointwise_loglik(counts: dict[str, np.ndarray], hyper: HyperPosterior
                      ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """Log-likelihood of every observed operator row under every NUTS draw, per level.
+    """Log-likelihood of every operator row with at least 2 events under every NUTS draw.
 
     ``log DirMult(n_c | alpha_{chain,draw} beta_c)`` (:func:`hgm.generative.row_loglik`):
-    level -> (observed context indices (R,), (chains, draws, R) float64).
+    level -> (context indices (R,), (chains, draws, R) float64). A row with one event
+    has likelihood ``beta_{c,k}`` whatever the concentration: constant over the draws, it
+    would only add the same number to every draw (and PSIS-LOO is undefined on it).
     """
     from hgm.generative import row_loglik
 
     out = {}
     for lvl, n in counts.items():
         shape = hyper.draws[f"log_alpha_{lvl}"].shape
-        rows, ll = row_loglik(n, hyper.base[lvl], alpha_draws(hyper, lvl))
+        rows, ll = row_loglik(n, hyper.base[lvl], alpha_draws(hyper, lvl), min_total=2)
         out[lvl] = (rows, ll.reshape(*shape, rows.size))
     return out
 

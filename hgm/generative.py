@@ -100,12 +100,13 @@ def hyper_names(levels: list[str]) -> list[str]:
 _DRAW_BLOCK = 128
 
 
-def row_loglik(counts: np.ndarray, base: np.ndarray, alpha: np.ndarray
+def row_loglik(counts: np.ndarray, base: np.ndarray, alpha: np.ndarray, min_total: int = 1
                ) -> tuple[np.ndarray, np.ndarray]:
     """Pointwise log-likelihood of the observed rows: ``log DirMult(n_c | alpha_d beta_c)``.
 
     counts (C, K) and base (C, K) the base measure ``beta_c`` of every context; alpha (D,)
-    concentration draws. Returns (rows (R,) the contexts with counts, (D, R) float64), each
+    concentration draws. Returns (rows (R,) the contexts with at least ``min_total``
+    events, (D, R) float64), each
     entry a full log pmf (multinomial coefficient included), from the nonzero counts only:
     ``lgamma(N+1) - sum lgamma(n_k+1) + lgamma(A) - lgamma(A+N) + sum lgamma(a_k+n_k) -
     lgamma(a_k)`` with ``a = alpha_d beta_c``, ``A = sum_k a_k``.
@@ -114,7 +115,7 @@ def row_loglik(counts: np.ndarray, base: np.ndarray, alpha: np.ndarray
 
     n = np.rint(np.asarray(counts, dtype=np.float64)).astype(np.int64)
     tot = n.sum(1)
-    rows = np.flatnonzero(tot > 0)
+    rows = np.flatnonzero(tot >= max(min_total, 1))
     r_of, k_of = np.nonzero(n[rows])  # row-major: r_of is sorted, every row present
     cnt = n[rows][r_of, k_of].astype(np.float64)
     b = np.asarray(base, dtype=np.float64)[rows]

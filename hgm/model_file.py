@@ -8,8 +8,9 @@ Groups (arviz conventions: every variable of ``posterior``, ``sample_stats`` and
   (see :mod:`hgm.generative`).
 - ``sample_stats``: diverging, n_steps, acceptance_rate, energy (chain, draw).
 - ``log_likelihood``: ``operator_rows`` (chain, draw, row): ``log DirMult(n_c | alpha
-  beta_c)`` of every observed operator row of every level under every draw
-  (:func:`hgm.generative.row_loglik`); the coordinates ``row_level`` and
+  beta_c)`` of every operator row with at least two events, of every level, under every
+  draw (:func:`hgm.fit.pointwise_loglik`: a one-event row's likelihood does not depend on
+  the draw); the coordinates ``row_level`` and
   ``row_context`` (row,) name the level and flat context index of each row.
 - ``posterior_operators`` (custom): the operator samples ``theta_<level>`` (sample,
   <level>_context, <level>_symbol) float32 the planner uses; sample ``s`` of every level
@@ -99,7 +100,7 @@ def _constant_data(result: Any) -> xr.Dataset:
         a = arrays[k]
         const[f"symbolizer_{k}"] = (tuple(f"{k}_dim{i}" for i in range(a.ndim)), a)
     for lvl, b in result.hyper.base.items():
-        const[f"base_{lvl}"] = ((f"{lvl}_context", f"{lvl}_symbol"), np.asarray(b, np.float32))
+        const[f"base_{lvl}"] = ((f"{lvl}_context", f"{lvl}_symbol"), np.asarray(b, np.float64))
     dict_sizes = {}
     for name, d in (result.dictionaries or {}).items():
         const[f"dict_{name}_words"] = ((f"dict_{name}",), np.asarray(d.words, dtype=str))
