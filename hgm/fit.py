@@ -81,7 +81,8 @@ class FitResult(NamedTuple):
     prior: dict level -> (C, K) posterior-mean ``E[alpha] beta``; samples: dict level ->
     (S, C, K) float32; sample_draw: (chain (S,), draw (S,)) the NUTS draw each operator
     sample was drawn given; loglik: dict level -> (rows (R,), (chains, draws, R)) of
-    :func:`pointwise_loglik`; symbolizer; dictionaries (dict name ->
+    :func:`pointwise_loglik`; prior_hyper: name -> (chains, draws) hyperprior draws
+    (:func:`prior_draws`); symbolizer; dictionaries (dict name ->
     :class:`hgm.dictionaries.Dictionary`, or None); info: dict of timings and sizes.
     """
 
@@ -93,6 +94,7 @@ class FitResult(NamedTuple):
     samples: dict[str, np.ndarray]
     sample_draw: tuple[np.ndarray, np.ndarray]
     loglik: dict[str, tuple[np.ndarray, np.ndarray]]
+    prior_hyper: dict[str, np.ndarray]
     symbolizer: Symbolizer | None
     dictionaries: Any
     config: FitConfig
@@ -207,6 +209,21 @@ def pointwise_loglik(counts: dict[str, np.ndarray], hyper: HyperPosterior
     return out
 
 
+def prior_draws(n_symbols: dict[str, int], shape: tuple[int, int], seed: int
+                ) -> dict[str, np.ndarray]:
+    """Draws of every ``log_alpha_<level>`` from its hyperprior (:func:`hgm.generative.hyperprior`),
+    ``shape`` (chains, draws) like the posterior: arviz's ``prior`` group. Its own stream:
+    ``fold_in(PRNGKey(seed), 1 + level index)``."""
+    import jax
+
+    from hgm.generative import hyperprior
+
+    key = jax.random.PRNGKey(seed)
+    return {f"log_alpha_{lvl}": np.asarray(hyperprior(k).sample(jax.random.fold_in(key, 1 + i),
+                                                                 shape), dtype=np.float64)
+            for i, (lvl, k) in enumerate(n_symbols.items())}
+
+
 def fit_counts(counts: dict[str, np.ndarray], config: FitConfig | None = None,
                seed: int = 0, groups: dict[str, np.ndarray] | None = None
                ) -> tuple[HyperPosterior, dict[str, np.ndarray], dict[str, np.ndarray]]:
@@ -268,5 +285,6 @@ def fit_world_model(ds: Any, symbolizer_config: SymbolizerConfig | None = None,
     say(f"NUTS done in {hyper.seconds:.1f} s")
     n_chains, n_draws = hyper.draws[f"log_alpha_{LEVELS[0]}"].shape
     draws = sample_draws(n_chains, n_draws, config.samples)
-    return FitResult(counts, c_train, c_hold, hyper, prior, samples, draws, loglik, sym,
-                     dictionaries, config, info)
+    hyperprior = prior_draws(ks, (n_chains, n_draws), seed)
+    return FitResult(counts, c_train, c_hold, hyper, prior, samples, draws, loglik, hyperprior,
+                     sym, dictionaries, config, info)

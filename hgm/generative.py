@@ -82,12 +82,18 @@ def stats_loglik(st: LevelStats, alpha):  # noqa: ANN001, ANN201
     return rows + jnp.sum(st.mult * (gammaln(ak + st.count) - gammaln(ak)))
 
 
+def hyperprior(k: int) -> dist.Distribution:
+    """The hyperprior of ``log alpha`` of a level of ``k`` symbols: Normal(log k, 2)
+    truncated to :data:`LOG_ALPHA_RANGE`."""
+    return dist.TruncatedNormal(float(np.log(k)), LOG_ALPHA_SCALE, low=LOG_ALPHA_RANGE[0],
+                                high=LOG_ALPHA_RANGE[1])
+
+
 def model(stats: Mapping[str, LevelStats]) -> None:
     """NumPyro model over the hyperparameters ``log alpha_l`` of every level."""
     for level, st in stats.items():
         k = st.base.shape[1]
-        log_alpha = numpyro.sample(f"log_alpha_{level}", dist.TruncatedNormal(
-            float(np.log(k)), LOG_ALPHA_SCALE, low=LOG_ALPHA_RANGE[0], high=LOG_ALPHA_RANGE[1]))
+        log_alpha = numpyro.sample(f"log_alpha_{level}", hyperprior(k))
         numpyro.factor(f"rows_{level}", stats_loglik(st, jnp.exp(log_alpha)))
 
 

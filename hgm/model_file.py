@@ -7,6 +7,8 @@ Groups (arviz conventions: every variable of ``posterior``, ``sample_stats`` and
 - ``posterior``: NUTS draws of the hyperparameters ``log_alpha_<level>`` (chain, draw)
   (see :mod:`hgm.generative`).
 - ``sample_stats``: diverging, n_steps, acceptance_rate, energy (chain, draw).
+- ``prior``: draws of every ``log_alpha_<level>`` from its hyperprior (chain, draw), for
+  prior-posterior comparisons (``az.plot_dist_comparison``).
 - ``log_likelihood``: ``operator_rows`` (chain, draw, row): ``log DirMult(n_c | alpha
   beta_c)`` of every operator row with at least two events, of every level, under every
   draw (:func:`hgm.fit.pointwise_loglik`: a one-event row's likelihood does not depend on
@@ -61,7 +63,7 @@ def _attrs() -> dict[str, Any]:
 
 
 def _draw_groups(result: Any) -> dict[str, xr.Dataset]:
-    """posterior, sample_stats and log_likelihood: everything on (chain, draw)."""
+    """posterior, sample_stats, prior and log_likelihood: everything on (chain, draw)."""
     hyper = result.hyper
     n_chain, n_draw = next(iter(hyper.draws.values())).shape[:2]
     coords = {"chain": np.arange(n_chain), "draw": np.arange(n_draw)}
@@ -72,8 +74,10 @@ def _draw_groups(result: Any) -> dict[str, xr.Dataset]:
     row_coords = {"row_level": ("row", np.concatenate([np.full(r.size, lvl) for lvl, (r, _)
                                                        in zip(LEVELS, rows, strict=True)])),
                   "row_context": ("row", np.concatenate([r for r, _ in rows]).astype(np.int64))}
+    prior = {name: (("chain", "draw"), v) for name, v in result.prior_hyper.items()}
     return {"posterior": xr.Dataset(post, coords=coords, attrs=_attrs()),
             "sample_stats": xr.Dataset(stats, coords=coords, attrs=_attrs()),
+            "prior": xr.Dataset(prior, coords=coords, attrs=_attrs()),
             "log_likelihood": xr.Dataset({"operator_rows": (("chain", "draw", "row"), loglik)},
                                          coords={**coords, **row_coords}, attrs=_attrs())}
 

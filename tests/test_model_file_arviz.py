@@ -237,3 +237,23 @@ def test_flipped_byte_is_refused(aif_model_file, tmp_path, capsys):
         assert main(["diagnose", str(bad), "-o", str(out)]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and err[0].startswith("hgm: error:") and not out.exists()
+
+
+def test_prior_group_follows_the_hyperprior(aif_model_file):
+    """The prior group holds (chain, draw) draws of every log_alpha from its hyperprior: a
+    Kolmogorov-Smirnov test against scipy's Normal(log K, 2) truncated to [-6, 12] does not
+    reject (p > 0.001), and every draw lies in the truncation range."""
+    from scipy.stats import kstest, truncnorm
+
+    from hgm.generative import LOG_ALPHA_RANGE, LOG_ALPHA_SCALE
+    from hgm.model_file import read_idata
+
+    idata = read_idata(aif_model_file)
+    for lvl in LEVELS:
+        k = idata.observed_data[f"counts_{lvl}"].shape[1]
+        x = idata.prior[f"log_alpha_{lvl}"]
+        assert x.dims == ("chain", "draw") and x.shape == (1, 150)
+        lo, hi = ((b - np.log(k)) / LOG_ALPHA_SCALE for b in LOG_ALPHA_RANGE)
+        ref = truncnorm(lo, hi, loc=np.log(k), scale=LOG_ALPHA_SCALE)
+        assert kstest(x.values.ravel(), ref.cdf).pvalue > 1e-3
+        assert LOG_ALPHA_RANGE[0] <= x.min() and x.max() <= LOG_ALPHA_RANGE[1]
