@@ -11,11 +11,12 @@ from hgm.cli.common import add_seed
 def add_parser(sub: Any) -> None:
     """Register ``hgm diagnose``."""
     p = sub.add_parser(
-        "diagnose", help="diagnose a fitted world model (r_hat/ESS, plots, held-out score)",
+        "diagnose", help="diagnose a fitted world model (r_hat/ESS, plots, held-out score, top words)",
         description="Write r_hat and ESS of every hyperparameter (diagnostics.csv), trace and "
                     "posterior plots, heatmaps of the transition operators and the held-out "
                     "log predictive of route and motion words against a uniform model and "
-                    "the counts-only plug-in (summary.json) into a directory.")
+                    "the counts-only plug-in, and the most frequent words of every "
+                    "dictionary (summary.json) into a directory.")
     p.add_argument("model", help="model file written by hgm fit")
     p.add_argument("-o", "--output", required=True, help="output directory (created)")
     p.add_argument("--force", action="store_true", help="write into an existing directory")

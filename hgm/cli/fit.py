@@ -21,7 +21,8 @@ def add_parser(sub: Any) -> None:
         "fit", help="fit the hierarchical world model (netCDF InferenceData)",
         description="Symbolize the demonstrations (mission, route and motion words), count "
                     "the transition operators, fit the concentration hyperprior with NUTS and "
-                    "keep S posterior samples of every operator row.")
+                    "keep S posterior samples of every operator row. The file is an arviz "
+                    "InferenceData: az.summary, az.plot_trace and az.loo work on it as it is.")
     p.add_argument("demos", help="demonstrations file written by hgm demos")
     add_output(p, help="output model file (e.g. model.nc)")
     p.add_argument("--samples", type=int_range(1, MAX_SAMPLES), default=200,
