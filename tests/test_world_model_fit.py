@@ -79,13 +79,14 @@ def demos_path(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def model_path(demos_path) -> Path:
-    """`hgm fit` run through the CLI with a small NUTS budget (2 chains x 500 draws: enough
-    for the README's r_hat <= 1.01 and bulk ESS >= 400 on three scalar hyperparameters)."""
+    """`hgm fit` run through the CLI with a small NUTS budget: 2 chains x 1000 draws, so the
+    README's r_hat <= 1.01 and bulk ESS >= 400 hold with margin (seeds 0-3 measured: r_hat
+    max 1.006, bulk ESS min 764; 2 x 500 draws gave ESS 335 at seed 1)."""
     from hgm.cli import main
 
     out = demos_path.parent / "model.nc"
     rc = main(["fit", str(demos_path), "-o", str(out), "--samples", "20", "--chains", "2",
-               "--warmup", "300", "--draws", "500", "--holdout", "0.25", "--quiet"])
+               "--warmup", "500", "--draws", "1000", "--holdout", "0.25", "--quiet"])
     assert rc == 0
     return out
 
