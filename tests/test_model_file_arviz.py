@@ -257,3 +257,18 @@ def test_prior_group_follows_the_hyperprior(aif_model_file):
         ref = truncnorm(lo, hi, loc=np.log(k), scale=LOG_ALPHA_SCALE)
         assert kstest(x.values.ravel(), ref.cdf).pvalue > 1e-3
         assert LOG_ALPHA_RANGE[0] <= x.min() and x.max() <= LOG_ALPHA_RANGE[1]
+
+
+def test_posterior_variable_off_chain_draw_is_refused(aif_model_file, tmp_path):
+    """A posterior variable that is not on (chain, draw) (schema 1 kept theta there on a
+    sample dimension) makes load_model refuse the file, naming the variable."""
+    from hgm import arviz_io
+    from hgm.model_file import load_model, read_idata
+
+    idata = read_idata(aif_model_file)
+    idata.posterior["theta_route"] = idata.posterior_operators["theta_route"]
+    bad = tmp_path / "bad.nc"
+    arviz_io.write_netcdf(idata, bad)
+    with pytest.raises(InputError) as info:
+        load_model(bad)
+    assert "'theta_route' is not on (chain, draw)" in _one_line(info, bad)
