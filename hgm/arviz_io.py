@@ -2,7 +2,9 @@
 
 Builds the model file's :class:`arviz.InferenceData` from plain dicts of arrays, reads
 and writes it as netCDF (h5netcdf), and wraps the diagnostics and plots
-``hgm diagnose`` uses.
+``hgm diagnose`` uses. arviz itself is imported only where an arviz function runs
+(:func:`_az`): reading a model file for planning (:func:`read_netcdf`) needs xarray
+alone, and importing arviz costs seconds (it loads matplotlib and scipy.stats).
 """
 
 from __future__ import annotations
@@ -15,17 +17,40 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
-with warnings.catch_warnings():
-    warnings.filterwarnings("ignore", category=FutureWarning)
-    import arviz as az
 
-InferenceData = az.InferenceData
+def _az() -> Any:
+    """The arviz module, imported on first use (its once-a-day FutureWarning silenced)."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", category=FutureWarning)
+        import arviz
+
+    return arviz
+
+
+class Groups(dict[str, xr.Dataset]):
+    """The groups of a model file as read without arviz: ``groups()`` and attribute access
+    as on an :class:`arviz.InferenceData` (``g.posterior``); :func:`build` makes one."""
+
+    def groups(self) -> list[str]:
+        """The group names, in file order."""
+        return list(self)
+
+    def __getattr__(self, name: str) -> xr.Dataset:
+        try:
+            return self[name]
+        except KeyError:
+            raise AttributeError(name) from None
 
 
 def build(groups: Mapping[str, xr.Dataset]) -> Any:
     """An InferenceData from named xarray Datasets (standard and custom groups)."""
     kw: dict[str, Any] = dict(groups)
-    return az.InferenceData(**kw)
+    return _az().InferenceData(**kw)
+
+
+def _idata(data: Any) -> Any:
+    """``data`` as an InferenceData (:class:`Groups` are converted)."""
+    return build(data) if isinstance(data, Groups) else data
 
 
 def _encoding(ds: xr.Dataset) -> dict[str, dict[str, Any]]:
@@ -57,8 +82,9 @@ READ_ERRORS = (OSError, ValueError, KeyError, IndexError, TypeError, RuntimeErro
 
 
 def read_netcdf(path: str | Path, what: str = "file") -> Any:
-    """Read an InferenceData from netCDF, loading (and so checksum-verifying) every group;
-    any read failure is a one-line InputError naming ``what`` and the file."""
+    """Read the groups of an InferenceData netCDF file (as :class:`Groups`, without
+    importing arviz), loading (and so checksum-verifying) every group; any read failure is
+    a one-line InputError naming ``what`` and the file."""
     import h5py
 
     from hgm.errors import InputError
@@ -68,9 +94,11 @@ def read_netcdf(path: str | Path, what: str = "file") -> Any:
         # unreadable, whose __del__ then raises (an unraisable AttributeError)
         with h5py.File(str(path), "r") as f:
             dict(f.attrs)
-        idata = az.from_netcdf(str(path), engine="h5netcdf")
-        for g in idata.groups():
-            getattr(idata, g).load()
+            names = [k for k, v in f.items() if isinstance(v, h5py.Group)]
+        idata = Groups()
+        for g in names:
+            with xr.open_dataset(str(path), group=g, engine="h5netcdf") as ds:
+                idata[g] = ds.load()
     except READ_ERRORS as exc:
         detail = str(exc).strip().splitlines()[0][:120] if str(exc).strip() else ""
         why = f"{type(exc).__name__}: {detail}" if detail else type(exc).__name__
@@ -80,7 +108,7 @@ def read_netcdf(path: str | Path, what: str = "file") -> Any:
 
 def diagnostics(idata: Any, var_names: Sequence[str]) -> Any:
     """Per-parameter r_hat, ess_bulk, ess_tail, mcse as a pandas DataFrame."""
-    return az.summary(idata, var_names=list(var_names), kind="all", round_to="none")
+    return _az().summary(_idata(idata), var_names=list(var_names), kind="all", round_to="none")
 
 
 def _save_plot(draw: Callable[[], Any], path: str | Path) -> None:
@@ -100,9 +128,9 @@ def _save_plot(draw: Callable[[], Any], path: str | Path) -> None:
 
 def save_trace_plot(idata: Any, var_names: Sequence[str], path: str | Path) -> None:
     """Trace plot of ``var_names`` to a PNG."""
-    _save_plot(lambda: az.plot_trace(idata, var_names=list(var_names), compact=True), path)
+    _save_plot(lambda: _az().plot_trace(_idata(idata), var_names=list(var_names), compact=True), path)
 
 
 def save_posterior_plot(idata: Any, var_names: Sequence[str], path: str | Path) -> None:
     """Posterior densities (with HDI) of ``var_names`` to a PNG."""
-    _save_plot(lambda: az.plot_posterior(idata, var_names=list(var_names)), path)
+    _save_plot(lambda: _az().plot_posterior(_idata(idata), var_names=list(var_names)), path)
