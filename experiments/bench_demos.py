@@ -15,11 +15,13 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+from _results import Recorder, add_args, fenced, finish
 
 from hgm.sim.demos import (
     DemoConfig,
@@ -34,7 +36,7 @@ from hgm.sim.metrics import trajectory_metrics
 from hgm.sim.motion import MotionConfig, fly
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--missions", type=int, default=20)
     p.add_argument("--targets", type=int, default=50)
@@ -44,7 +46,16 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--project", type=int, default=5000, help="missions to project to")
     p.add_argument("--quick", action="store_true", help="tiny smoke run")
-    args = p.parse_args()
+    add_args(p)
+    args = p.parse_args(argv)
+    with Recorder() as rec:
+        run(args)
+    finish(args, __file__, "Throughput of hgm demos (GA-RF expert + motion)", fenced(rec.text), argv)
+    return 0
+
+
+def run(args: argparse.Namespace) -> None:
+    """The benchmark (module docstring); prints its figures."""
     garf = GARFConfig.demo_default()
     if args.quick:
         args.missions, args.targets, args.uavs = 4, 12, 3
@@ -112,4 +123,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

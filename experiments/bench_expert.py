@@ -29,11 +29,15 @@ from pathlib import Path
 
 import numpy as np
 
-from hgm.sim.baselines import ortools_mtsp
-from hgm.sim.expert.construction import sweep_baseline
-from hgm.sim.expert.garf import GARFConfig, solve
-from hgm.sim.metrics import route_lengths
-from hgm.sim.mission import Mission, load_mission, random_mission
+# experiments/ on the path also when a test loads this file by its path
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _results import Recorder, add_args, finish  # noqa: E402
+
+from hgm.sim.baselines import ortools_mtsp  # noqa: E402
+from hgm.sim.expert.construction import sweep_baseline  # noqa: E402
+from hgm.sim.expert.garf import GARFConfig, solve  # noqa: E402
+from hgm.sim.metrics import route_lengths  # noqa: E402
+from hgm.sim.mission import Mission, load_mission, random_mission  # noqa: E402
 
 # the packaged copy of ../shared/benchmarks/mtsplib (public min-max mTSP instances)
 MTSPLIB = Path(__file__).resolve().parents[1] / "hgm" / "data" / "mtsplib"
@@ -124,6 +128,7 @@ def main(argv: list[str] | None = None) -> int:
                    help="wall-clock limit for GA-RF (default: deterministic generation budget)")
     p.add_argument("--mtsplib", type=Path, default=MTSPLIB)
     p.add_argument("--quick", action="store_true", help="a small smoke run")
+    add_args(p)
     args = p.parse_args(argv)
     if not ortools_mtsp.available():
         sys.stderr.write("bench_expert: ortools is not installed; "
@@ -142,12 +147,15 @@ def main(argv: list[str] | None = None) -> int:
     warm = random_mission(0, 12, 3)  # compile the numba kernels before timing
     solve(warm, GARFConfig(generations=1))
     sweep_baseline(warm)
-    part_random(args, configs)
-    if args.mtsplib.is_dir():
-        name, cfg = next(iter(configs.items()))
-        part_mtsplib(args, cfg, name)
-    else:
-        print(f"\n(no public missions at {args.mtsplib}; part 2 skipped)")
+    with Recorder() as rec:
+        part_random(args, configs)
+        if args.mtsplib.is_dir():
+            name, cfg = next(iter(configs.items()))
+            part_mtsplib(args, cfg, name)
+        else:
+            print(f"\n(no public missions at {args.mtsplib}; part 2 skipped)")
+    finish(args, __file__, "GA-RF expert against OR-Tools and the public min-max mTSP set",
+           rec.text, argv)
     return 0
 
 

@@ -23,6 +23,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _results import Recorder, add_args, fenced, finish
 
 
 def load(args: argparse.Namespace):  # noqa: ANN201
@@ -74,7 +75,7 @@ def augment(ds, n: int):  # noqa: ANN001, ANN201
     return res
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--demos")
     p.add_argument("--parts")
@@ -83,7 +84,17 @@ def main() -> None:
     p.add_argument("--samples", type=int, default=200)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--quick", action="store_true", help="tiny NUTS budget (smoke run)")
-    args = p.parse_args()
+    add_args(p)
+    args = p.parse_args(argv)
+    with Recorder() as rec:
+        run(args)
+    finish(args, __file__, "hgm fit: time, model size, convergence and held-out gain",
+           fenced(rec.text), argv)
+    return 0
+
+
+def run(args: argparse.Namespace) -> None:
+    """The run the module docstring describes; prints its figures."""
     import numpyro
 
     numpyro.set_host_device_count(max(4, os.cpu_count() or 1))
@@ -154,4 +165,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -11,8 +11,10 @@ completion times (longest first / index order) with its 95 % bootstrap interval.
 from __future__ import annotations
 
 import argparse
+import sys
 
 import numpy as np
+from _results import Recorder, add_args, fenced, finish
 
 from hgm.inference.bench.bench import bootstrap_median
 from hgm.sim.expert.garf import GARFConfig, solve
@@ -20,16 +22,31 @@ from hgm.sim.mission import random_mission
 from hgm.sim.motion import MotionConfig, fly
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--missions", type=int, default=20)
     p.add_argument("--targets", type=int, default=50)
     p.add_argument("--uavs", type=int, default=5)
-    args = p.parse_args()
+    p.add_argument("--quick", action="store_true", help="smoke run: 2 missions of 10 targets, 3 UAVs")
+    add_args(p)
+    args = p.parse_args(argv)
+    with Recorder() as rec:
+        run(args)
+    finish(args, __file__, "Take-off order: longest planned tour first vs UAV index",
+           fenced(rec.text), argv)
+    return 0
+
+
+def run(args: argparse.Namespace) -> None:
+    """The run the module docstring describes; prints its figures."""
+    garf = GARFConfig.demo_default()
+    if args.quick:
+        args.missions, args.targets, args.uavs = 2, 10, 3
+        garf = GARFConfig(generations=5, population=8, offspring=8)
     ratios = []
     for s in range(args.missions):
         m = random_mission(900_900 + s, args.targets, args.uavs, n_static_obstacles=3)
-        routes = solve(m, GARFConfig.demo_default(), seed=0).routes
+        routes = solve(m, garf, seed=0).routes
         t = {}
         for rule in ("longest_first", "index"):
             f = fly(m, routes, MotionConfig(launch_order=rule))
@@ -43,4 +60,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

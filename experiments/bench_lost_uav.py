@@ -15,10 +15,15 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 import numpy as np
 
-from hgm.errors import InputError
+# experiments/ on the path also when a test loads this file by its path
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _results import Recorder, add_args, fenced, finish  # noqa: E402
+
+from hgm.errors import InputError  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -27,7 +32,22 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--missions", type=int, default=30)
     p.add_argument("--targets", type=int, default=50)
     p.add_argument("--uavs", type=int, default=5)
+    p.add_argument("--quick", action="store_true",
+                   help="smoke run: 1 mission of 10 targets, 3 UAVs")
+    add_args(p)
     a = p.parse_args(argv)
+    if a.quick:
+        a.missions, a.targets, a.uavs = 1, 10, 3
+    with Recorder() as rec:
+        code = run(a)
+    if code == 0:
+        finish(a, __file__, "A lost UAV's targets handed out: farthest first vs route order",
+               fenced(rec.text), argv)
+    return code
+
+
+def run(a: argparse.Namespace) -> int:
+    """The run the module docstring describes; prints its figures (exit code)."""
     try:
         if a.missions < 1 or a.uavs < 3 or a.targets < a.uavs:
             raise InputError("need --missions >= 1, --uavs >= 3 and --targets >= --uavs")

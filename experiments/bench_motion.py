@@ -32,12 +32,17 @@ import argparse
 import multiprocessing as mp
 import sys
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from hgm.errors import InputError
-from hgm.fileio import check_writable, write_json_atomic
+# experiments/ on the path also when a test loads this file by its path
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _results import Recorder, add_args, fenced, finish  # noqa: E402
+
+from hgm.errors import InputError  # noqa: E402
+from hgm.fileio import check_writable, write_json_atomic  # noqa: E402
 from hgm.inference.control.guarded_motion import (
     GuardConfig,
     check_scenario,
@@ -206,7 +211,23 @@ def main(argv: list[str] | None = None) -> int:
                    help="the issue's target run: 200 scenarios, Q = 10, 25 targets")
     p.add_argument("-o", "--output", default=None, help="write rows and summary as JSON")
     p.add_argument("--force", action="store_true")
+    p.add_argument("--quick", action="store_true",
+                   help="smoke run: 1 scenario, 2 UAVs, 4 targets, 15 s flights")
+    add_args(p)
     a = p.parse_args(argv)
+    if a.quick:
+        a.uavs, a.scenarios, a.targets, a.max_time = "2", 1, 4, 15.0
+    with Recorder() as rec:
+        code = run(a)
+    if code == 0:
+        finish(a, __file__, "Motion layer: GTSAM smoothing against the potential field on raw measurements",
+               fenced(rec.text), argv,
+               name="bench_motion_acceptance" if a.acceptance else None)
+    return code
+
+
+def run(a: argparse.Namespace) -> int:
+    """The run the module docstring describes; prints its figures (exit code)."""
     try:
         if a.acceptance:
             a.uavs, a.scenarios, a.targets = "10", 200, 25

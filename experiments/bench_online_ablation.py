@@ -65,6 +65,7 @@ from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
+from _results import Recorder, add_args, finish
 
 import hgm
 import hgm.inference.control.simulator as simmod
@@ -442,7 +443,22 @@ def main(argv: list[str] | None = None) -> int:
                    help="targets: uniform or clustered, or a 50/50 mix per scenario (default)")
     p.add_argument("--out", default=None, help="optional JSON with every run's metrics")
     p.add_argument("--force", action="store_true", help="overwrite --out")
+    p.add_argument("--quick", action="store_true",
+                   help="smoke run: 1 scenario, 3 UAVs, 10 targets, 60 s horizon")
+    add_args(p)
     args = p.parse_args(argv)
+    if args.quick:
+        args.scenarios, args.uavs, args.targets, args.horizon = 1, "3-3", "10-10", 60.0
+    with Recorder() as rec:
+        code = run(args)
+    if code == 0:
+        finish(args, __file__, "Closed-loop ablation: learned against uniform operators online",
+               rec.text, argv)
+    return code
+
+
+def run(args: argparse.Namespace) -> int:
+    """The run the module docstring describes; prints its figures (exit code)."""
     try:
         if args.scenarios < 1 or args.seed < 0:
             raise InputError("--scenarios must be >= 1 and --seed >= 0")

@@ -7,9 +7,11 @@ time (eqs. 6 + 8), each against GA-RF measured in the same process.
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 
 import numpy as np
+from _results import Recorder, add_args, fenced, finish
 
 from hgm import load_model
 from hgm.inference.bench.bench import replan_trial
@@ -19,7 +21,7 @@ from hgm.sim.metrics import plan_metrics
 from hgm.sim.mission import random_mission
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--model", required=True)
     p.add_argument("--missions", type=int, default=10)
@@ -27,7 +29,21 @@ def main() -> None:
     p.add_argument("--uavs", type=int, default=5)
     p.add_argument("--generations", type=int, default=None,
                    help="refinement rounds (default: PlannerConfig's)")
-    args = p.parse_args()
+    p.add_argument("--quick", action="store_true",
+                   help="smoke run: 1 mission of 10 targets, 3 UAVs, 1 refinement round")
+    add_args(p)
+    args = p.parse_args(argv)
+    with Recorder() as rec:
+        run(args)
+    finish(args, __file__, "Planner speed and quality against GA-RF in the same process",
+           fenced(rec.text), argv)
+    return 0
+
+
+def run(args: argparse.Namespace) -> None:
+    """The run the module docstring describes; prints its figures."""
+    if args.quick:
+        args.missions, args.targets, args.uavs, args.generations = 1, 10, 3, 1
     wm = load_model(args.model)
     cfg = PlannerConfig() if args.generations is None else PlannerConfig(generations=args.generations)
     plan(random_mission(1, args.targets, args.uavs), wm, cfg)  # warm-up
@@ -59,4 +75,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -9,22 +9,37 @@ A small version of ``hgm bench`` (no OR-Tools, no ablations): ``--seeds`` missio
 from __future__ import annotations
 
 import argparse
+import sys
 
-from _aif_common import add_args, setup
+from _aif_common import QUICK_SIZE, add_args, setup
+from _results import Recorder, finish
 
 from hgm.inference.baselines import qlearning as ql
 from hgm.inference.bench.bench import BenchConfig, markdown, run_bench
 from hgm.inference.figures import bar_chart
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     add_args(p)
     p.add_argument("--seeds", type=int, default=8)
-    args = p.parse_args()
+    args = p.parse_args(argv)
+    with Recorder() as rec:
+        run(args)
+    finish(args, __file__, "Paper Fig. 5: completion time and distance, AIF vs GA-RF and Q-learning",
+           rec.text, argv)
+    return 0
+
+
+def run(args: argparse.Namespace) -> None:
+    """The run the module docstring describes; prints its figures."""
     wm, demos, work = setup(args)
-    cfg = BenchConfig(seeds=20 if args.paper else args.seeds, ortools_seconds=0.0,
-                      ablations=False, replan=False, seed=args.seed)
+    if args.quick:
+        cfg = BenchConfig(sizes=(QUICK_SIZE[0],), seeds=1, uavs=QUICK_SIZE[1], ortools_seconds=0.0,
+                          ablations=False, replan=False, ql_episodes=2, seed=args.seed)
+    else:
+        cfg = BenchConfig(seeds=20 if args.paper else args.seeds, ortools_seconds=0.0,
+                          ablations=False, replan=False, seed=args.seed)
     _, summary = run_bench(wm, ql.demos_from_file(demos), cfg, progress=print)
     print(markdown(summary))
     for metric, label in (("completion_time", "completion time (s)"),
@@ -36,4 +51,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -37,6 +37,7 @@ from hgm.inference.control.guarded_motion import (  # noqa: E402
 from hgm.sim.mission import Mission  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from _results import Recorder, add_args, fenced, finish  # noqa: E402
 from bench_motion import make_scenario  # noqa: E402
 
 
@@ -130,7 +131,22 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--uavs", type=int, default=5)
     p.add_argument("--targets", type=int, default=15)
     p.add_argument("--max-time", type=float, default=None)
+    p.add_argument("--quick", action="store_true",
+                   help="smoke run: 2 UAVs, 4 targets, a 15 s flight")
+    add_args(p)
     a = p.parse_args(argv)
+    if a.quick:
+        a.uavs, a.targets, a.max_time = 2, 4, 15.0
+    with Recorder() as rec:
+        code = run(a)
+    if code == 0:
+        finish(a, __file__, "Paper Fig. 3: estimation-assisted correction and obstacle avoidance",
+               fenced(rec.text), argv)
+    return code
+
+
+def run(a: argparse.Namespace) -> int:
+    """The run the module docstring describes; prints its figures (exit code)."""
     try:
         check_writable(a.output, a.force)
         m, _, _ = make_scenario(a.seed, a.uavs, a.targets)

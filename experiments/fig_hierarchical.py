@@ -12,9 +12,11 @@ repulsive words). Prints per-level abnormality and timing.
 from __future__ import annotations
 
 import argparse
+import sys
 
 import numpy as np
-from _aif_common import add_args, setup
+from _aif_common import add_args, setup, size
+from _results import Recorder, fenced, finish
 
 from hgm.inference.control.simulator import simulate
 from hgm.inference.figures import _plt, save_fig
@@ -24,19 +26,29 @@ from hgm.sim.plot import plot_plan
 from hgm.sim.scenario import Event, Scenario
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     add_args(p)
-    args = p.parse_args()
+    args = p.parse_args(argv)
+    with Recorder() as rec:
+        run(args)
+    finish(args, __file__, "Paper Fig. 1: hierarchical behaviour (division, routing, motion words)",
+           fenced(rec.text), argv)
+    return 0
+
+
+def run(args: argparse.Namespace) -> None:
+    """The run the module docstring describes; prints its figures."""
     wm, _, work = setup(args)
-    m = random_mission(900_500 + args.seed, 50, 5, n_static_obstacles=2)
+    n, q = size(args, 50, 5)
+    m = random_mission(900_500 + args.seed, n, q, n_static_obstacles=2)
     pl = plan(m, wm)
     print("scores:", {k: round(v["abnormality"], 2) for k, v in pl.scores.items()})
     print("timing (ms):", {k: round(v * 1e3, 1) for k, v in pl.timing.items()})
     spot = next(((x, y) for x in (700.0, 300.0, 650.0, 350.0) for y in (300.0, 700.0, 650.0)
                  if _clear(m, (x, y), 30.0)), None)
     ev = (Event(5.0, "obstacle", position=spot, radius=30.0),) if spot else ()
-    res = simulate(Scenario(m, ev, horizon=900.0), wm)
+    res = simulate(Scenario(m, ev, horizon=120.0 if args.quick else 900.0), wm)
     plt = _plt()
     fig, axes = plt.subplots(1, 2, figsize=(12, 6))
     plot_plan(m, pl.routes, ax=axes[0], title="(a) division (eq. 5) and routing (eq. 7)")
@@ -59,4 +71,4 @@ def _clear(m, c, r):  # noqa: ANN001, ANN202
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

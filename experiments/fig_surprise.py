@@ -12,8 +12,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 
-from _aif_common import add_args, setup
+from _aif_common import add_args, setup, size
+from _results import Recorder, fenced, finish
 
 from hgm.inference.control.simulator import simulate
 from hgm.inference.figures import _plt, save_fig
@@ -22,14 +24,24 @@ from hgm.sim.plot import plot_plan
 from hgm.sim.scenario import Event, Scenario
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     add_args(p)
-    args = p.parse_args()
+    args = p.parse_args(argv)
+    with Recorder() as rec:
+        run(args)
+    finish(args, __file__, "Paper Fig. 2: a new target, surprise and corrected path",
+           fenced(rec.text), argv)
+    return 0
+
+
+def run(args: argparse.Namespace) -> None:
+    """The run the module docstring describes; prints its figures."""
     wm, _, work = setup(args)
-    m = random_mission(900_600 + args.seed, 30, 5)
+    n, q = size(args, 30, 5)
+    m = random_mission(900_600 + args.seed, n, q)
     res = simulate(Scenario(m, (Event(40.0, "new_target", position=(80.0, 930.0)),),
-                            horizon=900.0), wm)
+                            horizon=150.0 if args.quick else 900.0), wm)
     ev = res.events[0]
     print(f"new target -> UAV {ev['uav']} at position {ev['position_in_route']}; "
           f"surprise {ev['surprise']:.3f}; replanning {ev['replan_seconds'] * 1e3:.2f} ms")
@@ -54,4 +66,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -13,18 +13,32 @@ The symbolizer is fitted on ``--demos`` (default: 30 freshly generated demonstra
 from __future__ import annotations
 
 import argparse
+import sys
 import tempfile
 from pathlib import Path
 
 import numpy as np
+from _results import Recorder, add_args, fenced, finish
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("-o", "--output", required=True)
     p.add_argument("--demos")
     p.add_argument("--seed", type=int, default=0)
-    args = p.parse_args()
+    p.add_argument("--quick", action="store_true",
+                   help="smoke run: 4 fresh demonstrations of 10 targets (without --demos)")
+    add_args(p)
+    args = p.parse_args(argv)
+    with Recorder() as rec:
+        run(args)
+    finish(args, __file__, "The world model's symbols on one demonstration",
+           fenced(rec.text), argv)
+    return 0
+
+
+def run(args: argparse.Namespace) -> None:
+    """The run the module docstring describes; prints its figures."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -41,7 +55,8 @@ def main() -> None:
         path = args.demos
         if path is None:
             path = Path(tmp) / "demos.nc"
-            generate_demos(path, DemoConfig(missions=30, targets=30, uavs=3, seed=args.seed,
+            m, n = (4, 10) if args.quick else (30, 30)
+            generate_demos(path, DemoConfig(missions=m, targets=n, uavs=3, seed=args.seed,
                                             obstacles=3, chunk_size=30,
                                             garf=GARFConfig(generations=20)), workers=1)
         ds = load_demos(path)
@@ -138,4 +153,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

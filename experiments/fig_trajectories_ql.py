@@ -7,8 +7,10 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
-from _aif_common import add_args, setup
+from _aif_common import QUICK_SIZE, add_args, setup
+from _results import Recorder, fenced, finish
 
 from hgm.inference.baselines import qlearning as ql
 from hgm.inference.figures import _plt, save_fig
@@ -19,16 +21,27 @@ from hgm.sim.motion import fly
 from hgm.sim.plot import plot_plan
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     add_args(p)
-    args = p.parse_args()
+    args = p.parse_args(argv)
+    with Recorder() as rec:
+        run(args)
+    finish(args, __file__, "Paper Fig. 4: trajectories, active inference vs Q-learning",
+           fenced(rec.text), argv)
+    return 0
+
+
+def run(args: argparse.Namespace) -> None:
+    """The run the module docstring describes; prints its figures."""
     wm, demos, work = setup(args)
-    table = ql.train(wm, ql.demos_from_file(demos), ql.QLConfig(seed=args.seed))
+    qlc = ql.QLConfig(seed=args.seed, episodes=2) if args.quick else ql.QLConfig(seed=args.seed)
+    table = ql.train(wm, ql.demos_from_file(demos), qlc)
+    uavs = QUICK_SIZE[1] if args.quick else 5
     plt = _plt()
     fig, axes = plt.subplots(2, 2, figsize=(11, 11))
-    for col, n in enumerate((40, 50)):
-        m = random_mission(900_700 + n + args.seed, n, 5)
+    for col, n in enumerate((8, 10) if args.quick else (40, 50)):
+        m = random_mission(900_700 + n + args.seed, n, uavs)
         for row, (name, routes) in enumerate((("active inference", plan(m, wm).routes),
                                               ("Q-learning", ql.plan(m, wm, table)))):
             pm = plan_metrics(m, routes)
@@ -42,4 +55,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

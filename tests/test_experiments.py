@@ -1,0 +1,97 @@
+"""Every script in experiments/ runs end to end at a tiny size and writes its result page.
+
+Each script is run as a user would (a subprocess, ``python experiments/<script>.py``)
+with its smoke options and ``--results-dir`` in the test's temporary directory, so
+the tests never touch ``docs/results``. A new script without an entry in ``SMOKE``
+fails ``test_every_script_has_a_smoke_run``. Scripts that need a world model get the
+session's tiny one (``aif_model_file``, ``aif_demos`` of tests/conftest.py: 10 targets,
+3 UAVs, the size of the scripts' ``--quick`` missions).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
+SCRIPTS = sorted(p.name for p in EXPERIMENTS.glob("*.py") if not p.name.startswith("_"))
+
+#: script -> (smoke arguments, result page name); {model}, {demos}, {tmp} are filled in.
+SMOKE: dict[str, tuple[list[str], str]] = {
+    "bench_demos.py": (["--quick", "--workers", "1"], "bench_demos"),
+    "bench_expert.py": (["--quick", "--missions", "1", "--ortools-seconds", "0.5"], "bench_expert"),
+    "bench_fit.py": (["--quick", "--demos", "{demos}"], "bench_fit"),
+    "bench_launch_order.py": (["--quick"], "bench_launch_order"),
+    "bench_lost_uav.py": (["--quick", "--model", "{model}"], "bench_lost_uav"),
+    "bench_motion.py": (["--quick"], "bench_motion"),
+    "bench_online_ablation.py": (["--quick", "--model", "{model}"], "bench_online_ablation"),
+    "bench_planner.py": (["--quick", "--model", "{model}"], "bench_planner"),
+    "fig_completion_distance.py": (["--quick", "--model", "{model}", "--demos", "{demos}",
+                                    "--workdir", "{tmp}"], "fig_completion_distance"),
+    "fig_ekf_obstacles.py": (["--quick", "-o", "{tmp}/fig.png"], "fig_ekf_obstacles"),
+    "fig_hierarchical.py": (["--quick", "--model", "{model}", "--demos", "{demos}",
+                             "--workdir", "{tmp}"], "fig_hierarchical"),
+    "fig_surprise.py": (["--quick", "--model", "{model}", "--demos", "{demos}",
+                         "--workdir", "{tmp}"], "fig_surprise"),
+    "fig_symbols.py": (["--quick", "--demos", "{demos}", "-o", "{tmp}/symbols.png"], "fig_symbols"),
+    "fig_trajectories_ql.py": (["--quick", "--model", "{model}", "--demos", "{demos}",
+                                "--workdir", "{tmp}"], "fig_trajectories_ql"),
+    "quickstart_timing.py": (["--quick"], "quickstart"),
+}
+
+
+def test_every_script_has_a_smoke_run() -> None:
+    """Each experiment script has a smoke entry, and every entry names an existing script."""
+    assert set(SCRIPTS) == set(SMOKE), (f"no smoke run for {sorted(set(SCRIPTS) - set(SMOKE))}; "
+                                        f"entries without a script {sorted(set(SMOKE) - set(SCRIPTS))}")
+
+
+@pytest.mark.parametrize("script", SCRIPTS)
+def test_script_smoke_run_writes_its_result_page(script: str, tmp_path: Path, aif_model_file: Path,
+                                                 aif_demos: Path) -> None:
+    """The script exits 0 at its tiny size and writes results/<name>.md with the command
+    that ran it and the commit line."""
+    if script not in SMOKE:
+        pytest.fail(f"experiments/{script} has no smoke run in tests/test_experiments.py")
+    args, name = SMOKE[script]
+    fill = {"model": str(aif_model_file), "demos": str(aif_demos), "tmp": str(tmp_path)}
+    argv = [a.format(**fill) for a in args]
+    results = tmp_path / "results"
+    env = dict(os.environ, MPLBACKEND="Agg", JAX_PLATFORMS="cpu")
+    proc = subprocess.run([sys.executable, str(EXPERIMENTS / script), *argv,
+                           "--results-dir", str(results)],
+                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    page = results / f"{name}.md"
+    assert page.is_file(), f"{script} wrote no {page.name}; stderr: {proc.stderr[-1000:]}"
+    text = page.read_text()
+    assert f"- command: `python experiments/{script} " in text
+    assert "- commit: `" in text and "- machine: " in text and "- date: " in text
+    assert len(text.split("- date: ", 1)[1].splitlines()) > 2, "the page has a body"
+
+
+def test_results_page_header_and_atomic_overwrite(tmp_path: Path) -> None:
+    """write_result puts the given command, a commit, the machine and the body on the
+    page, replaces an older page whole, and refuses a name that is not a file stem."""
+    sys.path.insert(0, str(EXPERIMENTS))
+    try:
+        import _results
+    finally:
+        sys.path.remove(str(EXPERIMENTS))
+    old = _results.write_result("x", "Old", "old body", "python old.py", tmp_path)
+    path = _results.write_result("x", "New title", "| a |\n|---|\n| 1 |", "python experiments/x.py --n 2",
+                                 tmp_path)
+    assert path == old == tmp_path / "x.md"
+    text = path.read_text()
+    assert text.startswith("# New title\n") and "old body" not in text
+    assert "- command: `python experiments/x.py --n 2`" in text and text.rstrip().endswith("| 1 |")
+    commit = text.split("- commit: `", 1)[1].split("`", 1)[0]
+    assert commit.startswith("unknown") or len(commit.removesuffix("+dirty")) >= 4
+    assert f"{os.cpu_count()} CPUs" in text
+    assert [p.name for p in tmp_path.iterdir()] == ["x.md"], "no temporary file left behind"
+    with pytest.raises(ValueError, match="file stem"):
+        _results.write_result("../y", "T", "b", "python y.py", tmp_path)
