@@ -92,12 +92,20 @@ def machine() -> str:
     return f"{platform.platform()}, {os.cpu_count()} CPUs ({cpu}), {memory}"
 
 
+def _load() -> str:
+    try:
+        return " / ".join(f"{x:.1f}" for x in os.getloadavg()) + " (1 / 5 / 15 min)"
+    except OSError:
+        return "unknown"
+
+
 def header(argv_command: str) -> str:
-    """The header lines of a result page (command, commit, machine, date)."""
+    """The header lines of a result page (command, commit, machine, load, date)."""
     now = dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
     return (f"- command: `{argv_command}`\n"
             f"- commit: `{commit()}`\n"
             f"- machine: {machine()}\n"
+            f"- load average at the start: {_load()}\n"
             f"- date: {now}\n")
 
 

@@ -22,6 +22,7 @@ SCRIPTS = sorted(p.name for p in EXPERIMENTS.glob("*.py") if not p.name.startswi
 
 #: script -> (smoke arguments, result page name); {model}, {demos}, {tmp} are filled in.
 SMOKE: dict[str, tuple[list[str], str]] = {
+    "bench_aif.py": (["--quick", "--model", "{model}", "--demos", "{demos}"], "bench_aif"),
     "bench_demos.py": (["--quick", "--workers", "1"], "bench_demos"),
     "bench_expert.py": (["--quick", "--missions", "1", "--ortools-seconds", "0.5"], "bench_expert"),
     "bench_fit.py": (["--quick", "--demos", "{demos}"], "bench_fit"),
