@@ -99,14 +99,27 @@ def _load() -> str:
         return "unknown"
 
 
+#: The commit and the load when the script started (imported this module): the code
+#: that ran is the code at the start, whatever is edited while it runs.
+_AT_START: dict[str, str] = {}
+
+
+def started() -> dict[str, str]:
+    """The commit and load average recorded at the first call (at import in scripts)."""
+    if not _AT_START:
+        _AT_START.update(commit=commit(), load=_load())
+    return _AT_START
+
+
 def header(argv_command: str) -> str:
     """The header lines of a result page (command, commit, machine, load, date)."""
     now = dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
+    start = started()
     return (f"- command: `{argv_command}`\n"
-            f"- commit: `{commit()}`\n"
+            f"- commit: `{start['commit']}`\n"
             f"- machine: {machine()}\n"
-            f"- load average at the start: {_load()}\n"
-            f"- date: {now}\n")
+            f"- load average at the start: {start['load']}\n"
+            f"- date (end of the run): {now}\n")
 
 
 def write_result(name: str, title: str, body_markdown: str, argv: str | list[str] | None,
@@ -156,9 +169,12 @@ def finish(args: argparse.Namespace, script: str, title: str, body_markdown: str
 
 
 class Recorder:
-    """Context manager: everything printed to stdout inside it is also kept in ``text``."""
+    """Context manager: everything printed to stdout inside it is also kept in ``text``.
+
+    Entering it also records the commit and load average of the run's start."""
 
     def __init__(self) -> None:
+        started()
         self._buffer = io.StringIO()
         self._saved: TextIO | None = None
         self.text = ""

@@ -71,8 +71,8 @@ def test_script_smoke_run_writes_its_result_page(script: str, tmp_path: Path, ai
     assert page.is_file(), f"{script} wrote no {page.name}; stderr: {proc.stderr[-1000:]}"
     text = page.read_text()
     assert f"- command: `python experiments/{script} " in text
-    assert "- commit: `" in text and "- machine: " in text and "- date: " in text
-    assert len(text.split("- date: ", 1)[1].splitlines()) > 2, "the page has a body"
+    assert "- commit: `" in text and "- machine: " in text and "- date (end of the run): " in text
+    assert len(text.split("- date (end of the run): ", 1)[1].splitlines()) > 2, "the page has a body"
 
 
 def test_results_page_header_and_atomic_overwrite(tmp_path: Path) -> None:
