@@ -8,9 +8,10 @@ tables the script printed). Pages are written atomically (temporary file + renam
 an interrupted run leaves the previous page intact. Nothing here is typed by hand.
 
 Options added to every script by :func:`add_args`: ``--results-dir`` (default
-``docs/results`` of this checkout) and ``--no-results``. Under pytest the default
-directory is never written (a test passes ``--results-dir`` in its temporary
-directory), so tests never touch ``docs/``.
+``docs/results`` of this checkout) and ``--no-results``. Under pytest and for a
+``--quick`` smoke run the default directory is never written (pass ``--results-dir``,
+as the tests do with their temporary directory), so tests and smoke runs never
+replace a real result page.
 """
 
 from __future__ import annotations
@@ -157,8 +158,10 @@ def finish(args: argparse.Namespace, script: str, title: str, body_markdown: str
         return None
     target = args.results_dir
     if target is None:
-        if "PYTEST_CURRENT_TEST" in os.environ:
-            print("results: not written to docs/results under pytest (pass --results-dir)",
+        why = ("under pytest" if "PYTEST_CURRENT_TEST" in os.environ else
+               "for a --quick smoke run" if getattr(args, "quick", False) else None)
+        if why:
+            print(f"results: not written to docs/results {why} (pass --results-dir)",
                   file=sys.stderr)
             return None
         target = DEFAULT_DIR

@@ -113,7 +113,7 @@ def run(args: argparse.Namespace) -> None:
           f"N={int(ds['n_targets'].max())}, Q={int(ds['n_uavs'].max())}")
     cfg = FitConfig(samples=args.samples)
     if args.quick:
-        cfg = FitConfig(samples=20, chains=2, warmup=50, draws=50)
+        cfg = FitConfig(samples=8, chains=1, warmup=30, draws=30)
     # baseline: counts only (no NUTS)
     t0 = time.perf_counter()
     sc = SymbolizerConfig()

@@ -48,7 +48,7 @@ def run(args: argparse.Namespace) -> None:
     spot = next(((x, y) for x in (700.0, 300.0, 650.0, 350.0) for y in (300.0, 700.0, 650.0)
                  if _clear(m, (x, y), 30.0)), None)
     ev = (Event(5.0, "obstacle", position=spot, radius=30.0),) if spot else ()
-    res = simulate(Scenario(m, ev, horizon=120.0 if args.quick else 900.0), wm)
+    res = simulate(Scenario(m, ev, horizon=60.0 if args.quick else 900.0), wm)
     plt = _plt()
     fig, axes = plt.subplots(1, 2, figsize=(12, 6))
     plot_plan(m, pl.routes, ax=axes[0], title="(a) division (eq. 5) and routing (eq. 7)")

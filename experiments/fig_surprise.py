@@ -41,7 +41,7 @@ def run(args: argparse.Namespace) -> None:
     n, q = size(args, 30, 5)
     m = random_mission(900_600 + args.seed, n, q)
     res = simulate(Scenario(m, (Event(40.0, "new_target", position=(80.0, 930.0)),),
-                            horizon=150.0 if args.quick else 900.0), wm)
+                            horizon=80.0 if args.quick else 900.0), wm)
     ev = res.events[0]
     print(f"new target -> UAV {ev['uav']} at position {ev['position_in_route']}; "
           f"surprise {ev['surprise']:.3f}; replanning {ev['replan_seconds'] * 1e3:.2f} ms")

@@ -5,8 +5,8 @@ directory. Cold: the numba and JAX compilation caches point at empty temporary
 directories (``NUMBA_CACHE_DIR``, ``JAX_COMPILATION_CACHE_DIR``), as on a machine that
 has never run hgm; warm: the second run, with the caches the first one filled. The
 warm run is the baseline the cold one is reported against (same process, same
-machine). ``--quick`` times a tiny ``hgm demos`` run instead (a smoke run of this
-script; the quickstart has no smaller size).
+machine). ``--quick`` times ``hgm --help`` instead (a smoke run of this script: the
+quickstart has no smaller size, and anything that compiles takes minutes cold).
 
     python experiments/quickstart_timing.py            # writes docs/results/quickstart.md
     python experiments/quickstart_timing.py --quick
@@ -26,8 +26,8 @@ from pathlib import Path
 
 from _results import Recorder, add_args, finish
 
-#: The command timed by ``--quick``: a tiny run through the same install and caches.
-QUICK = ["demos", "--missions", "2", "--targets", "6", "--uavs", "2", "--workers", "1", "--quiet"]
+#: The command timed by ``--quick``: the CLI's start-up through the same install.
+QUICK = ["--help"]
 
 
 def hgm_executable() -> list[str]:
@@ -52,7 +52,7 @@ def timed_run(cmd: list[str], cwd: Path, env: dict[str, str]) -> float:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--quick", action="store_true", help="time a tiny hgm demos run instead")
+    p.add_argument("--quick", action="store_true", help="time hgm --help instead")
     add_args(p)
     args = p.parse_args(argv)
     with Recorder() as rec:
@@ -73,8 +73,7 @@ def run(args: argparse.Namespace) -> None:
         shown = ""
         for label in ("cold", "warm"):
             out = root / f"quickstart-{label}"
-            tail = [*QUICK, "-o", str(out.with_suffix(".nc"))] if args.quick else \
-                ["quickstart", "-o", str(out), "--quiet"]
+            tail = QUICK if args.quick else ["quickstart", "-o", str(out), "--quiet"]
             cmd = [*hgm_executable(), *tail]
             shown = "hgm " + shlex.join(tail).replace(str(root) + "/", "")
             walls[label] = timed_run(cmd, root, env)
