@@ -75,7 +75,7 @@ def run(args: argparse.Namespace) -> None:
             out = root / f"quickstart-{label}"
             tail = QUICK if args.quick else ["quickstart", "-o", str(out), "--quiet"]
             cmd = [*hgm_executable(), *tail]
-            shown = "hgm " + shlex.join(tail).replace(str(root) + "/", "")
+            shown = "hgm " + shlex.join(tail).replace(str(out), "<new directory>")
             walls[label] = timed_run(cmd, root, env)
     print(f"Timed command (run twice in a fresh temporary directory): `{shown}`\n")
     print("| run | caches | wall s | ratio to warm |")
@@ -83,8 +83,8 @@ def run(args: argparse.Namespace) -> None:
     print(f"| cold | empty numba and JAX caches | {walls['cold']:.1f} | "
           f"{walls['cold'] / walls['warm']:.2f} |")
     print(f"| warm | filled by the cold run | {walls['warm']:.1f} | 1.00 |")
-    print(f"\nThe cold run's extra {walls['cold'] - walls['warm']:.1f} s is compilation "
-          "(numba kernels, JAX programs), paid once per install.")
+    print(f"\nThe cold run's extra {walls['cold'] - walls['warm']:.1f} s is what the empty caches "
+          "cost (compiling the numba kernels and JAX programs), paid once per install.")
 
 
 if __name__ == "__main__":
