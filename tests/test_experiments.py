@@ -2,7 +2,7 @@
 
 Each script is run as a user would (a subprocess, ``python experiments/<script>.py``)
 with its smoke options and ``--results-dir`` in the test's temporary directory, so
-the tests never touch ``docs/results``. A new script without an entry in ``SMOKE``
+the tests never touch ``docs/results``; the runs go two at a time. A new script without an entry in ``SMOKE``
 fails ``test_every_script_has_a_smoke_run``. Scripts that need a world model get the
 session's tiny one (``aif_model_file``, ``aif_demos`` of tests/conftest.py: 10 targets,
 3 UAVs, the size of the scripts' ``--quick`` missions).
@@ -13,6 +13,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
@@ -51,23 +52,40 @@ def test_every_script_has_a_smoke_run() -> None:
                                         f"entries without a script {sorted(set(SMOKE) - set(SCRIPTS))}")
 
 
+def _run(script: str, tmp: Path, fill: dict[str, str]) -> subprocess.CompletedProcess[str]:
+    """One smoke run of ``script`` in ``tmp`` with its page in ``tmp/results``."""
+    argv = [a.format(tmp=str(tmp), **fill) for a in SMOKE[script][0]]
+    env = dict(os.environ, MPLBACKEND="Agg", JAX_PLATFORMS="cpu")
+    return subprocess.run([sys.executable, str(EXPERIMENTS / script), *argv,
+                           "--results-dir", str(tmp / "results")],
+                          cwd=tmp, env=env, capture_output=True, text=True, timeout=900)
+
+
+@pytest.fixture(scope="module")
+def smoke_runs(aif_model_file: Path, aif_demos: Path, tmp_path_factory: pytest.TempPathFactory
+               ) -> dict[str, tuple[subprocess.CompletedProcess[str], Path]]:
+    """Every script with a smoke entry, run two at a time (the machine's two cores)."""
+    fill = {"model": str(aif_model_file), "demos": str(aif_demos)}
+    root = tmp_path_factory.mktemp("experiments")
+    names = [s for s in SCRIPTS if s in SMOKE]
+    dirs = {s: root / Path(s).stem for s in names}
+    for d in dirs.values():
+        d.mkdir()
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        procs = list(pool.map(lambda s: _run(s, dirs[s], fill), names))
+    return {s: (proc, dirs[s]) for s, proc in zip(names, procs, strict=True)}
+
+
 @pytest.mark.parametrize("script", SCRIPTS)
-def test_script_smoke_run_writes_its_result_page(script: str, tmp_path: Path, aif_model_file: Path,
-                                                 aif_demos: Path) -> None:
+def test_script_smoke_run_writes_its_result_page(
+        script: str, smoke_runs: dict[str, tuple[subprocess.CompletedProcess[str], Path]]) -> None:
     """The script exits 0 at its tiny size and writes results/<name>.md with the command
     that ran it and the commit line."""
     if script not in SMOKE:
         pytest.fail(f"experiments/{script} has no smoke run in tests/test_experiments.py")
-    args, name = SMOKE[script]
-    fill = {"model": str(aif_model_file), "demos": str(aif_demos), "tmp": str(tmp_path)}
-    argv = [a.format(**fill) for a in args]
-    results = tmp_path / "results"
-    env = dict(os.environ, MPLBACKEND="Agg", JAX_PLATFORMS="cpu")
-    proc = subprocess.run([sys.executable, str(EXPERIMENTS / script), *argv,
-                           "--results-dir", str(results)],
-                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
+    proc, tmp = smoke_runs[script]
     assert proc.returncode == 0, proc.stderr[-3000:]
-    page = results / f"{name}.md"
+    page = tmp / "results" / f"{SMOKE[script][1]}.md"
     assert page.is_file(), f"{script} wrote no {page.name}; stderr: {proc.stderr[-1000:]}"
     text = page.read_text()
     assert f"- command: `python experiments/{script} " in text
