@@ -44,26 +44,12 @@ def run(args: argparse.Namespace) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from hgm.demo_words import encode, extract, fit_symbolizer
     from hgm.fileio import atomic_path
     from hgm.letters import city_letters, mission_geometry
-    from hgm.sim.demos import DemoConfig, generate_demos, iter_demonstrations, load_demos
-    from hgm.sim.expert.garf import GARFConfig
-    from hgm.symbolizer import SymbolizerConfig, mission_features
+    from hgm.sim.demos import iter_demonstrations
+    from hgm.symbolizer import mission_features
 
-    with tempfile.TemporaryDirectory() as tmp:
-        path = args.demos
-        if path is None:
-            path = Path(tmp) / "demos.nc"
-            m, n = (4, 10) if args.quick else (30, 30)
-            generate_demos(path, DemoConfig(missions=m, targets=n, uavs=3, seed=args.seed,
-                                            obstacles=3, chunk_size=30,
-                                            garf=GARFConfig(generations=20)), workers=1)
-        ds = load_demos(path)
-    sc = SymbolizerConfig()
-    raw = extract(ds, sc)
-    sym = fit_symbolizer(raw, sc, args.seed)
-    words = encode(raw, sym)
+    ds, sc, raw, sym, words = _symbolized(args)
     demo = next(iter(iter_demonstrations(ds)))
     m, routes, flight = demo.mission, demo.routes, demo.flight
     g = mission_geometry(m)
@@ -110,7 +96,43 @@ def run(args: argparse.Namespace) -> None:
                            fontsize=5.5, color=colors[q])
     ax[1].plot(*d, "k*", ms=14)
     ax[1].set_title("route words: transition symbols (rank, turn bin, out/in)")
-    # --- motion letters
+    _motion_panel(ax[2], plt, m, flight, raw, sym, sc)
+    ax[2].plot(*d, "k*", ms=14)
+    ax[2].legend(fontsize=6, loc="lower left")
+    ax[2].set_title("motion letters along the flown legs")
+    for a in ax:
+        a.set_aspect("equal")
+    fig.tight_layout()
+    with atomic_path(args.output, suffix=".png") as tmp:
+        fig.savefig(tmp, dpi=90, format="png")
+    print(f"wrote {args.output}")
+
+
+def _symbolized(args: argparse.Namespace):  # noqa: ANN202
+    """(demos, symbolizer config, raw words, fitted symbolizer, encoded words)."""
+    from hgm.demo_words import encode, extract, fit_symbolizer
+    from hgm.sim.demos import DemoConfig, generate_demos, load_demos
+    from hgm.sim.expert.garf import GARFConfig
+    from hgm.symbolizer import SymbolizerConfig
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = args.demos
+        if path is None:
+            path = Path(tmp) / "demos.nc"
+            m, n = (4, 10) if args.quick else (30, 30)
+            generate_demos(path, DemoConfig(missions=m, targets=n, uavs=3, seed=args.seed,
+                                            obstacles=3, chunk_size=30,
+                                            garf=GARFConfig(generations=20)), workers=1)
+        ds = load_demos(path)
+    sc = SymbolizerConfig()
+    raw = extract(ds, sc)
+    sym = fit_symbolizer(raw, sc, args.seed)
+    words = encode(raw, sym)
+    return ds, sc, raw, sym, words
+
+
+def _motion_panel(ax, plt, m, flight, raw, sym, sc) -> None:  # noqa: ANN001
+    """The flown legs of mission 0 coloured by motion letter, with the letters' legend."""
     seg_row = raw.segments.row
     sel = seg_row < m.uavs  # segments of mission 0
     mot_letters = sym.motion_letters(raw.segments)[sel]
@@ -119,8 +141,8 @@ def run(args: argparse.Namespace) -> None:
     rcol = plt.cm.autumn(np.linspace(0, 0.8, sc.repulsive_letters))
     palette = np.vstack([cmap, rcol])
     for o in m.static_obstacles:
-        ax[2].add_patch(plt.Circle(o.center, o.radius, color="0.6", alpha=0.5))
-        ax[2].add_patch(plt.Circle(o.center, o.radius + m.d0, color="0.8", alpha=0.3, fill=False))
+        ax.add_patch(plt.Circle(o.center, o.radius, color="0.6", alpha=0.5))
+        ax.add_patch(plt.Circle(o.center, o.radius + m.d0, color="0.8", alpha=0.3, fill=False))
     for q in range(m.uavs):
         leg = flight.leg[q]
         active = np.flatnonzero(leg >= 0)
@@ -135,21 +157,12 @@ def run(args: argparse.Namespace) -> None:
             bounds += [idx[(np.arange(idx.size) * ns) // idx.size == j] for j in range(ns)]
         for j, b in enumerate(bounds[: segs_q.size]):
             lt = mot_letters[segs_q[j]]
-            ax[2].plot(*pos[np.r_[b, min(b[-1] + 1, len(pos) - 1)]].T, color=palette[lt], lw=2)
+            ax.plot(*pos[np.r_[b, min(b[-1] + 1, len(pos) - 1)]].T, color=palette[lt], lw=2)
     for k, name in enumerate(sym.motion_symbol_names()):
-        ax[2].plot([], [], color=palette[k], lw=3,
-                   label=f"{name}: v/vmax {sym.letter_centroids[k, 0]:.2f}, "
-                         f"rate {sym.letter_centroids[k, 1]:.2f}, "
-                         f"clear/d0 {sym.letter_centroids[k, 3]:.1f}")
-    ax[2].plot(*d, "k*", ms=14)
-    ax[2].legend(fontsize=6, loc="lower left")
-    ax[2].set_title("motion letters along the flown legs")
-    for a in ax:
-        a.set_aspect("equal")
-    fig.tight_layout()
-    with atomic_path(args.output, suffix=".png") as tmp:
-        fig.savefig(tmp, dpi=90, format="png")
-    print(f"wrote {args.output}")
+        ax.plot([], [], color=palette[k], lw=3,
+                label=f"{name}: v/vmax {sym.letter_centroids[k, 0]:.2f}, "
+                      f"rate {sym.letter_centroids[k, 1]:.2f}, "
+                      f"clear/d0 {sym.letter_centroids[k, 3]:.1f}")
 
 
 if __name__ == "__main__":
