@@ -528,7 +528,17 @@ def run(args: argparse.Namespace) -> int:
               f"same plan {same_plan}, same eqs. 6/8 {same_events}  "
               f"({_triple(row, 'sim_seconds')} s)", flush=True)
     wall = time.perf_counter() - t_all
-    rng = np.random.default_rng(np.random.SeedSequence([args.seed, 10**6]))
+    tables = _report(rows, probes, args.seed, wall)
+    if args.out:
+        write_json_atomic(args.out, {"args": vars(args), "rows": rows, "tables": tables,
+                                     "probes": probes, "wall_seconds": wall})
+    return 0
+
+
+def _report(rows: list[dict[str, Any]], probes: dict[str, dict[str, int]], seed: int,
+            wall: float) -> dict[str, Any]:
+    """Print the paired tables, the sanity lines and the eq. 9 probe; return the tables."""
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 10**6]))
     n = len(rows)
     tables = {}
     for a, b in (("learned", "uniform"), ("learned", "uniform-online")):
@@ -559,10 +569,7 @@ def run(args: argparse.Namespace) -> int:
               f"other model would choose repulsive {pr['rep_other']}; disagree on the repulsive flag "
               f"{pr['disagree']}")
     print(f"\nwall {wall:.0f} s for {n} scenarios x {len(ARMS)} arms")
-    if args.out:
-        write_json_atomic(args.out, {"args": vars(args), "rows": rows, "tables": tables,
-                                     "probes": probes, "wall_seconds": wall})
-    return 0
+    return tables
 
 
 if __name__ == "__main__":
