@@ -1,0 +1,116 @@
+"""Every script in experiments/ runs end to end at a tiny size and writes its result page.
+
+Each script is run as a user would (a subprocess, ``python experiments/<script>.py``)
+with its smoke options and ``--results-dir`` in the test's temporary directory, so
+the tests never touch ``docs/results``; the runs go two at a time. A new script without an entry in ``SMOKE``
+fails ``test_every_script_has_a_smoke_run``. Scripts that need a world model get the
+session's tiny one (``aif_model_file``, ``aif_demos`` of tests/conftest.py: 10 targets,
+3 UAVs, the size of the scripts' ``--quick`` missions).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import pytest
+
+EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
+SCRIPTS = sorted(p.name for p in EXPERIMENTS.glob("*.py") if not p.name.startswith("_"))
+
+#: script -> (smoke arguments, result page name); {model}, {demos}, {tmp} are filled in.
+SMOKE: dict[str, tuple[list[str], str]] = {
+    "bench_aif.py": (["--quick", "--model", "{model}", "--demos", "{demos}"], "bench_aif"),
+    "bench_demos.py": (["--quick", "--workers", "1"], "bench_demos"),
+    "bench_expert.py": (["--quick", "--missions", "1", "--ortools-seconds", "0.5"], "bench_expert"),
+    "bench_fit.py": (["--quick", "--demos", "{demos}"], "bench_fit"),
+    "bench_launch_order.py": (["--quick"], "bench_launch_order"),
+    "bench_lost_uav.py": (["--quick", "--model", "{model}"], "bench_lost_uav"),
+    "bench_motion.py": (["--quick"], "bench_motion"),
+    "bench_online_ablation.py": (["--quick", "--model", "{model}"], "bench_online_ablation"),
+    "bench_planner.py": (["--quick", "--model", "{model}"], "bench_planner"),
+    "fig_completion_distance.py": (["--quick", "--model", "{model}", "--demos", "{demos}",
+                                    "--workdir", "{tmp}"], "fig_completion_distance"),
+    "fig_ekf_obstacles.py": (["--quick", "-o", "{tmp}/fig.png"], "fig_ekf_obstacles"),
+    "fig_hierarchical.py": (["--quick", "--model", "{model}", "--demos", "{demos}",
+                             "--workdir", "{tmp}"], "fig_hierarchical"),
+    "fig_surprise.py": (["--quick", "--model", "{model}", "--demos", "{demos}",
+                         "--workdir", "{tmp}"], "fig_surprise"),
+    "fig_symbols.py": (["--quick", "--demos", "{demos}", "-o", "{tmp}/symbols.png"], "fig_symbols"),
+    "fig_trajectories_ql.py": (["--quick", "--model", "{model}", "--demos", "{demos}",
+                                "--workdir", "{tmp}"], "fig_trajectories_ql"),
+    "quickstart_timing.py": (["--quick"], "quickstart"),
+}
+
+
+def test_every_script_has_a_smoke_run() -> None:
+    """Each experiment script has a smoke entry, and every entry names an existing script."""
+    assert set(SCRIPTS) == set(SMOKE), (f"no smoke run for {sorted(set(SCRIPTS) - set(SMOKE))}; "
+                                        f"entries without a script {sorted(set(SMOKE) - set(SCRIPTS))}")
+
+
+def _run(script: str, tmp: Path, fill: dict[str, str]) -> subprocess.CompletedProcess[str]:
+    """One smoke run of ``script`` in ``tmp`` with its page in ``tmp/results``."""
+    argv = [a.format(tmp=str(tmp), **fill) for a in SMOKE[script][0]]
+    env = dict(os.environ, MPLBACKEND="Agg", JAX_PLATFORMS="cpu")
+    return subprocess.run([sys.executable, str(EXPERIMENTS / script), *argv,
+                           "--results-dir", str(tmp / "results")],
+                          cwd=tmp, env=env, capture_output=True, text=True, timeout=900)
+
+
+@pytest.fixture(scope="module")
+def smoke_runs(aif_model_file: Path, aif_demos: Path, tmp_path_factory: pytest.TempPathFactory
+               ) -> dict[str, tuple[subprocess.CompletedProcess[str], Path]]:
+    """Every script with a smoke entry, run two at a time (the machine's two cores)."""
+    fill = {"model": str(aif_model_file), "demos": str(aif_demos)}
+    root = tmp_path_factory.mktemp("experiments")
+    names = [s for s in SCRIPTS if s in SMOKE]
+    dirs = {s: root / Path(s).stem for s in names}
+    for d in dirs.values():
+        d.mkdir()
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        procs = list(pool.map(lambda s: _run(s, dirs[s], fill), names))
+    return {s: (proc, dirs[s]) for s, proc in zip(names, procs, strict=True)}
+
+
+@pytest.mark.parametrize("script", SCRIPTS)
+def test_script_smoke_run_writes_its_result_page(
+        script: str, smoke_runs: dict[str, tuple[subprocess.CompletedProcess[str], Path]]) -> None:
+    """The script exits 0 at its tiny size and writes results/<name>.md with the command
+    that ran it and the commit line."""
+    if script not in SMOKE:
+        pytest.fail(f"experiments/{script} has no smoke run in tests/test_experiments.py")
+    proc, tmp = smoke_runs[script]
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    page = tmp / "results" / f"{SMOKE[script][1]}.md"
+    assert page.is_file(), f"{script} wrote no {page.name}; stderr: {proc.stderr[-1000:]}"
+    text = page.read_text()
+    assert f"- command: `python experiments/{script} " in text
+    assert "- commit: `" in text and "- machine: " in text and "- date (end of the run): " in text
+    assert len(text.split("- date (end of the run): ", 1)[1].splitlines()) > 2, "the page has a body"
+
+
+def test_results_page_header_and_atomic_overwrite(tmp_path: Path) -> None:
+    """write_result puts the given command, a commit, the machine and the body on the
+    page, replaces an older page whole, and refuses a name that is not a file stem."""
+    sys.path.insert(0, str(EXPERIMENTS))
+    try:
+        import _results
+    finally:
+        sys.path.remove(str(EXPERIMENTS))
+    old = _results.write_result("x", "Old", "old body", "python old.py", tmp_path)
+    path = _results.write_result("x", "New title", "| a |\n|---|\n| 1 |", "python experiments/x.py --n 2",
+                                 tmp_path)
+    assert path == old == tmp_path / "x.md"
+    text = path.read_text()
+    assert text.startswith("# New title\n") and "old body" not in text
+    assert "- command: `python experiments/x.py --n 2`" in text and text.rstrip().endswith("| 1 |")
+    commit = text.split("- commit: `", 1)[1].split("`", 1)[0]
+    assert commit.startswith("unknown") or len(commit.removesuffix("+dirty")) >= 4
+    assert f"{os.cpu_count()} CPUs" in text
+    assert [p.name for p in tmp_path.iterdir()] == ["x.md"], "no temporary file left behind"
+    with pytest.raises(ValueError, match="file stem"):
+        _results.write_result("../y", "T", "b", "python y.py", tmp_path)
