@@ -290,6 +290,14 @@ def check_range(value: float, what: str, key: str) -> None:
 
 def _validate(m: Mission) -> None:
     """Check a constructed mission for consistency; raise InputError naming the problem."""
+    _validate_points(m)
+    _validate_limits(m)
+    _validate_positions(m)
+    _validate_obstacles(m)
+
+
+def _validate_points(m: Mission) -> None:
+    """Depot and targets: shapes, finite coordinates, UAV count."""
     if m.depot.shape != (2,):
         raise InputError("mission field 'depot' must be an [x, y] pair")
     if m.targets.ndim != 2 or m.targets.shape[1] != 2:
@@ -306,6 +314,10 @@ def _validate(m: Mission) -> None:
         raise InputError("mission has no targets")
     if m.uavs < 1 or m.uavs > n:
         raise InputError(f"mission field 'uavs' must be between 1 and {n} (targets), got {m.uavs}")
+
+
+def _validate_limits(m: Mission) -> None:
+    """The numeric fields and the area: finite, signed right, inside :data:`RANGES`."""
     w, h = m.area
     for key in ("altitude", "v_max", "phi_max", "d_min", "d0", "k_att", "k_rep"):
         v = getattr(m, key)
@@ -331,6 +343,11 @@ def _validate(m: Mission) -> None:
                          f"shrink the area)")
     if m.d_min >= m.d0 and m.d_min > 0:
         raise InputError(f"mission d_min ({m.d_min}) must be below the safety distance d0 ({m.d0})")
+
+
+def _validate_positions(m: Mission) -> None:
+    """Depot and targets inside the area, no duplicate targets."""
+    w, h = m.area
     if not (0 <= m.depot[0] <= w and 0 <= m.depot[1] <= h):
         raise InputError(f"mission depot {m.depot.tolist()} lies outside the area [0, {w}] x [0, {h}]")
     outside = np.flatnonzero(
@@ -346,6 +363,10 @@ def _validate(m: Mission) -> None:
         dup = m.targets[first[np.argmax(counts > 1)]]
         idx = np.flatnonzero(np.all(m.targets == dup, axis=1))
         raise InputError(f"mission targets {int(idx[0])} and {int(idx[1])} are duplicates")
+
+
+def _validate_obstacles(m: Mission) -> None:
+    """Obstacles: radii, coordinates and times in range, none covering the depot or a target."""
     for i, so in enumerate(m.static_obstacles):
         if not (so.radius > 0 and math.isfinite(so.radius)):
             raise InputError(f"static obstacle {i} must have a positive radius")
@@ -477,22 +498,45 @@ def random_mission(
             raise InputError(f"depot must be 'center', 'corner' or [x, y], got {depot!r}")
     else:
         dep = np.asarray(depot, dtype=float)
+    targets = _random_targets(rng, n_targets, (w, h), distribution, clusters, margin)
+    d0 = float(params.get("d0", DEFAULTS["d0"]))
+    pts = np.vstack([dep[None], targets])
+    statics = _place_static(rng, pts, (w, h), n_static_obstacles, obstacle_radius, d0)
+    dynamics = _place_dynamic(rng, pts, (w, h), n_dynamic_obstacles, obstacle_radius, d0, horizon)
+    return Mission(
+        depot=dep,
+        targets=targets,
+        uavs=int(uavs),
+        area=(w, h),
+        static_obstacles=tuple(statics),
+        dynamic_obstacles=tuple(dynamics),
+        **params,
+    )
+
+
+def _random_targets(rng: np.random.Generator, n: int, area: tuple[float, float], distribution: str,
+                    clusters: int, margin: float) -> np.ndarray:
+    """``n`` targets (n, 2), uniform or from ``clusters`` Gaussian blobs, ``margin`` from the border."""
+    w, h = area
     lo = np.array([margin, margin])
     hi = np.array([w - margin, h - margin])
     if distribution == "uniform":
-        targets = rng.uniform(lo, hi, size=(n_targets, 2))
-    elif distribution == "clustered":
+        return rng.uniform(lo, hi, size=(n, 2))
+    if distribution == "clustered":
         centres = rng.uniform(lo + 0.15 * (hi - lo), hi - 0.15 * (hi - lo), size=(clusters, 2))
-        which = rng.integers(0, clusters, size=n_targets)
+        which = rng.integers(0, clusters, size=n)
         spread = 0.08 * min(w, h)
-        targets = np.clip(centres[which] + rng.normal(0, spread, (n_targets, 2)), lo, hi)
-    else:
-        raise InputError(f"distribution must be 'uniform' or 'clustered', got {distribution!r}")
-    d0 = float(params.get("d0", DEFAULTS["d0"]))
+        return np.clip(centres[which] + rng.normal(0, spread, (n, 2)), lo, hi)
+    raise InputError(f"distribution must be 'uniform' or 'clustered', got {distribution!r}")
+
+
+def _place_static(rng: np.random.Generator, pts: np.ndarray, area: tuple[float, float], count: int,
+                  obstacle_radius: tuple[float, float], d0: float) -> list[StaticObstacle]:
+    """``count`` static obstacles by rejection, ``d0`` clear of ``pts`` and of each other."""
+    w, h = area
     statics: list[StaticObstacle] = []
-    pts = np.vstack([dep[None], targets])
     tries = 0
-    while len(statics) < n_static_obstacles:
+    while len(statics) < count:
         tries += 1
         if tries > 10000:
             raise InputError("could not place the static obstacles clear of depot and targets")
@@ -503,9 +547,17 @@ def random_mission(
         if any(np.linalg.norm(c - np.asarray(o.center)) < r + o.radius for o in statics):
             continue
         statics.append(StaticObstacle((float(c[0]), float(c[1])), float(r)))
+    return statics
+
+
+def _place_dynamic(rng: np.random.Generator, pts: np.ndarray, area: tuple[float, float], count: int,
+                   obstacle_radius: tuple[float, float], d0: float, horizon: float
+                   ) -> list[DynamicObstacle]:
+    """``count`` dynamic obstacles crossing the area, start and end ``d0`` clear of ``pts``."""
+    w, h = area
     dynamics: list[DynamicObstacle] = []
     tries = 0
-    while len(dynamics) < n_dynamic_obstacles:
+    while len(dynamics) < count:
         tries += 1
         if tries > 10000:
             raise InputError("could not place the dynamic obstacles' start and end points clear "
@@ -521,12 +573,4 @@ def random_mission(
         start = (0.0, float(a[0]), float(a[1]))
         end = (float(min(t1, horizon)), float(b[0]), float(b[1]))
         dynamics.append(DynamicObstacle(float(r), (start, end)))
-    return Mission(
-        depot=dep,
-        targets=targets,
-        uavs=int(uavs),
-        area=(w, h),
-        static_obstacles=tuple(statics),
-        dynamic_obstacles=tuple(dynamics),
-        **params,
-    )
+    return dynamics

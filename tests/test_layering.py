@@ -126,10 +126,7 @@ def test_no_caches_keyed_on_object_ids():
 MAX_FUNCTION_LINES = 80
 #: Functions still over the limit, in files other work owns. This list must only
 #: shrink: remove an entry when its function is split; never add one.
-LONG_FUNCTIONS_ALLOWED = {
-    "sim/mission.py:random_mission",
-    "sim/mission.py:_validate",
-}
+LONG_FUNCTIONS_ALLOWED: set[str] = set()
 
 
 def _long_functions() -> dict[str, int]:
