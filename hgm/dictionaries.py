@@ -6,7 +6,7 @@ frequent words with their counts plus the number of distinct words and of
 occurrences, so the model file stays small; ``hgm diagnose`` reports the most frequent
 words (:func:`hgm.diagnose.top_words`). The count tensors of the transition
 operators are built in :func:`hgm.fit.fit_world_model` with
-:func:`hgm.operators.count_matrix`.
+:func:`hgm.dirichlet.count_matrix`.
 """
 
 from __future__ import annotations

@@ -26,8 +26,7 @@ import numpy as np
 
 from hgm.errors import InputError
 from hgm.symbolizer import Symbolizer, SymbolizerConfig
-
-LEVELS = ("mission", "route", "motion")
+from hgm.world_model import LEVELS
 
 
 @dataclass(frozen=True)
@@ -263,7 +262,7 @@ def fit_world_model(ds: Any, symbolizer_config: SymbolizerConfig | None = None,
     t2 = time.perf_counter()
     shapes = sym.context_shapes()
     ks = {"mission": sc.k_mission, "route": sc.k_route, "motion": sc.k_motion}
-    from hgm.operators import count_matrix
+    from hgm.dirichlet import count_matrix
 
     held = split_missions(raw.mission_ctx.shape[0], config.holdout, seed)
     counts, c_train, c_hold = {}, {}, {}

@@ -12,8 +12,7 @@ import numpy as np
 import pytest
 
 from hgm.errors import InputError
-
-LEVELS = ("mission", "route", "motion")
+from hgm.world_model import LEVELS
 
 
 def _az():  # noqa: ANN202
