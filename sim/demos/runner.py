@@ -36,8 +36,9 @@ from hgm.fileio import (
     read_json,
     write_json_atomic,
 )
-from hgm.sim.demos.generate import DemoConfig, demonstrate, make_mission
+from hgm.sim.demos.generate import DemoConfig, check_site, demonstrate, make_mission
 from hgm.sim.demos.schema import (
+    LOG_VARIABLES,
     PAD_DIMS,
     SCHEMA,
     SCHEMA_VERSION,
@@ -72,7 +73,7 @@ def run_id(cfg_json: dict[str, Any]) -> str:
 
 
 def _attrs(config: DemoConfig) -> dict[str, Any]:
-    return {
+    attrs: dict[str, Any] = {
         "schema": SCHEMA,
         "schema_version": SCHEMA_VERSION,
         "seed": int(config.seed),
@@ -81,6 +82,16 @@ def _attrs(config: DemoConfig) -> dict[str, Any]:
         "motion_dt": float(config.motion.dt),
         "title": "hgm expert demonstrations tau_m = {D_m, A_m, P_m, M_m}",
     }
+    if config.site is not None:  # provenance of the logs; the site's content stays out
+        attrs.update(gnss_sigma=float(config.gnss_sigma), gnss_rate=float(config.gnss_rate),
+                     expert=config.expert, daily=int(config.daily), site=config.site.path,
+                     site_sha256=config.site.sha256)
+    return attrs
+
+
+def _expected_variables(config: DemoConfig) -> list[str]:
+    """Every variable a chunk of this run holds (the logs only in a site)."""
+    return list(VARIABLES) + (list(LOG_VARIABLES) if config.site is not None else [])
 
 
 def _chunk_attrs(attrs: dict[str, Any], rid: str, c: int, missions: range) -> dict[str, Any]:
@@ -251,11 +262,12 @@ def _generate_locked(out: Path, parts: Path, config: DemoConfig, workers: int | 
     chunks = [range(c * config.chunk_size, min((c + 1) * config.chunk_size, config.missions))
               for c in range(n_chunks)]
     todo = [c for c in range(n_chunks) if not (resume and _chunk_path(parts, c).exists())]
+    names = _expected_variables(config)
     for c in sorted(set(range(n_chunks)) - set(todo)):
-        _read_chunk(_chunk_path(parts, c), rid, c, chunks[c], load=False)
+        _read_chunk(_chunk_path(parts, c), rid, c, chunks[c], names, load=False)
     indices = [m for c in todo for m in chunks[c]]
-    if indices:
-        make_mission(config, indices[0])  # fails fast, e.g. when the obstacles cannot be placed
+    if indices:  # fails fast, e.g. when the obstacles cannot be placed or the site is bad
+        check_site(config, make_mission(config, indices[0]))
     if ray_address is not None:
         results = _ray_results(config, indices, ray_address)
     else:
@@ -289,7 +301,7 @@ def _generate_locked(out: Path, parts: Path, config: DemoConfig, workers: int | 
         close = getattr(results, "close", None)
         if close:
             close()
-    _merge(parts, rid, chunks, out, attrs)
+    _merge(parts, rid, chunks, out, attrs, names)
     shutil.rmtree(parts)
     return DemosSummary(out, config.missions, len(indices), n_chunks - len(todo),
                         time.perf_counter() - t0)
@@ -304,11 +316,11 @@ def _first_difference(a: Any, b: Any, prefix: str = "") -> tuple[str, Any, Any]:
     return prefix.rstrip(".").removeprefix("config.") or "configuration", a, b
 
 
-def _read_chunk(path: Path, rid: str, c: int, missions: range, load: bool = True
-                ) -> xr.Dataset | None:
+def _read_chunk(path: Path, rid: str, c: int, missions: range, names: Sequence[str],
+                load: bool = True) -> xr.Dataset | None:
     """The chunk file at ``path`` (loaded, checksums verified, if ``load``), after
     checking that it opens, belongs to the run ``rid`` as its chunk ``c`` and holds the
-    missions ``missions`` with every variable; one-line InputError otherwise."""
+    missions ``missions`` with every variable of ``names``; one-line InputError otherwise."""
     fix = "delete it and rerun with --resume to regenerate it"
     try:
         ds = open_loaded(path, "chunk", load=load)
@@ -318,7 +330,7 @@ def _read_chunk(path: Path, rid: str, c: int, missions: range, load: bool = True
     a = ds.attrs
     label = (str(a.get("run_id")), _int_attr(a, "chunk"), _int_attr(a, "mission_start"),
              _int_attr(a, "mission_stop"))
-    ok = ds.sizes.get("mission") == len(missions) and all(v in ds for v in VARIABLES)
+    ok = ds.sizes.get("mission") == len(missions) and all(v in ds for v in names)
     data = ds if load and ok else None
     if label[0] != rid:
         raise InputError(f"the finished chunk {path} belongs to another run (another seed or "
@@ -342,16 +354,16 @@ def _int_attr(attrs: Any, key: str) -> int | None:
 
 
 def _merge(parts: Path, rid: str, chunks: Sequence[range], out: Path,
-           attrs: dict[str, Any]) -> None:
+           attrs: dict[str, Any], names: Sequence[str]) -> None:
     """Concatenate the chunk files into ``out`` (atomically)."""
     import xarray as xr
 
     chunk_ds = []
     for c, missions in enumerate(chunks):
-        ds = _read_chunk(_chunk_path(parts, c), rid, c, missions)
+        ds = _read_chunk(_chunk_path(parts, c), rid, c, missions, names)
         assert ds is not None
         chunk_ds.append(ds)
-    sizes = {d: max(ds.sizes[d] for ds in chunk_ds) for d in PAD_DIMS}
+    sizes = {d: max(ds.sizes.get(d, 0) for ds in chunk_ds) for d in PAD_DIMS}
     merged = xr.concat([pad_dataset(ds, sizes) for ds in chunk_ds], dim="mission")
     merged.attrs.clear()  # the chunks' labels; the file gets the run's attributes
     write_dataset(merged, out, attrs)

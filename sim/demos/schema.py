@@ -6,6 +6,16 @@ motion): attrs ``schema = "hgm.demos"``, ``schema_version``, ``seed``, ``config`
 (JSON of :class:`~hgm.sim.demos.generate.DemoConfig`), ``dt`` (recorded motion
 interval, s) and ``motion_dt`` (integration step, s). Ragged data are padded
 arrays plus lengths (pads: -1 for integers, NaN for floats); see :data:`VARIABLES` for every variable.
+
+Flight logs (schema version 2): a run in a site (``hgm demos --site``) also holds
+:data:`LOG_VARIABLES` (per UAV the time-stamped noisy GNSS fixes, the commanded air
+velocity averaged over each fix interval, the wind-limited time; never the true wind)
+and the attributes ``gnss_sigma`` (m), ``gnss_rate`` (Hz), ``expert`` (``blind`` or
+``oracle``), ``site`` and ``site_sha256`` (provenance only); :func:`iter_flight_logs`
+reads them. A run without a site has no log variables: its content is version 1's.
+A version-1 file therefore loads as it always did, as a run without logs (no site
+data for the fit: :func:`has_flight_logs` is False and :func:`iter_flight_logs`
+yields nothing).
 """
 
 from __future__ import annotations
@@ -15,7 +25,7 @@ import os
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
@@ -28,7 +38,9 @@ if TYPE_CHECKING:
     import xarray as xr
 
 SCHEMA = "hgm.demos"
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+#: Versions this hgm reads (version 1: no flight logs, otherwise the same variables).
+READ_VERSIONS = (1, 2)
 
 #: name -> (dims, dtype, description) of every variable in a demos file.
 VARIABLES: dict[str, tuple[tuple[str, ...], str, str]] = {
@@ -66,7 +78,31 @@ VARIABLES: dict[str, tuple[tuple[str, ...], str, str]] = {
     "expert_seconds": (("mission",), "f8", "GA-RF wall-clock time (s)"),
 }
 
-PAD_DIMS = ("target", "uav", "stop", "step", "obstacle")
+#: name -> (dims, dtype, description) of the flight-log variables (runs in a site only).
+LOG_VARIABLES: dict[str, tuple[tuple[str, ...], str, str]] = {
+    "log_t": (("mission", "uav", "fix"), "f8", "flight log: GNSS fix times (s), NaN pad"),
+    "log_gnss": (("mission", "uav", "fix", "xy"), "f4",
+                 "flight log: noisy GNSS position fixes (m), NaN pad"),
+    "log_air": (("mission", "uav", "fix", "xy"), "f4",
+                "flight log: commanded air velocity averaged from this fix to the next (m/s); "
+                "NaN at the last fix and in the pad"),
+    "log_len": (("mission", "uav"), "i4", "flight log: number of fixes (0: never took off)"),
+    "wind_limited_s": (("mission", "uav"), "f8",
+                       "time (s) during which the wind could not be compensated within v_max"),
+}
+
+PAD_DIMS = ("target", "uav", "stop", "step", "obstacle", "fix")
+
+
+def variables_of(names: Any) -> dict[str, tuple[tuple[str, ...], str, str]]:
+    """The schema of a record or dataset holding ``names``: :data:`VARIABLES`, plus
+    :data:`LOG_VARIABLES` when it holds flight logs (``log_len``)."""
+    return {**VARIABLES, **LOG_VARIABLES} if "log_len" in names else dict(VARIABLES)
+
+
+def has_flight_logs(ds: xr.Dataset) -> bool:
+    """The dataset holds flight logs (a run in a site, schema version 2)."""
+    return "log_len" in ds
 
 
 @dataclass(frozen=True)
@@ -105,15 +141,18 @@ def stack_records(records: Sequence[dict[str, Any]], sizes: dict[str, int] | Non
     import xarray as xr
 
     sizes = dict(sizes or {})
+    schema = variables_of(records[0])
+    if any(variables_of(rec).keys() != schema.keys() for rec in records):
+        raise InputError("demonstrations with and without flight logs cannot share a file")
     shapes: dict[str, int] = {"xy": 2, "xyr": 3}
     for rec in records:
-        for name, (dims, _, _) in VARIABLES.items():
+        for name, (dims, _, _) in schema.items():
             for dim, n in zip(dims[1:], np.shape(rec[name]), strict=True):
                 shapes[dim] = max(shapes.get(dim, 0), n)
     for dim in PAD_DIMS:
         shapes[dim] = max(shapes.get(dim, 0), sizes.get(dim, 0), 1)
     data = {}
-    for name, (dims, dtype, desc) in VARIABLES.items():
+    for name, (dims, dtype, desc) in schema.items():
         shape = [shapes[d] for d in dims[1:]]
         stacked = np.stack([_pad(np.asarray(rec[name]).astype(dtype), shape, _fill(dtype))
                             for rec in records])
@@ -126,7 +165,7 @@ def pad_dataset(ds: xr.Dataset, sizes: dict[str, int]) -> xr.Dataset:
     import xarray as xr
 
     data = {}
-    for name, (dims, dtype, _) in VARIABLES.items():
+    for name, (dims, dtype, _) in variables_of(ds).items():
         var = ds[name]
         shape = [var.shape[0], *(sizes.get(d, n) for d, n in zip(dims[1:], var.shape[1:],
                                                                   strict=True))]
@@ -137,7 +176,7 @@ def pad_dataset(ds: xr.Dataset, sizes: dict[str, int]) -> xr.Dataset:
 
 def _encoding(ds: xr.Dataset) -> dict[str, dict[str, Any]]:
     enc: dict[str, dict[str, Any]] = {}
-    for name, (_, dtype, _) in VARIABLES.items():
+    for name, (_, dtype, _) in variables_of(ds).items():
         e: dict[str, Any] = {"zlib": True, "complevel": 4, "shuffle": True,
                              "fletcher32": True}
         e["_FillValue"] = None if dtype.startswith("i") else np.nan
@@ -211,14 +250,19 @@ def load_demos(path: str | os.PathLike[str]) -> xr.Dataset:
     ds = open_loaded(p, "demos file")
     if ds.attrs.get("schema") != SCHEMA:
         raise InputError(f"{p} is not an hgm demos file (schema {ds.attrs.get('schema')!r})")
-    version = ds.attrs.get("schema_version")
-    if version != SCHEMA_VERSION:
+    version: Any = ds.attrs.get("schema_version")
+    if not (np.ndim(version) == 0 and version in READ_VERSIONS):
         raise InputError(f"{p} has demos schema version {np.asarray(version).tolist()!r}; this "
-                         f"hgm reads version {SCHEMA_VERSION} (regenerate it with hgm demos)")
+                         f"hgm reads versions {', '.join(map(str, READ_VERSIONS))} (regenerate "
+                         f"it with hgm demos)")
     if DIGEST in ds.attrs and ds.attrs[DIGEST] != attrs_digest(ds):
         raise InputError(f"demos file {p} is corrupted: its attributes do not match their "
                          f"checksum (regenerate it with hgm demos)")
-    missing = [name for name in VARIABLES if name not in ds]
+    logs = any(name in ds for name in LOG_VARIABLES)
+    if version == 1 and logs:
+        raise InputError(f"{p} has demos schema version 1 but holds flight-log variables")
+    missing = [name for name in (variables_of(LOG_VARIABLES) if logs else VARIABLES)
+               if name not in ds]
     if missing:
         raise InputError(f"{p} lacks the demos variable {missing[0]!r}")
     check_demos(ds, f"demos file {p}")
@@ -247,7 +291,7 @@ def check_demos(ds: xr.Dataset, source: str = "demonstrations") -> None:
             or not (np.isfinite(dt) and dt > 0)):
         raise InputError(f"{source}: attribute 'dt' must be a positive number of seconds, "
                          f"got {dt!r}")
-    for name, (dims, dtype, _) in VARIABLES.items():
+    for name, (dims, dtype, _) in variables_of(ds).items():
         if ds[name].dims != dims:
             raise InputError(f"{source}: variable {name!r} has dimensions {ds[name].dims}, "
                              f"expected {dims}")
@@ -285,6 +329,8 @@ def check_demos(ds: xr.Dataset, source: str = "demonstrations") -> None:
             & (obst[..., 2] <= RANGES["radius"][1]))
     check("obstacles", good | ~obst_ok, "are not finite circles of supported size")
     _check_routes_and_motion(ds, a, source, n_t, target_ok, uav_ok)
+    if has_flight_logs(ds):
+        _check_logs(ds, source, uav_ok)
 
 
 def _check_missions(source: str, name: str, ok: np.ndarray, what: str,
@@ -376,3 +422,70 @@ def _demonstration(a: dict[str, np.ndarray], m: int, dt: float) -> Demonstration
     return Demonstration(mission, routes, flight, index=m,
                          expert_makespan=float(a["expert_makespan"][m]),
                          expert_total=float(a["expert_total"][m]))
+
+
+def _check_logs(ds: xr.Dataset, source: str, uav_ok: np.ndarray) -> None:
+    """The flight-log part of :func:`check_demos`: attributes ``gnss_sigma`` >= 0 and
+    ``gnss_rate`` > 0; per UAV ``0 <= log_len <=`` the fix dimension, the first
+    ``log_len`` fix times finite and increasing, the fixes finite, the air velocities
+    finite up to the last fix, and the wind-limited time finite and >= 0."""
+    for key, lo in (("gnss_sigma", 0.0), ("gnss_rate", 0.0)):
+        v: Any = ds.attrs.get(key)
+        if (np.ndim(v) != 0 or np.asarray(v).dtype.kind not in "iuf" or not np.isfinite(v)
+                or v < lo or (key == "gnss_rate" and v == 0)):
+            raise InputError(f"{source}: attribute {key!r} must be a "
+                             f"{'positive' if key == 'gnss_rate' else 'non-negative'} number, "
+                             f"got {v!r}")
+
+    def check(name: str, ok: np.ndarray, what: str) -> None:
+        _check_missions(source, name, ok, what)
+
+    f_dim = ds.sizes["fix"]
+    n = ds["log_len"].values.astype(np.int64)
+    check("log_len", ((n >= 0) & (n <= f_dim)) | ~uav_ok, f"is not in 0..{f_dim} (the fix dimension)")
+    fix = np.arange(f_dim)[None, None]
+    on = (fix < n[..., None]) & uav_ok[..., None]  # (M, Q, F)
+    inner = (fix < n[..., None] - 1) & uav_ok[..., None]
+    t = ds["log_t"].values
+    check("log_t", np.isfinite(t) | ~on, "is not finite")
+    with np.errstate(invalid="ignore"):
+        check("log_t", (np.diff(t, axis=-1) > 0) | ~inner[..., :-1], "is not increasing")
+    check("log_gnss", np.isfinite(ds["log_gnss"].values).all(-1) | ~on, "is not finite")
+    check("log_air", np.isfinite(ds["log_air"].values).all(-1) | ~inner, "is not finite")
+    w = ds["wind_limited_s"].values
+    check("wind_limited_s", (np.isfinite(w) & (w >= 0)) | ~uav_ok, "is not a time >= 0")
+
+
+class FlightLogArrays(NamedTuple):
+    """One UAV's flight log as plain arrays: its ``mission`` (index in the file) and
+    ``uav``; fix times ``t`` (T,) s; noisy positions ``gnss`` (T, 2) m; commanded air
+    velocity averaged over each fix interval ``air`` (T-1, 2) m/s; the airspeed limit
+    ``airspeed`` (m/s, the mission's ``v_max``); the fixes' noise sd ``gnss_sigma`` (m).
+    The fields of ``hgm.flight_log.FlightLog`` (``air`` is its ``air_velocity``)."""
+
+    mission: int
+    uav: int
+    t: np.ndarray
+    gnss: np.ndarray
+    air: np.ndarray
+    airspeed: float
+    gnss_sigma: float
+
+
+def iter_flight_logs(ds: xr.Dataset) -> Iterator[FlightLogArrays]:
+    """Yield the flight log of every UAV with at least two fixes, mission by mission,
+    UAV by UAV, from a dataset of :func:`load_demos`; nothing for a file without logs
+    (version 1, or a run without a site): it holds no site data."""
+    if not has_flight_logs(ds):
+        return
+    sigma = float(ds.attrs["gnss_sigma"])
+    n_u, n = ds["n_uavs"].values, ds["log_len"].values
+    t, gnss, air = (ds[k].values for k in ("log_t", "log_gnss", "log_air"))
+    v_max = ds["v_max"].values
+    for m in range(ds.sizes["mission"]):
+        for u in range(int(n_u[m])):
+            k = int(n[m, u])
+            if k >= 2:
+                yield FlightLogArrays(m, u, t[m, u, :k].astype(float),
+                                      gnss[m, u, :k].astype(float),
+                                      air[m, u, : k - 1].astype(float), float(v_max[m]), sigma)
