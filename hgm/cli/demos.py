@@ -14,6 +14,7 @@ from hgm.cli.common import (
     add_seed,
     add_workers,
     int_range,
+    number,
 )
 from hgm.errors import InputError
 
@@ -51,7 +52,43 @@ def add_parser(sub: Any) -> None:
                    help="run the missions as Ray tasks on the cluster at ADDRESS "
                         "(e.g. 'auto'; needs pip install 'hgm[ray]')")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_site_options(p)
     p.set_defaults(run=run)
+
+
+def add_site_options(p: Any) -> None:
+    """``--site`` and the options of a run in a site (the expert, the day, the logs)."""
+    g = p.add_argument_group("flying in a site (flight logs)")
+    g.add_argument("--site", metavar="SITE.nc", default=None,
+                   help="fly the missions in this site's wind and store each UAV's flight log "
+                        "(noisy GNSS fixes and commanded air velocity, never the wind)")
+    g.add_argument("--expert", choices=("blind", "oracle"), default=None,
+                   help="blind: GA-RF in still air (default, the paper's expert); oracle: "
+                        "GA-RF on the true leg times through the site (benchmarks only)")
+    g.add_argument("--gnss-sigma", type=number(0.0, 1000.0), default=None, metavar="M",
+                   help="GNSS noise sd per component, 0 to 1000 m (default 3)")
+    g.add_argument("--gnss-rate", type=number(1e-6, 1e6), default=None, metavar="HZ",
+                   help="GNSS fix rate; must divide the recorded sample rate of 1 Hz "
+                        "(default 1 Hz)")
+    g.add_argument("--daily", action="store_true",
+                   help="fly each mission in its own wind of the day (the site's daily variation)")
+
+
+def site_options(args: argparse.Namespace) -> dict[str, Any]:
+    """DemoConfig arguments of the site options; InputError for a site option without
+    --site."""
+    from hgm.sim.demos import DemoSite
+
+    if args.site is None:
+        given = [f"--{k.replace('_', '-')}" for k in ("expert", "gnss_sigma", "gnss_rate")
+                 if getattr(args, k) is not None] + (["--daily"] if args.daily else [])
+        if given:
+            raise InputError(f"{given[0]} needs --site SITE.nc (a still-air run has no flight "
+                             f"logs and no oracle)")
+        return {}
+    given = {k: getattr(args, k) for k in ("expert", "gnss_sigma", "gnss_rate")
+             if getattr(args, k) is not None}  # the others: DemoConfig's defaults
+    return {"site": DemoSite.load(args.site), "daily": bool(args.daily), **given}
 
 
 def progress_bar(total: int, quiet: bool, desc: str) -> Any:
@@ -72,7 +109,8 @@ def run(args: argparse.Namespace) -> int:
     check_parent_dir(args.output)
     config = DemoConfig(missions=args.missions, targets=args.targets, uavs=args.uavs,
                         seed=args.seed, obstacles=args.obstacles,
-                        distribution=args.distribution, chunk_size=args.chunk_size)
+                        distribution=args.distribution, chunk_size=args.chunk_size,
+                        **site_options(args))
     bar = progress_bar(args.missions, args.quiet, "demos")
 
     def callback(done: int, total: int) -> None:

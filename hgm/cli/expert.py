@@ -7,6 +7,13 @@ metrics of :func:`hgm.sim.metrics.plan_metrics` (``total_distance``,
 cost at a few generations, ``config``). Without ``--time-limit`` the file is a
 deterministic function of the mission, the options and ``--seed`` (byte-identical
 across runs); wall-clock time is written only with ``--timing`` (field ``seconds``).
+
+``--site SITE.nc`` makes the oracle (for benchmarks only): GA-RF on the true leg times
+through the site's wind (:mod:`hgm.sim.expert.oracle`). Its plan file says so
+(``"solver": "ga-rf-oracle"``, ``"oracle": {"site", "site_sha256", "makespan_seconds",
+"total_seconds"}``, the objective's unit ``"cost_unit": "s"``); ``cost`` is then in
+seconds, and the metrics (``total_distance``, ``completion_time``...) stay the
+straight-line ones of every plan file.
 """
 
 from __future__ import annotations
@@ -50,6 +57,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                    help=f"weight of the separation penalty (default {d.repulsion_weight})")
     p.add_argument("--allow-idle", action="store_true",
                    help="let some UAVs stay at the depot (default: every UAV flies)")
+    p.add_argument("--site", metavar="SITE.nc", default=None,
+                   help="the oracle: plan on the true leg times through this site's wind "
+                        "(benchmarks only; the plan file says so)")
     p.add_argument("--timing", action="store_true",
                    help="also write the wall-clock 'seconds' (the file then differs per run)")
     p.set_defaults(run=run)
@@ -75,8 +85,16 @@ def plan_record(mission: Mission, result: GARFResult, config: GARFConfig, seed: 
     return plan
 
 
+def oracle_record(result: GARFResult, site_path: str, sha256: str) -> dict:
+    """What the plan file of the oracle adds: the site, and the objective in seconds."""
+    return {"solver": "ga-rf-oracle", "cost_unit": "s",
+            "oracle": {"site": site_path, "site_sha256": sha256,
+                       "makespan_seconds": result.makespan_length,
+                       "total_seconds": result.total_length}}
+
+
 def run(args: argparse.Namespace) -> int:
-    check_distinct({"mission": args.mission}, {"output": args.output})
+    check_distinct({"mission": args.mission, "site": args.site}, {"output": args.output})
     mission = load_mission(args.mission)
     out = check_writable(args.output, args.force)
     config = GARFConfig(
@@ -91,6 +109,19 @@ def run(args: argparse.Namespace) -> int:
     )
     from hgm.sim.expert.garf import solve  # loads the numba kernels: not at parser time
 
-    result = solve(mission, config, seed=args.seed)
-    write_json_atomic(out, plan_record(mission, result, config, args.seed, args.timing))
+    if args.site is None:
+        result = solve(mission, config, seed=args.seed)
+        write_json_atomic(out, plan_record(mission, result, config, args.seed, args.timing))
+        return 0
+    from hgm.sim.demos.flight_log import DemoSite
+    from hgm.sim.expert.oracle import solve_oracle
+    from hgm.sim.site import check_covers, check_flyable
+
+    site = DemoSite.load(args.site)
+    check_covers(site.site, mission.points)
+    check_flyable(site.site, mission.v_max, mission.area)
+    result = solve_oracle(mission, site.site, config, seed=args.seed)
+    plan = plan_record(mission, result, config, args.seed, args.timing)
+    plan.update(oracle_record(result, args.site, site.sha256))
+    write_json_atomic(out, plan)
     return 0

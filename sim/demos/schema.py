@@ -176,7 +176,9 @@ def pad_dataset(ds: xr.Dataset, sizes: dict[str, int]) -> xr.Dataset:
 
 def _encoding(ds: xr.Dataset) -> dict[str, dict[str, Any]]:
     enc: dict[str, dict[str, Any]] = {}
-    for name, (_, dtype, _) in variables_of(ds).items():
+    for name, (_, dtype, _) in {**VARIABLES, **LOG_VARIABLES}.items():
+        if name not in ds:
+            continue
         e: dict[str, Any] = {"zlib": True, "complevel": 4, "shuffle": True,
                              "fletcher32": True}
         e["_FillValue"] = None if dtype.startswith("i") else np.nan
