@@ -86,9 +86,9 @@ def site_options(args: argparse.Namespace) -> dict[str, Any]:
             raise InputError(f"{given[0]} needs --site SITE.nc (a still-air run has no flight "
                              f"logs and no oracle)")
         return {}
-    given = {k: getattr(args, k) for k in ("expert", "gnss_sigma", "gnss_rate")
-             if getattr(args, k) is not None}  # the others: DemoConfig's defaults
-    return {"site": DemoSite.load(args.site), "daily": bool(args.daily), **given}
+    options = {k: getattr(args, k) for k in ("expert", "gnss_sigma", "gnss_rate")
+               if getattr(args, k) is not None}  # the others: DemoConfig's defaults
+    return {"site": DemoSite.load(args.site), "daily": bool(args.daily), **options}
 
 
 def progress_bar(total: int, quiet: bool, desc: str) -> Any:
