@@ -139,6 +139,27 @@ def test_ray_run_equals_the_process_pool_run(ray_head, tmp_path):
     xr.testing.assert_identical(a.drop_vars("expert_seconds"), b.drop_vars("expert_seconds"))
 
 
+def test_ray_run_in_a_site_equals_the_process_pool_run(ray_head, tmp_path):
+    """In a gusty site with the day's wind, the Ray run and --workers 1 give equal files,
+    flight logs included."""
+    import xarray as xr
+
+    from hgm.sim.demos import has_flight_logs, load_demos
+    from hgm.sim.site import make_site, save_site
+
+    save_site(make_site("gusty", 3), tmp_path / "site.nc")
+    site = ["--site", "site.nc", "--daily"]
+    r = _hgm(["demos", *MISSION, *site, "--quiet", "--ray", ray_head.address, "-o", "ray.nc"],
+             tmp_path, ray_head.env)
+    assert r.returncode == 0, r.stderr
+    w = _hgm(["demos", *MISSION, *site, "--quiet", "--workers", "1", "-o", "pool.nc"],
+             tmp_path, ray_head.env)
+    assert w.returncode == 0, w.stderr
+    a, b = load_demos(tmp_path / "ray.nc"), load_demos(tmp_path / "pool.nc")
+    assert has_flight_logs(a)
+    xr.testing.assert_identical(a.drop_vars("expert_seconds"), b.drop_vars("expert_seconds"))
+
+
 def test_ray_without_the_token_is_a_one_line_error(ray_head, tmp_path):
     """A client without the cluster's token is refused: exit 2, one line naming the fix."""
     env = {k: v for k, v in ray_head.env.items() if k != "RAY_AUTH_TOKEN_PATH"}
