@@ -4,8 +4,9 @@ Same process, one core, the same missions: ``demonstrate`` without a site (the
 baseline), in a breezy site with the blind expert, and in it with the oracle expert
 (GA-RF on the true leg times); interleaved mission by mission so a change in the
 machine's load hits all three alike. Prints each mode's median seconds per mission and
-its paired ratio to the baseline (median of per-mission ratios), then writes the runs
-with ``generate_demos`` and prints the file size per mission with and without logs.
+its paired ratio to the baseline (median of per-mission ratios), then writes
+``--size-missions`` missions with ``generate_demos`` with and without a site and prints
+the file size per mission of each (the file's fixed overhead spread over them).
 
     python experiments/bench_demos_site.py               # 6 missions, N=50, Q=5
     python experiments/bench_demos_site.py --quick       # smoke run
@@ -32,11 +33,13 @@ def main() -> None:
     p.add_argument("--targets", type=int, default=50)
     p.add_argument("--uavs", type=int, default=5)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--size-missions", type=int, default=20,
+                   help="missions of the files whose size is measured")
     p.add_argument("--quick", action="store_true", help="tiny smoke run")
     args = p.parse_args()
     garf = GARFConfig.demo_default()
     if args.quick:
-        args.missions, args.targets, args.uavs = 3, 12, 3
+        args.missions, args.targets, args.uavs, args.size_missions = 3, 12, 3, 3
         garf = GARFConfig(population=8, offspring=8, generations=10, sweep_starts=2)
     with tempfile.TemporaryDirectory() as tmp:
         site_path = Path(tmp) / "breezy.nc"
@@ -61,10 +64,13 @@ def main() -> None:
         for name, t in times.items():
             ratio = np.median(np.array(t) / ref)
             print(f"{name:>13}: median {np.median(t):.3f} s/mission, paired ratio {ratio:.2f}")
-        for name in ("still air", "site, blind"):
+        for name, extra in (("still air", {}), ("site, blind", {"site": site})):
             out = Path(tmp) / f"{name.replace(', ', '-').replace(' ', '-')}.nc"
-            generate_demos(out, configs[name], workers=1)
-            print(f"{name:>13}: file {out.stat().st_size / args.missions / 1024:.1f} KiB/mission")
+            n = args.size_missions
+            generate_demos(out, DemoConfig(**{**base, "missions": n, "chunk_size": n}, **extra),
+                           workers=1)
+            print(f"{name:>13}: file {out.stat().st_size / n / 1024:.1f} KiB/mission ({n} "
+                  f"missions)")
 
 
 if __name__ == "__main__":

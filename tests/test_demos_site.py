@@ -97,6 +97,15 @@ def test_logs_hold_no_wind(gusty_run):
     assert json.loads(ds.attrs["config"])["site"]["daily"] is True
 
 
+def test_log_variables_are_checksummed(gusty_run):
+    """Every log variable carries HDF5's fletcher32 filter, like the other variables."""
+    import h5py
+
+    _, path = gusty_run
+    with h5py.File(path, "r") as f:
+        assert {n for n in LOG_VARIABLES if f[n].fletcher32} == set(LOG_VARIABLES)
+
+
 def test_site_demonstrations_are_the_flights_of_their_day(gusty_run):
     """Each stored flight equals fly() in the day's wind with the mission's gust stream, and
     no target lies within d0 of a hidden obstacle (missions redrawn from their stream)."""
