@@ -73,6 +73,15 @@ def test_bad_site_options_exit_2_with_one_line(tmp_path, capsys, site_file, argv
     assert not out.exists() and not parts_dir(out).exists()
 
 
+def test_output_that_is_the_site_file_is_refused_even_with_force(tmp_path, capsys, site_file):
+    """-o naming the --site file, even with --force: exit 2, one line, the site unchanged."""
+    copy = tmp_path / "site.nc"
+    copy.write_bytes(site_file.read_bytes())
+    assert main(["demos", *SMALL, "--site", str(copy), "--force", "-o", str(copy)]) == 2
+    assert "site" in one_error_line(capsys)
+    assert copy.read_bytes() == site_file.read_bytes()
+
+
 def test_demos_with_a_site_smaller_than_the_area_exits_2(tmp_path, capsys):
     """A site covering only 500 m x 500 m of the 1000 m x 1000 m area: exit 2, one line."""
     small = tmp_path / "small.nc"

@@ -101,12 +101,13 @@ def progress_bar(total: int, quiet: bool, desc: str) -> Any:
 
 def run(args: argparse.Namespace) -> int:
     """Generate the demonstrations and print a one-line summary."""
-    from hgm.fileio import check_parent_dir
+    from hgm.fileio import check_distinct, check_parent_dir
     from hgm.sim.demos import DemoConfig, generate_demos
 
     if args.uavs > args.targets:
         raise InputError(f"--uavs ({args.uavs}) must not exceed --targets ({args.targets})")
     check_parent_dir(args.output)
+    check_distinct({"site": args.site}, {"output": args.output})
     config = DemoConfig(missions=args.missions, targets=args.targets, uavs=args.uavs,
                         seed=args.seed, obstacles=args.obstacles,
                         distribution=args.distribution, chunk_size=args.chunk_size,
