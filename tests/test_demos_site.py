@@ -345,3 +345,25 @@ def test_oracle_cost_is_the_wind_triangle_time_in_a_uniform_wind(sites):
     cross = e[..., 0] * w[1] - e[..., 1] * w[0]
     g = along + np.sqrt(mission.v_max ** 2 - cross ** 2)
     np.testing.assert_allclose(cost, np.where(length > 0, length / g, 0.0), rtol=1e-9)
+
+
+def test_noise_free_log_residual_is_the_wind_at_each_interval(tmp_path):
+    """In a breezy field without gusts and GNSS noise, each airborne interval's
+    (gnss[k+1] - gnss[k]) / dt - air[k] is the site's wind at the interval's midpoint:
+    median error below 0.05 m/s and every error below 0.25 m/s (measured 0.02 and 0.10 in
+    a mean wind of 6 m/s: the path curves within an interval at a turn)."""
+    b = make_site("breezy", 4)
+    site_file = tmp_path / "breezy-still.nc"
+    save_site(Site(b.x, b.y, b.u, b.v), site_file)
+    config = DemoConfig(missions=2, targets=10, uavs=2, seed=1, obstacles=0, garf=TINY_GARF,
+                        site=DemoSite.load(site_file), gnss_sigma=0.0)
+    path = tmp_path / "demos.nc"
+    generate_demos(path, config, workers=1)
+    errors = []
+    for log in iter_flight_logs(load_demos(path)):
+        dt = np.diff(log.t)[:-1, None]
+        residual = np.diff(log.gnss, axis=0)[:-1] / dt - log.air[:-1]
+        mid = 0.5 * (log.gnss[:-2] + log.gnss[1:-1])
+        errors.append(np.hypot(*(residual - wind_at(b, mid)).T))
+    e = np.concatenate(errors)
+    assert e.size > 100 and np.median(e) < 0.05 and e.max() < 0.25, (np.median(e), e.max())
