@@ -122,6 +122,10 @@ def test_site_demonstrations_are_the_flights_of_their_day(gusty_run):
         np.testing.assert_allclose(d.flight.pos, flight.pos, rtol=1e-6, atol=1e-3)
         gap = np.hypot(*(mission.points[:, None, :] - hidden[None, :, :2]).transpose(2, 0, 1))
         assert np.all(gap - hidden[None, :, 2] > mission.d0)
+    still = tiny(None)  # the same seed without a site: the first draws
+    redrawn = [make_mission(config, m).to_json() != make_mission(still, m).to_json()
+               for m in range(config.missions)]
+    assert any(redrawn)  # the rule was exercised: some first draw came too close
     np.testing.assert_array_equal(ds["wind_limited_s"].values >= 0, True)
 
 
