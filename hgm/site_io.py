@@ -1,0 +1,94 @@
+"""The site level as xarray Datasets (arviz conventions) and back, validated on load.
+
+``site_to_dataset``: the posterior draws on ``chain``, ``draw`` (the cell field on
+``cell_y``, ``cell_x``, ``component``; the hyperparameters; ``mean_wind``), the grid, the
+airspeed and the kind in attributes, so ``az.summary`` works on it as the ``posterior``
+group of an InferenceData. ``letters_to_dataset``: the derived speed-letter rows, for
+their own group.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+import xarray as xr
+
+from hgm.errors import InputError
+from hgm.site_field import HYPER_NAMES
+from hgm.site_grid import SiteGrid
+
+if TYPE_CHECKING:
+    from hgm.site_level import SiteLevel
+
+_ATTRS = ("area_width", "area_height", "nx", "ny", "sectors", "letters", "letter_lo", "letter_hi",
+          "airspeed", "kind", "predictive", "seed", "schema")
+
+
+def site_to_dataset(site: SiteLevel) -> xr.Dataset:
+    """The posterior (or prior) draws of ``site`` with ``chain``, ``draw`` dims."""
+    from hgm.site_level import SCHEMA
+
+    g = site.grid
+    ch, dr = site.field.shape[:2]
+    fld = site.field.reshape(ch, dr, g.ny, g.nx, 2)
+    data = {"field": (("chain", "draw", "cell_y", "cell_x", "component"), fld),
+            "mean_wind": (("chain", "draw", "component"), site.hyper["mean_wind"])}
+    data |= {k: (("chain", "draw"), site.hyper[k]) for k in HYPER_NAMES}
+    size = g.cell_size
+    coords = {"chain": np.arange(ch), "draw": np.arange(dr), "component": ["x", "y"],
+              "cell_x": (np.arange(g.nx) + 0.5) * size[0], "cell_y": (np.arange(g.ny) + 0.5) * size[1]}
+    attrs = {"area_width": g.area[0], "area_height": g.area[1], "nx": g.nx, "ny": g.ny,
+             "sectors": g.sectors, "letters": g.letters, "letter_lo": g.letter_range[0],
+             "letter_hi": g.letter_range[1], "airspeed": site.airspeed, "kind": site.kind,
+             "predictive": site.predictive, "seed": site.seed, "schema": SCHEMA}
+    ds = xr.Dataset(data, coords=coords, attrs=attrs)
+    ds["field"].attrs["units"] = "m s-1"
+    ds["field"].attrs["long_name"] = "cell wind of the site level (posterior draw)"
+    return ds
+
+
+def letters_to_dataset(site: SiteLevel) -> xr.Dataset:
+    """Dirichlet concentrations of the speed-letter rows on (cell_y, cell_x, sector, letter)."""
+    g = site.grid
+    rows = site.letter_rows().reshape(g.ny, g.nx, g.sectors, g.letters)
+    edges = g.letter_edges()
+    return xr.Dataset(
+        {"letter_concentration": (("cell_y", "cell_x", "sector", "letter"), rows)},
+        coords={"sector_deg": ("sector", np.arange(g.sectors) * 360.0 / g.sectors),
+                "letter_lo": ("letter", edges[:-1]), "letter_hi": ("letter", edges[1:])})
+
+
+def site_from_dataset(ds: xr.Dataset) -> SiteLevel:
+    """Inverse of :func:`site_to_dataset`; any missing or malformed part is one InputError."""
+    from hgm.site_level import SCHEMA, SiteLevel
+
+    missing = [a for a in _ATTRS if a not in ds.attrs]
+    if missing:
+        raise InputError(f"site level: dataset lacks attribute {missing[0]!r}")
+    if ds.attrs["schema"] != SCHEMA:
+        raise InputError(f"site level: schema {ds.attrs['schema']!r}, expected {SCHEMA!r}")
+    for name in ("field", "mean_wind", *HYPER_NAMES):
+        if name not in ds:
+            raise InputError(f"site level: dataset lacks variable {name!r}")
+    want = ("chain", "draw", "cell_y", "cell_x", "component")
+    if ds["field"].dims != want:
+        raise InputError(f"site level: field dims {ds['field'].dims}, expected {want}")
+    a = ds.attrs
+    try:
+        grid = SiteGrid(area=(float(a["area_width"]), float(a["area_height"])), nx=int(a["nx"]),
+                        ny=int(a["ny"]), sectors=int(a["sectors"]), letters=int(a["letters"]),
+                        letter_range=(float(a["letter_lo"]), float(a["letter_hi"])))
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"site level: bad grid attributes ({exc})") from None
+    fld = np.asarray(ds["field"].values, dtype=np.float64)
+    if fld.shape[2:] != (grid.ny, grid.nx, 2):
+        raise InputError(f"site level: field shape {fld.shape} does not match the {grid.nx} x {grid.ny} grid")
+    hyper = {k: np.asarray(ds[k].values, dtype=np.float64) for k in ("mean_wind", *HYPER_NAMES)}
+    for k, v in hyper.items():
+        if v.shape[:2] != fld.shape[:2] or not np.all(np.isfinite(v)):
+            raise InputError(f"site level: {k} must be finite on (chain, draw) = {fld.shape[:2]}")
+    if str(a["kind"]) not in ("posterior", "prior"):
+        raise InputError(f"site level: kind {a['kind']!r} is neither 'posterior' nor 'prior'")
+    return SiteLevel(grid, float(a["airspeed"]), fld.reshape(fld.shape[:2] + (grid.n_cells, 2)), hyper,
+                     str(a["kind"]), int(a["predictive"]), int(a["seed"]))
