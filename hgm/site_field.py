@@ -3,13 +3,18 @@ NumPyro model (an HSGP spatial prior) and its NUTS fit.
 
 Model (per wind component k in {x, y}, cells c with centres s_c scaled to [-1, 1]^2):
 
-    field_variance ~ HalfNormal(20);  lengthscale ~ LogNormal(log 0.5, 0.5);  obs_sd ~ HalfNormal(2)
+    field_variance ~ HalfNormal(20);  lengthscale ~ LogNormal(log 0.5, 0.5)
+    obs_sd ~ HalfNormal(2);  cell_sd ~ HalfNormal(1)
     theta_jk ~ N(0, 1)                         (non-centred weights, j = 0..m^2)
+    r_ck ~ N(0, cell_sd^2)                     (a cell's own deviation from the smooth field)
     f_ck = 10 theta_0k + sum_j phi_j(s_c) sqrt(S(lambda_j; field_variance, lengthscale)) theta_jk
+           + r_ck
 
 i.e. a prevailing mean wind ``10 theta_0`` (prior N(0, 10^2)) plus the squared-exponential
-HSGP of Riutort-Mayol et al. (2023, eq. 8); ``obs_sd`` is the within-cell variation (gusts,
-day-to-day change, the field's variation inside a cell). The data are passes: a flight's
+HSGP of Riutort-Mayol et al. (2023, eq. 8) and a per-cell deviation ``r`` (what the
+smooth low-rank field misses: local structure, smoother bias shared by a cell's passes);
+``obs_sd`` is the pass-to-pass variation inside a cell (gusts, day-to-day change, the
+field's variation inside a cell). The data are passes: a flight's
 smoothed winds inside one cell averaged into one pass value y_p of variance v_p (the mean
 marginal variance of its winds: conservative, as a pass's winds are correlated). Per cell
 with n passes, mean ybar, scatter SS (summed over both components) and mean pass
@@ -20,9 +25,9 @@ variance v, taking a cell's pass variances equal to v:
 (the exact likelihood of the passes for equal variances, O(cells) whatever the number of
 flights). Given the three hyperparameters the model is linear-Gaussian in theta, so NUTS
 samples the hyperparameters on the marginal likelihood (theta integrated out in closed
-form: ybar_k ~ N(0, A A^T + diag((v + obs_sd^2) / n)) over the observed cells, A the
+form: ybar_k ~ N(0, A A^T + diag(cell_sd^2 + (v + obs_sd^2) / n)) over the observed cells, A the
 scaled design, evaluated by Woodbury on the small J x J matrix) and each draw's field is
-then drawn exactly from its Gaussian conditional.
+then drawn exactly from its Gaussian conditional (theta, then r given theta).
 """
 
 from __future__ import annotations
@@ -37,7 +42,7 @@ from hgm.site_grid import SiteGrid
 from hgm.wind_smoother import SmoothedWind
 
 #: Names of the hyperparameters NUTS samples.
-HYPER_NAMES = ("field_variance", "lengthscale", "obs_sd")
+HYPER_NAMES = ("field_variance", "lengthscale", "obs_sd", "cell_sd")
 #: Prior sd of each component of the prevailing mean wind, m/s.
 MEAN_WIND_SD = 10.0
 #: HSGP boundary factor: the box [-BOUNDARY, BOUNDARY]^2 holds the scaled area [-1, 1]^2.
@@ -155,12 +160,13 @@ def field_model(phi_obs: np.ndarray, m: int, data: CellData | None) -> None:
     var = numpyro.sample("field_variance", dist.HalfNormal(20.0))
     length = numpyro.sample("lengthscale", dist.LogNormal(np.log(0.5), 0.5))
     obs_sd = numpyro.sample("obs_sd", dist.HalfNormal(2.0))
+    cell_sd = numpyro.sample("cell_sd", dist.HalfNormal(1.0))
     if data is None:
         return
     a = _design(jnp.asarray(phi_obs), var, length, m)  # (Co, J)
     n = jnp.asarray(data.n, dtype=a.dtype)
     tot = jnp.asarray(data.variance) + obs_sd**2
-    prec = n / tot  # (Co,) precision of each cell mean
+    prec = 1.0 / (cell_sd**2 + tot / n)  # (Co,) precision of each cell mean about the smooth field
     y = jnp.asarray(data.mean)  # (Co, 2)
     # Woodbury: K = A A^T + diag(1/prec); P = I + A^T diag(prec) A (J x J, J << Co)
     ap = (a * prec[:, None]).T
@@ -184,19 +190,22 @@ def draw_fields(grid: SiteGrid, m: int, data: CellData, hyper: dict[str, np.ndar
 
     ``hyper`` maps HYPER_NAMES to arrays of one shape (chains, draws); theta | hyper, data
     is Gaussian with precision ``I + A_o^T N^-1 A_o`` (A_o the scaled design rows of the
-    observed cells, N = diag((v + obs_sd^2) / n)).
+    observed cells, N = diag(cell_sd^2 + (v + obs_sd^2) / n)); then each cell's deviation
+    r | theta is the conjugate normal update of N(0, cell_sd^2) by ybar - smooth with
+    variance (v + obs_sd^2) / n (the prior alone in cells without passes).
     """
     import jax
 
     shape = hyper["field_variance"].shape
-    amp, length, sd = (np.asarray(hyper[k], dtype=np.float64).reshape(-1) for k in HYPER_NAMES)
+    amp, length, sd, tau = (np.asarray(hyper[k], dtype=np.float64).reshape(-1) for k in HYPER_NAMES)
     phi = basis(grid, m)
     with jax.enable_x64(True):
         design = np.asarray(jax.vmap(lambda a_, l_: _design(phi, a_, l_, m))(amp, length))  # (S, C, J)
     idx, obs = observed(data)
     rng = np.random.default_rng(seed)
     a_o = design[:, idx, :]
-    w = obs.n[None, :] / (obs.variance[None, :] + sd[:, None] ** 2)  # (S, Co) precisions
+    mean_var = (obs.variance[None, :] + sd[:, None] ** 2) / obs.n[None, :]  # (S, Co)
+    w = 1.0 / (tau[:, None] ** 2 + mean_var)  # (S, Co) precisions about the smooth field
     prec = np.eye(design.shape[2])[None] + np.einsum("sci,sc,scj->sij", a_o, w, a_o)
     chol = np.linalg.cholesky(prec)
     rhs = np.einsum("sci,sc,ck->sik", a_o, w, obs.mean)  # (S, J, 2)
@@ -204,7 +213,14 @@ def draw_fields(grid: SiteGrid, m: int, data: CellData, hyper: dict[str, np.ndar
     z = rng.standard_normal(mean.shape)
     # theta = mean + L^-T z has covariance (L L^T)^-1 = prec^-1
     theta = mean + np.linalg.solve(np.swapaxes(chol, 1, 2), z)
-    field = np.einsum("scj,sjk->sck", design, theta)
+    smooth = np.einsum("scj,sjk->sck", design, theta)
+    # r | theta, data: prior N(0, tau^2), and in observed cells ybar - smooth ~ N(r, mean_var)
+    r_var = np.broadcast_to(tau[:, None] ** 2, smooth.shape[:2]).copy()
+    r_mean = np.zeros(smooth.shape)
+    gain = r_var[:, idx] / (r_var[:, idx] + mean_var)  # (S, Co)
+    r_mean[:, idx] = gain[..., None] * (obs.mean[None] - smooth[:, idx])
+    r_var[:, idx] *= 1.0 - gain
+    field = smooth + r_mean + np.sqrt(r_var)[..., None] * rng.standard_normal(smooth.shape)
     mean_wind = MEAN_WIND_SD * theta[:, 0, :]
     return field.reshape(shape + field.shape[1:]), mean_wind.reshape(shape + (2,))
 
@@ -225,7 +241,7 @@ def run_nuts(grid: SiteGrid, data: CellData, m: int, chains: int, warmup: int, s
 
     idx, obs = observed(data)
     phi = basis(grid, m)[idx]
-    method = "parallel" if jax.local_device_count() >= chains else "vectorized"
+    method = "parallel" if jax.local_device_count() >= chains else "sequential"
     t0 = time.perf_counter()
     with jax.enable_x64(True):
         mcmc = MCMC(NUTS(field_model, target_accept_prob=target_accept), num_warmup=warmup,

@@ -186,7 +186,6 @@ class FreeRows:
         seg = segment_legs(self.grid, points_from, points_to)
         rng = np.random.default_rng(self.seed)
         c, h, k = self.counts.shape
-        theta = rng.dirichlet(np.full(k, 0.5), size=(self.predictive, c, h))
         # Dir(a + n) by normalised gammas: exact and vectorised over contexts
         gam = rng.standard_gamma(0.5 + self.counts, size=(self.predictive, c, h, k))
         theta = gam / gam.sum(axis=-1, keepdims=True)
@@ -225,11 +224,20 @@ def _airspeed(logs: Sequence[FlightLog]) -> float:
     return float(speeds[0])
 
 
-def smooth_logs(logs: Sequence[FlightLog], config: SiteFitConfig) -> list[SmoothedWind]:
-    """The smoother on every log (one-line InputError when there is none)."""
+def smooth_logs(logs: Sequence[FlightLog], config: SiteFitConfig, workers: int = 1) -> list[SmoothedWind]:
+    """The smoother on every log, in ``workers`` processes (one-line InputError when there is none)."""
     if not logs:
         raise InputError("site fit: no flight logs")
-    return [smooth_wind(lg, config.smoother) for lg in logs]
+    if workers <= 1 or len(logs) < 2 * workers:
+        return [smooth_wind(lg, config.smoother) for lg in logs]
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+    from functools import partial
+
+    # spawn, not fork: the parent may already run JAX's threads
+    with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        return list(pool.map(partial(smooth_wind, config=config.smoother), logs,
+                             chunksize=max(1, len(logs) // (8 * workers))))
 
 
 def free_rows(logs: Sequence[FlightLog], area: tuple[float, float], config: SiteFitConfig,

@@ -23,7 +23,7 @@ from hgm.wind_smoother import SmoothedWind
 AREA = (1000.0, 1000.0)
 #: cells (iy, ix) whose passes are removed from the data: a 2 x 2 hole mid-area
 HOLE = [(4, 4), (4, 5), (5, 4), (5, 5)]
-CONFIG = SiteFitConfig(chains=4, warmup=300, samples=250, predictive=200, seed=3)
+CONFIG = SiteFitConfig(chains=4, warmup=250, samples=400, predictive=200, seed=3)
 
 
 def _drop_hole(sw: SmoothedWind, grid: SiteGrid) -> SmoothedWind:
@@ -48,7 +48,8 @@ def fitted():  # noqa: ANN201
 def _constant_site(wind: tuple[float, float], grid: SiteGrid) -> SiteLevel:
     fld = np.broadcast_to(np.asarray(wind, float), (1, 3, grid.n_cells, 2)).copy()
     hyper = {"field_variance": np.ones((1, 3)), "lengthscale": np.ones((1, 3)),
-             "obs_sd": np.zeros((1, 3)), "mean_wind": np.broadcast_to(np.asarray(wind, float), (1, 3, 2))}
+             "obs_sd": np.zeros((1, 3)), "cell_sd": np.zeros((1, 3)),
+             "mean_wind": np.broadcast_to(np.asarray(wind, float), (1, 3, 2))}
     return SiteLevel(grid, 20.0, fld, hyper, predictive=3)
 
 
@@ -102,6 +103,16 @@ def test_free_rows_with_certain_counts_fly_at_the_letter_speed():
     north = rows.leg_times(np.array([[500.0, 0.0]]), np.array([[500.0, 1000.0]]))
     np.testing.assert_allclose(east, 1000.0 / (grid.letter_centres()[5] * 20.0), rtol=1e-9)
     np.testing.assert_allclose(north, 1000.0 / 20.0)
+
+
+def test_smoothing_in_worker_processes_matches_one_process():
+    """smooth_logs with 2 worker processes returns the same winds as in-process smoothing."""
+    logs, _, _ = random_logs(breezy(), 4, seed=8, n_waypoints=3)
+    one = smooth_logs(logs, CONFIG)
+    two = smooth_logs(logs, CONFIG, workers=2)
+    for a, b in zip(one, two, strict=True):
+        np.testing.assert_array_equal(a.wind, b.wind)
+        np.testing.assert_array_equal(a.wind_cov, b.wind_cov)
 
 
 def test_nuts_converges(fitted):
