@@ -72,6 +72,22 @@ class SiteGrid:
         iy = np.clip(np.floor(p[..., 1] / self.cell_size[1]).astype(int), 0, self.ny - 1)
         return iy * self.nx + ix
 
+    def bilinear(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Cells (..., 4) and weights (..., 4) interpolating cell-centre values bilinearly at
+        ``p (..., 2)``, held at the edge value beyond the outer centres."""
+        q = np.asarray(p, dtype=np.float64) / self.cell_size - 0.5
+        hi = np.array([self.nx - 1, self.ny - 1])
+        q = np.clip(q, 0.0, hi)
+        i0 = np.minimum(np.floor(q).astype(int), np.maximum(hi - 1, 0))
+        f = q - i0
+        i1 = np.minimum(i0 + 1, hi)
+        ix0, iy0, ix1, iy1 = i0[..., 0], i0[..., 1], i1[..., 0], i1[..., 1]
+        fx, fy = f[..., 0], f[..., 1]
+        cells = np.stack([iy0 * self.nx + ix0, iy0 * self.nx + ix1, iy1 * self.nx + ix0,
+                          iy1 * self.nx + ix1], axis=-1)
+        weights = np.stack([(1 - fx) * (1 - fy), fx * (1 - fy), (1 - fx) * fy, fx * fy], axis=-1)
+        return cells, weights
+
     def sector_of(self, direction: np.ndarray) -> np.ndarray:
         """Heading sector of direction vectors ``(..., 2)``."""
         ang = np.arctan2(direction[..., 1], direction[..., 0])
@@ -104,6 +120,8 @@ class LegSegments(NamedTuple):
 
     cells: np.ndarray  # (n, M) cell index of each segment
     lengths: np.ndarray  # (n, M) segment lengths, m
+    corners: np.ndarray  # (n, M, 4) cells around each segment's midpoint (bilinear)
+    weights: np.ndarray  # (n, M, 4) bilinear weights of the corners
     unit: np.ndarray  # (n, 2) leg directions (zero for a zero-length leg)
     length: np.ndarray  # (n,) leg lengths, m
 
@@ -128,8 +146,9 @@ def segment_legs(grid: SiteGrid, p_from: np.ndarray, p_to: np.ndarray) -> LegSeg
     mid = 0.5 * (cuts[:, :-1] + cuts[:, 1:])
     pts = p0[:, None, :] + mid[:, :, None] * d[:, None, :]
     unit = d / np.where(length > 0, length, 1.0)[:, None]
+    corners, weights = grid.bilinear(pts)
     return LegSegments(cells=grid.cell_of(pts), lengths=np.diff(cuts, axis=1) * length[:, None],
-                       unit=unit, length=length)
+                       corners=corners, weights=weights, unit=unit, length=length)
 
 
 def ground_speed(w_par: np.ndarray, w_perp: np.ndarray, airspeed: float) -> tuple[np.ndarray, np.ndarray]:
@@ -141,14 +160,26 @@ def ground_speed(w_par: np.ndarray, w_perp: np.ndarray, airspeed: float) -> tupl
     return np.maximum(g, MIN_SPEED_RATIO * airspeed), ok
 
 
-def wind_leg_times(seg: LegSegments, field: np.ndarray, airspeed: float) -> np.ndarray:
-    """Leg times (S, n) in s of the segmented legs under cell winds ``field (S, C, 2)``."""
-    cells, lengths, u = seg.cells, seg.lengths, seg.unit
-    fx = field[:, :, 0][:, cells]  # (S, n, M)
-    fy = field[:, :, 1][:, cells]
-    ux, uy = u[None, :, 0:1], u[None, :, 1:2]
-    g, _ = ground_speed(fx * ux + fy * uy, ux * fy - uy * fx, airspeed)
-    return np.sum(lengths[None] / g, axis=2)
+def wind_leg_times(seg: LegSegments, field: np.ndarray, airspeed: float, block: int = 16) -> np.ndarray:
+    """Leg times (S, n) in s of the segmented legs under cell winds ``field (S, C, 2)``:
+    per segment, length / ground speed in the wind interpolated bilinearly between the cell
+    centres at the segment's midpoint (samples in blocks of ``block`` to bound memory)."""
+    from scipy import sparse
+
+    n, m = seg.lengths.shape
+    n_cells = field.shape[1]
+    interp = sparse.csr_matrix((seg.weights.ravel(), seg.corners.ravel(),
+                                np.arange(0, n * m * 4 + 1, 4)), shape=(n * m, n_cells))
+    ux, uy = seg.unit[None, :, 0:1], seg.unit[None, :, 1:2]
+    out = np.empty((field.shape[0], n))
+    for s0 in range(0, field.shape[0], block):
+        f = field[s0:s0 + block]  # (B, C, 2)
+        mid = interp @ f.transpose(1, 0, 2).reshape(n_cells, -1)  # (n m, B 2)
+        mid = mid.reshape(n, m, len(f), 2).transpose(2, 0, 1, 3)  # (B, n, m, 2)
+        fx, fy = mid[..., 0], mid[..., 1]
+        g, _ = ground_speed(fx * ux + fy * uy, ux * fy - uy * fx, airspeed)
+        out[s0:s0 + block] = np.sum(seg.lengths[None] / g, axis=2)
+    return out
 
 
 def tour_legs(depot: np.ndarray, targets: np.ndarray,

@@ -5,9 +5,10 @@ Three predictors share one interface, ``leg_times(points_from, points_to) -> (S,
 
 - :class:`SiteLevel`, the pooled model: a latent wind field over the cells with an HSGP
   spatial prior (:mod:`hgm.site_field`), fitted by NUTS to the smoothed winds of the logs;
-  a leg's time under sample s integrates length / ground speed over its per-cell segments
-  (wind triangle, :mod:`hgm.site_grid`), with the cell wind ``f_s(c) + eps`` where
-  ``eps ~ N(0, obs_sd_s^2)`` per cell is the within-cell variation (posterior predictive).
+  a leg's time under sample s sums length / ground speed over its per-cell segments
+  (wind triangle, :mod:`hgm.site_grid`), the wind interpolated bilinearly between the cell
+  winds ``f_s(c) + eps``, ``eps ~ N(0, obs_sd_s^2)`` per cell the pass-to-pass variation
+  (posterior predictive).
   Its categorical operators over speed letters per (cell, heading sector) are the letter
   frequencies of the same predictive samples at the sector centres, as Dirichlet rows.
 - :class:`FreeRows`, the baseline: counts of observed speed letters per context,
