@@ -75,7 +75,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--targets", type=int, default=50)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
-    config = SiteFitConfig(chains=4, warmup=300, samples=250, seed=args.seed)
+    config = SiteFitConfig(chains=4, warmup=300, samples=400, seed=args.seed)
     if args.quick:
         args.flights, args.missions, args.targets = [5], 3, 10
         config = SiteFitConfig(chains=2, warmup=100, samples=100, predictive=100, seed=args.seed)

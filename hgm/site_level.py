@@ -56,7 +56,10 @@ class SiteFitConfig:
     predictive: int = 200
     seed: int = 0
     target_accept: float = 0.9
-    smoother: SmootherConfig = field(default_factory=SmootherConfig)
+    # less temporal smoothing than the smoother's default: the site level averages many
+    # passes itself, and a long smoothing window blurs the wind along the track (measured:
+    # 90 % leg-time intervals covered 50 % of held-out legs at 0.2 m/s/sqrt(s), 84 % at 0.8)
+    smoother: SmootherConfig = field(default_factory=lambda: SmootherConfig(wind_walk_sd=0.8))
 
     def __post_init__(self) -> None:
         for name in ("basis", "chains", "warmup", "samples", "predictive"):
