@@ -206,3 +206,29 @@ def test_prior_only_site_level():
     assert np.all(np.abs(f.mean(0)) < 1.5)
     assert np.all((f.std(0) > 8.0) & (f.std(0) < 16.0))
     assert site.leg_times(np.array([[0.0, 0.0]]), np.array([[900.0, 900.0]])).shape == (200, 1)
+
+
+def test_logdet_quad_gradient_matches_autodiff():
+    """The hand-written VJP of (log det P, r^T P^-1 r) equals JAX's autodiff of the plain formula."""
+    import jax
+    import jax.numpy as jnp
+
+    from hgm.site_field import _logdet_quad
+
+    rng = np.random.default_rng(6)
+    m = rng.normal(size=(6, 6))
+    p = m @ m.T + 6 * np.eye(6)
+    r = rng.normal(size=(6, 2))
+    with jax.enable_x64(True):
+        def plain(p_, r_):  # noqa: ANN001, ANN202
+            return jnp.linalg.slogdet(p_)[1] + 0.3 * jnp.sum(r_ * jnp.linalg.solve(p_, r_))
+
+        def mine(p_, r_):  # noqa: ANN001, ANN202
+            ld, q = _logdet_quad(p_, r_)
+            return ld + 0.3 * q
+
+        g_plain = jax.grad(plain, argnums=(0, 1))(jnp.asarray(p), jnp.asarray(r))
+        g_mine = jax.grad(mine, argnums=(0, 1))(jnp.asarray(p), jnp.asarray(r))
+        np.testing.assert_allclose(mine(p, r), plain(p, r), rtol=1e-10)
+    for a, b in zip(g_mine, g_plain, strict=True):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-8, atol=1e-10)
