@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 from collections.abc import Callable
+from typing import TypeVar
 
 from hgm.sim.mission import MAX_OBSTACLES, MAX_SEED, MAX_TARGETS, MAX_UAVS, MAX_WORKERS
 
@@ -13,6 +14,7 @@ from hgm.sim.mission import MAX_OBSTACLES, MAX_SEED, MAX_TARGETS, MAX_UAVS, MAX_
 MAX_WEIGHT = 1.0e6
 #: Longest time option (s).
 MAX_SECONDS = 1.0e7
+_T = TypeVar("_T")
 __all__ = ["MAX_OBSTACLES", "MAX_SEED", "MAX_TARGETS", "MAX_UAVS", "MAX_WORKERS"]
 
 
@@ -28,18 +30,19 @@ def add_output(p: argparse.ArgumentParser, required: bool = True, help: str = "o
     p.add_argument("--force", action="store_true", help="overwrite an existing output")
 
 
-def _int(text: str) -> int:
+def _parsed(text: str, kind: Callable[[str], _T], what: str) -> _T:
+    """``kind(text)``, or the argparse error "expected <what>, got '<text>'"."""
     try:
-        return int(text)
+        return kind(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
 
 
 def int_range(low: int, high: int) -> Callable[[str], int]:
     """argparse type: an integer in [``low``, ``high``]; the error names both limits."""
 
     def parse(text: str) -> int:
-        v = _int(text)
+        v = _parsed(text, int, "an integer")
         if not low <= v <= high:
             raise argparse.ArgumentTypeError(f"expected an integer from {low} to {high}, got {v}")
         return v
@@ -54,19 +57,12 @@ def add_workers(p: argparse.ArgumentParser) -> None:
                         f"default: all cores)")
 
 
-def _float(text: str) -> float:
-    try:
-        return float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-
-
 def number(low: float, high: float) -> Callable[[str], float]:
     """argparse type: a finite number in [``low``, ``high``] (``nan``, ``inf`` and values
     that overflow, such as ``1e309``, refused); the error names both limits."""
 
     def parse(text: str) -> float:
-        v = _float(text)
+        v = _parsed(text, float, "a number")
         if not (math.isfinite(v) and low <= v <= high):
             raise argparse.ArgumentTypeError(f"expected a finite number from {low:g} to "
                                              f"{high:g}, got {text}")
