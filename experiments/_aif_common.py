@@ -11,6 +11,7 @@ that size in the figures: :func:`size`).
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +32,15 @@ def add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quick", action="store_true",
                    help=f"smoke run: missions of {QUICK_SIZE[0]} targets and {QUICK_SIZE[1]} UAVs")
     _results.add_args(p)
+
+
+def figure_main(argv: list[str] | None, script: str, doc: str, title: str,
+                run: Callable[[argparse.Namespace], None]) -> int:
+    """``main`` of a figure script: its options (:func:`add_args`) parsed from ``argv`` and
+    ``run`` recorded on the result page (:func:`_results.record`)."""
+    p = argparse.ArgumentParser(description=doc.splitlines()[0])
+    add_args(p)
+    return _results.record(p.parse_args(argv), argv, script, title, run)
 
 
 def size(args: argparse.Namespace, targets: int, uavs: int) -> tuple[int, int]:

@@ -12,6 +12,9 @@ Options added to every script by :func:`add_args`: ``--results-dir`` (default
 ``--quick`` smoke run the default directory is never written (pass ``--results-dir``,
 as the tests do with their temporary directory), so tests and smoke runs never
 replace a real result page.
+
+A script's ``main`` builds its parser, parses through :func:`parse` (which adds those two
+options) and hands its ``run`` to :func:`record`: what the run prints becomes the page.
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ import platform
 import shlex
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from types import TracebackType
 from typing import TextIO
@@ -41,6 +45,25 @@ def add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--results-dir", type=Path, default=None,
                    help=f"directory of the result page (default {DEFAULT_DIR.relative_to(ROOT)})")
     p.add_argument("--no-results", action="store_true", help="do not write a result page")
+
+
+def parse(p: argparse.ArgumentParser, argv: list[str] | None) -> argparse.Namespace:
+    """Add the result-page options (:func:`add_args`) to ``p`` and parse ``argv``."""
+    add_args(p)
+    return p.parse_args(argv)
+
+
+def record(args: argparse.Namespace, argv: list[str] | None, script: str, title: str,
+           run: Callable[[argparse.Namespace], int | None], *, fence: bool = True,
+           name: str | None = None) -> int:
+    """Run ``run(args)`` recording what it prints; when it succeeds (returns 0 or None),
+    write the result page (:func:`finish`) of that text, as a code block unless
+    ``fence`` is False (a run that prints markdown). Returns the exit code."""
+    with Recorder() as rec:
+        code = run(args) or 0
+    if code == 0:
+        finish(args, script, title, fenced(rec.text) if fence else rec.text, argv, name=name)
+    return code
 
 
 def command(script: str, argv: list[str] | None) -> str:

@@ -18,7 +18,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from _results import Recorder, add_args, finish
+from _results import parse, record
 
 from hgm.errors import InputError
 
@@ -38,17 +38,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--quick", action="store_true",
                    help="smoke run: 1 mission of 10 targets, 3 UAVs, OR-Tools 0.5 s")
-    add_args(p)
-    args = p.parse_args(argv)
+    args = parse(p, argv)
     if args.quick:
         args.sizes, args.seeds, args.uavs, args.ortools_seconds = [10], 1, 3, 0.5
-    with Recorder() as rec:
-        code = run(args)
-    if code == 0:
-        finish(args, __file__, "Planners on held-out missions: active inference, GA-RF, "
-               "Q-learning, OR-Tools", rec.text, argv,
-               name="bench_aif_mtsplib" if args.mtsplib else None)
-    return code
+    return record(args, argv, __file__, "Planners on held-out missions: active inference, GA-RF, "
+                  "Q-learning, OR-Tools", run, fence=False,
+                  name="bench_aif_mtsplib" if args.mtsplib else None)
 
 
 def run(args: argparse.Namespace) -> int:

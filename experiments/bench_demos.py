@@ -21,7 +21,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from _results import Recorder, add_args, fenced, finish
+from _results import parse, record
 
 from hgm.sim.demos import (
     DemoConfig,
@@ -46,12 +46,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--project", type=int, default=5000, help="missions to project to")
     p.add_argument("--quick", action="store_true", help="tiny smoke run")
-    add_args(p)
-    args = p.parse_args(argv)
-    with Recorder() as rec:
-        run(args)
-    finish(args, __file__, "Throughput of hgm demos (GA-RF expert + motion)", fenced(rec.text), argv)
-    return 0
+    return record(parse(p, argv), argv, __file__,
+                  "Throughput of hgm demos (GA-RF expert + motion)", run)
 
 
 def run(args: argparse.Namespace) -> None:

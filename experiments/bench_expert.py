@@ -31,7 +31,7 @@ import numpy as np
 
 # experiments/ on the path also when a test loads this file by its path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _results import Recorder, add_args, finish  # noqa: E402
+from _results import parse, record  # noqa: E402
 
 from hgm.sim.baselines import ortools_mtsp  # noqa: E402
 from hgm.sim.expert.construction import sweep_baseline  # noqa: E402
@@ -128,8 +128,7 @@ def main(argv: list[str] | None = None) -> int:
                    help="wall-clock limit for GA-RF (default: deterministic generation budget)")
     p.add_argument("--mtsplib", type=Path, default=MTSPLIB)
     p.add_argument("--quick", action="store_true", help="a small smoke run")
-    add_args(p)
-    args = p.parse_args(argv)
+    args = parse(p, argv)
     if not ortools_mtsp.available():
         sys.stderr.write("bench_expert: ortools is not installed; "
                          "install it with pip install 'hgm[bench]'\n")
@@ -137,6 +136,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.quick:
         args.missions = min(args.missions, 2)
         args.ortools_seconds = min(args.ortools_seconds, 1.0)
+    return record(args, argv, __file__, "GA-RF expert against OR-Tools and the public min-max mTSP set",
+                  run, fence=False)
+
+
+def run(args: argparse.Namespace) -> None:
+    """Both parts of the benchmark (module docstring) after a warm-up; prints their tables."""
     if args.garf_seconds is not None:
         configs = {"GA-RF": GARFConfig(generations=10**6, time_limit=args.garf_seconds)}
     else:
@@ -147,17 +152,12 @@ def main(argv: list[str] | None = None) -> int:
     warm = random_mission(0, 12, 3)  # compile the numba kernels before timing
     solve(warm, GARFConfig(generations=1))
     sweep_baseline(warm)
-    with Recorder() as rec:
-        part_random(args, configs)
-        if args.mtsplib.is_dir():
-            name, cfg = next(iter(configs.items()))
-            part_mtsplib(args, cfg, name)
-        else:
-            print(f"\n(no public missions at {args.mtsplib}; part 2 skipped)")
-    finish(args, __file__, "GA-RF expert against OR-Tools and the public min-max mTSP set",
-           rec.text, argv)
-    return 0
-
+    part_random(args, configs)
+    if args.mtsplib.is_dir():
+        name, cfg = next(iter(configs.items()))
+        part_mtsplib(args, cfg, name)
+    else:
+        print(f"\n(no public missions at {args.mtsplib}; part 2 skipped)")
 
 if __name__ == "__main__":
     sys.exit(main())

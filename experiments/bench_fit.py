@@ -23,7 +23,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from _results import Recorder, add_args, fenced, finish
+from _results import parse, record
 
 
 def load(args: argparse.Namespace):  # noqa: ANN201
@@ -84,13 +84,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--samples", type=int, default=200)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--quick", action="store_true", help="tiny NUTS budget (smoke run)")
-    add_args(p)
-    args = p.parse_args(argv)
-    with Recorder() as rec:
-        run(args)
-    finish(args, __file__, "hgm fit: time, model size, convergence and held-out gain",
-           fenced(rec.text), argv)
-    return 0
+    return record(parse(p, argv), argv, __file__,
+                  "hgm fit: time, model size, convergence and held-out gain", run)
 
 
 def run(args: argparse.Namespace) -> None:

@@ -14,7 +14,7 @@ import argparse
 import sys
 
 import numpy as np
-from _results import Recorder, add_args, fenced, finish
+from _results import parse, record
 
 from hgm.inference.bench.bench import bootstrap_median
 from hgm.sim.expert.garf import GARFConfig, solve
@@ -28,13 +28,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--targets", type=int, default=50)
     p.add_argument("--uavs", type=int, default=5)
     p.add_argument("--quick", action="store_true", help="smoke run: 2 missions of 10 targets, 3 UAVs")
-    add_args(p)
-    args = p.parse_args(argv)
-    with Recorder() as rec:
-        run(args)
-    finish(args, __file__, "Take-off order: longest planned tour first vs UAV index",
-           fenced(rec.text), argv)
-    return 0
+    return record(parse(p, argv), argv, __file__,
+                  "Take-off order: longest planned tour first vs UAV index", run)
 
 
 def run(args: argparse.Namespace) -> None:

@@ -21,7 +21,7 @@ import numpy as np
 
 # experiments/ on the path also when a test loads this file by its path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _results import Recorder, add_args, fenced, finish  # noqa: E402
+from _results import parse, record  # noqa: E402
 
 from hgm.errors import InputError  # noqa: E402
 
@@ -34,16 +34,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--uavs", type=int, default=5)
     p.add_argument("--quick", action="store_true",
                    help="smoke run: 1 mission of 10 targets, 3 UAVs")
-    add_args(p)
-    a = p.parse_args(argv)
+    a = parse(p, argv)
     if a.quick:
         a.missions, a.targets, a.uavs = 1, 10, 3
-    with Recorder() as rec:
-        code = run(a)
-    if code == 0:
-        finish(a, __file__, "A lost UAV's targets handed out: farthest first vs route order",
-               fenced(rec.text), argv)
-    return code
+    return record(a, argv, __file__, "A lost UAV's targets handed out: farthest first vs route order",
+                  run)
 
 
 def run(a: argparse.Namespace) -> int:

@@ -39,7 +39,7 @@ import numpy as np
 
 # experiments/ on the path also when a test loads this file by its path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _results import Recorder, add_args, fenced, finish  # noqa: E402
+from _results import parse, record  # noqa: E402
 
 from hgm.errors import InputError  # noqa: E402
 from hgm.fileio import check_writable, write_json_atomic  # noqa: E402
@@ -213,17 +213,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--force", action="store_true")
     p.add_argument("--quick", action="store_true",
                    help="smoke run: 1 scenario, 2 UAVs, 4 targets, 15 s flights")
-    add_args(p)
-    a = p.parse_args(argv)
+    a = parse(p, argv)
     if a.quick:
         a.uavs, a.scenarios, a.targets, a.max_time = "2", 1, 4, 15.0
-    with Recorder() as rec:
-        code = run(a)
-    if code == 0:
-        finish(a, __file__, "Motion layer: GTSAM smoothing against the potential field on raw measurements",
-               fenced(rec.text), argv,
-               name="bench_motion_acceptance" if a.acceptance else None)
-    return code
+    return record(a, argv, __file__,
+                  "Motion layer: GTSAM smoothing against the potential field on raw measurements", run,
+                  name="bench_motion_acceptance" if a.acceptance else None)
 
 
 def run(a: argparse.Namespace) -> int:

@@ -65,7 +65,7 @@ from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
-from _results import Recorder, add_args, finish
+from _results import parse, record
 
 import hgm
 import hgm.inference.control.simulator as simmod
@@ -445,16 +445,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--force", action="store_true", help="overwrite --out")
     p.add_argument("--quick", action="store_true",
                    help="smoke run: 1 scenario, 3 UAVs, 10 targets, 60 s horizon")
-    add_args(p)
-    args = p.parse_args(argv)
+    args = parse(p, argv)
     if args.quick:
         args.scenarios, args.uavs, args.targets, args.horizon = 1, "3-3", "10-10", 60.0
-    with Recorder() as rec:
-        code = run(args)
-    if code == 0:
-        finish(args, __file__, "Closed-loop ablation: learned against uniform operators online",
-               rec.text, argv)
-    return code
+    return record(args, argv, __file__, "Closed-loop ablation: learned against uniform operators online",
+                  run, fence=False)
 
 
 def run(args: argparse.Namespace) -> int:

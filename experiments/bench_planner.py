@@ -11,7 +11,7 @@ import sys
 import time
 
 import numpy as np
-from _results import Recorder, add_args, fenced, finish
+from _results import parse, record
 
 from hgm import load_model
 from hgm.inference.bench.bench import replan_trial
@@ -31,13 +31,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="refinement rounds (default: PlannerConfig's)")
     p.add_argument("--quick", action="store_true",
                    help="smoke run: 1 mission of 10 targets, 3 UAVs, 1 refinement round")
-    add_args(p)
-    args = p.parse_args(argv)
-    with Recorder() as rec:
-        run(args)
-    finish(args, __file__, "Planner speed and quality against GA-RF in the same process",
-           fenced(rec.text), argv)
-    return 0
+    return record(parse(p, argv), argv, __file__,
+                  "Planner speed and quality against GA-RF in the same process", run)
 
 
 def run(args: argparse.Namespace) -> None:

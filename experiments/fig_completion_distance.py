@@ -12,7 +12,7 @@ import argparse
 import sys
 
 from _aif_common import QUICK_SIZE, add_args, setup
-from _results import Recorder, finish
+from _results import record
 
 from hgm.inference.baselines import qlearning as ql
 from hgm.inference.bench.bench import BenchConfig, markdown, run_bench
@@ -23,12 +23,9 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     add_args(p)
     p.add_argument("--seeds", type=int, default=8)
-    args = p.parse_args(argv)
-    with Recorder() as rec:
-        run(args)
-    finish(args, __file__, "Paper Fig. 5: completion time and distance, AIF vs GA-RF and Q-learning",
-           rec.text, argv)
-    return 0
+    return record(p.parse_args(argv), argv, __file__,
+                  "Paper Fig. 5: completion time and distance, AIF vs GA-RF and Q-learning", run,
+                  fence=False)
 
 
 def run(args: argparse.Namespace) -> None:

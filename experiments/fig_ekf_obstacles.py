@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+from typing import Any
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 
@@ -37,7 +38,7 @@ from hgm.inference.control.guarded_motion import (  # noqa: E402
 from hgm.sim.mission import Mission  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _results import Recorder, add_args, fenced, finish  # noqa: E402
+from _results import parse, record  # noqa: E402
 from bench_motion import make_scenario  # noqa: E402
 
 
@@ -49,6 +50,17 @@ def _closest_encounter(m: Mission, f: GuardedFlight) -> tuple[int, int]:
     clear = np.where(f.airborne, clear, np.inf)
     q, k = np.unravel_index(np.argmin(clear), clear.shape)
     return int(q), int(k)
+
+
+def _frame(ax: Any, xlim: tuple[float, float], ylim: tuple[float, float], title: str,
+           legend_at: str) -> None:
+    """A panel's limits (equal aspect), title, legend and x label."""
+    ax.set_xlim(*xlim)
+    ax.set_ylim(*ylim)
+    ax.set_aspect("equal")
+    ax.set_title(title, fontsize=10)
+    ax.legend(loc=legend_at, fontsize=8)
+    ax.set_xlabel("x (m)")
 
 
 def draw(m: Mission, f: GuardedFlight, path: str) -> dict:
@@ -79,15 +91,11 @@ def draw(m: Mission, f: GuardedFlight, path: str) -> dict:
                               color="tab:blue", alpha=0.6))
     centre = f.pos[q, k]
     span = 90.0
-    ax_a.set_xlim(centre[0] - span, centre[0] + span)
-    ax_a.set_ylim(centre[1] - span, centre[1] + span)
-    ax_a.set_aspect("equal")
-    ax_a.set_title(f"(a) prediction / correction, UAV {q} near t = {t_k:.1f} s "
-                   f"(obstacle at t, d_min dotted)\n"
-                   f"position RMSE {met['position_rmse']:.2f} m vs measurements "
-                   f"{met['measurement_rmse']:.2f} m", fontsize=10)
-    ax_a.legend(loc="lower left", fontsize=8)
-    ax_a.set_xlabel("x (m)")
+    _frame(ax_a, (centre[0] - span, centre[0] + span), (centre[1] - span, centre[1] + span),
+           f"(a) prediction / correction, UAV {q} near t = {t_k:.1f} s "
+           f"(obstacle at t, d_min dotted)\n"
+           f"position RMSE {met['position_rmse']:.2f} m vs measurements "
+           f"{met['measurement_rmse']:.2f} m", "lower left")
     ax_a.set_ylabel("y (m)")
 
     # (b) swarm with static and dynamic obstacles.
@@ -107,15 +115,11 @@ def draw(m: Mission, f: GuardedFlight, path: str) -> dict:
     ax_b.plot(*m.targets.T, "^", color="tab:green", ms=6, label="targets")
     ax_b.plot(*m.depot, "s", color="k", ms=8, label="depot")
     ax_b.add_patch(Circle(f.pos[q, k], 25, fill=False, color="tab:orange", lw=1.5))
-    ax_b.set_xlim(0, m.area[0])
-    ax_b.set_ylim(0, m.area[1])
-    ax_b.set_aspect("equal")
-    ax_b.set_title(f"(b) {m.uavs} UAVs, static (black) and dynamic (pink) obstacles\n"
-                   f"collisions {met['collisions']}, min separation "
-                   f"{met['min_separation']:.1f} m, min clearance "
-                   f"{met['min_obstacle_clearance']:.1f} m", fontsize=10)
-    ax_b.legend(loc="upper right", fontsize=8)
-    ax_b.set_xlabel("x (m)")
+    _frame(ax_b, (0, m.area[0]), (0, m.area[1]),
+           f"(b) {m.uavs} UAVs, static (black) and dynamic (pink) obstacles\n"
+           f"collisions {met['collisions']}, min separation "
+           f"{met['min_separation']:.1f} m, min clearance "
+           f"{met['min_obstacle_clearance']:.1f} m", "upper right")
     fig.tight_layout()
     with atomic_path(path, suffix=".png") as tmp:
         fig.savefig(tmp, dpi=130, format="png")
@@ -133,16 +137,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--max-time", type=float, default=None)
     p.add_argument("--quick", action="store_true",
                    help="smoke run: 2 UAVs, 4 targets, a 15 s flight")
-    add_args(p)
-    a = p.parse_args(argv)
+    a = parse(p, argv)
     if a.quick:
         a.uavs, a.targets, a.max_time = 2, 4, 15.0
-    with Recorder() as rec:
-        code = run(a)
-    if code == 0:
-        finish(a, __file__, "Paper Fig. 3: estimation-assisted correction and obstacle avoidance",
-               fenced(rec.text), argv)
-    return code
+    return record(a, argv, __file__,
+                  "Paper Fig. 3: estimation-assisted correction and obstacle avoidance", run)
 
 
 def run(a: argparse.Namespace) -> int:

@@ -14,8 +14,7 @@ import argparse
 import json
 import sys
 
-from _aif_common import add_args, setup, size
-from _results import Recorder, fenced, finish
+from _aif_common import figure_main, setup, size
 
 from hgm.inference.control.simulator import simulate
 from hgm.inference.figures import _plt, save_fig
@@ -25,14 +24,8 @@ from hgm.sim.scenario import Event, Scenario
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    add_args(p)
-    args = p.parse_args(argv)
-    with Recorder() as rec:
-        run(args)
-    finish(args, __file__, "Paper Fig. 2: a new target, surprise and corrected path",
-           fenced(rec.text), argv)
-    return 0
+    return figure_main(argv, __file__, __doc__,
+                       "Paper Fig. 2: a new target, surprise and corrected path", run)
 
 
 def run(args: argparse.Namespace) -> None:

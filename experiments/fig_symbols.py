@@ -18,7 +18,7 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-from _results import Recorder, add_args, fenced, finish
+from _results import parse, record
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -28,13 +28,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--quick", action="store_true",
                    help="smoke run: 4 fresh demonstrations of 10 targets (without --demos)")
-    add_args(p)
-    args = p.parse_args(argv)
-    with Recorder() as rec:
-        run(args)
-    finish(args, __file__, "The world model's symbols on one demonstration",
-           fenced(rec.text), argv)
-    return 0
+    return record(parse(p, argv), argv, __file__,
+                  "The world model's symbols on one demonstration", run)
 
 
 def run(args: argparse.Namespace) -> None:

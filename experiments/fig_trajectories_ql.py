@@ -9,8 +9,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from _aif_common import QUICK_SIZE, add_args, setup
-from _results import Recorder, fenced, finish
+from _aif_common import QUICK_SIZE, figure_main, setup
 
 from hgm.inference.baselines import qlearning as ql
 from hgm.inference.figures import _plt, save_fig
@@ -22,14 +21,8 @@ from hgm.sim.plot import plot_plan
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    add_args(p)
-    args = p.parse_args(argv)
-    with Recorder() as rec:
-        run(args)
-    finish(args, __file__, "Paper Fig. 4: trajectories, active inference vs Q-learning",
-           fenced(rec.text), argv)
-    return 0
+    return figure_main(argv, __file__, __doc__,
+                       "Paper Fig. 4: trajectories, active inference vs Q-learning", run)
 
 
 def run(args: argparse.Namespace) -> None:

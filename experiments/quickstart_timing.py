@@ -24,7 +24,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from _results import Recorder, add_args, finish
+from _results import parse, record
 
 #: The command timed by ``--quick``: the CLI's start-up through the same install.
 QUICK = ["--help"]
@@ -53,13 +53,8 @@ def timed_run(cmd: list[str], cwd: Path, env: dict[str, str]) -> float:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true", help="time hgm --help instead")
-    add_args(p)
-    args = p.parse_args(argv)
-    with Recorder() as rec:
-        run(args)
-    finish(args, __file__, "hgm quickstart on a fresh install: cold and warm", rec.text, argv,
-           name="quickstart")
-    return 0
+    return record(parse(p, argv), argv, __file__, "hgm quickstart on a fresh install: cold and warm",
+                  run, fence=False, name="quickstart")
 
 
 def run(args: argparse.Namespace) -> None:
