@@ -159,5 +159,6 @@ def run(args: argparse.Namespace) -> None:
     else:
         print(f"\n(no public missions at {args.mtsplib}; part 2 skipped)")
 
+
 if __name__ == "__main__":
     sys.exit(main())
