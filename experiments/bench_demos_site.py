@@ -16,18 +16,20 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+from _results import parse, record
 
 from hgm.sim.demos import DemoConfig, DemoSite, demonstrate, generate_demos
 from hgm.sim.expert.garf import GARFConfig
 from hgm.sim.site import make_site, save_site
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--missions", type=int, default=6)
     p.add_argument("--targets", type=int, default=50)
@@ -36,7 +38,12 @@ def main() -> None:
     p.add_argument("--size-missions", type=int, default=20,
                    help="missions of the files whose size is measured")
     p.add_argument("--quick", action="store_true", help="tiny smoke run")
-    args = p.parse_args()
+    return record(parse(p, argv), argv, __file__,
+                  "Demonstrations in a site: cost against still air, file size", run)
+
+
+def run(args: argparse.Namespace) -> None:
+    """The run the module docstring describes; prints its figures."""
     garf = GARFConfig.demo_default()
     if args.quick:
         args.missions, args.targets, args.uavs, args.size_missions = 3, 12, 3, 3
@@ -74,4 +81,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

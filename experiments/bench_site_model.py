@@ -23,6 +23,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
+from _results import parse, record  # noqa: E402
 from synthetic_logs import breezy, flown_leg_times, random_logs  # noqa: E402
 
 from hgm.site_grid import tour_legs  # noqa: E402
@@ -67,14 +68,19 @@ def score(model, tests, flown) -> tuple[float, float]:  # noqa: ANN001
     return float(np.median(np.concatenate(errs))), float(np.mean(np.concatenate(cover)))
 
 
-def main(argv: list[str] | None = None) -> None:
+def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="a tiny run (smoke test)")
     ap.add_argument("--flights", type=int, nargs="+", default=[10, 30, 100])
     ap.add_argument("--missions", type=int, default=20)
     ap.add_argument("--targets", type=int, default=50)
     ap.add_argument("--seed", type=int, default=0)
-    args = ap.parse_args(argv)
+    return record(parse(ap, argv), argv, __file__,
+                  "Site level on synthetic logs: pooled field vs free rows vs still air", run)
+
+
+def run(args: argparse.Namespace) -> None:
+    """The run the module docstring describes; prints its table."""
     config = SiteFitConfig(chains=4, warmup=300, samples=400, seed=args.seed)
     if args.quick:
         args.flights, args.missions, args.targets = [5], 3, 10
@@ -102,4 +108,4 @@ def main(argv: list[str] | None = None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

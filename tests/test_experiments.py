@@ -25,6 +25,7 @@ SCRIPTS = sorted(p.name for p in EXPERIMENTS.glob("*.py") if not p.name.startswi
 SMOKE: dict[str, tuple[list[str], str]] = {
     "bench_aif.py": (["--quick", "--model", "{model}", "--demos", "{demos}"], "bench_aif"),
     "bench_demos.py": (["--quick", "--workers", "1"], "bench_demos"),
+    "bench_demos_site.py": (["--quick"], "bench_demos_site"),
     "bench_expert.py": (["--quick", "--missions", "1", "--ortools-seconds", "0.5"], "bench_expert"),
     "bench_fit.py": (["--quick", "--demos", "{demos}"], "bench_fit"),
     "bench_launch_order.py": (["--quick"], "bench_launch_order"),
@@ -32,6 +33,7 @@ SMOKE: dict[str, tuple[list[str], str]] = {
     "bench_motion.py": (["--quick"], "bench_motion"),
     "bench_online_ablation.py": (["--quick", "--model", "{model}"], "bench_online_ablation"),
     "bench_planner.py": (["--quick", "--model", "{model}"], "bench_planner"),
+    "bench_site_model.py": (["--quick"], "bench_site_model"),
     "fig_completion_distance.py": (["--quick", "--model", "{model}", "--demos", "{demos}",
                                     "--workdir", "{tmp}"], "fig_completion_distance"),
     "fig_ekf_obstacles.py": (["--quick", "-o", "{tmp}/fig.png"], "fig_ekf_obstacles"),
