@@ -84,7 +84,7 @@ def run(args: argparse.Namespace) -> None:
     config = SiteFitConfig(chains=4, warmup=300, samples=400, seed=args.seed)
     if args.quick:
         args.flights, args.missions, args.targets = [5], 3, 10
-        config = SiteFitConfig(chains=2, warmup=100, samples=100, predictive=100, seed=args.seed)
+        config = SiteFitConfig(chains=1, warmup=40, samples=40, predictive=40, seed=args.seed)
     wind = breezy()
     tests = missions(args.missions, args.targets, 5, args.seed + 1000)
     flown = [flown_tours(wind, m) for m in tests]
