@@ -7,7 +7,8 @@ held-out part (for ``hgm diagnose``'s held-out log predictive), hyperparameters
 fitted on all counts, ``S`` posterior samples of every operator row (sample ``s`` of
 every level drawn given the same NUTS draw, recorded as its (chain, draw)), and the
 pointwise log-likelihood of every observed operator row under every NUTS draw (for
-``az.loo`` / ``az.compare``).
+``az.loo`` / ``az.compare``). With a :class:`~hgm.site_level.SiteFitConfig` and a demos file that
+holds flight logs, it also fits the site level (:func:`hgm.site_demos.fit_site_from_demos`).
 
 Chains: NUTS runs ``chains`` chains; with ``numpyro.set_host_device_count(chains)``
 called before JAX starts (the CLI does), ``chain_method="parallel"`` runs one chain per
@@ -82,7 +83,9 @@ class FitResult(NamedTuple):
     sample was drawn given; loglik: dict level -> (rows (R,), (chains, draws, R)) of
     :func:`pointwise_loglik`; prior_hyper: name -> (chains, draws) hyperprior draws
     (:func:`prior_draws`); symbolizer; dictionaries (dict name ->
-    :class:`hgm.dictionaries.Dictionary`, or None); info: dict of timings and sizes.
+    :class:`hgm.dictionaries.Dictionary`, or None); info: dict of timings and sizes;
+    site: the :class:`~hgm.site_level.SiteLevel` fitted from the flight logs, or None (no
+    logs, or not asked for); site_config: its :class:`~hgm.site_level.SiteFitConfig`.
     """
 
     counts: dict[str, np.ndarray]
@@ -98,6 +101,8 @@ class FitResult(NamedTuple):
     dictionaries: Any
     config: FitConfig
     info: dict[str, Any]
+    site: Any = None
+    site_config: Any = None
 
 
 def parent_groups(context_shapes: dict[str, tuple[int, ...]]) -> dict[str, np.ndarray]:
@@ -245,8 +250,11 @@ def split_missions(n_missions: int, holdout: float, seed: int) -> np.ndarray:
 
 def fit_world_model(ds: Any, symbolizer_config: SymbolizerConfig | None = None,
                     config: FitConfig | None = None, seed: int = 0,
-                    progress: Callable[[str], None] | None = None) -> FitResult:
-    """The whole fit on a demonstrations Dataset (see module docstring)."""
+                    progress: Callable[[str], None] | None = None,
+                    site_config: Any = None, site_workers: int = 1) -> FitResult:
+    """The whole fit on a demonstrations Dataset (see module docstring); the site level
+    too when ``site_config`` is given and the file holds flight logs (its seed is
+    ``site_config.seed``; ``site_workers`` processes smooth the logs)."""
     from hgm.demo_words import encode, extract, fit_symbolizer
     from hgm.dictionaries import build_dictionaries
 
@@ -285,5 +293,27 @@ def fit_world_model(ds: Any, symbolizer_config: SymbolizerConfig | None = None,
     n_chains, n_draws = hyper.draws[f"log_alpha_{LEVELS[0]}"].shape
     draws = sample_draws(n_chains, n_draws, config.samples)
     hyperprior = prior_draws(ks, (n_chains, n_draws), seed)
+    site = _fit_site(ds, site_config, site_workers, info, say)
     return FitResult(counts, c_train, c_hold, hyper, prior, samples, draws, loglik, hyperprior,
-                     sym, dictionaries, config, info)
+                     sym, dictionaries, config, info, site, site_config if site else None)
+
+
+def _fit_site(ds: Any, site_config: Any, workers: int, info: dict[str, Any],
+              say: Callable[[str], None]) -> Any:
+    """The site level of ``ds``'s flight logs (None without a config or without logs);
+    its sizes and times go into ``info``."""
+    if site_config is None:
+        return None
+    from hgm.site_demos import fit_site_from_demos
+
+    t0 = time.perf_counter()
+    site = fit_site_from_demos(ds, site_config, workers)
+    if site is None:
+        return None
+    d = site.diagnostics
+    info["seconds_site"] = time.perf_counter() - t0
+    if d is not None:
+            say(f"site level: {site.grid.nx} x {site.grid.ny} cells, NUTS {d.nuts_seconds:.1f} s, "
+            f"r_hat max {d.r_hat_max:.3f}, bulk ESS min {d.ess_bulk_min:.0f}, "
+            f"{d.divergences} divergences")
+    return site

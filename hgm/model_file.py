@@ -26,7 +26,22 @@ Groups (arviz conventions: every variable of ``posterior``, ``sample_stats`` and
   k-means centroids), the empirical base measures ``base_<level>`` and the dictionaries
   (most frequent words ``dict_<name>_words`` and their counts, read by ``hgm diagnose``).
 
-Every group carries the attrs ``schema``, ``schema_version``; ``constant_data`` also
+With a site level (``hgm fit`` on demonstrations with flight logs, :mod:`hgm.site_level`),
+two more groups:
+
+- ``site_posterior`` (custom, arviz conventions): the NUTS draws of the latent wind field,
+  ``field`` (chain, draw, cell_y, cell_x, component) m/s, ``mean_wind`` (chain, draw,
+  component) and the hyperparameters ``field_variance``, ``lengthscale``, ``obs_sd``,
+  ``cell_sd`` (chain, draw), so ``az.summary(idata, group="site_posterior")`` works; its
+  attrs hold the grid and fitted area (``area_width``, ``area_height``, ``nx``, ``ny``,
+  ``sectors``, ``letters``, ``letter_lo``, ``letter_hi``), ``airspeed``, ``kind``,
+  ``predictive``, ``seed``, ``schema = "hgm-site-level-1"`` (the site level's own layout,
+  :mod:`hgm.site_io`), ``site_fit_config`` and ``site_diagnostics`` (JSON).
+- ``site_operators`` (custom): the derived speed-letter rows ``letter_concentration``
+  (cell_y, cell_x, sector, letter), Dirichlet concentrations. The predictive cell winds
+  the leg times use are redrawn from ``site_posterior`` and its ``seed`` on loading.
+
+Every other group carries the attrs ``schema``, ``schema_version``; ``constant_data`` also
 holds ``symbolizer_config``, ``fit_config``, ``info``, ``levels`` and ``dictionaries``
 (JSON). Every variable is written with HDF5's fletcher32 checksum, so corrupted data is
 refused on reading. :func:`load_model` validates all of it and raises
@@ -130,7 +145,26 @@ def to_groups(result: Any) -> dict[str, xr.Dataset]:
                                    np.asarray(np.rint(src[lvl]), dtype=np.int32))
     return {**_draw_groups(result), **_operator_groups(result),
             "observed_data": xr.Dataset(obs, attrs=_attrs()),
-            "constant_data": _constant_data(result)}
+            "constant_data": _constant_data(result), **_site_groups(result)}
+
+
+#: The groups of the site level (both or neither).
+SITE_GROUPS = ("site_posterior", "site_operators")
+
+
+def _site_groups(result: Any) -> dict[str, xr.Dataset]:
+    """site_posterior and site_operators of a fit with a site level (none without)."""
+    site = getattr(result, "site", None)
+    if site is None:
+        return {}
+    from hgm.site_demos import config_json, diagnostics_json
+
+    post = site.to_dataset()
+    post.attrs.update(site_fit_config=config_json(result.site_config) if result.site_config
+                      else "{}", site_diagnostics=diagnostics_json(site))
+    ops = site.letters_dataset().assign_coords(cell_x=post["cell_x"], cell_y=post["cell_y"])
+    ops.attrs.update(_attrs())
+    return {"site_posterior": post, "site_operators": ops}
 
 
 _CONTEXT_NAMES = {"mission": ("q", "n_per_uav", "spread"), "route": ("span", "remaining", "prev"),
@@ -179,7 +213,42 @@ def read_idata(path: str | Path) -> Any:
            if idata.posterior[v].dims[:2] != ("chain", "draw")]
     if bad:
         raise InputError(f"{p}: posterior variable {bad[0]!r} is not on (chain, draw)")
+    site = [g for g in SITE_GROUPS if g in groups]
+    if site and len(site) != len(SITE_GROUPS):
+        lack = next(g for g in SITE_GROUPS if g not in groups)
+        raise InputError(f"{p} has a partial site level ({site[0]} without {lack})")
     return idata
+
+
+def site_from_idata(idata: Any, source: str = "model") -> Any:
+    """The :class:`~hgm.site_level.SiteLevel` of a validated InferenceData (None without
+    site groups), its letter rows checked against its grid; one-line InputError."""
+    if "site_posterior" not in idata.groups():
+        return None
+    from dataclasses import replace
+
+    from hgm.site_io import site_from_dataset
+    from hgm.site_level import SiteDiagnostics
+
+    try:
+        site = site_from_dataset(idata.site_posterior)
+        g = site.grid
+        rows = np.asarray(idata.site_operators["letter_concentration"].values, dtype=np.float64)
+        if rows.shape != (g.ny, g.nx, g.sectors, g.letters):
+            raise InputError(f"letter_concentration has shape {rows.shape}, expected "
+                             f"{(g.ny, g.nx, g.sectors, g.letters)}")
+        if not np.all((rows > 0) & (rows < np.inf)):
+            raise InputError("letter_concentration must be positive and finite")
+        diag = json.loads(idata.site_posterior.attrs.get("site_diagnostics", "{}"))
+        if diag:
+            site = replace(site, diagnostics=SiteDiagnostics(
+                float(diag["r_hat_max"]), float(diag["ess_bulk_min"]), int(diag["divergences"]),
+                float(diag["smooth_seconds"]), float(diag["nuts_seconds"])))
+    except InputError as exc:
+        raise InputError(f"{source}: {exc}") from None
+    except (KeyError, ValueError, TypeError) as exc:
+        raise InputError(f"{source}: site level is malformed ({type(exc).__name__}: {exc})") from None
+    return site
 
 
 def model_from_idata(idata: Any, source: str = "model") -> WorldModel:
@@ -215,7 +284,7 @@ def model_from_idata(idata: Any, source: str = "model") -> WorldModel:
         raise InputError(f"{source} is malformed ({exc})") from None
     meta = {"info": json.loads(const.attrs.get("info", "{}")),
             "fit_config": json.loads(const.attrs.get("fit_config", "{}")), "source": source}
-    return WorldModel(sym, levels, meta)
+    return WorldModel(sym, levels, meta, site_from_idata(idata, source))
 
 
 def read_dictionaries(idata: Any) -> dict[str, Any]:

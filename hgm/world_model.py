@@ -14,7 +14,7 @@ import functools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -23,6 +23,9 @@ from hgm.errors import InputError
 from hgm.letters import MissionGeometry, city_letters, mission_geometry
 from hgm.sim.routes import assignment_from_routes, pad_routes
 from hgm.symbolizer import RouteState, Symbolizer, SymbolizerConfig
+
+if TYPE_CHECKING:
+    from hgm.site_level import SiteLevel
 
 LEVELS = ("mission", "route", "motion")
 #: Largest accepted deviation from 1 of a sampled operator row's sum (float32 samples).
@@ -109,11 +112,15 @@ class Level:
 
 @dataclass(frozen=True, eq=False)
 class WorldModel:
-    """Symbolizer + the three levels ``mission``, ``route``, ``motion`` (+ file metadata)."""
+    """Symbolizer + the three levels ``mission``, ``route``, ``motion`` (+ file metadata),
+    and the optional site level ``site`` (:class:`~hgm.site_level.SiteLevel`: predicted leg
+    and tour times in the operating area's wind; None for a model fitted without flight
+    logs). The planner reads only the three levels."""
 
     symbolizer: Symbolizer
     levels: Mapping[str, Level]
     metadata: Mapping[str, Any] = field(default_factory=dict)
+    site: SiteLevel | None = None
 
     def __post_init__(self) -> None:
         missing = [lvl for lvl in LEVELS if lvl not in self.levels]
@@ -128,6 +135,9 @@ class WorldModel:
                 raise InputError(f"world model level {lvl!r} does not match its symbolizer's "
                                  f"vocabulary ({L.context_shape} x {L.n_symbols} vs "
                                  f"{shapes[lvl]} x {ks[lvl]})")
+        if self.site is not None and not callable(getattr(self.site, "tour_times", None)):
+            raise InputError(f"world model site level must be a SiteLevel or None, got "
+                             f"{type(self.site).__name__}")
 
     # ------------------------------------------------------------------ rows
     def p_ref(self, level: str, ctx: Any, samples: bool = False) -> np.ndarray:

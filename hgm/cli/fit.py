@@ -1,4 +1,5 @@
-"""``hgm fit``: learn the hierarchical world model from demonstrations."""
+"""``hgm fit``: learn the hierarchical world model from demonstrations (and, when the
+demonstrations hold flight logs, the site level: the operating area's wind)."""
 
 from __future__ import annotations
 
@@ -8,6 +9,12 @@ import sys
 from typing import Any
 
 from hgm.cli.common import add_output, add_seed, int_range
+
+#: The defaults of :class:`hgm.site_level.SiteFitConfig` the site options show (written out
+#: so the CLI does not import the site level, and GTSAM, to print its help; a test checks them).
+SITE_DEFAULTS = {"nx": 10, "ny": 10, "chains": 4, "warmup": 500, "samples": 500}
+#: Largest site grid side (cells) the option accepts.
+MAX_CELLS = 100
 
 #: Upper limits of the options (larger values only exhaust memory or time).
 MAX_SAMPLES = 10_000
@@ -22,7 +29,10 @@ def add_parser(sub: Any) -> None:
         description="Symbolize the demonstrations (mission, route and motion words), count "
                     "the transition operators, fit the concentration hyperprior with NUTS and "
                     "keep S posterior samples of every operator row. The file is an arviz "
-                    "InferenceData: az.summary, az.plot_trace and az.loo work on it as it is.")
+                    "InferenceData: az.summary, az.plot_trace and az.loo work on it as it is. "
+                    "Demonstrations made with hgm demos --site hold flight logs: from them "
+                    "hgm fit also fits the site level (a latent wind field, NUTS), stored in "
+                    "the groups site_posterior and site_operators.")
     p.add_argument("demos", help="demonstrations file written by hgm demos")
     add_output(p, help="output model file (e.g. model.nc)")
     p.add_argument("--samples", type=int_range(1, MAX_SAMPLES), default=200,
@@ -37,9 +47,50 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--holdout", type=float, default=0.2,
                    help="fraction of missions kept apart for hgm diagnose's held-out score "
                         "(default 0.2; the model is fitted on all)")
+    _add_site_options(p)
     add_seed(p)
     p.add_argument("--quiet", action="store_true", help="no progress messages")
     p.set_defaults(run=run)
+
+
+def _cells(text: str) -> tuple[int, int]:
+    """argparse type: ``N`` (N x N cells) or ``NXxNY``, each side 1 to :data:`MAX_CELLS`."""
+    parts = text.lower().split("x")
+    side = int_range(1, MAX_CELLS)
+    if len(parts) not in (1, 2):
+        raise argparse.ArgumentTypeError(f"expected N or NXxNY (e.g. 10 or 12x8), got {text!r}")
+    nx = side(parts[0])
+    return nx, side(parts[-1])
+
+
+def _add_site_options(p: argparse.ArgumentParser) -> None:
+    """--no-site and the site level's grid and NUTS settings (defaults of SiteFitConfig)."""
+    g = p.add_argument_group("site level (demonstrations with flight logs only)")
+    g.add_argument("--no-site", action="store_true",
+                   help="do not fit the site level even when the demonstrations hold flight logs")
+    d = SITE_DEFAULTS
+    g.add_argument("--site-cells", type=_cells, default=(d["nx"], d["ny"]), metavar="N|NXxNY",
+                   help=f"site grid cells over the mission area, N x N or NX x NY, each side at "
+                        f"most {MAX_CELLS} (default {d['nx']}x{d['ny']})")
+    g.add_argument("--site-chains", type=int_range(1, MAX_CHAINS), default=d["chains"],
+                   help=f"NUTS chains of the wind field (default {d['chains']})")
+    g.add_argument("--site-warmup", type=int_range(1, MAX_STEPS), default=d["warmup"],
+                   help=f"NUTS warmup of the wind field (default {d['warmup']})")
+    g.add_argument("--site-samples", type=int_range(1, MAX_STEPS), default=d["samples"],
+                   help=f"NUTS draws per chain of the wind field (default {d['samples']})")
+    g.add_argument("--site-workers", type=int_range(1, 64), default=1,
+                   help="processes smoothing the flight logs (default 1)")
+
+
+def _site_config(args: argparse.Namespace) -> Any:
+    """The :class:`~hgm.site_level.SiteFitConfig` of the options (None with --no-site)."""
+    if args.no_site:
+        return None
+    from hgm.site_level import SiteFitConfig
+
+    nx, ny = args.site_cells
+    return SiteFitConfig(nx=nx, ny=ny, chains=args.site_chains, warmup=args.site_warmup,
+                         samples=args.site_samples, seed=args.seed)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -55,7 +106,7 @@ def run(args: argparse.Namespace) -> int:
 
     # before any JAX computation: one host device per chain, so chains run in parallel
     # threads (measured faster than vectorised chains even on 2 cores)
-    numpyro.set_host_device_count(max(args.chains, os.cpu_count() or 1))
+    numpyro.set_host_device_count(max(args.chains, args.site_chains, os.cpu_count() or 1))
     from hgm.fit import FitConfig, fit_world_model
     from hgm.model_file import save_model
     from hgm.sim.demos import load_demos
@@ -68,11 +119,14 @@ def run(args: argparse.Namespace) -> int:
         if not args.quiet:
             sys.stderr.write(f"hgm fit: {msg}\n")
 
-    result = fit_world_model(ds, config=config, seed=args.seed, progress=say)
+    result = fit_world_model(ds, config=config, seed=args.seed, progress=say,
+                             site_config=_site_config(args), site_workers=args.site_workers)
     save_model(result, out)
     size = out.stat().st_size / 1e6
     info = result.info
+    site = (f", site level {info['seconds_site']:.1f} s" if result.site is not None
+            else ", no site level" if args.no_site else ", no site level (no flight logs)")
     print(f"wrote {out}: {info['n_missions']} demonstrations, {info['seconds_total']:.1f} s "
-          f"(symbolize {info['seconds_symbolize']:.1f} s, NUTS {info['seconds_nuts']:.1f} s), "
-          f"{size:.1f} MB")
+          f"(symbolize {info['seconds_symbolize']:.1f} s, NUTS {info['seconds_nuts']:.1f} s)"
+          f"{site}, {size:.1f} MB")
     return 0
