@@ -10,7 +10,8 @@ has no site data: no site level. Only the logs are read, never the site's truth.
 from __future__ import annotations
 
 import json
-from dataclasses import asdict
+import time
+from dataclasses import asdict, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -57,8 +58,15 @@ def fit_site_from_demos(ds: xr.Dataset, config: SiteFitConfig, workers: int = 1
     if not logs:
         raise InputError("the demonstrations hold flight-log variables but no log with two "
                          "fixes or more: no site level to fit")
+    if workers <= 1:
+        return fit_site_level(logs, area, config)
+    t0 = time.perf_counter()
     smoothed = smooth_logs(logs, config, workers=workers)
-    return fit_site_level(logs, area, config, smoothed=smoothed)
+    site = fit_site_level(logs, area, config, smoothed=smoothed)
+    if site.diagnostics is None:
+        return site
+    return replace(site, diagnostics=site.diagnostics._replace(
+        smooth_seconds=time.perf_counter() - t0 - site.diagnostics.nuts_seconds))
 
 
 def config_json(config: SiteFitConfig) -> str:
