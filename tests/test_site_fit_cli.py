@@ -1,0 +1,208 @@
+"""The site level end to end: `hgm fit` stores it (arviz groups), `load_model` gives it back,
+`hgm evaluate --model --site` compares predicted and flown tour times; bad input exits 2."""
+
+from __future__ import annotations
+
+import json
+import warnings
+from dataclasses import asdict
+from functools import partial
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hgm.cli import main
+from hgm.sim.mission import random_mission, save_mission
+
+DEMOS = ["--missions", "6", "--targets", "8", "--uavs", "2", "--obstacles", "1",
+         "--workers", "1", "--quiet"]
+#: small NUTS budgets: the fixture's two fits cost about 30 s of compilation on 2 cores
+FIT = ["--samples", "8", "--chains", "1", "--warmup", "60", "--draws", "60", "--quiet",
+       "--site-cells", "6", "--site-chains", "2", "--site-warmup", "80", "--site-samples", "80"]
+#: flown / predicted tour time: measured 0.99-1.08 on these missions (the flight's take-off,
+#: landing and potential-field turns are not in the straight-leg prediction)
+TOUR_RTOL = 0.15
+
+
+def _az():  # noqa: ANN202
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FutureWarning)
+        import arviz as az
+    return az
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory) -> dict[str, Path]:
+    """A breezy site, 6 demonstrations flown in it (with logs), the model fitted by `hgm fit`,
+    the same demonstrations without their log variables and its model, a mission and plan."""
+    from hgm.sim.demos import LOG_VARIABLES, load_demos
+    from hgm.sim.demos.schema import write_dataset
+
+    d = tmp_path_factory.mktemp("sitefit")
+    f = {k: d / n for k, n in (("site", "site.nc"), ("demos", "demos.nc"), ("model", "model.nc"),
+                               ("nolog", "nolog.nc"), ("calm_model", "calm.nc"),
+                               ("mission", "mission.json"), ("plan", "plan.json"))}
+    assert main(["site", "make", "--kind", "breezy", "--seed", "1", "-o", str(f["site"])]) == 0
+    assert main(["demos", *DEMOS, "--site", str(f["site"]), "-o", str(f["demos"])]) == 0
+    assert main(["fit", str(f["demos"]), "-o", str(f["model"]), *FIT]) == 0
+    ds = load_demos(f["demos"])
+    write_dataset(ds.drop_vars(list(LOG_VARIABLES)), f["nolog"], dict(ds.attrs))
+    assert main(["fit", str(f["nolog"]), "-o", str(f["calm_model"]), *FIT]) == 0
+    save_mission(random_mission(101, n_targets=8, uavs=2), f["mission"])
+    f["plan"].write_text(json.dumps({"routes": [[0, 1, 2, 3], [4, 5, 6, 7]]}))
+    return f
+
+
+def test_model_file_has_the_site_groups_and_az_summary_works(files):
+    """The file has site_posterior (chain, draw) and site_operators; az.summary on the site
+    group gives r_hat and ESS of every field cell; the config and area are in its attrs."""
+    az = _az()
+    idata = az.from_netcdf(files["model"])
+    assert {"site_posterior", "site_operators"} <= set(idata.groups())
+    summ = az.summary(idata, group="site_posterior", kind="diagnostics", round_to="none")
+    assert sum(i.startswith("field[") for i in summ.index) == 6 * 6 * 2
+    assert {"lengthscale", "obs_sd", "mean_wind[x]"} <= set(summ.index)
+    assert np.all(np.isfinite(summ["r_hat"])) and np.all(summ["ess_bulk"] > 0)
+    post = idata.site_posterior
+    assert post["field"].dims[:2] == ("chain", "draw") and post.sizes["chain"] == 2
+    assert (post.attrs["area_width"], post.attrs["area_height"]) == (1000.0, 1000.0)
+    cfg = json.loads(post.attrs["site_fit_config"])
+    assert (cfg["nx"], cfg["ny"], cfg["chains"], cfg["warmup"], cfg["samples"]) == (6, 6, 2, 80, 80)
+    assert idata.site_operators["letter_concentration"].shape == (6, 6, 8, 7)
+
+
+def test_loaded_site_level_predicts_leg_times_near_the_truth(files):
+    """load_model(...).site predicts (S, n) leg times whose means lie within 5 % of the true
+    times through the site's wind (sim.leg_times) for the median leg (measured 2 %; the worst
+    of 20 legs 10 %, from 12 logs), and closer than still air on average."""
+    import hgm
+    from hgm.sim.leg_times import leg_times
+    from hgm.sim.site import load_site, wind_at
+
+    site = hgm.load_model(files["model"]).site
+    assert site is not None and site.diagnostics is not None
+    rng = np.random.default_rng(5)
+    p0, p1 = rng.uniform(100, 900, (20, 2)), rng.uniform(100, 900, (20, 2))
+    pred = site.leg_times(p0, p1)
+    assert pred.shape == (min(site.predictive, 2 * 80), 20) and np.all(pred > 0)
+    truth = leg_times(partial(wind_at, load_site(files["site"])), p0, p1, site.airspeed)
+    err = np.abs(pred.mean(0) / truth - 1)
+    still = np.abs(np.linalg.norm(p1 - p0, axis=1) / site.airspeed / truth - 1)
+    assert np.median(err) < 0.05 and err.mean() < still.mean()
+
+
+def test_demos_without_logs_give_no_site_level_and_the_same_other_groups(files):
+    """The same demonstrations without log variables: no site groups, `site` None, and every
+    other group equal (numbers and attrs, bar timings) to the model fitted with the site."""
+    import hgm
+    from hgm.arviz_io import read_netcdf
+
+    a, b = read_netcdf(files["model"]), read_netcdf(files["calm_model"])
+    assert hgm.load_model(files["calm_model"]).site is None
+    assert b.groups() == [g for g in a.groups() if not g.startswith("site_")]
+    for g in b.groups():
+        assert a[g].drop_attrs().identical(b[g].drop_attrs()), g
+        assert {k for k in a[g].attrs if a[g].attrs[k] != b[g].attrs.get(k)} <= {"info"}, g
+
+
+def _evaluate(files, capsys, *extra: str) -> dict:  # noqa: ANN001
+    assert main(["evaluate", str(files["mission"]), str(files["plan"]), *extra]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_evaluate_predicted_and_flown_tour_times(files, capsys):
+    """`hgm evaluate --model --site` adds the documented keys, p05 <= mean <= p95, completion
+    the max over UAVs, and flown tours within TOUR_RTOL of the predicted ones."""
+    out = _evaluate(files, capsys, "--model", str(files["model"]), "--site", str(files["site"]),
+                    "--seed", "2")
+    pr, fl = out["predicted"], out["flown"]
+    assert set(pr) == {"tour_times", "tour_times_p05", "tour_times_p95", "completion_time",
+                       "completion_time_p05", "completion_time_p95"}
+    lo, mid, hi = (np.array(pr[k]) for k in ("tour_times_p05", "tour_times", "tour_times_p95"))
+    assert lo.shape == (2,) and np.all(lo <= mid) and np.all(mid <= hi) and np.all(lo < hi)
+    assert pr["completion_time_p05"] <= pr["completion_time"] <= pr["completion_time_p95"]
+    assert pr["completion_time"] >= mid.max() - 1e-9
+    assert len(fl["tour_times"]) == 2 and fl["completion_time"] >= max(fl["tour_times"])
+    np.testing.assert_allclose(fl["tour_times"], mid, rtol=TOUR_RTOL)
+    assert out["total_distance"] == _evaluate(files, capsys)["total_distance"]
+
+
+def test_flown_tour_time_is_landing_minus_take_off(files):
+    """sim.flown: tour = landing - take-off (launch_interval apart), completion the last
+    landing (trajectory_metrics); an empty route's tour is 0."""
+    from hgm.sim.flown import flown_tours
+    from hgm.sim.mission import load_mission
+    from hgm.sim.motion import MotionConfig, fly, launch_times
+    from hgm.sim.site import load_site
+
+    m, site, cfg = load_mission(files["mission"]), load_site(files["site"]), MotionConfig()
+    routes = [[0, 1, 2, 3, 4, 5, 6, 7], []]
+    out = flown_tours(m, routes, site, seed=1, config=cfg)
+    flight = fly(m, routes, cfg, site=site, seed=1)
+    launch = launch_times(m, routes, cfg.launch_interval, cfg.launch_order)
+    assert out["tour_times"] == [pytest.approx(flight.done[0] - launch[0]), 0.0]
+    assert out["completion_time"] == pytest.approx(np.nanmax(flight.done))
+
+
+def _one_error(capsys) -> str:  # noqa: ANN001
+    cap = capsys.readouterr()
+    err = cap.err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("hgm: error:") and cap.out == "", (cap.out, err)
+    return err[0]
+
+
+@pytest.mark.parametrize("case, match", [
+    ("no_site_level", "has no site level (fit it from demonstrations made with hgm demos --site)"),
+    ("area", "reaches outside the area the site level was fitted on (1000 x 1000 m) by 200 m east"),
+    ("small_site", "reaches outside the site grid [0, 500] x [0, 500] m by 500 m east"),
+    ("missing_site", "not found"),
+])
+def test_evaluate_bad_input_exits_2_with_one_line(files, tmp_path, capsys, case, match):
+    """A model without a site level, a mission area beyond the fitted area, a site that does
+    not cover the mission, a missing site: exit 2, one line, nothing on stdout."""
+    mission, argv = files["mission"], []
+    if case == "no_site_level":
+        argv = ["--model", str(files["calm_model"])]
+    elif case == "area":
+        mission = tmp_path / "wide.json"
+        save_mission(random_mission(101, n_targets=8, uavs=2, area=(1200.0, 1000.0)), mission)
+        argv = ["--model", str(files["model"])]
+    elif case == "small_site":
+        small = tmp_path / "small.nc"
+        assert main(["site", "make", "--kind", "breezy", "--area", "500", "500", "-o", str(small)]) == 0
+        capsys.readouterr()
+        argv = ["--model", str(files["model"]), "--site", str(small)]
+    else:
+        argv = ["--site", str(tmp_path / "missing.nc")]
+    assert main(["evaluate", str(mission), str(files["plan"]), *argv]) == 2
+    assert match in _one_error(capsys)
+
+
+def test_damaged_site_groups_are_refused_on_load(files, tmp_path):
+    """A model file with site_posterior but no site_operators, or with a negative letter row,
+    is refused by load_model with a one-line InputError."""
+    import hgm
+    from hgm import arviz_io
+    from hgm.errors import InputError
+
+    groups = arviz_io.read_netcdf(files["model"])
+    partial_file, bad_rows = tmp_path / "partial.nc", tmp_path / "rows.nc"
+    arviz_io.write_netcdf(arviz_io.build({k: v for k, v in groups.items() if k != "site_operators"}),
+                          partial_file)
+    ops = groups["site_operators"].copy(deep=True)
+    ops["letter_concentration"][0, 0, 0, 0] = -1.0
+    arviz_io.write_netcdf(arviz_io.build({**groups, "site_operators": ops}), bad_rows)
+    for path, match in ((partial_file, "partial site level"), (bad_rows, "positive and finite")):
+        with pytest.raises(InputError, match=match) as info:
+            hgm.load_model(path)
+        assert "\n" not in str(info.value)
+
+
+def test_fit_help_shows_the_site_fit_config_defaults():
+    """The site options' defaults written out in hgm.cli.fit are SiteFitConfig's."""
+    from hgm.cli.fit import SITE_DEFAULTS
+    from hgm.site_level import SiteFitConfig
+
+    cfg = asdict(SiteFitConfig())
+    assert SITE_DEFAULTS == {k: cfg[k] for k in SITE_DEFAULTS}
