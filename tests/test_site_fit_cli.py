@@ -20,8 +20,9 @@ DEMOS = ["--missions", "6", "--targets", "8", "--uavs", "2", "--obstacles", "1",
 #: small NUTS budgets: the fixture's two fits cost about 30 s of compilation on 2 cores
 FIT = ["--samples", "8", "--chains", "1", "--warmup", "60", "--draws", "60", "--quiet",
        "--site-cells", "6", "--site-chains", "2", "--site-warmup", "80", "--site-samples", "80"]
-#: flown / predicted tour time: measured 0.99-1.08 on these missions (the flight's take-off,
-#: landing and potential-field turns are not in the straight-leg prediction)
+#: flown / predicted tour time: measured 1.00-1.11 (median 1.05) over 20 tours of 10 random
+#: 8-target missions with a model like the fixture's (the flight's take-off, landing and
+#: potential-field turns are not in the straight-leg prediction)
 TOUR_RTOL = 0.15
 
 
