@@ -261,6 +261,12 @@ def fit_world_model(ds: Any, symbolizer_config: SymbolizerConfig | None = None,
     config = config or FitConfig()
     sc = symbolizer_config or SymbolizerConfig()
     say = progress or (lambda _msg: None)
+    if site_config is not None:
+        from hgm.site_demos import demos_area
+        from hgm.sim.demos import has_flight_logs
+
+        if has_flight_logs(ds):
+            demos_area(ds)  # before any NUTS: one area for the site level, or a one-line error
     t0 = time.perf_counter()
     raw = extract(ds, sc)
     t1 = time.perf_counter()

@@ -207,3 +207,34 @@ def test_fit_help_shows_the_site_fit_config_defaults():
 
     cfg = asdict(SiteFitConfig())
     assert SITE_DEFAULTS == {k: cfg[k] for k in SITE_DEFAULTS}
+
+
+def test_planner_plans_the_same_with_and_without_the_site_level(files, tmp_path):
+    """`hgm plan` on the model with a site level writes the plan it writes on the model
+    without one (same levels): the planner does not read the site level."""
+    plans = []
+    for name in ("model", "calm_model"):
+        out = tmp_path / f"{name}.json"
+        assert main(["plan", str(files["mission"]), "--model", str(files[name]), "-o", str(out),
+                     "--proposals", "4", "--no-refine", "--allow-unseen"]) == 0
+        plan = json.loads(out.read_text())
+        plan.pop("timing_seconds")
+        plans.append(plan)
+    assert plans[0] == plans[1]
+
+
+def test_missions_of_different_areas_are_refused_for_the_site_level(files, tmp_path, capsys):
+    """`hgm fit` on logs whose missions have different areas: one line naming the first odd
+    mission, exit 2, no model file."""
+    from hgm.sim.demos import load_demos
+    from hgm.sim.demos.schema import write_dataset
+
+    ds = load_demos(files["demos"])
+    w = ds["area_w"].values.copy()
+    w[3] = 1100.0
+    odd = tmp_path / "odd.nc"
+    write_dataset(ds.assign(area_w=("mission", w)), odd, dict(ds.attrs))
+    out = tmp_path / "m.nc"
+    assert main(["fit", str(odd), "-o", str(out), *FIT]) == 2
+    assert "mission 0 has 1000 x 1000 m, mission 3 has 1100 x 1000 m" in _one_error(capsys)
+    assert not out.exists()
