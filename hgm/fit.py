@@ -262,8 +262,8 @@ def fit_world_model(ds: Any, symbolizer_config: SymbolizerConfig | None = None,
     sc = symbolizer_config or SymbolizerConfig()
     say = progress or (lambda _msg: None)
     if site_config is not None:
-        from hgm.site_demos import demos_area
         from hgm.sim.demos import has_flight_logs
+        from hgm.site_demos import demos_area
 
         if has_flight_logs(ds):
             demos_area(ds)  # before any NUTS: one area for the site level, or a one-line error
