@@ -29,7 +29,12 @@ def tour_times(mission: Mission, routes: Sequence[Sequence[int]], flight: Flight
     out: list[float | None] = []
     for q, route in enumerate(routes):
         done = float(flight.done[q])
-        out.append(0.0 if len(route) == 0 else done - float(launch[q]) if np.isfinite(done) else None)
+        if len(route) == 0:
+            out.append(0.0)
+        elif np.isfinite(done):
+            out.append(done - float(launch[q]))
+        else:
+            out.append(None)
     return out
 
 
