@@ -238,3 +238,17 @@ def test_missions_of_different_areas_are_refused_for_the_site_level(files, tmp_p
     assert main(["fit", str(odd), "-o", str(out), *FIT]) == 2
     assert "mission 0 has 1000 x 1000 m, mission 3 has 1100 x 1000 m" in _one_error(capsys)
     assert not out.exists()
+
+
+def test_loaded_site_level_is_the_stored_field_and_deterministic(files):
+    """load_model(...).site holds the file's field draws bit for bit (cells row-major over
+    (y, x)), and two loads predict identical leg times (the predictive draws are seeded)."""
+    import hgm
+    from hgm.arviz_io import read_netcdf
+
+    fld = read_netcdf(files["model"]).site_posterior["field"].values
+    a, b = hgm.load_model(files["model"]).site, hgm.load_model(files["model"]).site
+    assert a is not None and b is not None
+    np.testing.assert_array_equal(a.field, fld.reshape(fld.shape[0], fld.shape[1], -1, 2))
+    p0, p1 = np.array([[100.0, 100.0], [900.0, 500.0]]), np.array([[800.0, 900.0], [50.0, 500.0]])
+    np.testing.assert_array_equal(a.leg_times(p0, p1), b.leg_times(p0, p1))
