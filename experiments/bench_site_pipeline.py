@@ -1,0 +1,223 @@
+"""The site level on the real pipeline: predicted against flown tour times in a site.
+
+    python experiments/bench_site_pipeline.py [--kinds breezy valley] [--sizes 10 30 100]
+        [--targets 50] [--uavs 5] [--missions 10] [--workers 1] [--quick]
+
+For each site kind (``make_site(kind, seed)``): ``max(--sizes)`` demonstrations in the
+site (GA-RF blind, flight logs at the default GNSS 3 m / 1 Hz, :func:`generate_demos`);
+every log smoothed once (:func:`smooth_wind`, per-log time measured); for each size n the
+first n demonstrations' logs fit the pooled site level (:func:`fit_site_level`) and the
+free rows (:func:`free_rows`). Held-out missions (another seed, so none is in the
+demonstrations) are planned by GA-RF and flown in the true site
+(:func:`fly` with ``site=``); a UAV's flown tour time is landing - take-off. Printed per
+size: median |predictive mean - flown| / flown over all held-out tours and the share of
+flown tours inside the 90 % predictive interval (5-95 %) for the pooled level, the free
+rows and still air (error only: a point prediction), the wind RMSE along the flown paths
+of the smoothed log winds against the truth (``wind_at`` at the smoothed interval
+midpoints, evaluation only) and of the pooled posterior mean field at the held-out flights'
+positions, the fit time (smoothing of those logs + NUTS) and NUTS r_hat / bulk ESS /
+divergences. A learning-curve plot goes beside the result page
+(``bench_site_pipeline.png``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from _results import Recorder, add_args, fenced, finish
+
+from hgm.fileio import atomic_path
+from hgm.flight_log import FlightLog
+from hgm.sim.demos import DemoConfig, generate_demos, iter_flight_logs, load_demos
+from hgm.sim.demos.flight_log import DemoSite
+from hgm.sim.demos.generate import make_mission, mission_streams
+from hgm.sim.expert.garf import GARFConfig, solve
+from hgm.sim.motion import MotionConfig, fly, launch_times
+from hgm.sim.site import Site, make_site, save_site, wind_at
+from hgm.site_level import SiteFitConfig, StillAir, fit_site_level, free_rows
+from hgm.wind_smoother import smooth_wind
+
+#: Offset of the held-out missions' seed from the demonstrations' seed.
+HELD_OUT_SEED = 10_000
+#: Columns of the table (predictor error / coverage, RMSEs, times, NUTS).
+HEAD = (f"{'kind':>6} {'demos':>5} {'logs':>5} {'pool err':>8} {'cov90':>5} {'free err':>8} "
+        f"{'cov90':>5} {'still err':>9} {'log rmse':>8} {'map rmse':>8} {'smooth s':>8} "
+        f"{'nuts s':>7} {'r_hat':>6} {'ess':>6} {'div':>4}")
+
+
+def held_out(config: DemoConfig, site: Site, n: int) -> list[dict[str, Any]]:
+    """``n`` missions of ``config`` (its seed: not the demonstrations'), GA-RF plans flown
+    in ``site``: mission, routes, flown tour times (Q,) and the flown positions."""
+    out = []
+    for i in range(n):
+        mission = make_mission(config, i)
+        streams = mission_streams(config.seed, i)
+        routes = solve(mission, config.garf, seed=streams.garf).routes
+        flight = fly(mission, routes, config.motion, site=site, seed=streams.gust)
+        if not flight.completed:
+            raise RuntimeError(f"held-out mission {i}: the flight did not complete")
+        launch = launch_times(mission, routes, config.motion.launch_interval,
+                              config.motion.launch_order)
+        out.append({"mission": mission, "routes": routes, "flown": flight.done - launch,
+                    "pos": flight.pos[flight.leg >= 0]})
+    return out
+
+
+def score(model: Any, tests: list[dict[str, Any]]) -> tuple[float, float]:
+    """(median |mean prediction / flown - 1|, share of flown tours in the 90 % interval)."""
+    errs, cover = [], []
+    for t in tests:
+        pred = model.tour_times(t["mission"].depot, t["mission"].targets, t["routes"])
+        errs.append(np.abs(pred.mean(axis=0) / t["flown"] - 1))
+        lo, hi = np.percentile(pred, [5, 95], axis=0)
+        cover.append((t["flown"] >= lo) & (t["flown"] <= hi))
+    return float(np.median(np.concatenate(errs))), float(np.mean(np.concatenate(cover)))
+
+
+def map_rmse(level: Any, site: Site, tests: list[dict[str, Any]]) -> float:
+    """RMSE (m/s) of the posterior mean cell field, bilinear, at the held-out flights'
+    positions against the true wind there."""
+    mean = level.field.mean(axis=(0, 1))  # (C, 2)
+    pos = np.concatenate([t["pos"] for t in tests])
+    cells, weights = level.grid.bilinear(pos)
+    est = np.einsum("nk,nkd->nd", weights, mean[cells])
+    return float(np.sqrt(np.mean(np.sum((est - wind_at(site, pos)) ** 2, axis=1))))
+
+
+def train_logs(config: DemoConfig, path: Path, workers: int) -> list[list[FlightLog]]:
+    """The demonstrations of ``config`` generated into ``path``; their logs per mission."""
+    def progress(done: int, total: int) -> None:
+        if done % 10 == 0 or done == total:
+            print(f"  demonstrations {done}/{total}", file=sys.stderr, flush=True)
+
+    generate_demos(path, config, workers=workers, force=True, callback=progress)
+    per: list[list[FlightLog]] = [[] for _ in range(config.missions)]
+    for a in iter_flight_logs(load_demos(path)):
+        per[a.mission].append(FlightLog(a.t, a.gnss, a.air, a.gnss_sigma, a.airspeed))
+    return per
+
+
+def run_kind(kind: str, args: argparse.Namespace, fit: SiteFitConfig, garf: GARFConfig,
+             work: Path) -> list[dict[str, Any]]:
+    """Every size of the learning curve for one site kind; prints a row per size."""
+    site = make_site(kind, args.seed)
+    save_site(site, work / f"{kind}.nc")
+    base = dict(targets=args.targets, uavs=args.uavs, garf=garf, motion=MotionConfig(),
+                site=DemoSite.load(work / f"{kind}.nc"))
+    t0 = time.perf_counter()
+    per = train_logs(DemoConfig(missions=max(args.sizes), seed=args.seed, **base),
+                     work / f"{kind}-demos.nc", args.workers)
+    t_demos = time.perf_counter() - t0
+    tests = held_out(DemoConfig(missions=args.missions, seed=args.seed + HELD_OUT_SEED, **base),
+                     site, args.missions)
+    print(f"{kind}: {max(args.sizes)} demonstrations in {t_demos:.0f} s; held-out "
+          f"{args.missions} missions x {args.uavs} tours flown", flush=True)
+    smoothed, seconds = [], []
+    for logs in per:
+        for lg in logs:
+            t1 = time.perf_counter()
+            smoothed.append(smooth_wind(lg, fit.smoother))
+            seconds.append(time.perf_counter() - t1)
+    area = (float(tests[0]["mission"].area[0]), float(tests[0]["mission"].area[1]))
+    still = score(StillAir(float(tests[0]["mission"].v_max)), tests)
+    rows = []
+    for n in args.sizes:
+        k = sum(len(p) for p in per[:n])
+        logs = [lg for p in per[:n] for lg in p]
+        level = fit_site_level(logs, area, fit, smoothed=smoothed[:k])
+        free = free_rows(logs, area, fit, smoothed=smoothed[:k])
+        d = level.diagnostics
+        assert d is not None
+        sw = smoothed[:k]
+        mids = np.concatenate([s.midpoint for s in sw])
+        err = np.concatenate([s.wind for s in sw]) - wind_at(site, mids)
+        row = {"kind": kind, "demos": n, "logs": k, "pooled": score(level, tests),
+               "free": score(free, tests), "still": still[0],
+               "log_rmse": float(np.sqrt(np.mean(np.sum(err**2, axis=1)))),
+               "map_rmse": map_rmse(level, site, tests), "smooth_s": float(np.sum(seconds[:k])),
+               "nuts_s": d.nuts_seconds, "r_hat": d.r_hat_max, "ess": d.ess_bulk_min,
+               "div": d.divergences}
+        rows.append(row)
+        print(line(row), flush=True)
+    return rows
+
+
+def line(r: dict[str, Any]) -> str:
+    """One table row."""
+    return (f"{r['kind']:>6} {r['demos']:>5} {r['logs']:>5} {r['pooled'][0]:>8.4f} "
+            f"{r['pooled'][1]:>5.2f} {r['free'][0]:>8.4f} {r['free'][1]:>5.2f} {r['still']:>9.4f} "
+            f"{r['log_rmse']:>8.2f} {r['map_rmse']:>8.2f} {r['smooth_s']:>8.1f} {r['nuts_s']:>7.1f} "
+            f"{r['r_hat']:>6.3f} {r['ess']:>6.0f} {r['div']:>4}")
+
+
+def plot(rows: list[dict[str, Any]], path: Path) -> None:
+    """Learning curves: tour-time error and 90 % coverage against demonstrations."""
+    import matplotlib.pyplot as plt
+
+    fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(10, 4))
+    for kind, style in zip(dict.fromkeys(r["kind"] for r in rows), ("-", "--"), strict=False):
+        rs = [r for r in rows if r["kind"] == kind]
+        n = [r["demos"] for r in rs]
+        ax0.plot(n, [100 * r["pooled"][0] for r in rs], "o" + style, c="C0", label=f"pooled {kind}")
+        ax0.plot(n, [100 * r["free"][0] for r in rs], "s" + style, c="C1", label=f"free rows {kind}")
+        ax0.plot(n, [100 * r["still"] for r in rs], style, c="C2", label=f"still air {kind}")
+        ax1.plot(n, [100 * r["pooled"][1] for r in rs], "o" + style, c="C0", label=f"pooled {kind}")
+        ax1.plot(n, [100 * r["free"][1] for r in rs], "s" + style, c="C1", label=f"free rows {kind}")
+    ax0.axhline(2, c="k", lw=0.8, ls=":")
+    ax1.axhspan(85, 95, color="0.9")
+    for ax, lab in ((ax0, "median tour-time error (%)"), (ax1, "90 % interval coverage (%)")):
+        ax.set_xscale("log")
+        ax.set_xlabel("demonstrations")
+        ax.set_ylabel(lab)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    with atomic_path(path, suffix=".png") as tmp:
+        fig.savefig(tmp, dpi=90, format="png")
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--kinds", nargs="+", default=["breezy", "valley"], choices=["breezy", "valley"])
+    p.add_argument("--sizes", type=int, nargs="+", default=[10, 30, 100])
+    p.add_argument("--targets", type=int, default=50)
+    p.add_argument("--uavs", type=int, default=5)
+    p.add_argument("--missions", type=int, default=10, help="held-out missions per kind")
+    p.add_argument("--workers", type=int, default=1, help="processes of the demos run")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--quick", action="store_true", help="a tiny run (smoke test)")
+    add_args(p)
+    args = p.parse_args(argv)
+    fit = SiteFitConfig(chains=4, warmup=500, samples=500, seed=args.seed)
+    garf = GARFConfig.demo_default()
+    if args.quick:
+        args.sizes, args.targets, args.uavs, args.missions = [2], 8, 2, 1
+        fit = SiteFitConfig(nx=4, ny=4, basis=3, chains=2, warmup=50, samples=50, predictive=50,
+                            seed=args.seed)
+        garf = GARFConfig(generations=5, population=8, offspring=8)
+    args.sizes = sorted(set(args.sizes))
+    with Recorder() as rec, tempfile.TemporaryDirectory() as tmp:
+        print(f"N = {args.targets}, Q = {args.uavs}; fit {fit.nx} x {fit.ny} cells, {fit.chains} "
+              f"chains x {fit.warmup} warmup + {fit.samples} draws; errors are fractions of the "
+              f"flown tour; rmse in m/s; times in s (shared machine)")
+        rows = []
+        for kind in args.kinds:
+            rows += run_kind(kind, args, fit, garf, Path(tmp))
+        print(HEAD)
+        for r in rows:
+            print(line(r))
+    out = finish(args, __file__, "Site level on the real pipeline: predicted vs flown tour times",
+                 fenced(rec.text) + "\n![learning curve](bench_site_pipeline.png)\n", argv)
+    if out is not None:
+        plot(rows, out.parent / "bench_site_pipeline.png")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
