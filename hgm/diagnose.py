@@ -142,12 +142,29 @@ def output_names() -> list[str]:
     from hgm.fit import LEVELS
 
     return ["diagnostics.csv", "summary.json", "trace.png", "posterior.png",
-            *(f"operator_{lvl}.png" for lvl in LEVELS)]
+            *(f"operator_{lvl}.png" for lvl in LEVELS), "site_wind.png"]
+
+
+def site_section(level: Any, out: Path, truth_path: str | Path | None = None) -> dict[str, Any]:
+    """Write ``site_wind.png`` of the site level (the truth of ``truth_path`` beside it,
+    for display only) and return the ``site`` section of ``summary.json``."""
+    from hgm.site_diagnose import save_wind_map, site_summary
+
+    truth = None
+    if truth_path is not None:
+        from hgm.sim.site import load_site
+
+        truth = load_site(truth_path)
+    save_wind_map(level, out / "site_wind.png", truth)
+    return site_summary(level)
 
 
 def diagnose(model_path: str | Path, out_dir: str | Path, seed: int = 0,
-             heldout_config: FitConfig | None = None) -> dict[str, Any]:
-    """Write the diagnostics of ``model_path`` into the directory ``out_dir``; return a summary."""
+             heldout_config: FitConfig | None = None,
+             site_truth: str | Path | None = None) -> dict[str, Any]:
+    """Write the diagnostics of ``model_path`` into the directory ``out_dir``; return a
+    summary. A model with a site level also gets ``site_wind.png`` and a ``site``
+    section (:func:`site_section`; ``site_truth`` a site file drawn beside the map)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -198,6 +215,12 @@ def diagnose(model_path: str | Path, out_dir: str | Path, seed: int = 0,
         "held_out": {k: v.to_json() for k, v in scores.items()},
         "dictionaries": top_words(idata, wm),
     }
+    level = getattr(wm, "site", None)
+    if level is not None:
+        summary["site"] = site_section(level, out, site_truth)
+    elif site_truth is not None:
+        raise InputError(f"--site: model file {model_path} has no site level (fit it from "
+                         f"demonstrations with flight logs)")
     write_json_atomic(out / "summary.json", summary)
     summary["table"] = table
     return summary
@@ -220,7 +243,21 @@ def format_summary(summary: dict[str, Any]) -> str:
     for name, d in summary["dictionaries"].items():
         words = "; ".join(f"{w['frequency']:.1%} {w['symbols']}" for w in d["top"][:3])
         lines.append(f"  {name:8s} {d['n_distinct']:6d} distinct of {d['n_total']:7d}: {words}")
+    if "site" in summary:
+        lines.append(format_site(summary["site"]))
     return "\n".join(lines)
+
+
+def format_site(site: dict[str, Any]) -> str:
+    """One line of the site section: the map's ranges and the latent field's convergence."""
+    text = (f"site level ({site['kind']}, {site['cells'][0]} x {site['cells'][1]} cells): mean "
+            f"wind {site['mean_speed_min']:.1f}-{site['mean_speed_max']:.1f} m/s, sd up to "
+            f"{site['sd_max']:.2f} m/s")
+    c = site["convergence"]
+    if c is not None:
+        text += (f"; r_hat max {c['r_hat_max']:.4f}, bulk ESS min {c['ess_bulk_min']:.0f}, "
+                 f"divergences {c['divergences']}")
+    return text
 
 
 def summary_json(summary: dict[str, Any]) -> str:

@@ -20,6 +20,9 @@ def add_parser(sub: Any) -> None:
     p.add_argument("model", help="model file written by hgm fit")
     p.add_argument("-o", "--output", required=True, help="output directory (created)")
     p.add_argument("--force", action="store_true", help="write into an existing directory")
+    p.add_argument("--site", metavar="SITE.nc", default=None,
+                   help="a site file whose true wind is drawn beside the learned wind map "
+                        "(site_wind.png; display only; the model needs a site level)")
     add_seed(p)
     p.set_defaults(run=run)
 
@@ -35,10 +38,20 @@ def run(args: argparse.Namespace) -> int:
     names = output_names()
     check_output_dir(out, names, force=True)  # with --force: no output name is a directory
     check_distinct({"model": args.model}, [out / name for name in names])
-    load_model(args.model)  # validate the whole model before creating anything
+    model = load_model(args.model)  # validate the whole model before creating anything
+    if args.site is not None:
+        from hgm.errors import InputError
+        from hgm.sim.site import load_site
+
+        if getattr(model, "site", None) is None:
+            raise InputError(f"--site: model file {args.model} has no site level (fit it from "
+                             f"demonstrations with flight logs)")
+        load_site(args.site)  # a bad site file is refused before anything is written
     # built beside DIR and swapped in whole: DIR never mixes two models' outputs
     with new_output_dir(out, owned=[*names, "operator_*.png"]) as stage:
-        summary = diagnose(args.model, stage, seed=args.seed)
+        summary = diagnose(args.model, stage, seed=args.seed, site_truth=args.site)
     print(format_summary(summary))
-    print(f"wrote {out}/diagnostics.csv, summary.json, trace.png, posterior.png, operator_*.png")
+    site = ", site_wind.png" if "site" in summary else ""
+    print(f"wrote {out}/diagnostics.csv, summary.json, trace.png, posterior.png, "
+          f"operator_*.png{site}")
     return 0
