@@ -32,6 +32,7 @@ SMOKE: dict[str, tuple[list[str], str]] = {
     "bench_motion.py": (["--quick"], "bench_motion"),
     "bench_online_ablation.py": (["--quick", "--model", "{model}"], "bench_online_ablation"),
     "bench_planner.py": (["--quick", "--model", "{model}"], "bench_planner"),
+    "bench_site_pipeline.py": (["--quick"], "bench_site_pipeline"),
     "fig_completion_distance.py": (["--quick", "--model", "{model}", "--demos", "{demos}",
                                     "--workdir", "{tmp}"], "fig_completion_distance"),
     "fig_ekf_obstacles.py": (["--quick", "-o", "{tmp}/fig.png"], "fig_ekf_obstacles"),
