@@ -138,3 +138,37 @@ def test_site_option_on_a_model_without_a_site_level(aif_model_file: Path, tmp_p
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and "no site level" in err[0], err
     assert not (tmp_path / "out").exists()
+
+
+class _WithSite:
+    """A loaded world model seen with a site level (until WorldModel.site lands)."""
+
+    def __init__(self, wm: object, site: object) -> None:
+        self._wm, self.site = wm, site
+
+    def __getattr__(self, name: str) -> object:
+        return getattr(self._wm, name)
+
+
+def test_diagnose_writes_the_site_map_when_the_model_has_a_site_level(
+        aif_model_file: Path, small_level, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,  # noqa: ANN001
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """``hgm diagnose MODEL -o DIR --site SITE.nc`` on a model with a site level writes
+    site_wind.png (three panels: the truth beside the map) and a ``site`` section."""
+    import hgm.model_file
+    from hgm.sim.site import save_site
+
+    level, _ = small_level
+    real = hgm.model_file.model_from_idata
+    monkeypatch.setattr(hgm.model_file, "model_from_idata",
+                        lambda idata, source="model": _WithSite(real(idata, source), level))
+    save_site(make_site("breezy", 0), tmp_path / "site.nc")
+    code = main(["diagnose", str(aif_model_file), "-o", str(tmp_path / "out"),
+                 "--site", str(tmp_path / "site.nc")])
+    assert code == 0, capsys.readouterr().err
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["site"] == json.loads(json.dumps(site_summary(level)))
+    save_wind_map(level, tmp_path / "two.png")
+    w3, _ = _png_size(tmp_path / "out" / "site_wind.png")
+    assert w3 == pytest.approx(1.5 * _png_size(tmp_path / "two.png")[0], rel=0.02)
+    assert "site level (posterior, 5 x 4 cells)" in capsys.readouterr().out
