@@ -38,17 +38,19 @@ from hgm.sim.demos import DemoConfig, generate_demos, iter_flight_logs, load_dem
 from hgm.sim.demos.flight_log import DemoSite
 from hgm.sim.demos.generate import make_mission, mission_streams
 from hgm.sim.expert.garf import GARFConfig, solve
+from hgm.sim.leg_times import leg_times
 from hgm.sim.motion import MotionConfig, fly, launch_times
 from hgm.sim.site import Site, make_site, save_site, wind_at
+from hgm.site_grid import sum_by_route, tour_legs
 from hgm.site_level import SiteFitConfig, StillAir, fit_site_level, free_rows
 from hgm.wind_smoother import smooth_wind
 
 #: Offset of the held-out missions' seed from the demonstrations' seed.
 HELD_OUT_SEED = 10_000
 #: Columns of the table (predictor error / coverage, RMSEs, times, NUTS).
-HEAD = (f"{'kind':>6} {'demos':>5} {'logs':>5} {'pool err':>8} {'cov90':>5} {'free err':>8} "
-        f"{'cov90':>5} {'still err':>9} {'log rmse':>8} {'map rmse':>8} {'smooth s':>8} "
-        f"{'nuts s':>7} {'r_hat':>6} {'ess':>6} {'div':>4}")
+HEAD = (f"{'kind':>6} {'demos':>5} {'logs':>5} {'pool err':>8} {'cov90':>5} {'bias':>7} "
+        f"{'free err':>8} {'cov90':>5} {'still err':>9} {'true err':>8} {'log rmse':>8} "
+        f"{'map rmse':>8} {'smooth s':>8} {'nuts s':>7} {'r_hat':>6} {'ess':>6} {'div':>4}")
 
 
 def held_out(config: DemoConfig, site: Site, n: int) -> list[dict[str, Any]]:
@@ -69,15 +71,31 @@ def held_out(config: DemoConfig, site: Site, n: int) -> list[dict[str, Any]]:
     return out
 
 
-def score(model: Any, tests: list[dict[str, Any]]) -> tuple[float, float]:
-    """(median |mean prediction / flown - 1|, share of flown tours in the 90 % interval)."""
-    errs, cover = [], []
+class TrueStraight:
+    """The floor of any straight-leg predictor (evaluation only): straight legs through
+    the site's true mean wind (:func:`hgm.sim.leg_times.leg_times`), one sample."""
+
+    def __init__(self, site: Site, airspeed: float) -> None:
+        self.site, self.airspeed = site, airspeed
+
+    def tour_times(self, depot: np.ndarray, targets: np.ndarray, routes: list[list[int]]
+                   ) -> np.ndarray:
+        p0, p1, owner = tour_legs(depot, targets, routes)
+        legs = leg_times(lambda p: wind_at(self.site, p), p0, p1, self.airspeed)
+        return sum_by_route(legs[None], owner, len(routes))
+
+
+def score(model: Any, tests: list[dict[str, Any]]) -> tuple[float, float, float]:
+    """(median |mean prediction / flown - 1|, share of flown tours in the 90 % interval,
+    median signed mean prediction / flown - 1: the bias)."""
+    rel, cover = [], []
     for t in tests:
         pred = model.tour_times(t["mission"].depot, t["mission"].targets, t["routes"])
-        errs.append(np.abs(pred.mean(axis=0) / t["flown"] - 1))
+        rel.append(pred.mean(axis=0) / t["flown"] - 1)
         lo, hi = np.percentile(pred, [5, 95], axis=0)
         cover.append((t["flown"] >= lo) & (t["flown"] <= hi))
-    return float(np.median(np.concatenate(errs))), float(np.mean(np.concatenate(cover)))
+    r = np.concatenate(rel)
+    return float(np.median(np.abs(r))), float(np.mean(np.concatenate(cover))), float(np.median(r))
 
 
 def map_rmse(level: Any, site: Site, tests: list[dict[str, Any]]) -> float:
@@ -125,7 +143,13 @@ def run_kind(kind: str, args: argparse.Namespace, fit: SiteFitConfig, garf: GARF
             smoothed.append(smooth_wind(lg, fit.smoother))
             seconds.append(time.perf_counter() - t1)
     area = (float(tests[0]["mission"].area[0]), float(tests[0]["mission"].area[1]))
-    still = score(StillAir(float(tests[0]["mission"].v_max)), tests)
+    v = float(tests[0]["mission"].v_max)
+    still, truth = score(StillAir(v), tests), score(TrueStraight(site, v), tests)
+    print(f"{kind}: straight legs through the true wind: error {truth[0]:.4f}, bias "
+          f"{truth[2]:+.4f} (the floor of a straight-leg prediction); still air: error "
+          f"{still[0]:.4f}, bias {still[2]:+.4f}; gust sd {site.gust_sd:g} m/s per component "
+          f"(an exact estimate of wind + gust is {np.sqrt(2) * site.gust_sd:.2f} m/s from the "
+          f"mean field the log rmse compares with)", flush=True)
     rows = []
     for n in args.sizes:
         k = sum(len(p) for p in per[:n])
@@ -138,7 +162,7 @@ def run_kind(kind: str, args: argparse.Namespace, fit: SiteFitConfig, garf: GARF
         mids = np.concatenate([s.midpoint for s in sw])
         err = np.concatenate([s.wind for s in sw]) - wind_at(site, mids)
         row = {"kind": kind, "demos": n, "logs": k, "pooled": score(level, tests),
-               "free": score(free, tests), "still": still[0],
+               "free": score(free, tests), "still": still[0], "truth": truth[0],
                "log_rmse": float(np.sqrt(np.mean(np.sum(err**2, axis=1)))),
                "map_rmse": map_rmse(level, site, tests), "smooth_s": float(np.sum(seconds[:k])),
                "nuts_s": d.nuts_seconds, "r_hat": d.r_hat_max, "ess": d.ess_bulk_min,
@@ -151,9 +175,10 @@ def run_kind(kind: str, args: argparse.Namespace, fit: SiteFitConfig, garf: GARF
 def line(r: dict[str, Any]) -> str:
     """One table row."""
     return (f"{r['kind']:>6} {r['demos']:>5} {r['logs']:>5} {r['pooled'][0]:>8.4f} "
-            f"{r['pooled'][1]:>5.2f} {r['free'][0]:>8.4f} {r['free'][1]:>5.2f} {r['still']:>9.4f} "
-            f"{r['log_rmse']:>8.2f} {r['map_rmse']:>8.2f} {r['smooth_s']:>8.1f} {r['nuts_s']:>7.1f} "
-            f"{r['r_hat']:>6.3f} {r['ess']:>6.0f} {r['div']:>4}")
+            f"{r['pooled'][1]:>5.2f} {r['pooled'][2]:>+7.4f} {r['free'][0]:>8.4f} "
+            f"{r['free'][1]:>5.2f} {r['still']:>9.4f} {r['truth']:>8.4f} {r['log_rmse']:>8.2f} "
+            f"{r['map_rmse']:>8.2f} {r['smooth_s']:>8.1f} {r['nuts_s']:>7.1f} {r['r_hat']:>6.3f} "
+            f"{r['ess']:>6.0f} {r['div']:>4}")
 
 
 def plot(rows: list[dict[str, Any]], path: Path) -> None:
@@ -167,6 +192,7 @@ def plot(rows: list[dict[str, Any]], path: Path) -> None:
         ax0.plot(n, [100 * r["pooled"][0] for r in rs], "o" + style, c="C0", label=f"pooled {kind}")
         ax0.plot(n, [100 * r["free"][0] for r in rs], "s" + style, c="C1", label=f"free rows {kind}")
         ax0.plot(n, [100 * r["still"] for r in rs], style, c="C2", label=f"still air {kind}")
+        ax0.plot(n, [100 * r["truth"] for r in rs], style, c="C3", label=f"true wind, straight {kind}")
         ax1.plot(n, [100 * r["pooled"][1] for r in rs], "o" + style, c="C0", label=f"pooled {kind}")
         ax1.plot(n, [100 * r["free"][1] for r in rs], "s" + style, c="C1", label=f"free rows {kind}")
     ax0.axhline(2, c="k", lw=0.8, ls=":")
