@@ -1,7 +1,7 @@
 """The site level on the real pipeline: predicted against flown tour times in a site.
 
     python experiments/bench_site_pipeline.py [--kinds breezy valley] [--sizes 10 30 100]
-        [--targets 50] [--uavs 5] [--missions 10] [--workers 1] [--quick]
+        [--targets 50] [--uavs 5] [--missions 8] [--workers 1] [--quick]
 
 For each site kind (``make_site(kind, seed)``): ``max(--sizes)`` demonstrations in the
 site (GA-RF blind, flight logs at the default GNSS 3 m / 1 Hz, :func:`generate_demos`);
@@ -12,10 +12,12 @@ demonstrations) are planned by GA-RF and flown in the true site
 (:func:`fly` with ``site=``); a UAV's flown tour time is landing - take-off. Printed per
 size: median |predictive mean - flown| / flown over all held-out tours and the share of
 flown tours inside the 90 % predictive interval (5-95 %) for the pooled level, the free
-rows and still air (error only: a point prediction), the wind RMSE along the flown paths
-of the smoothed log winds against the truth (``wind_at`` at the smoothed interval
-midpoints, evaluation only) and of the pooled posterior mean field at the held-out flights'
-positions, the fit time (smoothing of those logs + NUTS) and NUTS r_hat / bulk ESS /
+rows and still air (error only: a point prediction), the pooled level's median 90 %
+interval width and bias (median signed relative error), the same error for straight legs
+through the true wind (the floor of any straight-leg prediction), the wind RMSE along
+the flown paths of the smoothed log winds against the truth (``wind_at`` at the smoothed
+interval midpoints, evaluation only) and of the pooled posterior mean field at the
+held-out flights' positions, the fit time (smoothing of those logs + NUTS) and NUTS r_hat / bulk ESS /
 divergences. A learning-curve plot goes beside the result page
 (``bench_site_pipeline.png``).
 """
@@ -48,7 +50,7 @@ from hgm.wind_smoother import smooth_wind
 #: Offset of the held-out missions' seed from the demonstrations' seed.
 HELD_OUT_SEED = 10_000
 #: Columns of the table (predictor error / coverage, RMSEs, times, NUTS).
-HEAD = (f"{'kind':>6} {'demos':>5} {'logs':>5} {'pool err':>8} {'cov90':>5} {'bias':>7} "
+HEAD = (f"{'kind':>6} {'demos':>5} {'logs':>5} {'pool err':>8} {'cov90':>5} {'width':>6} {'bias':>7} "
         f"{'free err':>8} {'cov90':>5} {'still err':>9} {'true err':>8} {'log rmse':>8} "
         f"{'map rmse':>8} {'smooth s':>8} {'nuts s':>7} {'r_hat':>6} {'ess':>6} {'div':>4}")
 
@@ -85,17 +87,19 @@ class TrueStraight:
         return sum_by_route(legs[None], owner, len(routes))
 
 
-def score(model: Any, tests: list[dict[str, Any]]) -> tuple[float, float, float]:
+def score(model: Any, tests: list[dict[str, Any]]) -> tuple[float, float, float, float]:
     """(median |mean prediction / flown - 1|, share of flown tours in the 90 % interval,
-    median signed mean prediction / flown - 1: the bias)."""
-    rel, cover = [], []
+    median signed mean prediction / flown - 1: the bias, median interval width / flown)."""
+    rel, cover, width = [], [], []
     for t in tests:
         pred = model.tour_times(t["mission"].depot, t["mission"].targets, t["routes"])
         rel.append(pred.mean(axis=0) / t["flown"] - 1)
         lo, hi = np.percentile(pred, [5, 95], axis=0)
         cover.append((t["flown"] >= lo) & (t["flown"] <= hi))
+        width.append((hi - lo) / t["flown"])
     r = np.concatenate(rel)
-    return float(np.median(np.abs(r))), float(np.mean(np.concatenate(cover))), float(np.median(r))
+    return (float(np.median(np.abs(r))), float(np.mean(np.concatenate(cover))),
+            float(np.median(r)), float(np.median(np.concatenate(width))))
 
 
 def map_rmse(level: Any, site: Site, tests: list[dict[str, Any]]) -> float:
@@ -175,7 +179,7 @@ def run_kind(kind: str, args: argparse.Namespace, fit: SiteFitConfig, garf: GARF
 def line(r: dict[str, Any]) -> str:
     """One table row."""
     return (f"{r['kind']:>6} {r['demos']:>5} {r['logs']:>5} {r['pooled'][0]:>8.4f} "
-            f"{r['pooled'][1]:>5.2f} {r['pooled'][2]:>+7.4f} {r['free'][0]:>8.4f} "
+            f"{r['pooled'][1]:>5.2f} {r['pooled'][3]:>6.4f} {r['pooled'][2]:>+7.4f} {r['free'][0]:>8.4f} "
             f"{r['free'][1]:>5.2f} {r['still']:>9.4f} {r['truth']:>8.4f} {r['log_rmse']:>8.2f} "
             f"{r['map_rmse']:>8.2f} {r['smooth_s']:>8.1f} {r['nuts_s']:>7.1f} {r['r_hat']:>6.3f} "
             f"{r['ess']:>6.0f} {r['div']:>4}")
@@ -214,7 +218,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--sizes", type=int, nargs="+", default=[10, 30, 100])
     p.add_argument("--targets", type=int, default=50)
     p.add_argument("--uavs", type=int, default=5)
-    p.add_argument("--missions", type=int, default=10, help="held-out missions per kind")
+    p.add_argument("--missions", type=int, default=8, help="held-out missions per kind")
     p.add_argument("--workers", type=int, default=1, help="processes of the demos run")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--quick", action="store_true", help="a tiny run (smoke test)")
