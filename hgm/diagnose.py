@@ -142,13 +142,15 @@ def output_names() -> list[str]:
     from hgm.fit import LEVELS
 
     return ["diagnostics.csv", "summary.json", "trace.png", "posterior.png",
-            *(f"operator_{lvl}.png" for lvl in LEVELS), "site_wind.png"]
+            *(f"operator_{lvl}.png" for lvl in LEVELS), "site_wind.png", "site_legs.png"]
 
 
-def site_section(level: Any, out: Path, truth_path: str | Path | None = None) -> dict[str, Any]:
+def site_section(level: Any, out: Path, truth_path: str | Path | None = None,
+                 held_out_logs: Any = None) -> dict[str, Any]:
     """Write ``site_wind.png`` of the site level (the truth of ``truth_path`` beside it,
-    for display only) and return the ``site`` section of ``summary.json``."""
-    from hgm.site_diagnose import save_wind_map, site_summary
+    for display only) and, given held-out flight logs, ``site_legs.png`` (their leg
+    durations against the predictive); return the ``site`` section of ``summary.json``."""
+    from hgm.site_diagnose import leg_time_check, save_leg_check, save_wind_map, site_summary
 
     truth = None
     if truth_path is not None:
@@ -156,15 +158,20 @@ def site_section(level: Any, out: Path, truth_path: str | Path | None = None) ->
 
         truth = load_site(truth_path)
     save_wind_map(level, out / "site_wind.png", truth)
-    return site_summary(level)
+    check = None
+    if held_out_logs:
+        check = leg_time_check(level, held_out_logs)
+        save_leg_check(check, out / "site_legs.png")
+    return site_summary(level, check)
 
 
 def diagnose(model_path: str | Path, out_dir: str | Path, seed: int = 0,
              heldout_config: FitConfig | None = None,
-             site_truth: str | Path | None = None) -> dict[str, Any]:
+             site_truth: str | Path | None = None, held_out_logs: Any = None) -> dict[str, Any]:
     """Write the diagnostics of ``model_path`` into the directory ``out_dir``; return a
     summary. A model with a site level also gets ``site_wind.png`` and a ``site``
-    section (:func:`site_section`; ``site_truth`` a site file drawn beside the map)."""
+    section (:func:`site_section`; ``site_truth`` a site file drawn beside the map,
+    ``held_out_logs`` flight logs not in the fit for the leg-time check)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -217,9 +224,9 @@ def diagnose(model_path: str | Path, out_dir: str | Path, seed: int = 0,
     }
     level = getattr(wm, "site", None)
     if level is not None:
-        summary["site"] = site_section(level, out, site_truth)
-    elif site_truth is not None:
-        raise InputError(f"--site: model file {model_path} has no site level (fit it from "
+        summary["site"] = site_section(level, out, site_truth, held_out_logs)
+    elif site_truth is not None or held_out_logs:
+        raise InputError(f"--site / --held-out-logs: model file {model_path} has no site level (fit it from "
                          f"demonstrations with flight logs)")
     write_json_atomic(out / "summary.json", summary)
     summary["table"] = table
@@ -257,6 +264,10 @@ def format_site(site: dict[str, Any]) -> str:
     if c is not None:
         text += (f"; r_hat max {c['r_hat_max']:.4f}, bulk ESS min {c['ess_bulk_min']:.0f}, "
                  f"divergences {c['divergences']}")
+    if "leg_check" in site:
+        lc = site["leg_check"]
+        text += (f"\n  held-out legs: {lc['n_legs']}, {lc['coverage_90']:.0%} inside the 90 % "
+                 f"interval, median |error| {lc['median_abs_rel_error']:.1%}")
     return text
 
 

@@ -165,6 +165,32 @@ def leg_time_check(level: Any, logs: Sequence[FlightLog], span: float = 30.0) ->
     return interval_check(level.leg_times(starts, ends), observed)
 
 
+def save_leg_check(check: LegCheck, path: str | Path) -> None:
+    """Predicted (median, 90 % interval) against observed leg durations as a PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from hgm.fileio import atomic_path
+
+    fig, ax = plt.subplots(figsize=(5, 5))
+    colour = ["C0" if ok else "C3" for ok in check.inside]
+    ax.vlines(check.observed, check.lo, check.hi, colors=colour, lw=0.6, alpha=0.5)
+    ax.scatter(check.observed, check.median, c=colour, s=6)
+    lim = [float(min(check.observed.min(), check.lo.min())),
+           float(max(check.observed.max(), check.hi.max()))]
+    ax.plot(lim, lim, "k:", lw=0.8)
+    ax.set_xlabel("observed leg duration (s)")
+    ax.set_ylabel("predicted: median and 90 % interval (s)")
+    ax.set_title(f"held-out legs: {check.coverage:.0%} inside the 90 % interval "
+                 f"(n = {check.observed.size})", fontsize=9)
+    fig.tight_layout()
+    with atomic_path(path, suffix=".png") as tmp:
+        fig.savefig(tmp, dpi=80, format="png")
+    plt.close(fig)
+
+
 def site_summary(level: Any, check: LegCheck | None = None) -> dict[str, Any]:
     """The ``site`` section of ``summary.json``: kind, grid, airspeed, the latent field's
     convergence (worst r_hat, least bulk ESS, divergences, NUTS seconds; None for a prior

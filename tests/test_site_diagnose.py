@@ -153,9 +153,14 @@ class _WithSite:
 def test_diagnose_writes_the_site_map_when_the_model_has_a_site_level(
         aif_model_file: Path, small_level, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,  # noqa: ANN001
         capsys: pytest.CaptureFixture[str]) -> None:
-    """``hgm diagnose MODEL -o DIR --site SITE.nc`` on a model with a site level writes
-    site_wind.png (three panels: the truth beside the map) and a ``site`` section."""
+    """``hgm diagnose MODEL -o DIR --site SITE.nc --held-out-logs DEMOS.nc`` on a model
+    with a site level writes site_wind.png (three panels: the truth beside the map),
+    site_legs.png and a ``site`` section whose leg check scores the demos' logs."""
     import hgm.model_file
+    from hgm.flight_log import FlightLog
+    from hgm.sim.demos import DemoConfig, generate_demos, iter_flight_logs, load_demos
+    from hgm.sim.demos.flight_log import DemoSite
+    from hgm.sim.expert.garf import GARFConfig
     from hgm.sim.site import save_site
 
     level, _ = small_level
@@ -163,11 +168,20 @@ def test_diagnose_writes_the_site_map_when_the_model_has_a_site_level(
     monkeypatch.setattr(hgm.model_file, "model_from_idata",
                         lambda idata, source="model": _WithSite(real(idata, source), level))
     save_site(make_site("breezy", 0), tmp_path / "site.nc")
+    demos = tmp_path / "held.nc"
+    generate_demos(demos, DemoConfig(missions=1, targets=6, uavs=2, seed=5,
+                                     garf=GARFConfig(generations=5, population=8, offspring=8),
+                                     site=DemoSite.load(tmp_path / "site.nc")), workers=1)
+    logs = [FlightLog(a.t, a.gnss, a.air, a.gnss_sigma, a.airspeed)
+            for a in iter_flight_logs(load_demos(demos))]
     code = main(["diagnose", str(aif_model_file), "-o", str(tmp_path / "out"),
-                 "--site", str(tmp_path / "site.nc")])
+                 "--site", str(tmp_path / "site.nc"), "--held-out-logs", str(demos)])
     assert code == 0, capsys.readouterr().err
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
-    assert summary["site"] == json.loads(json.dumps(site_summary(level)))
+    expected = site_summary(level, leg_time_check(level, logs))
+    assert summary["site"] == json.loads(json.dumps(expected))
+    assert summary["site"]["leg_check"]["n_legs"] == log_legs(logs)[2].size > 0
+    _png_size(tmp_path / "out" / "site_legs.png")
     save_wind_map(level, tmp_path / "two.png")
     w3, _ = _png_size(tmp_path / "out" / "site_wind.png")
     assert w3 == pytest.approx(1.5 * _png_size(tmp_path / "two.png")[0], rel=0.02)
