@@ -45,15 +45,18 @@ def run(args: argparse.Namespace) -> int:
     check_distinct({k: v for k, v in inputs.items() if v is not None}, [out / n for n in names])
     model = load_model(args.model)  # validate the whole model before creating anything
     logs = _site_inputs(args, model)
+    site: dict[str, Any] = {}  # only the site options given (the plain call is unchanged)
+    if args.site is not None:
+        site["site_truth"] = args.site
+    if logs:
+        site["held_out_logs"] = logs
     # built beside DIR and swapped in whole: DIR never mixes two models' outputs
     with new_output_dir(out, owned=[*names, "operator_*.png"]) as stage:
-        summary = diagnose(args.model, stage, seed=args.seed, site_truth=args.site,
-                           held_out_logs=logs)
+        summary = diagnose(args.model, stage, seed=args.seed, **site)
     print(format_summary(summary))
-    site = ", site_wind.png" if "site" in summary else ""
-    site += ", site_legs.png" if logs else ""
+    extra = (", site_wind.png" if "site" in summary else "") + (", site_legs.png" if logs else "")
     print(f"wrote {out}/diagnostics.csv, summary.json, trace.png, posterior.png, "
-          f"operator_*.png{site}")
+          f"operator_*.png{extra}")
     return 0
 
 
