@@ -125,24 +125,41 @@ class LegCheck(NamedTuple):
                 "median_abs_rel_error": self.median_abs_error}
 
 
-def log_legs(logs: Sequence[FlightLog], span: float = 30.0
-             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Consecutive chunks of about ``span`` s of every log, fix to fix: (starts (n, 2),
-    ends (n, 2), durations (n,)) from the logs' own GNSS fixes and times."""
-    if not (np.isfinite(span) and span > 0):
-        raise InputError(f"leg check: span must be positive, got {span}")
-    starts, ends, durations = [], [], []
+class LogLegs(NamedTuple):
+    """Chunks of held-out logs as polylines: sub-segment ``starts``, ``ends`` (m, 2) between
+    fixes, the ``chunk`` (m,) each belongs to (sorted), and each chunk's logged ``durations`` (n,)."""
+
+    starts: np.ndarray
+    ends: np.ndarray
+    chunk: np.ndarray
+    durations: np.ndarray
+
+
+def log_legs(logs: Sequence[FlightLog], span: float = 30.0, sub: float = 5.0) -> LogLegs:
+    """Consecutive chunks of about ``span`` s of every log, fix to fix, each followed along
+    its own fixes in sub-segments of about ``sub`` s (a chunk turns at targets: its chord
+    would be shorter than the path flown), durations from the logs' own times."""
+    if not (np.isfinite(span) and span > 0 and np.isfinite(sub) and 0 < sub <= span):
+        raise InputError(f"leg check: span and sub-segment must be positive (sub <= span), got "
+                         f"{span}, {sub}")
+    starts, ends, chunk, durations = [], [], [], []
+    n = 0
     for lg in logs:
-        step = max(1, int(round(span / float(np.median(lg.dt)))))
+        dt = float(np.median(lg.dt))
+        inner = max(1, int(round(sub / dt)))
+        step = inner * max(1, int(round(span / (inner * dt))))
         idx = np.arange(0, lg.n_fixes, step)
-        if idx.size < 2:
-            continue
-        starts.append(lg.gnss[idx[:-1]])
-        ends.append(lg.gnss[idx[1:]])
-        durations.append(np.diff(lg.t[idx]))
+        for a, b in zip(idx[:-1], idx[1:], strict=True):
+            k = np.arange(a, b + 1, inner)
+            starts.append(lg.gnss[k[:-1]])
+            ends.append(lg.gnss[k[1:]])
+            chunk.append(np.full(k.size - 1, n))
+            durations.append(lg.t[b] - lg.t[a])
+            n += 1
     if not durations:
         raise InputError(f"leg check: no log spans {span:g} s")
-    return np.concatenate(starts), np.concatenate(ends), np.concatenate(durations)
+    return LogLegs(np.concatenate(starts), np.concatenate(ends), np.concatenate(chunk),
+                   np.asarray(durations, dtype=np.float64))
 
 
 def interval_check(predicted: np.ndarray, observed: np.ndarray) -> LegCheck:
@@ -161,8 +178,10 @@ def interval_check(predicted: np.ndarray, observed: np.ndarray) -> LegCheck:
 
 def leg_time_check(level: Any, logs: Sequence[FlightLog], span: float = 30.0) -> LegCheck:
     """Predicted against observed durations of the held-out ``logs``' chunks (:func:`log_legs`)."""
-    starts, ends, observed = log_legs(logs, span)
-    return interval_check(level.leg_times(starts, ends), observed)
+    legs = log_legs(logs, span)
+    sub = np.asarray(level.leg_times(legs.starts, legs.ends), dtype=np.float64)  # (S, m)
+    first = np.flatnonzero(np.r_[True, np.diff(legs.chunk) > 0])
+    return interval_check(np.add.reduceat(sub, first, axis=1), legs.durations)
 
 
 def save_leg_check(check: LegCheck, path: str | Path) -> None:

@@ -92,14 +92,17 @@ def test_interval_check_on_a_known_answer() -> None:
 
 
 def test_log_legs_cut_the_logs_fix_to_fix(small_level) -> None:  # noqa: ANN001
-    """Chunks start and end at the logs' own fixes, ``span`` s apart, durations from the log times."""
+    """Chunks start and end at the logs' own fixes, ``span`` s apart, followed along the fixes
+    every ``sub`` s; durations from the log times (1 Hz logs)."""
     _, logs = small_level
-    starts, ends, dur = log_legs(logs[:1], span=30.0)
+    legs = log_legs(logs[:1], span=30.0, sub=5.0)
     lg = logs[0]
     idx = np.arange(0, lg.n_fixes, 30)
-    np.testing.assert_array_equal(starts, lg.gnss[idx[:-1]])
-    np.testing.assert_array_equal(ends, lg.gnss[idx[1:]])
-    np.testing.assert_allclose(dur, np.diff(lg.t[idx]))
+    np.testing.assert_allclose(legs.durations, np.diff(lg.t[idx]))
+    k = np.arange(0, idx[-1] + 1, 5)
+    np.testing.assert_array_equal(legs.starts, lg.gnss[k[:-1]])
+    np.testing.assert_array_equal(legs.ends, lg.gnss[k[1:]])
+    np.testing.assert_array_equal(np.bincount(legs.chunk), np.full(idx.size - 1, 6))
     with pytest.raises(InputError, match="span"):
         log_legs(logs, span=0.0)
 
@@ -110,8 +113,11 @@ def test_leg_check_and_summary_of_a_fitted_level(small_level, tmp_path: Path) ->
     level, _ = small_level
     held, _, _ = random_logs(breezy(), 2, seed=99)
     c = leg_time_check(level, held)
-    starts, ends, obs = log_legs(held)
-    direct = interval_check(level.leg_times(starts, ends), obs)
+    legs = log_legs(held)
+    sub = level.leg_times(legs.starts, legs.ends)
+    direct = interval_check(np.stack([sub[:, legs.chunk == j].sum(1)
+                                      for j in range(legs.durations.size)], axis=1), legs.durations)
+    obs = legs.durations
     np.testing.assert_array_equal(c.inside, direct.inside)
     assert 0.0 <= c.coverage <= 1.0 and c.observed.size == obs.size
     s = site_section(level, tmp_path, None)
@@ -180,7 +186,7 @@ def test_diagnose_writes_the_site_map_when_the_model_has_a_site_level(
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     expected = site_summary(level, leg_time_check(level, logs))
     assert summary["site"] == json.loads(json.dumps(expected))
-    assert summary["site"]["leg_check"]["n_legs"] == log_legs(logs)[2].size > 0
+    assert summary["site"]["leg_check"]["n_legs"] == log_legs(logs).durations.size > 0
     _png_size(tmp_path / "out" / "site_legs.png")
     save_wind_map(level, tmp_path / "two.png")
     w3, _ = _png_size(tmp_path / "out" / "site_wind.png")
