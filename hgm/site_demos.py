@@ -37,11 +37,18 @@ def demos_area(ds: xr.Dataset) -> tuple[float, float]:
     return float(w[0]), float(h[0])
 
 
+#: GNSS noise (m) a log of exact fixes (``hgm demos --gnss-sigma 0``) is smoothed with: the
+#: factor graph needs a positive noise.
+MIN_GNSS_SIGMA = 0.01
+
+
 def demos_logs(ds: xr.Dataset) -> list[FlightLog]:
-    """The flight logs of ``ds`` as :class:`FlightLog` (empty for a file without logs)."""
+    """The flight logs of ``ds`` as :class:`FlightLog` (empty for a file without logs); a
+    noise-free log gets :data:`MIN_GNSS_SIGMA`."""
     from hgm.sim.demos import iter_flight_logs
 
-    return [FlightLog(a.t, a.gnss, a.air, a.gnss_sigma, a.airspeed) for a in iter_flight_logs(ds)]
+    return [FlightLog(a.t, a.gnss, a.air, max(float(a.gnss_sigma), MIN_GNSS_SIGMA), a.airspeed)
+            for a in iter_flight_logs(ds)]
 
 
 def fit_site_from_demos(ds: xr.Dataset, config: SiteFitConfig, workers: int = 1

@@ -117,6 +117,10 @@ class SiteLevel:
             raise InputError("site level: field holds non-finite values")
         if not (np.isfinite(self.airspeed) and self.airspeed > 0):
             raise InputError(f"site level: airspeed must be positive, got {self.airspeed}")
+        for name in ("predictive", "seed"):
+            val, least = getattr(self, name), 1 if name == "predictive" else 0
+            if isinstance(val, bool) or not isinstance(val, int | np.integer) or val < least:
+                raise InputError(f"site level: {name} must be an integer >= {least}, got {val!r}")
 
     def predictive_fields(self) -> np.ndarray:
         """(S, C, 2) posterior predictive cell winds: S draws taken evenly over all chains,

@@ -153,3 +153,21 @@ def test_no_function_over_80_lines():
                                                  if k not in LONG_FUNCTIONS_ALLOWED}
     stale = LONG_FUNCTIONS_ALLOWED - set(long)
     assert not stale, f"split already, remove from LONG_FUNCTIONS_ALLOWED: {sorted(stale)}"
+
+
+#: The only files outside sim/ that may import the site's truth (hgm.sim.site): commands that
+#: make or show a site, the oracle expert and evaluation against a flight in the true site,
+#: and the diagnostics' display of the truth beside the learned map.
+TRUTH_READERS = {"hgm/cli/site.py", "hgm/cli/expert.py", "hgm/cli/evaluate.py", "hgm/cli/diagnose.py",
+                 "hgm/cli/demos.py", "hgm/diagnose.py", "hgm/site_diagnose.py"}
+
+
+@pytest.mark.parametrize("path", sorted([*(ROOT / "hgm").rglob("*.py"), *(ROOT / "inference").rglob("*.py")]),
+                         ids=lambda p: str(p.relative_to(ROOT)))
+def test_nothing_that_plans_fits_or_controls_reads_the_truth(path):
+    """Outside sim/, only the listed evaluation and display files import hgm.sim.site."""
+    rel = str(path.relative_to(ROOT))
+    reads = any(n == "hgm.sim.site" or n.startswith("hgm.sim.site.") for n in _imports(path))
+    text = path.read_text()
+    reads = reads or "from hgm.sim import site" in text
+    assert not reads or rel in TRUTH_READERS, f"{rel} imports the site's truth (hgm.sim.site)"

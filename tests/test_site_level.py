@@ -232,3 +232,14 @@ def test_logdet_quad_gradient_matches_autodiff():
         np.testing.assert_allclose(mine(p, r), plain(p, r), rtol=1e-10)
     for a, b in zip(g_mine, g_plain, strict=True):
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-8, atol=1e-10)
+
+
+@pytest.mark.parametrize("kw", [{"predictive": 0}, {"predictive": -1}, {"seed": -5}, {"predictive": 2.5}])
+def test_impossible_predictive_settings_are_refused(kw):
+    """A site level with no predictive samples or a negative seed is a one-line InputError."""
+    grid = SiteGrid(AREA, nx=3, ny=1)
+    fld = np.zeros((1, 3, grid.n_cells, 2))
+    hyper = {"field_variance": np.ones((1, 3)), "lengthscale": np.ones((1, 3)),
+             "obs_sd": np.zeros((1, 3)), "cell_sd": np.zeros((1, 3)), "mean_wind": np.zeros((1, 3, 2))}
+    with pytest.raises(InputError, match="predictive|seed"):
+        SiteLevel(grid, 20.0, fld, hyper, **kw)
