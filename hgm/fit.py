@@ -295,6 +295,8 @@ def fit_world_model(ds: Any, symbolizer_config: SymbolizerConfig | None = None,
     info = {"n_missions": int(raw.mission_ctx.shape[0]), "seconds_symbolize": t2 - t0,
             "seconds_nuts": hyper.seconds, "seconds_total": t3 - t0,
             "n_holdout": int(held.sum())}
+    if "expert" in getattr(ds, "attrs", {}):  # demonstrations in a site: which expert planned them
+        info["demos_expert"] = str(ds.attrs["expert"])
     say(f"NUTS done in {hyper.seconds:.1f} s")
     n_chains, n_draws = hyper.draws[f"log_alpha_{LEVELS[0]}"].shape
     draws = sample_draws(n_chains, n_draws, config.samples)

@@ -71,6 +71,7 @@ def test_model_file_has_the_site_groups_and_az_summary_works(files):
     cfg = json.loads(post.attrs["site_fit_config"])
     assert (cfg["nx"], cfg["ny"], cfg["chains"], cfg["warmup"], cfg["samples"]) == (6, 6, 2, 80, 80)
     assert idata.site_operators["letter_concentration"].shape == (6, 6, 8, 7)
+    assert json.loads(idata.constant_data.attrs["info"])["demos_expert"] == "blind"
 
 
 def test_loaded_site_level_predicts_leg_times_near_the_truth(files):
