@@ -292,7 +292,7 @@ def fit_world_model(ds: Any, symbolizer_config: SymbolizerConfig | None = None,
     loglik = pointwise_loglik(counts, hyper)
     t3 = time.perf_counter()
     dictionaries = build_dictionaries(words, sym)
-    info = {"n_missions": int(raw.mission_ctx.shape[0]), "seconds_symbolize": t2 - t0,
+    info: dict[str, Any] = {"n_missions": int(raw.mission_ctx.shape[0]), "seconds_symbolize": t2 - t0,
             "seconds_nuts": hyper.seconds, "seconds_total": t3 - t0,
             "n_holdout": int(held.sum())}
     if "expert" in getattr(ds, "attrs", {}):  # demonstrations in a site: which expert planned them

@@ -1,8 +1,8 @@
 """Flight logs of the demonstrations in a site: what a real UAV's log holds, not the truth.
 
 A demonstration flown in a site (``hgm demos --site``) stores per UAV, from its take-off
-sample to its landing sample, on the recorded grid every ``step`` samples (``step =
-1 / (gnss_rate * record_dt)``, an integer):
+sample to the sample before its landing sample (:func:`log_window`), on the recorded
+grid every ``step`` samples (``step = 1 / (gnss_rate * record_dt)``, an integer):
 
 - ``t`` (F,): fix times (s since the first take-off);
 - ``gnss`` (F, 2): the flown position at ``t`` plus independent ``N(0, gnss_sigma^2)``
@@ -85,12 +85,13 @@ def check_gnss_sigma(sigma: float) -> None:
 
 def log_window(flight: Flight, u: int, length: int) -> tuple[int, int]:
     """Recorded samples ``[first, last]`` of UAV ``u``'s log: from its take-off sample
-    (the first with a leg) to its landing sample ``length - 1``; ``(0, -1)`` if it
-    never took off."""
+    (the first with a leg) to the sample before its landing sample ``length - 1`` (the UAV
+    touches down inside that last interval, so the wind moves it for only part of it: the
+    interval would tell the smoother a wrong wind); ``(0, -1)`` if it never took off."""
     airborne = np.flatnonzero(flight.leg[u, :length] >= 0)
     if airborne.size == 0:
         return 0, -1
-    return int(airborne[0]), length - 1
+    return int(airborne[0]), length - 2
 
 
 def flight_logs(flight: Flight, lens: np.ndarray, step: int, sigma: float,
