@@ -3,8 +3,10 @@
 The site level's ``tour_times`` gives (S, Q) posterior predictive tour times
 (:meth:`hgm.site_level.SiteLevel.tour_times`: straight legs through the learned wind,
 wind triangle at the mission's airspeed ``v_max``). Per UAV: the mean and the 5 % and
-95 % quantiles over the S samples; the completion time of sample s is the longest of its
-Q tours, summarised the same way. Take-off intervals are not part of a tour.
+95 % quantiles over the S samples; the completion time of sample s is the last return,
+``max_q (launch_q + tour_sq)`` with the take-off times of the flight's schedule
+(:func:`hgm.sim.motion.launch_times`, the controller's own setting, not the site), as a flight
+measures it, summarised the same way. Take-off intervals are not part of a tour.
 """
 
 from __future__ import annotations
@@ -36,14 +38,22 @@ def _summary(x: np.ndarray) -> tuple[Any, Any, Any]:
     return x.mean(axis=0), lo, hi
 
 
-def predicted_tours(site: Any, mission: Any, routes: Sequence[Sequence[int]]) -> dict[str, Any]:
+def predicted_tours(site: Any, mission: Any, routes: Sequence[Sequence[int]],
+                    motion: Any = None) -> dict[str, Any]:
     """``{"tour_times", "tour_times_p05", "tour_times_p95", "completion_time",
-    "completion_time_p05", "completion_time_p95"}`` (s) of ``routes`` on ``mission``."""
+    "completion_time_p05", "completion_time_p95"}`` (s) of ``routes`` on ``mission``, the
+    take-offs scheduled by ``motion`` (a :class:`hgm.sim.motion.MotionConfig`; default
+    settings when None)."""
+    from hgm.sim.motion import MotionConfig, launch_times
+
     check_area(site, mission)
+    motion = motion or MotionConfig()
+    launch = launch_times(mission, routes, motion.launch_interval, motion.launch_order)
+    flies = np.array([len(r) > 0 for r in routes])
     level = replace(site, airspeed=float(mission.v_max))
     tours = np.asarray(level.tour_times(mission.depot, mission.targets, [list(r) for r in routes]))
     mean, lo, hi = _summary(tours)
-    c_mean, c_lo, c_hi = _summary(tours.max(axis=1))
+    c_mean, c_lo, c_hi = _summary(np.where(flies, launch + tours, 0.0).max(axis=1))
     return {"tour_times": mean.tolist(), "tour_times_p05": lo.tolist(),
             "tour_times_p95": hi.tolist(), "completion_time": float(c_mean),
             "completion_time_p05": float(c_lo), "completion_time_p95": float(c_hi)}

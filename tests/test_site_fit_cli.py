@@ -130,6 +130,24 @@ def test_evaluate_predicted_and_flown_tour_times(files, capsys):
     assert out["total_distance"] == _evaluate(files, capsys)["total_distance"]
 
 
+def test_predicted_completion_counts_the_take_off_schedule(files):
+    """Predicted completion is the mean over samples of max_q (launch_q + tour_q), with the
+    flight's take-off times (3 s apart, longest planned tour first), as flown completion is."""
+    import hgm
+    from hgm.sim.mission import load_mission
+    from hgm.sim.motion import MotionConfig, launch_times
+    from hgm.tour_prediction import predicted_tours
+
+    mission = load_mission(files["mission"])
+    routes = json.loads(Path(files["plan"]).read_text())["routes"]
+    site = hgm.load_model(files["model"]).site
+    pr = predicted_tours(site, mission, routes)
+    tours = site.tour_times(mission.depot, mission.targets, routes)
+    launch = launch_times(mission, routes, MotionConfig().launch_interval)
+    assert sorted(launch.tolist()) == [0.0, 3.0]
+    assert pr["completion_time"] == pytest.approx(float(np.mean(np.max(launch + tours, axis=1))))
+
+
 def test_flown_tour_time_is_landing_minus_take_off(files):
     """sim.flown: tour = landing - take-off (launch_interval apart), completion the last
     landing (trajectory_metrics); an empty route's tour is 0."""
