@@ -89,6 +89,23 @@ def reverse_segment(seq: np.ndarray, lo: int, hi: int) -> None:
 
 
 @njit(cache=True)
+def _swap_segment(out, R, x, i, kx, nx, y, j, ky):  # noqa: ANN001, ANN202
+    """Route ``x`` (``nx`` targets) with its segment ``R[x, i:i+kx]`` replaced by route
+    ``y``'s segment ``R[y, j:j+ky]``, written into ``out``; returns its length."""
+    w = 0
+    for t in range(i):
+        out[w] = R[x, t]
+        w += 1
+    for t in range(j, j + ky):
+        out[w] = R[y, t]
+        w += 1
+    for t in range(i + kx, nx):
+        out[w] = R[x, t]
+        w += 1
+    return w
+
+
+@njit(cache=True)
 def _asymmetric(D: np.ndarray) -> bool:
     """Does ``D`` differ from its transpose anywhere?"""
     n = D.shape[0]
@@ -390,27 +407,9 @@ def _exchange(R, cnt, L, D, wa, wb, buf, a, i):  # noqa: ANN001
                     s2 = sm - L[a] - L[b] + la_new + lb_new
                     if _better(m2, s2, ms, sm, wa, wb):
                         # rebuild both routes
-                        w = 0
-                        for t in range(i):
-                            buf[w] = R[a, t]
-                            w += 1
-                        for t in range(j, j + k2):
-                            buf[w] = R[b, t]
-                            w += 1
-                        for t in range(i + k1, na):
-                            buf[w] = R[a, t]
-                            w += 1
-                        w2 = 0
+                        w = _swap_segment(buf, R, a, i, k1, na, b, j, k2)
                         tmp = buf[R.shape[1]:]
-                        for t in range(j):
-                            tmp[w2] = R[b, t]
-                            w2 += 1
-                        for t in range(i, i + k1):
-                            tmp[w2] = R[a, t]
-                            w2 += 1
-                        for t in range(j + k2, nb):
-                            tmp[w2] = R[b, t]
-                            w2 += 1
+                        w2 = _swap_segment(tmp, R, b, j, k2, nb, a, i, k1)
                         _write_pair(R, cnt, a, buf, w, b, tmp, w2)
                         L[a] = la_new  # the lengths the move was chosen on
                         L[b] = lb_new
