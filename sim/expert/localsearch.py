@@ -537,6 +537,16 @@ def _locate(R, cnt, q, rid, pos):  # noqa: ANN001
 
 
 @njit(cache=True)
+def _polish_pair(R, cnt, L, D, seq, pre, asym, rid, pos, a, b):  # noqa: ANN001
+    """After an inter-route move on routes ``a`` and ``b``: 2-opt / or-opt both to a local
+    optimum (their lengths into ``L``) and update the node -> (route, position) maps."""
+    L[a] = _intra(R[a], cnt[a], D, seq, pre, asym)
+    L[b] = _intra(R[b], cnt[b], D, seq, pre, asym)
+    _locate(R, cnt, a, rid, pos)
+    _locate(R, cnt, b, rid, pos)
+
+
+@njit(cache=True)
 def local_search(R: np.ndarray, cnt: np.ndarray, L: np.ndarray, D: np.ndarray,
                  wa: float, wb: float, allow_empty: bool, max_moves: int = 100000) -> int:
     """Improve the solution (R, cnt, L) in place to a local optimum of all
@@ -571,20 +581,14 @@ def local_search(R: np.ndarray, cnt: np.ndarray, L: np.ndarray, D: np.ndarray,
                 if a >= 0:
                     moves += 1
                     improved = True
-                    L[a] = _intra(R[a], cnt[a], D, seq, pre, asym)
-                    L[b] = _intra(R[b], cnt[b], D, seq, pre, asym)
-                    _locate(R, cnt, a, rid, pos)
-                    _locate(R, cnt, b, rid, pos)
+                    _polish_pair(R, cnt, L, D, seq, pre, asym, rid, pos, a, b)
         while moves < max_moves:
             a, b = _two_opt_star(R, cnt, L, D, wa, wb, allow_empty, buf, P, Pr)
             if a < 0:
                 break
             moves += 1
             improved = True
-            L[a] = _intra(R[a], cnt[a], D, seq, pre, asym)
-            L[b] = _intra(R[b], cnt[b], D, seq, pre, asym)
-            _locate(R, cnt, a, rid, pos)
-            _locate(R, cnt, b, rid, pos)
+            _polish_pair(R, cnt, L, D, seq, pre, asym, rid, pos, a, b)
     return moves
 
 
