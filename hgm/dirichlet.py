@@ -1,17 +1,21 @@
-"""Dirichlet-categorical closed forms: counts, posterior mean, entropy, mutual information.
+"""Dirichlet-categorical closed forms: counts, posterior mean, entropy, and the expected
+KL of paper eq. 4 over posterior samples.
 
 A transition operator (paper: ``T_D->Msn``, ``T_Msn->Rte``, ``T_Rte->Mot``) is a stack
 of categorical rows, one per context. With a ``Dir(a)`` prior on a row and counts
-``n`` the posterior is ``Dir(a + n)`` (conjugacy). The planner scores a candidate
-against posterior samples through (DESIGN.md, "Scoring over posterior samples")
+``n`` the posterior is ``Dir(a + n)`` (conjugacy). Eq. 4 puts the action's word ``q``
+first and the learned row second, ``A = KL(q || theta)``; averaged over posterior
+samples ``theta ~ Dir(a)`` it has a closed form (DESIGN.md, "Scoring over posterior
+samples"), the expected surprisal of the word,
 
-    E_{theta ~ Dir(a)} KL(theta || p) = KL(mean || p) + I(a),
+    E KL(q || theta) = -H(q) - sum_k q_k (digamma(a_k) - digamma(a0))
+                     = KL(q || mean) + sum_k q_k (log mean_k - digamma(a_k) + digamma(a0)),
 
-where ``I(a) = H(mean) - E H(theta)`` is the mutual information between the next
-symbol and the row parameters (``~ (K - 1) / (2 a0)``): the information term of
-paper eq. 4 over posterior samples. The last axis is always the symbol axis ``K``;
-everything is numpy float64. The ``digamma(a + 1)`` form of ``E H(theta)`` avoids
-cancellation.
+the plug-in KL (the risk) plus a non-negative information term that is large where
+the row is poorly known (each summand is ``g(a_k) - g(a0)`` with ``g(x) = log x -
+digamma(x) ~ 1 / (2 x)`` decreasing, and ``a_k < a0``). The last axis is always the
+symbol axis ``K``; ``q`` and ``a`` broadcast against each other; everything is numpy
+float64.
 """
 
 from __future__ import annotations
@@ -37,9 +41,11 @@ def mean(a: np.ndarray) -> np.ndarray:
 
 
 def entropy(p: np.ndarray) -> np.ndarray:
-    """Shannon entropy (nats) of categorical ``p`` with no zero entry."""
+    """Shannon entropy (nats) of categorical ``p`` along the last axis (``0 log 0 = 0``)."""
     p = np.asarray(p, dtype=np.float64)
-    return -np.sum(p * np.log(p), -1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        terms = np.where(p > 0, p * np.log(p), 0.0)
+    return -terms.sum(-1)
 
 
 def kl(p: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -51,22 +57,40 @@ def kl(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     return terms.sum(-1)
 
 
-def expected_entropy(a: np.ndarray) -> np.ndarray:
-    """``E_{theta~Dir(a)} H(theta) = digamma(a0 + 1) - sum_k m_k digamma(a_k + 1)``."""
+def _concentration(a: np.ndarray) -> np.ndarray:
     a = np.asarray(a, dtype=np.float64)
-    a0 = a.sum(-1, keepdims=True)
-    return digamma(a0[..., 0] + 1.0) - np.sum((a / a0) * digamma(a + 1.0), -1)
-
-
-def mutual_information(a: np.ndarray) -> np.ndarray:
-    """``I(a) = H(mean) - E H(theta)``: information the next symbol carries about the
-    row ``theta ~ Dir(a)`` (last axis), float64. InputError for a non-positive ``a``."""
-    a = np.asarray(a, dtype=np.float64)
-    if np.any(a <= 0):
+    if np.any(~(a > 0)):  # also catches NaN
         raise InputError("Dirichlet concentrations must be positive")
-    return entropy(mean(a)) - expected_entropy(a)
+    return a
 
 
-def expected_kl(a: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """``E_{theta~Dir(a)} KL(theta || p) = KL(mean || p) + I(a)`` (``p`` positive)."""
-    return kl(mean(a), p) + mutual_information(a)
+def expected_log(a: np.ndarray) -> np.ndarray:
+    """``E_{theta~Dir(a)} log theta_k = digamma(a_k) - digamma(a0)`` (same shape as ``a``).
+    InputError for a non-positive ``a``."""
+    a = _concentration(a)
+    return digamma(a) - digamma(a.sum(-1, keepdims=True))
+
+
+def log_gap(a: np.ndarray) -> np.ndarray:
+    """``log mean_k - E log theta_k = g(a_k) - g(a0)``, ``g(x) = log x - digamma(x)``:
+    per symbol, how far the plug-in log-probability overstates the expected one
+    (> 0 for ``K >= 2``; ``~ 1 / (2 a_k)`` with many counts). Same shape as ``a``."""
+    a = _concentration(a)
+    a0 = a.sum(-1, keepdims=True)
+    return (np.log(a) - digamma(a)) - (np.log(a0) - digamma(a0))
+
+
+def expected_kl(q: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """Eq. 4 over posterior samples: ``E_{theta~Dir(a)} KL(q || theta) = -H(q) - sum_k q_k
+    (digamma(a_k) - digamma(a0))`` (DESIGN.md, "Scoring over posterior samples")."""
+    q = np.asarray(q, dtype=np.float64)
+    return -entropy(q) - np.sum(q * expected_log(a), -1)
+
+
+def expected_kl_split(q: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`expected_kl` as ``(risk, info)``: ``risk = KL(q || mean(a))`` (the plug-in)
+    and ``info = sum_k q_k (log mean_k - digamma(a_k) + digamma(a0)) >= 0`` (the row's
+    posterior uncertainty as seen by the word ``q``); ``risk + info = expected_kl``."""
+    q = np.asarray(q, dtype=np.float64)
+    gap = log_gap(a)
+    return kl(q, mean(a)), np.sum(q * gap, -1)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hgm.dirichlet import kl, mutual_information
+from hgm.dirichlet import expected_kl_split, kl
 from hgm.errors import InputError
 from hgm.inference.planning.scoring import Weights, event_tables, level_tables, preference, smooth
 
@@ -20,41 +20,52 @@ def _samples(alpha: np.ndarray, s: int, seed: int = 1) -> np.ndarray:
     return np.stack([rng.dirichlet(a, size=s) for a in alpha], 1)
 
 
-def _event_tables_mc(samples: np.ndarray, eps: float) -> tuple[np.ndarray, np.ndarray]:
-    """Monte Carlo oracle of :func:`event_tables` from posterior samples (S, C, K): ``risk``
-    from the sample mean, ``info`` as ``mean_s KL(theta_s || theta_bar)``."""
-    tb = samples.mean(0)
-    risk = kl(tb[:, None, :], smooth(np.eye(samples.shape[-1]), eps)[None, :, :])
-    return risk, kl(samples, tb[None]).mean(0)
+def _event_kl_mc(samples: np.ndarray, eps: float) -> np.ndarray:
+    """Monte Carlo oracle of eq. 4 over samples (S, C, K): ``mean_s KL(q_k || theta_s[c])``
+    (C, K), ``q_k`` the action's symbol ``k`` smoothed (the word first, the row second)."""
+    q = smooth(np.eye(samples.shape[-1]), eps)
+    return kl(q[None, None], samples[:, :, None, :]).mean(0)
 
 
-def test_mutual_information_matches_monte_carlo():
-    """Closed-form I of Dir(alpha) equals mean_s KL(theta_s || mean) within 3 %."""
-    alpha = _alpha()
-    theta = _samples(alpha, 40000)
-    mc = kl(theta, (alpha / alpha.sum(1, keepdims=True))[None]).mean(0)
-    np.testing.assert_allclose(mutual_information(alpha), mc, rtol=0.03)
-
-
-def test_mutual_information_shrinks_like_k_minus_one_over_two_alpha0():
-    """With many counts I ~ (K - 1) / (2 alpha_0) (within 5 % at alpha_0 = 4000)."""
-    alpha = np.full((1, 5), 800.0)
-    i = mutual_information(alpha)[0]
-    assert i == pytest.approx(4 / (2 * 4000.0), rel=0.05)
-
-
-def test_expected_kl_splits_into_risk_plus_information():
-    """mean_s KL(theta_s || p_k) = KL(mean || p_k) + I: closed form vs Monte Carlo (2 %)."""
+def test_event_tables_match_monte_carlo_in_eq4_direction():
+    """risk + info = mean_s KL(q_k || theta_s[c]) over 40k seeded Dirichlet draws per row
+    (2 %), and risk is the plug-in KL(q_k || mean) (1e-12)."""
     alpha = _alpha(3)
-    theta = _samples(alpha, 30000)
+    theta = _samples(alpha, 40000)
     risk, info = event_tables(alpha, eps=0.05)
+    assert risk.shape == info.shape == alpha.shape
+    np.testing.assert_allclose(risk + info, _event_kl_mc(theta, 0.05), rtol=0.02)
     k = alpha.shape[1]
-    p = smooth(np.eye(k), 0.05)  # row j: the action's symbol j, smoothed
-    mc = kl(theta[:, :, None, :], p[None, None]).mean(0)  # (C, K)
-    np.testing.assert_allclose(risk + info[:, None], mc, rtol=0.02)
-    r2, i2 = _event_tables_mc(theta, eps=0.05)
-    np.testing.assert_allclose(r2, risk, rtol=0.02)
-    np.testing.assert_allclose(i2, info, rtol=0.05)
+    plug = kl(smooth(np.eye(k), 0.05)[None], (alpha / alpha.sum(1, keepdims=True))[:, None])
+    np.testing.assert_allclose(risk, plug, rtol=1e-12)
+
+
+def test_event_tables_equal_the_dirichlet_split():
+    """The tables' contraction equals hgm.dirichlet.expected_kl_split per (context, symbol)."""
+    alpha = _alpha(5, c=6, k=7)
+    risk, info = event_tables(alpha, eps=0.1)
+    r2, i2 = expected_kl_split(smooth(np.eye(7), 0.1)[None], alpha[:, None])
+    np.testing.assert_allclose(risk, r2, rtol=1e-12)
+    np.testing.assert_allclose(info, i2, rtol=1e-12)
+
+
+def test_information_term_is_non_negative_depends_on_the_symbol_and_shrinks():
+    """info >= 0, differs across symbols of one row (largest on the rarest), and falls as
+    alpha_0 grows at a fixed mean (tends to 0)."""
+    alpha = np.array([[8.0, 2.0, 0.5]])
+    _, info = event_tables(alpha)
+    assert np.all(info > 0)
+    assert info[0, 2] > info[0, 1] > info[0, 0]
+    infos = [event_tables(alpha * s)[1] for s in (1.0, 10.0, 100.0, 1000.0)]
+    assert all(np.all(a > b) for a, b in zip(infos, infos[1:], strict=False))
+    assert infos[-1].max() < 1e-2
+
+
+def test_equal_rows_give_exactly_equal_costs():
+    """A row of equal concentrations (the uniform ablation) costs every symbol exactly the
+    same, bit for bit, so that no rounding breaks ties between candidate actions."""
+    risk, info = event_tables(np.full((3, 40), 1.0))
+    assert np.unique(risk).size == 1 and np.unique(info).size == 1
 
 
 def test_lambda_penalises_or_seeks_poorly_known_contexts():
@@ -92,4 +103,4 @@ def test_bad_weights_and_samples_are_input_errors():
     with pytest.raises(InputError, match="beta"):
         Weights(beta=-1.0)
     with pytest.raises(InputError, match="positive"):
-        mutual_information(np.array([[1.0, 0.0]]))
+        event_tables(np.array([[1.0, 0.0]]))

@@ -16,47 +16,53 @@ def rng() -> np.random.Generator:
 
 
 def test_expected_kl_matches_monte_carlo(rng):
-    """E KL(theta || p) = KL(mean || p) + I(a) agrees with 200k Monte Carlo draws (2%)."""
+    """Eq. 4's direction: E KL(q || theta), theta ~ Dir(a), in closed form agrees with
+    200k Monte Carlo draws (1 %), for a smoothed one-hot q and for a q with a zero."""
     a = np.array([0.7, 2.0, 5.0, 1.3])
-    p = np.array([0.1, 0.2, 0.3, 0.4])
     th = rng.dirichlet(a, size=200_000)
-    mc = np.mean(np.sum(th * (np.log(th) - np.log(p)), axis=1))
-    assert float(dirichlet.expected_kl(a, p)) == pytest.approx(mc, rel=0.02)
+    for q in (np.array([0.85, 0.05, 0.05, 0.05]), np.array([0.0, 0.2, 0.3, 0.5])):
+        mc = np.mean(dirichlet.kl(q[None], th))
+        assert float(dirichlet.expected_kl(q, a)) == pytest.approx(mc, rel=0.01)
 
 
-def test_mutual_information_matches_monte_carlo(rng):
-    """I(a) = H(mean) - E H(theta) agrees with Monte Carlo (2%) and is ~ (K-1)/(2 a0) for large a0."""
+def test_expected_log_matches_monte_carlo(rng):
+    """E log theta_k = digamma(a_k) - digamma(a0) agrees with Monte Carlo (absolute 0.01)."""
     a = np.array([0.5, 1.5, 3.0])
     th = rng.dirichlet(a, size=200_000)
-    m = a / a.sum()
-    mc = -np.sum(m * np.log(m)) + np.mean(np.sum(th * np.log(th), axis=1))
-    assert float(dirichlet.mutual_information(a)) == pytest.approx(mc, rel=0.02)
-    big = np.array([300.0, 500.0, 200.0])
-    assert float(dirichlet.mutual_information(big)) == pytest.approx(2 / (2 * 1000.0), rel=0.05)
+    np.testing.assert_allclose(dirichlet.expected_log(a), np.log(th).mean(0), atol=0.01)
 
 
-def test_expected_entropy_matches_monte_carlo(rng):
-    """E H(theta) = digamma(a0 + 1) - sum_k m_k digamma(a_k + 1) agrees with Monte Carlo (1%)."""
-    a = np.array([1.2, 3.0, 0.8, 4.0])
-    th = rng.dirichlet(a, size=200_000)
-    mc = np.mean(-np.sum(th * np.log(th), axis=1))
-    assert float(dirichlet.expected_entropy(a)) == pytest.approx(mc, rel=0.01)
+def test_split_sums_to_the_expected_kl(rng):
+    """risk + info of expected_kl_split equals expected_kl (1e-12) and risk is the plug-in
+    KL(q || mean), on random rows and words broadcast (C, K) x (K,)."""
+    a = rng.gamma(0.8, 2.0, size=(7, 5)) + 1e-2
+    q = rng.dirichlet(np.ones(5))
+    risk, info = dirichlet.expected_kl_split(q, a)
+    np.testing.assert_allclose(risk + info, dirichlet.expected_kl(q, a), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(risk, dirichlet.kl(q[None], dirichlet.mean(a)), rtol=1e-12)
 
 
 def test_information_non_negative_and_falls_with_counts(rng):
-    """I >= 0 for random rows and strictly decreases as counts are added in proportion."""
+    """info >= 0 for random rows and words, strictly decreases as counts are added in
+    proportion, and approaches sum_k q_k (1 / (2 a_k) - 1 / (2 a0)) with many counts (2 %)."""
     for _ in range(50):
         a = rng.gamma(0.5, 2.0, size=6) + 1e-3
-        assert float(dirichlet.mutual_information(a)) >= 0.0
+        q = rng.dirichlet(np.full(6, 0.5))
+        assert float(dirichlet.expected_kl_split(q, a)[1]) >= 0.0
+        assert np.all(dirichlet.log_gap(a) > 0.0)
     base = np.array([1.0, 2.0, 3.0, 4.0])
-    vals = [float(dirichlet.mutual_information(base * s)) for s in (1, 10, 100, 1000)]
+    q = np.array([0.7, 0.1, 0.1, 0.1])
+    vals = [float(dirichlet.expected_kl_split(q, base * s)[1]) for s in (1, 10, 100, 1000)]
     assert all(x > y for x, y in zip(vals, vals[1:], strict=False))
+    big = base * 1000.0
+    approx = float(np.sum(q * (1 / (2 * big) - 1 / (2 * big.sum()))))
+    assert vals[-1] == pytest.approx(approx, rel=0.02)
 
 
 def test_non_positive_concentration_is_an_input_error():
     """A zero concentration has no Dirichlet: one-line InputError."""
     with pytest.raises(InputError, match="positive"):
-        dirichlet.mutual_information(np.array([[1.0, 0.0]]))
+        dirichlet.expected_kl(np.array([0.5, 0.5]), np.array([[1.0, 0.0]]))
 
 
 def test_sufficient_statistics_likelihood_matches_numpyro(rng):

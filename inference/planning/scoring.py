@@ -2,35 +2,35 @@
 
 A candidate action ``a`` on level ``l`` is encoded by the world model into events
 ``(c_e, k_e)``: in context ``c_e`` the action makes the swarm emit symbol ``k_e``.
-The learned operator row ``theta[c_e]`` is the world model's prediction of the
-symbol in that context; the action's word is the reference it is compared with.
-Per event, with posterior samples ``theta_s`` and the action's symbol smoothed,
-``p_k = (1 - eps) * onehot(k) + eps / K`` (zeros must be smoothed: the KL is
-infinite otherwise),
+Eq. 4 compares the action's word with the learned reference, in that order,
+``A(a) = KL(q(W | a) || p_ref)``: ``q`` is the action's symbol smoothed,
+``q_k = (1 - eps) * onehot(k) + eps / K``, and ``p_ref`` is the operator row
+``theta[c_e]`` of the event's context (the row must be positive: a Dirichlet row is).
+Averaged over posterior samples ``theta_s ~ Dir(alpha[c])`` (DESIGN.md, "Scoring
+over posterior samples") it has the closed form, the expected surprisal of the word,
 
-    mean_s KL(theta_s[c] || p_k) = KL(theta_bar[c] || p_k) + I[c]           (exact)
+    mean_s KL(q_k || theta_s[c]) = -H(q_k) - sum_j q_kj (digamma(alpha_cj) - digamma(alpha_c0))
+                                 = risk[c, k] + info[c, k]                              (exact)
 
-where ``theta_bar`` is the posterior mean and ``I[c] = mean_s KL(theta_s[c] ||
-theta_bar[c])`` the mutual information between the next symbol and the
-parameters (DESIGN.md, "Scoring over posterior samples"). For a Dirichlet row
-``Dir(alpha)`` it has the closed form
+    risk[c, k] = KL(q_k || theta_bar[c])                                     (the plug-in)
+    info[c, k] = sum_j q_kj (log theta_bar_cj - digamma(alpha_cj) + digamma(alpha_c0)) >= 0
 
-    I = sum_k p_k (digamma(alpha_k + 1) - digamma(alpha_0 + 1)) - sum_k p_k log p_k,
-
-``p = alpha / alpha_0``; it shrinks like ``(K - 1) / (2 alpha_0)``. The level
-abnormality of an action is the sum over its events of ``risk + lambda * I``:
-``lambda = +1`` is the expected abnormality (poorly known transitions cost),
-``lambda = -1`` the expected free energy (risk minus information gain: poorly
-known transitions attract), ``lambda = 0`` the plug-in KL. Risk and ``I`` are
-always reported separately.
+with ``theta_bar`` the posterior mean (:func:`hgm.dirichlet.expected_kl_split`). The
+information term depends on the symbol: it is large where the word puts its mass on
+entries of the row that are poorly known (few counts), and shrinks like
+``1 / (2 alpha)``. The level abnormality of an action is the sum over its events of
+``risk + lambda * info``: ``lambda = +1`` is the expected abnormality (poorly known
+transitions cost), ``lambda = -1`` rewards them (information seeking, expected free
+energy's epistemic part), ``lambda = 0`` the plug-in KL. Risk and ``info`` are always
+reported separately.
 
 The preference over outcomes (active inference's ``C``) is separate: a weighted
 sum of completion time, total distance and a clearance penalty, each scaled by the
 mission's size so that the weights are dimensionless.
 
 The closed forms (:func:`event_tables`, on :mod:`hgm.dirichlet`) give the per-event
-costs that :class:`LevelTables` sums over a candidate's events and that the numba route
-kernel reads; the tests check them against the Monte Carlo mean over samples.
+costs (C, K) that :class:`LevelTables` sums over a candidate's events and that the numba
+route kernel reads; the tests check them against the Monte Carlo mean over samples.
 """
 
 from __future__ import annotations
@@ -50,8 +50,8 @@ DEFAULT_EPS = 0.05
 class LevelScore(NamedTuple):
     """Scores of a batch of candidates on one level, each of shape (B,)."""
 
-    risk: np.ndarray  #: sum over events of KL(theta_bar[c] || p_k)
-    info: np.ndarray  #: sum over events of the mutual information I[c]
+    risk: np.ndarray  #: sum over events of KL(q_k || theta_bar[c])
+    info: np.ndarray  #: sum over events of info[c, k] (the posterior-uncertainty term)
     abnormality: np.ndarray  #: risk + lambda * info (eq. 4 over posterior samples)
 
 
@@ -60,7 +60,7 @@ class Weights:
     """How the planner combines the terms: ``total = preference + beta * abnormality``.
 
     ``lam`` is the information weight (``+1`` expected abnormality, ``-1``
-    expected free energy, ``0`` plug-in); ``beta`` weighs abnormality against the
+    information seeking, ``0`` plug-in); ``beta`` weighs abnormality against the
     outcome preference; ``time``/``distance``/``clearance`` weigh the outcomes
     (completion time, total distance, clearance shortfall) inside the preference.
     ``eps`` smooths the action's word.
@@ -92,21 +92,27 @@ def smooth(p: np.ndarray, eps: float) -> np.ndarray:
 
 
 def event_tables(alpha: np.ndarray, eps: float = DEFAULT_EPS) -> tuple[np.ndarray, np.ndarray]:
-    """Closed-form per-event costs from Dirichlet concentrations ``alpha`` (C, K).
+    """Closed-form per-event costs (eq. 4 over posterior samples) from Dirichlet
+    concentrations ``alpha`` (C, K).
 
-    Returns ``risk`` (C, K): ``KL(theta_bar[c] || p_k)`` for the action emitting
-    symbol ``k`` in context ``c``, and ``info`` (C,): ``I[c]``.
+    Returns ``risk`` (C, K), ``KL(q_k || theta_bar[c])``, and ``info`` (C, K), the
+    non-negative rest of ``mean_s KL(q_k || theta_s[c])``, for the action emitting
+    symbol ``k`` in context ``c`` (``q_k`` the smoothed one-hot of ``k``).
     """
     a = np.asarray(alpha, dtype=np.float64)
     if a.ndim != 2:
         raise InputError(f"concentrations must be (contexts, symbols), got shape {a.shape}")
     k = a.shape[1]
-    tb = dirichlet.mean(a)
-    neg_ent = -dirichlet.entropy(tb)  # (C,)
-    log_hit = np.log(1.0 - eps + eps / k)
-    log_miss = np.log(eps / k)
-    risk = neg_ent[:, None] - (tb * log_hit + (1.0 - tb) * log_miss)
-    return risk, dirichlet.mutual_information(a)
+    neg_ent = -dirichlet.entropy(smooth(np.eye(k), eps)[0])  # -H(q_k), the same for every k
+
+    def against_word(f: np.ndarray) -> np.ndarray:
+        # sum_j q_kj f[c, j] for q_k = (1 - eps) onehot(k) + eps / K, written so that a
+        # row with equal entries gives exactly equal costs (no rounding tie-breaks).
+        return (1.0 - eps) * f + (eps / k) * f.sum(-1, keepdims=True)
+
+    info = against_word(dirichlet.log_gap(a))  # validates a > 0
+    risk = neg_ent - against_word(np.log(dirichlet.mean(a)))
+    return risk, info
 
 
 def preference(lengths: np.ndarray, scale: float, weights: Weights,
@@ -129,7 +135,7 @@ def preference(lengths: np.ndarray, scale: float, weights: Weights,
 
 @dataclass(frozen=True, eq=False)
 class LevelTables:
-    """Closed-form per-event costs of one level: ``risk`` (C, K), ``info`` (C,).
+    """Closed-form per-event costs of one level: ``risk`` (C, K), ``info`` (C, K).
 
     ``derived`` holds what a level chooser computes once from the tables and reuses
     (the motion level's candidate words per lambda: :func:`~hgm.inference.planning.
@@ -142,7 +148,7 @@ class LevelTables:
 
     def cost(self, lam: float) -> np.ndarray:
         """(C, K) per-event abnormality ``risk + lam * info``."""
-        return self.risk + lam * self.info[:, None]
+        return self.risk + lam * self.info
 
     def score(self, ctx: np.ndarray, sym: np.ndarray, valid: np.ndarray, lam: float) -> LevelScore:
         """Sum over each candidate's valid events (last axis) -> :class:`LevelScore`."""
@@ -150,7 +156,7 @@ class LevelTables:
         sym = np.asarray(sym)
         valid = np.asarray(valid, dtype=bool)
         risk = np.where(valid, self.risk[ctx, sym], 0.0).sum(-1)
-        info = np.where(valid, self.info[ctx], 0.0).sum(-1)
+        info = np.where(valid, self.info[ctx, sym], 0.0).sum(-1)
         return LevelScore(risk, info, risk + lam * info)
 
 
