@@ -301,8 +301,11 @@ def _learned_and_uniform_times(wm, pc: PlannerConfig) -> tuple[np.ndarray, np.nd
 def test_learned_abnormality_alone_plans_far_better_than_uniform(aif_model):
     """Abnormality only (no outcome preference, no refinement): against the learned
     reference (8 demonstrations) 40 seeded missions (10 targets, 3 UAVs) complete >= 5 %
-    faster on average than against a uniform one (measured 7.5 %; 20 held-out missions
-    of 50 targets with the 5000-demonstration model: median ratio 0.54), and win on more
+    faster on average than against a uniform one (measured 22.9 %, 35 wins of 40, with
+    eq. 4 as KL(q || theta); 7.5 % with the reverse direction, whose learned plans were 0.9 %
+    faster then: the uniform side's candidates tie exactly and rounding of the summed
+    constants picks among them; 20 held-out missions of 50 targets with the
+    5000-demonstration model: median ratio 0.54, reverse direction), and win on more
     missions than they lose: the model alone carries the expert's structure."""
     from hgm.inference.planning.scoring import Weights
 
