@@ -68,3 +68,50 @@ def make_choice(alternatives: list[Any], score: LevelScore, preference: np.ndarr
     total = pref + weights.beta * score.abnormality
     return Choice(alternatives, score.risk, score.info, score.abnormality, pref, total,
                   int(np.argmin(total)), dict(extra))
+
+
+def term_influence(terms: dict[str, np.ndarray]) -> dict[str, dict[str, float]]:
+    """What each additive term of a score carried in a choice among alternatives.
+
+    ``terms``: name -> (A,) contributions whose sum is the total the argmin is taken of.
+    Per term: ``reordered``, the pairs of alternatives whose order the term decides (their
+    order by the total differs from their order by the total without the term), out of
+    ``pairs``; ``decisive``, 1 when without the term another alternative would be chosen;
+    ``spread``, the term's range over the alternatives.
+    """
+    arr = {k: np.asarray(v, dtype=float) for k, v in terms.items()}
+    total = sum(arr.values(), np.zeros_like(next(iter(arr.values()))))
+    a = total.size
+    iu = np.triu_indices(a, 1)
+    tol = 1e-12 * max(1.0, float(np.abs(total).max(initial=0.0)))
+    out: dict[str, dict[str, float]] = {}
+    for name, term in arr.items():
+        rest = total - term
+        d_all = np.sign(np.where(np.abs(total[:, None] - total[None]) > tol, total[:, None] - total[None], 0))
+        d_rest = np.sign(np.where(np.abs(rest[:, None] - rest[None]) > tol, rest[:, None] - rest[None], 0))
+        flipped = int(np.sum(d_all[iu] != d_rest[iu]))
+        out[name] = {"reordered": flipped, "pairs": len(iu[0]),
+                     "decisive": int(a > 1 and int(np.argmin(rest)) != int(np.argmin(total))),
+                     "spread": float(np.ptp(term)) if a else 0.0}
+    return out
+
+
+def choice_terms(c: Choice, beta: float, lam: float) -> dict[str, np.ndarray]:
+    """A :class:`Choice`'s total split into its additive terms: the outcome preference,
+    ``beta * risk`` and ``beta * lam * info`` (eq. 11 with eq. 4)."""
+    return {"preference": c.preference, "abnormality_risk": beta * c.risk,
+            "abnormality_info": beta * lam * c.info}
+
+
+def merge_influence(parts: list[dict[str, dict[str, float]]]) -> dict[str, dict[str, float]]:
+    """Sum :func:`term_influence` over several choices of one level (e.g. every UAV's
+    order, every leg's word); ``decisive`` becomes the number of choices decided."""
+    out: dict[str, dict[str, float]] = {}
+    for part in parts:
+        for name, v in part.items():
+            acc = out.setdefault(name, {"reordered": 0, "pairs": 0, "decisive": 0, "spread": 0.0})
+            acc["reordered"] += v["reordered"]
+            acc["pairs"] += v["pairs"]
+            acc["decisive"] += v["decisive"]
+            acc["spread"] = max(acc["spread"], v["spread"])
+    return out

@@ -10,7 +10,7 @@ every call site and by ``tests/test_layering.py``). Anything else of the model
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import TYPE_CHECKING, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
@@ -43,6 +43,21 @@ class LevelView(Protocol):
         """(C, K) Dirichlet posterior of every row."""
 
 
+class SiteView(Protocol):
+    """The site level as the planner reads it: predicted leg times per posterior sample."""
+
+    @property
+    def airspeed(self) -> float:
+        """Airspeed (m/s) the leg times are predicted at."""
+
+    @property
+    def grid(self) -> Any:
+        """The site grid (``area`` (W, H) m, cells)."""
+
+    def leg_times(self, points_from: np.ndarray, points_to: np.ndarray) -> np.ndarray:
+        """(S, n) predicted times (s) of the straight legs ``points_from[i] -> points_to[i]``."""
+
+
 class PlannerModel(Protocol):
     """The world model as the planner queries it (the encoders of paper eq. 10)."""
 
@@ -65,6 +80,10 @@ class PlannerModel(Protocol):
     @property
     def letter_centroids(self) -> np.ndarray:
         """(K_mot, 4) motion letter centroids in feature units."""
+
+    @property
+    def site(self) -> SiteView | None:
+        """The site level (predicted leg times in the operating area's wind), or None."""
 
     def geometry(self, mission: Mission) -> MissionGeometry:
         """Per-mission precomputation for the encoders."""

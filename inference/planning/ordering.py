@@ -116,15 +116,26 @@ def remaining_lengths(mission: Mission, orders: np.ndarray, fixed_prefix: int,
 
 def choose_orders(wm: PlannerModel, g: MissionGeometry, mission: Mission, routes: list[list[int]], *,
                   tables: LevelTables, weights: Weights, scale: float, n_samples: int,
-                  rng: np.random.Generator) -> list[Choice]:
+                  rng: np.random.Generator, cost: np.ndarray | None = None) -> list[Choice]:
     """Eq. 7 for every UAV at once: each UAV's candidates are its current order, the
     reverse, and ``n_samples`` orders sampled from the route operator (in one batch);
-    each is scored by route abnormality + the swarm's preference."""
+    each is scored by route abnormality + the swarm's preference, on tour lengths or,
+    with ``cost`` ((N+1, N+1) predicted leg times, s), on tour times against the
+    mission's time scale ``scale / v_max``."""
     from hgm.inference.planning.route_kernel import build_orders
 
     q = len(routes)
     n = mission.n_targets
-    lens = tour_lengths(mission.targets, mission.depot, pad_routes(routes))
+
+    def tours(orders: np.ndarray) -> np.ndarray:
+        if cost is None:
+            return tour_lengths(mission.targets, mission.depot, orders)
+        from hgm.inference.planning.site_outcomes import matrix_tour_costs
+
+        return np.asarray(matrix_tour_costs(cost, orders))
+
+    pref_scale = scale if cost is None else scale / mission.v_max
+    lens = tours(pad_routes(routes))
     cand: list[list[list[int]]] = []
     for r in routes:
         cand.append([list(r), list(r)[::-1]] if r else [[]])
@@ -151,11 +162,11 @@ def choose_orders(wm: PlannerModel, g: MissionGeometry, mission: Mission, routes
                 owner.append(u)
     padded = pad_routes(flat)
     score = route_score(wm, g, padded, tables, weights.lam)
-    lengths = tour_lengths(mission.targets, mission.depot, padded)
+    lengths = tours(padded)
     own = np.asarray(owner)
     full = np.repeat(lens[None], len(flat), 0)
     full[np.arange(len(flat)), own] = lengths
-    pref = preference(full, scale, weights)
+    pref = preference(full, pref_scale, weights)
     out = []
     for u in range(q):
         sel = np.flatnonzero(own == u)

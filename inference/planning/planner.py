@@ -38,13 +38,21 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from hgm.errors import InputError
-from hgm.inference.planning.choice import Choice
+from hgm.inference.planning.choice import Choice, choice_terms, merge_influence, term_influence
 from hgm.inference.planning.division import choose_division, mission_score, propose_divisions
 from hgm.inference.planning.model_view import PlannerModel
 from hgm.inference.planning.motion_words import choose_motion_words, is_repulsive
 from hgm.inference.planning.ordering import choose_orders, route_score, tour_lengths
 from hgm.inference.planning.route_kernel import build_orders
 from hgm.inference.planning.scoring import LevelTables, Weights, level_tables, preference
+from hgm.inference.planning.site_outcomes import (
+    DEFAULT_SAMPLES,
+    LegTimes,
+    matrix_tour_costs,
+    outcome_risk,
+    plan_information,
+    predict_leg_times,
+)
 from hgm.letters import MissionGeometry
 from hgm.sim.expert.garf import GARFConfig, improve_plans
 from hgm.sim.mission import Mission
@@ -67,6 +75,10 @@ class PlannerConfig:
     ``refine``: refine at all (False: the plan is the best of the model's proposals as
     sampled and scored, the ablation isolating the world model as a proposal
     distribution).
+
+    ``use_site``: plan on the model's site level when it has one (False: on straight
+    legs at ``v_max``, as in still air); ``site_samples``: posterior predictive samples
+    of the leg times (:mod:`~hgm.inference.planning.site_outcomes`).
     """
 
     weights: Weights = field(default_factory=Weights)
@@ -78,15 +90,18 @@ class PlannerConfig:
     motion: bool = True
     seed: int = 0
     refine: bool = True
+    use_site: bool = True
+    site_samples: int = DEFAULT_SAMPLES
 
     def __post_init__(self) -> None:
         if not isinstance(self.weights, Weights):
             raise InputError("planner weights must be a Weights")
-        for key in ("refine", "motion"):
+        for key in ("refine", "motion", "use_site"):
             if not isinstance(getattr(self, key), bool | np.bool_):
                 raise InputError(f"planner {key} must be true or false, got {getattr(self, key)!r}")
         for key, lo in (("proposals", 1), ("refine_top", 1), ("generations", 0),
-                        ("offspring", 1), ("order_samples", 0), ("seed", 0)):
+                        ("offspring", 1), ("order_samples", 0), ("seed", 0),
+                        ("site_samples", 1)):
             v = getattr(self, key)
             if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < lo:
                 raise InputError(f"planner {key} must be an integer >= {lo}, got {v!r}")
@@ -232,6 +247,7 @@ class _Setting(NamedTuple):
     tabs: dict[str, LevelTables]
     w: Weights
     scale: float
+    legs: LegTimes | None  #: predicted leg times when the model's site level plans
 
 
 def plan(mission: Mission, wm: PlannerModel, config: PlannerConfig | None = None,
@@ -246,16 +262,20 @@ def plan(mission: Mission, wm: PlannerModel, config: PlannerConfig | None = None
     t0 = time.perf_counter()
     tabs = tables if tables is not None else tables_for(wm, w.eps)
     g, context_note = model_geometry(mission, wm)
-    st = _Setting(mission, wm, g, tabs, w, mission_scale(mission))
+    site = wm.site if config.use_site else None
+    legs = None if site is None else predict_leg_times(site, mission, config.site_samples)
+    timing["site"] = time.perf_counter() - t0
+    st = _Setting(mission, wm, g, tabs, w, mission_scale(mission), legs)
     division, orders = _mission_level(st, config.proposals, rng)
-    timing["mission"] = time.perf_counter() - t0
+    timing["mission"] = time.perf_counter() - t0 - timing["site"]
     t1 = time.perf_counter()
     routes, refined = _refine(st, config, division, orders)
     timing["refine"] = time.perf_counter() - t1
     # ---- route level (eq. 7) per UAV
     t2 = time.perf_counter()
     order_choices = choose_orders(wm, g, mission, routes, tables=tabs["route"], weights=w,
-                                  scale=st.scale, n_samples=config.order_samples, rng=rng)
+                                  scale=st.scale, n_samples=config.order_samples, rng=rng,
+                                  cost=None if legs is None else legs.mean)
     routes = [[int(x) for x in c.chosen] for c in order_choices]
     timing["route"] = time.perf_counter() - t2
     t3 = time.perf_counter()
@@ -267,23 +287,55 @@ def plan(mission: Mission, wm: PlannerModel, config: PlannerConfig | None = None
     timing["total"] = time.perf_counter() - t0
     scores = _final_scores(st, routes, a_mot)
     n_rep = sum(is_repulsive(wm, c.chosen) for legs in motion_choices for c in legs)
-    info = {"refined": refined, "repulsive_legs": int(n_rep), **context_note}
+    info = {"refined": refined, "repulsive_legs": int(n_rep), **context_note,
+            "planned_on": "straight legs at v_max" if legs is None else
+            f"site level ({site_kind(site)}, {legs.samples.shape[0]} predictive samples)",
+            "decided": _decided(division, refined, order_choices, motion_choices, w)}
     return Plan(routes, division, order_choices, motion_choices, scores, timing, info)
+
+
+def site_kind(site: Any) -> str:
+    """A site level's kind for the plan file (``posterior``: fitted to logs, ``prior``)."""
+    return str(getattr(site, "kind", type(site).__name__))
+
+
+def _decided(division: Choice, refined: dict[str, Any], orders: list[Choice],
+             motion: list[list[Choice]], w: Weights) -> dict[str, Any]:
+    """Per level, what each term of the score carried in the choice (:func:`~hgm.inference.
+    planning.choice.term_influence`): the pairs of candidates it reordered and whether
+    it was decisive. The refinement's entry covers the choice among the refined plans."""
+    b, lam = w.beta, w.lam
+    out: dict[str, Any] = {"mission": term_influence(choice_terms(division, b, lam))}
+    if "terms" in refined:
+        t = refined["terms"]
+        out["refinement"] = term_influence({k: np.asarray(t[k]) for k in
+                                            ("risk", "abnormality", "information")})
+    elif "population_fitness" in refined:
+        out["refinement"] = {"note": "the expert's fitness decides; abnormality breaks ties",
+                             "tied": refined.get("tied", 1)}
+    out["route"] = merge_influence([term_influence(choice_terms(c, b, lam)) for c in orders])
+    out["motion"] = merge_influence([term_influence(choice_terms(c, b, lam))
+                                     for legs in motion for c in legs])
+    return out
 
 
 def _mission_level(st: _Setting, proposals: int, rng: np.random.Generator
                    ) -> tuple[Choice, np.ndarray]:
     """Eq. 5: ``proposals`` divisions from the operator, each UAV's greedy order, scored
     by ``preference + beta * (A_msn + A_rte)``; the choice and the orders (B * Q, L)."""
-    mission, wm, g, tabs, w, scale = st
+    mission, wm, g, tabs, w, scale, legs = st
     q, n = mission.uavs, mission.n_targets
     assign = propose_divisions(wm, g, mission, proposals, rng)
     members = (assign[:, None, :] == np.arange(q)[None, :, None]).reshape(-1, n)
     orders, octx, osym = build_orders(wm, g, members, tables=tabs["route"], weights=w,
                                       scale=scale)
-    lengths = tour_lengths(mission.targets, mission.depot, orders).reshape(-1, q)
     a_rte = tabs["route"].score(octx, osym, orders >= 0, w.lam).abnormality.reshape(-1, q).sum(1)
-    pref = preference(lengths, scale, w)
+    if legs is None:
+        pref = preference(tour_lengths(mission.targets, mission.depot, orders).reshape(-1, q),
+                          scale, w)
+    else:  # predicted (mean) tour times against the mission's time scale
+        pref = preference(matrix_tour_costs(legs.mean, orders).reshape(-1, q),
+                          scale / mission.v_max, w)
     division = choose_division(wm, g, assign, pref + w.beta * a_rte, tables=tabs["mission"],
                                weights=w)
     return division, orders
@@ -293,7 +345,7 @@ def _refine(st: _Setting, config: PlannerConfig, division: Choice, orders: np.nd
             ) -> tuple[list[list[int]], dict[str, Any]]:
     """The expert's variation on the model's best proposals (module docstring, step 2):
     the routes kept and what the refinement did (empty when it did not run)."""
-    mission, wm, g, tabs, w, scale = st
+    mission, wm, g, tabs, w, scale, legs = st
     q = mission.uavs
     if not (config.refine and (w.time > 0 or w.distance > 0)):
         # no refinement (or no outcome preference to refine on): the best proposal as
@@ -309,25 +361,54 @@ def _refine(st: _Setting, config: PlannerConfig, division: Choice, orders: np.nd
     gcfg = GARFConfig(objective=objective, population=len(starts), offspring=config.offspring,
                       generations=config.generations,
                       restart_generations=config.generations + 1, elite=1)
-    population = improve_plans(mission, starts, gcfg, seed=config.seed)
+    cost = None if legs is None else legs.mean
+    population = improve_plans(mission, starts, gcfg, seed=config.seed, cost=cost, leg_times=cost)
+    fit = np.array([f for _, f in population])
+    refined: dict[str, Any] = {"starts": [int(b) for b in top],
+                               "start_totals": [float(division.total[b]) for b in top],
+                               "population_fitness": [float(f) for f in fit]}
+    if legs is not None:
+        k, terms = _choose_by_free_energy(st, [r for r, _ in population])
+        refined.update(chosen=k, terms=terms)
+        return population[k][0], refined
     # the expert's fitness (completion time + repulsion penalty) first; among plans
     # equal on it, eq. 11's score (the world model's abnormality) decides
-    fit = np.array([f for _, f in population])
     tied = np.flatnonzero(fit <= fit.min() + 1e-6 * max(abs(fit.min()), 1.0))
     totals = [_plan_total(wm, g, mission, population[i][0], tabs, w, scale) for i in tied]
     k = int(tied[int(np.argmin(totals))])
-    refined = {"starts": [int(b) for b in top],
-               "start_totals": [float(division.total[b]) for b in top],
-               "population_fitness": [float(f) for f in fit], "tied": len(tied),
-               "chosen": k, "chosen_total": float(min(totals))}
+    refined.update(tied=len(tied), chosen=k, chosen_total=float(min(totals)))
     return population[k][0], refined
+
+
+def _choose_by_free_energy(st: _Setting, plans: list[list[list[int]]]
+                           ) -> tuple[int, dict[str, list[float]]]:
+    """Among the refined plans, the one of least expected free energy over the site
+    level's samples, ``risk + beta * (A + lambda * I_site)``
+    (:mod:`~hgm.inference.planning.site_outcomes`); the index and every plan's terms."""
+    mission, wm, g, tabs, w, scale, legs = st
+    assert legs is not None and wm.site is not None
+    time_scale = scale / mission.v_max
+    risk, abn, info, done = [], [], [], []
+    for routes in plans:
+        r, completion = outcome_risk(mission, routes, legs.samples, time_scale, w,
+                                     clearance_shortfall(mission, routes, legs.mean))
+        risk.append(r)
+        done.append(float(completion.mean()))
+        abn.append(_plan_abnormality(wm, g, mission, routes, tabs, w.lam))
+        info.append(plan_information(wm.site, mission, routes))
+    total = np.asarray(risk) + w.beta * (np.asarray(abn) + w.lam * np.asarray(info))
+    k = int(np.argmin(total))
+    terms = {"risk": risk, "abnormality": [w.beta * a for a in abn],
+             "information": [w.beta * w.lam * i for i in info], "total": total.tolist(),
+             "information_nats": info, "predicted_completion": done}
+    return k, terms
 
 
 def _motion_level(st: _Setting, routes: list[list[int]]
                   ) -> tuple[list[list[Choice]], np.ndarray]:
     """Eq. 9 on every leg (targets then the return), the threat predicted from the
     planned straight legs; per-UAV choices and the summed (risk, info, abnormality)."""
-    mission, wm, g, tabs, w, scale = st
+    mission, wm, g, tabs, w, scale, legs = st
     threat, conflict = plan_straight_threat(
         mission, routes, (wm.config.threat_radius * mission.d0, mission.d0))
     _, sym, _ = wm.route_events(g, pad_routes(routes))
@@ -340,8 +421,12 @@ def _motion_level(st: _Setting, routes: list[list[int]]
     for u, r in enumerate(routes):
         if not r:
             continue
-        pts = np.vstack([mission.depot, mission.targets[r], mission.depot])
-        leg_t.extend(np.linalg.norm(np.diff(pts, axis=0), axis=1) / mission.v_max)
+        nodes = np.concatenate([[0], np.asarray(r) + 1, [0]])
+        if legs is None:
+            pts = mission.points[nodes]
+            leg_t.extend(np.linalg.norm(np.diff(pts, axis=0), axis=1) / mission.v_max)
+        else:
+            leg_t.extend(legs.mean[nodes[:-1], nodes[1:]])
         leg_sym.extend([int(x) for x in sym[u, : len(r)]] + [k_rte])
         p_thr.extend(threat[u])
         p_col.extend(conflict[u])
@@ -363,12 +448,21 @@ def _final_scores(st: _Setting, routes: list[list[int]], a_mot: np.ndarray
                   ) -> dict[str, dict[str, float]]:
     """Eq. 11: every level's risk / information / abnormality of the final plan, their
     total and the preference beside it."""
-    mission, wm, g, tabs, w, scale = st
+    mission, wm, g, tabs, w, scale, legs = st
     ms = mission_score(wm, g, assignment_from_routes(routes, mission.n_targets)[None],
                        tabs["mission"], w.lam)
     rs = route_score(wm, g, pad_routes(routes), tabs["route"], w.lam)
     final_len = tour_lengths(mission.targets, mission.depot, pad_routes(routes))
     pref_final = float(preference(final_len[None], scale, w)[0])
+    site: dict[str, float] = {}
+    if legs is not None and wm.site is not None:
+        pref_final, done = outcome_risk(mission, routes, legs.samples, scale / mission.v_max, w,
+                                        clearance_shortfall(mission, routes, legs.mean))
+        nats = plan_information(wm.site, mission, routes)
+        lo, hi = np.quantile(done, (0.05, 0.95))
+        site = {"risk": pref_final, "information_nats": nats, "information": w.lam * nats,
+                "predicted_completion": float(done.mean()), "predicted_completion_p05": float(lo),
+                "predicted_completion_p95": float(hi)}
     scores = {
         "mission": {"risk": float(ms.risk[0]), "info": float(ms.info[0]),
                     "abnormality": float(ms.abnormality[0])},
@@ -377,10 +471,20 @@ def _final_scores(st: _Setting, routes: list[list[int]], a_mot: np.ndarray
         "motion": {"risk": float(a_mot[0]), "info": float(a_mot[1]), "abnormality": float(a_mot[2])},
     }
     a_total = sum(v["abnormality"] for v in scores.values())
+    if site:
+        scores["site"] = site
     scores["total"] = {"abnormality": a_total, "preference": pref_final,
-                       "score": pref_final + w.beta * a_total,
+                       "score": pref_final + w.beta * (a_total + site.get("information", 0.0)),
                        "lambda": w.lam, "beta": w.beta}
     return scores
+
+
+def _plan_abnormality(wm: PlannerModel, g: MissionGeometry, mission: Mission,
+                      routes: list[list[int]], tabs: dict[str, LevelTables], lam: float) -> float:
+    """``A_msn + A_rte`` of a complete plan (eq. 4 summed over its mission and route events)."""
+    assignment = assignment_from_routes(routes, mission.n_targets)
+    a = mission_score(wm, g, assignment[None], tabs["mission"], lam).abnormality[0]
+    return float(a + route_score(wm, g, pad_routes(routes), tabs["route"], lam).abnormality.sum())
 
 
 def _plan_total(wm: PlannerModel, g: MissionGeometry, mission: Mission, routes: list[list[int]],
@@ -388,22 +492,21 @@ def _plan_total(wm: PlannerModel, g: MissionGeometry, mission: Mission, routes: 
     """Exact ``preference + beta * (A_msn + A_rte)`` of a complete plan (eq. 11 without
     the motion level); the preference's clearance term is the shortfall of the
     straight-leg separation below ``d_min`` (:func:`clearance_shortfall`)."""
-    assignment = assignment_from_routes(routes, mission.n_targets)
-    a = mission_score(wm, g, assignment[None], tabs["mission"], w.lam).abnormality[0]
-    padded = pad_routes(routes)
-    a += route_score(wm, g, padded, tabs["route"], w.lam).abnormality.sum()
-    lengths = tour_lengths(mission.targets, mission.depot, padded)
+    a = _plan_abnormality(wm, g, mission, routes, tabs, w.lam)
+    lengths = tour_lengths(mission.targets, mission.depot, pad_routes(routes))
     short = clearance_shortfall(mission, routes)
     return float(preference(lengths[None], scale, w, short)[0] + w.beta * a)
 
 
-def clearance_shortfall(mission: Mission, routes: list[list[int]]) -> float:
+def clearance_shortfall(mission: Mission, routes: list[list[int]],
+                        leg_times: np.ndarray | None = None) -> float:
     """Metres by which the closest approach of two UAVs flying their straight legs at
-    ``v_max`` falls below ``d_min`` (0 when it does not; near the depot, inside
-    ``d0``, separations do not count, as in GA-RF's repulsion penalty)."""
+    ``v_max`` (or timed by ``leg_times`` (N+1, N+1) s) falls below ``d_min`` (0 when it
+    does not; near the depot, inside ``d0``, separations do not count, as in GA-RF's
+    repulsion penalty)."""
     from hgm.sim.expert.repulsion_penalty import plan_penalty
 
     if mission.uavs < 2 or mission.d_min <= 0:
         return 0.0
-    _, min_sep = plan_penalty(mission, routes)
+    _, min_sep = plan_penalty(mission, routes, leg_times)
     return float(max(0.0, mission.d_min - min_sep))

@@ -1,0 +1,135 @@
+"""Predicted outcomes of candidate plans from the site level, and their expected free energy.
+
+Where the world model has a site level (:class:`~hgm.site_level.SiteLevel`, learned from
+flight logs), the planner does not read straight-line distances: every ordered pair of
+the mission's nodes gets a predicted leg time under each of S posterior predictive
+samples (:func:`predict_leg_times`, asymmetric: the wind helps one way and hinders the
+other). The search (GA-RF's variation) runs on the mean matrix; a candidate plan's
+outcomes are its per-sample tour and completion times (:func:`tour_time_samples`), the
+take-off schedule included as a flight measures it.
+
+Expected free energy of a plan ``pi`` (DESIGN.md, "The site"; the risk + ambiguity
+form with outcomes observed directly, so the ambiguity is zero):
+
+    G(pi) = E_{q(o | pi)}[-log p(o | C)]  -  E_{q(o | pi)} KL(q(theta | o) || q(theta))
+          =            risk               -         information gain about the site
+
+with ``-log p(o | C)`` the outcome preference (:func:`~hgm.inference.planning.scoring.
+preference`: completion time, total flight time and clearance shortfall, scaled by the
+mission's time scale), the expectation taken over the S samples, and the information
+gain in nats (:func:`hgm.site_information.information_gain`). The planner scores
+``risk + beta * (A + lambda * I_site)``: nats are weighed against the preference by the
+same ``beta`` that weighs the paper's abnormality ``A`` (eq. 11), and ``lambda`` has
+the sign convention of eq. 4's information term (``+1``: poorly known legs cost, ``-1``:
+they attract, expected free energy's epistemic value).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import fields, replace
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from hgm.errors import InputError
+from hgm.inference.planning.scoring import Weights
+from hgm.sim.mission import Mission
+
+#: Posterior predictive samples the planner draws per mission (a 51 x 51 matrix costs about
+#: 3 ms per sample; the mean over 32 has a relative standard error below 1 % of a leg's spread).
+DEFAULT_SAMPLES = 32
+
+
+class LegTimes(NamedTuple):
+    """Predicted leg times (s) between a mission's nodes (node 0 the depot, target ``i``
+    node ``i + 1``): ``samples`` (S, N+1, N+1), their ``mean`` (N+1, N+1)."""
+
+    samples: np.ndarray
+    mean: np.ndarray
+
+
+def check_site_area(site: Any, mission: Mission) -> None:
+    """InputError when the mission's area reaches outside the site level's (by how much)."""
+    from hgm.tour_prediction import check_area
+
+    check_area(site, mission)
+
+
+def predict_leg_times(site: Any, mission: Mission, samples: int = DEFAULT_SAMPLES) -> LegTimes:
+    """:class:`LegTimes` of every ordered node pair of ``mission`` under ``samples``
+    posterior predictive samples of ``site`` at the mission's airspeed ``v_max``."""
+    check_site_area(site, mission)
+    if isinstance(samples, bool) or not isinstance(samples, int | np.integer) or samples < 1:
+        raise InputError(f"site samples must be a positive integer, got {samples!r}")
+    names = {f.name for f in fields(site)}
+    changes: dict[str, Any] = {"airspeed": float(mission.v_max)}
+    if "predictive" in names:
+        changes["predictive"] = int(samples)
+    level = replace(site, **changes)
+    pts = mission.points
+    n = len(pts)
+    i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    off = i.ravel() != j.ravel()
+    flat = np.asarray(level.leg_times(pts[i.ravel()[off]], pts[j.ravel()[off]]), dtype=np.float64)
+    times = np.zeros((flat.shape[0], n * n))
+    times[:, off] = flat
+    cube = times.reshape(-1, n, n)
+    if not np.all(np.isfinite(cube)) or np.any(cube < 0):
+        raise InputError("site level predicts non-finite or negative leg times for this mission")
+    return LegTimes(cube, cube.mean(0))
+
+
+def matrix_tour_costs(cost: np.ndarray, orders: np.ndarray) -> np.ndarray:
+    """(R,) closed tour cost of each order (R, L) (target indices, -1 padded) on the leg
+    matrix ``cost`` (N+1, N+1) (or (S, R) on a stack of matrices (S, N+1, N+1)): padding
+    stands at the depot and its depot-to-depot steps cost nothing."""
+    orders = np.asarray(orders, dtype=np.int64)
+    nodes = np.where(orders >= 0, orders + 1, 0)
+    zero = np.zeros((len(nodes), 1), dtype=np.int64)
+    seq = np.concatenate([zero, nodes, zero], axis=1)
+    a, b = seq[:, :-1], seq[:, 1:]
+    return np.where((a == 0) & (b == 0), 0.0, cost[..., a, b]).sum(-1)
+
+
+def tour_time_samples(times: np.ndarray, routes: Sequence[Sequence[int]]) -> np.ndarray:
+    """(S, Q) closed tour times depot -> targets -> depot of ``routes`` under each sample
+    matrix ``times`` (S, N+1, N+1)."""
+    from hgm.sim.routes import pad_routes
+
+    return matrix_tour_costs(times, pad_routes([list(r) for r in routes]))
+
+
+def completion_samples(mission: Mission, routes: Sequence[Sequence[int]], tours: np.ndarray,
+                       launch_interval: float | None = None) -> np.ndarray:
+    """(S,) completion time per sample: the last return ``max_q (launch_q + tour_sq)``,
+    take-offs as the flight schedules them (:func:`hgm.sim.motion.launch_times`)."""
+    from hgm.sim.motion import MotionConfig, launch_times
+
+    cfg = MotionConfig()
+    interval = cfg.launch_interval if launch_interval is None else launch_interval
+    launch = launch_times(mission, routes, interval, cfg.launch_order)
+    flies = np.array([len(r) > 0 for r in routes])
+    return np.where(flies[None], launch[None] + tours, 0.0).max(1)
+
+
+def outcome_risk(mission: Mission, routes: Sequence[Sequence[int]], times: np.ndarray,
+                 time_scale: float, weights: Weights, shortfall: float = 0.0) -> tuple[float, np.ndarray]:
+    """Expected preference cost ``E_s[-log p(o_s | C)]`` of a plan over the sample
+    matrices ``times`` (module docstring) and the (S,) completion times it averaged."""
+    tours = tour_time_samples(times, routes)
+    done = completion_samples(mission, routes, tours)
+    q = max(len(routes), 1)
+    cost = (weights.time * done / time_scale + weights.distance * tours.sum(1) / (q * time_scale))
+    return float(cost.mean() + weights.clearance * shortfall / (time_scale * mission.v_max)), done
+
+
+def plan_information(site: Any, mission: Mission, routes: Sequence[Sequence[int]]) -> float:
+    """Expected information gain (nats) about the site from flying ``routes`` once."""
+    from hgm.site_grid import tour_legs
+    from hgm.site_information import information_gain
+
+    p0, p1, _ = tour_legs(mission.depot, mission.targets, [list(r) for r in routes])
+    if len(p0) == 0:
+        return 0.0
+    return information_gain(site, p0, p1)

@@ -1,0 +1,184 @@
+"""Planning on the site level's predicted leg times (issue 11): outcomes, information, choice."""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from hgm.errors import InputError
+from hgm.inference.planning.choice import term_influence
+from hgm.inference.planning.planner import PlannerConfig, plan
+from hgm.inference.planning.scoring import Weights
+from hgm.inference.planning.site_outcomes import (
+    completion_samples,
+    matrix_tour_costs,
+    outcome_risk,
+    predict_leg_times,
+    tour_time_samples,
+)
+from hgm.sim.mission import random_mission
+from hgm.site_field import HYPER_NAMES
+from hgm.site_grid import SiteGrid
+from hgm.site_information import cell_passes, information_gain
+from hgm.site_level import SiteLevel, StillAir
+
+WIND = np.array([8.0, 0.0])
+
+
+def uniform_site(wind: np.ndarray = WIND, draws: int = 6, spread: float = 0.0, obs_sd: float = 1e-9,
+                 area: tuple[float, float] = (1000.0, 1000.0), airspeed: float = 20.0) -> SiteLevel:
+    """A site level whose every draw is the uniform wind ``wind`` (plus ``spread`` m/s of
+    seeded per-draw, per-cell variation) and whose pass-to-pass noise is ``obs_sd``."""
+    grid = SiteGrid(area=area, nx=5, ny=5)
+    rng = np.random.default_rng(4)
+    field = wind + spread * rng.standard_normal((1, draws, grid.n_cells, 2))
+    hyper = {k: np.full((1, draws), 1.0) for k in HYPER_NAMES}
+    hyper["obs_sd"] = np.full((1, draws), obs_sd)
+    hyper["mean_wind"] = np.broadcast_to(wind, (1, draws, 2)).copy()
+    return SiteLevel(grid, airspeed, field, hyper, predictive=draws)
+
+
+def triangle_time(p0: np.ndarray, p1: np.ndarray, wind: np.ndarray, v: float) -> float:
+    """Closed-form time of a straight leg in a uniform wind (wind triangle)."""
+    d = p1 - p0
+    length = float(np.linalg.norm(d))
+    if length == 0:
+        return 0.0
+    u = d / length
+    cross = u[0] * wind[1] - u[1] * wind[0]
+    return length / (float(u @ wind) + math.sqrt(v * v - cross * cross))
+
+
+def test_matrix_tour_costs_match_a_leg_by_leg_sum() -> None:
+    """Tour costs on an asymmetric matrix (padded orders, stacked matrices) equal the
+    explicit sum depot -> targets -> depot."""
+    rng = np.random.default_rng(0)
+    cost = rng.uniform(1, 10, (3, 7, 7))
+    orders = np.array([[2, 0, 5, -1, -1], [4, 3, 1, 0, 5], [-1, -1, -1, -1, -1]])
+    got = matrix_tour_costs(cost, orders)
+    for s, (r, o) in itertools.product(range(3), enumerate(orders)):
+        nodes = [0] + [int(c) + 1 for c in o if c >= 0] + [0]
+        want = sum(cost[s, a, b] for a, b in zip(nodes[:-1], nodes[1:], strict=True)) if len(nodes) > 2 else 0
+        assert got[s, r] == pytest.approx(want, rel=1e-12)
+    assert np.allclose(tour_time_samples(cost, [[2, 0, 5], [4, 3, 1, 0, 5], []]), got)
+
+
+def test_predicted_leg_times_are_the_wind_triangle_and_asymmetric() -> None:
+    """In a uniform predicted wind every entry of the matrix is the closed-form wind-triangle
+    time (to 1e-9 relative), and upwind legs take longer than their reverse."""
+    m = random_mission(3, n_targets=6, uavs=2)
+    legs = predict_leg_times(uniform_site(), m, samples=4)
+    pts = m.points
+    for a, b in itertools.permutations(range(len(pts)), 2):
+        assert legs.mean[a, b] == pytest.approx(triangle_time(pts[a], pts[b], WIND, m.v_max), rel=1e-9)
+    east = [(a, b) for a, b in itertools.permutations(range(len(pts)), 2) if pts[b][0] > pts[a][0] + 50]
+    assert all(legs.mean[a, b] < legs.mean[b, a] for a, b in east)
+    assert legs.samples.shape == (4, len(pts), len(pts)) and np.all(np.diag(legs.mean) == 0)
+
+
+def test_outcome_risk_is_the_mean_preference_with_the_launch_schedule() -> None:
+    """The risk is the sample mean of time * completion / T + distance * mean tour / T,
+    completion counting the take-off schedule (longest tour first, 3 s apart)."""
+    m = random_mission(5, n_targets=4, uavs=2)
+    times = np.stack([np.full((5, 5), 10.0), np.full((5, 5), 20.0)])
+    for t in times:
+        np.fill_diagonal(t, 0.0)
+    routes = [[0, 1, 2], [3]]  # tours of 4 and 2 legs
+    w = Weights(time=1.0, distance=0.5, clearance=0.0)
+    risk, done = outcome_risk(m, routes, times, 100.0, w)
+    assert np.allclose(done, [40.0, 80.0])  # the longer tour takes off first, at t = 0
+    want = np.mean([(40 + 0.5 * (40 + 20) / 2) / 100, (80 + 0.5 * (80 + 40) / 2) / 100])
+    assert risk == pytest.approx(want, rel=1e-12)
+    swapped = [[3], [0, 1, 2]]  # the short tour takes off 3 s after the long one
+    assert np.allclose(completion_samples(m, swapped, tour_time_samples(times, swapped)), [40.0, 80.0])
+    assert np.allclose(completion_samples(m, [[0], [1, 2, 3]], np.array([[20.0, 20.0]])), [23.0])
+
+
+def test_information_gain_counts_passes_and_saturates() -> None:
+    """Gaussian information of cell passes: a leg along one cell row counts one pass per
+    cell it crosses; a second identical pass adds less than the first; a posterior with
+    no spread, or still air, teaches nothing."""
+    site = uniform_site(spread=2.0, obs_sd=1.0)
+    p0, p1 = np.array([[10.0, 100.0]]), np.array([[990.0, 100.0]])
+    passes = cell_passes(site.grid, p0, p1)
+    assert passes.sum() == pytest.approx(980.0 / 200.0, rel=1e-9) and passes.max() <= 1.0
+    once = information_gain(site, p0, p1)
+    twice = information_gain(site, np.vstack([p0, p0]), np.vstack([p1, p1]))
+    assert 0 < once < twice < 2 * once
+    var = site.field.reshape(-1, site.grid.n_cells, 2).var(0)
+    want = 0.5 * np.log1p(passes[:, None] * var).sum()  # obs_sd = 1
+    assert once == pytest.approx(want, rel=1e-12)
+    assert information_gain(uniform_site(spread=0.0, obs_sd=1.0), p0, p1) == 0.0
+    assert information_gain(StillAir(20.0), p0, p1) == 0.0
+
+
+def test_term_influence_against_a_hand_count() -> None:
+    """Pairs reordered by a term and its decisiveness, counted by hand on three options."""
+    out = term_influence({"a": np.array([0.0, 1.0, 2.0]), "b": np.array([3.0, 0.0, 0.5])})
+    # totals 3, 1, 2.5 -> order 1 < 2 < 0; without b: 0 < 1 < 2 (all 3 pairs flip but (1, 2))
+    assert out["b"]["reordered"] == 2 and out["b"]["decisive"] == 1
+    # without a: 3, 0, 0.5 -> order 1 < 2 < 0, the same as the total's
+    assert out["a"]["reordered"] == 0 and out["a"]["decisive"] == 0 and out["a"]["pairs"] == 3
+
+
+@pytest.fixture(scope="module")
+def windy_model(aif_model):  # noqa: ANN001, ANN201
+    """The session's tiny world model with a site level of an 11 m/s east wind over the
+    southern 400 m of the area and calm air elsewhere (a valley)."""
+    site = uniform_site()
+    south = site.grid.centres()[:, 1] < 400.0
+    field = np.where(south[None, None, :, None], np.array([11.0, 0.0]), 0.0)
+    return replace(aif_model, site=replace(site, field=np.broadcast_to(field, site.field.shape).copy()))
+
+
+def test_the_site_plan_is_faster_in_the_predicted_wind(windy_model) -> None:  # noqa: ANN001
+    """Planned on the predicted leg times, the plan's predicted completion is at most that
+    of the plan made on straight legs (same search budget), and the plan reports the
+    predicted completion of its own routes (checked by the closed-form wind triangle)."""
+    wins = 0
+    for seed in range(3):
+        m = random_mission(20 + seed, n_targets=10, uavs=3)
+        site_plan = plan(m, windy_model, PlannerConfig(seed=seed))
+        still_plan = plan(m, windy_model, PlannerConfig(seed=seed, use_site=False))
+        legs = predict_leg_times(windy_model.site, m, 4)
+        done = [completion_samples(m, p.routes, tour_time_samples(legs.samples, p.routes)).mean()
+                for p in (site_plan, still_plan)]
+        assert done[0] <= done[1] + 1e-9
+        wins += done[0] < done[1] - 1e-6
+        assert site_plan.scores["site"]["predicted_completion"] == pytest.approx(done[0], rel=1e-9)
+        assert "site level" in site_plan.info["planned_on"] and "site" not in still_plan.scores
+    assert wins >= 2  # the wind changes the plan on most missions
+
+
+def test_the_refined_plan_is_the_least_free_energy_and_says_what_decided(windy_model) -> None:  # noqa: ANN001
+    """The chosen refined plan minimises risk + abnormality + information over the refined
+    population, and the plan file's ``decided`` counts every level's terms."""
+    m = random_mission(31, n_targets=10, uavs=3)
+    p = plan(m, windy_model, PlannerConfig(seed=1, weights=Weights(lam=-1.0)))
+    terms = p.info["refined"]["terms"]
+    total = np.add(np.add(terms["risk"], terms["abnormality"]), terms["information"])
+    assert p.info["refined"]["chosen"] == int(np.argmin(total))
+    assert np.allclose(terms["information"], [-0.002 * i for i in terms["information_nats"]])
+    decided = p.info["decided"]
+    assert set(decided) == {"mission", "refinement", "route", "motion"}
+    assert set(decided["refinement"]) == {"risk", "abnormality", "information"}
+    n = len(terms["total"])
+    assert all(v["pairs"] == n * (n - 1) // 2 for v in decided["refinement"].values())
+
+
+def test_no_site_level_plans_as_before(aif_model) -> None:  # noqa: ANN001
+    """A model without a site level plans exactly as with ``use_site=False``."""
+    m = random_mission(41, n_targets=10, uavs=3)
+    assert plan(m, aif_model).routes == plan(m, aif_model, PlannerConfig(use_site=False)).routes
+    assert aif_model.site is None
+
+
+def test_a_mission_outside_the_site_level_is_refused(windy_model) -> None:  # noqa: ANN001
+    """A mission area larger than the site level's is a one-line InputError saying by how much."""
+    m = random_mission(42, n_targets=10, uavs=3, area=(1200.0, 1000.0))
+    with pytest.raises(InputError, match="by 200 m east"):
+        plan(m, windy_model)
