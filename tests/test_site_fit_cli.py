@@ -228,18 +228,21 @@ def test_fit_help_shows_the_site_fit_config_defaults():
     assert SITE_DEFAULTS == {k: cfg[k] for k in SITE_DEFAULTS}
 
 
-def test_planner_plans_the_same_with_and_without_the_site_level(files, tmp_path):
-    """`hgm plan` on the model with a site level writes the plan it writes on the model
-    without one (same levels): the planner does not read the site level."""
+def test_planner_reads_the_site_level_and_no_site_is_the_still_air_plan(files, tmp_path):
+    """`hgm plan --no-site` on the model with a site level writes the plan it writes on the
+    model without one (same levels); without ``--no-site`` the plan is made on the site
+    level's predicted leg times and reports its predicted completion."""
     plans = []
-    for name in ("model", "calm_model"):
-        out = tmp_path / f"{name}.json"
+    for name, extra in (("model", ["--no-site"]), ("calm_model", []), ("model", [])):
+        out = tmp_path / f"{name}{len(plans)}.json"
         assert main(["plan", str(files["mission"]), "--model", str(files[name]), "-o", str(out),
-                     "--proposals", "4", "--no-refine", "--allow-unseen"]) == 0
+                     "--proposals", "4", "--allow-unseen", *extra]) == 0
         plan = json.loads(out.read_text())
         plan.pop("timing_seconds")
         plans.append(plan)
-    assert plans[0] == plans[1]
+    assert plans[0] == plans[1] and plans[0]["planned_on"] == "straight legs at v_max"
+    assert plans[2]["planned_on"].startswith("site level (posterior")
+    assert plans[2]["scores"]["site"]["predicted_completion"] > 0
 
 
 def test_missions_of_different_areas_are_refused_for_the_site_level(files, tmp_path, capsys):

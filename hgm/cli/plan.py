@@ -11,6 +11,14 @@ largest mission context and was planned in the nearest one (``context_uavs``,
 ``context_note``; one warning line on stderr). ``--no-refine`` and
 ``--refine-moves K`` are the proposal-only and move-capped ablations.
 
+A model with a site level (fitted on demonstrations with flight logs) plans on the
+leg times it predicts in the site's wind (``--site-samples`` posterior predictive
+samples), and the plan's ``scores`` gain ``site``: the predicted completion time
+(mean, 5 % and 95 %), the expected information gain about the site (nats) and the
+risk; ``planned_on`` says which, ``decided`` what each term carried per level.
+``--no-site`` plans on straight legs (the still-air ablation). A mission reaching
+outside the area the site level was fitted on is refused.
+
 ``--planner qlearning`` is the modified Q-learning baseline: its Q-table is trained
 on the fly from ``--demos`` (the demonstrations the model was fitted on) with
 ``--seed``, so the same files and seed give the same plan.
@@ -30,6 +38,7 @@ MAX_PROPOSALS = 10_000
 MAX_REFINE_TOP = 1_000
 MAX_GENERATIONS = 10_000
 MAX_EPISODES = 1_000_000
+MAX_SITE_SAMPLES = 4_096
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -64,6 +73,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                    help="ablation: no refinement; the best of the model's proposals")
     p.add_argument("--uniform", action="store_true",
                    help="ablation: uniform operators in place of the learned ones")
+    p.add_argument("--no-site", action="store_true",
+                   help="ablation: plan on straight legs, ignoring the model's site level")
+    p.add_argument("--site-samples", type=int_range(1, MAX_SITE_SAMPLES), default=None,
+                   help=f"posterior predictive samples of the leg times with a site level, "
+                        f"at most {MAX_SITE_SAMPLES} (default 32)")
     p.add_argument("--allow-unseen", action="store_true",
                    help="plan missions whose context no demonstration had (prior only)")
     p.set_defaults(run=run)
@@ -76,9 +90,9 @@ def planner_config(args: argparse.Namespace) -> object:
 
     w = Weights(lam=args.lam) if args.beta is None else Weights(lam=args.lam, beta=args.beta)
     kw = {"weights": w, "proposals": args.proposals, "seed": args.seed,
-          "refine": not args.no_refine}
-    for key in ("refine_top", "generations"):
-        if getattr(args, key) is not None:
+          "refine": not args.no_refine, "use_site": not getattr(args, "no_site", False)}
+    for key in ("refine_top", "generations", "site_samples"):
+        if getattr(args, key, None) is not None:
             kw[key] = getattr(args, key)
     return PlannerConfig(**kw)
 
