@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import NamedTuple
 
+import numba
 import numpy as np
 
 from hgm.errors import InputError
@@ -160,25 +161,45 @@ def ground_speed(w_par: np.ndarray, w_perp: np.ndarray, airspeed: float) -> tupl
     return np.maximum(g, MIN_SPEED_RATIO * airspeed), ok
 
 
-def wind_leg_times(seg: LegSegments, field: np.ndarray, airspeed: float, block: int = 16) -> np.ndarray:
+def wind_leg_times(seg: LegSegments, field: np.ndarray, airspeed: float) -> np.ndarray:
     """Leg times (S, n) in s of the segmented legs under cell winds ``field (S, C, 2)``:
-    per segment, length / ground speed in the wind interpolated bilinearly between the cell
-    centres at the segment's midpoint (samples in blocks of ``block`` to bound memory)."""
-    from scipy import sparse
+    per segment, length / ground speed (:func:`ground_speed`) in the wind interpolated
+    bilinearly between the cell centres at the segment's midpoint (a numba kernel: one
+    pass over samples x legs x segments, no temporaries)."""
+    f = np.ascontiguousarray(field, dtype=np.float64)
+    if f.ndim != 3 or f.shape[2] != 2:
+        raise InputError(f"cell winds must be (samples, cells, 2), got shape {f.shape}")
+    return _leg_times_kernel(np.ascontiguousarray(seg.corners, dtype=np.int64),
+                             np.ascontiguousarray(seg.weights, dtype=np.float64),
+                             np.ascontiguousarray(seg.lengths, dtype=np.float64),
+                             np.ascontiguousarray(seg.unit, dtype=np.float64), f, float(airspeed),
+                             MIN_SPEED_RATIO * float(airspeed))
 
-    n, m = seg.lengths.shape
-    n_cells = field.shape[1]
-    interp = sparse.csr_matrix((seg.weights.ravel(), seg.corners.ravel(),
-                                np.arange(0, n * m * 4 + 1, 4)), shape=(n * m, n_cells))
-    ux, uy = seg.unit[None, :, 0:1], seg.unit[None, :, 1:2]
-    out = np.empty((field.shape[0], n))
-    for s0 in range(0, field.shape[0], block):
-        f = field[s0:s0 + block]  # (B, C, 2)
-        mid = interp @ f.transpose(1, 0, 2).reshape(n_cells, -1)  # (n m, B 2)
-        mid = mid.reshape(n, m, len(f), 2).transpose(2, 0, 1, 3)  # (B, n, m, 2)
-        fx, fy = mid[..., 0], mid[..., 1]
-        g, _ = ground_speed(fx * ux + fy * uy, ux * fy - uy * fx, airspeed)
-        out[s0:s0 + block] = np.sum(seg.lengths[None] / g, axis=2)
+
+@numba.njit(cache=True, parallel=False)
+def _leg_times_kernel(corners, weights, lengths, unit, field, airspeed, floor):  # noqa: ANN001, ANN202
+    n, m = lengths.shape
+    out = np.zeros((field.shape[0], n))
+    v2 = airspeed * airspeed
+    for s in range(field.shape[0]):
+        for i in range(n):
+            ux, uy = unit[i, 0], unit[i, 1]
+            total = 0.0
+            for j in range(m):
+                if lengths[i, j] <= 0.0:
+                    continue
+                fx = 0.0
+                fy = 0.0
+                for k in range(4):
+                    c = corners[i, j, k]
+                    fx += weights[i, j, k] * field[s, c, 0]
+                    fy += weights[i, j, k] * field[s, c, 1]
+                w_par = fx * ux + fy * uy
+                w_perp = ux * fy - uy * fx
+                disc = v2 - w_perp * w_perp
+                g = w_par + np.sqrt(disc if disc > 0.0 else 0.0)
+                total += lengths[i, j] / (g if g > floor else floor)
+            out[s, i] = total
     return out
 
 

@@ -136,14 +136,16 @@ def windy_model(aif_model):  # noqa: ANN001, ANN201
 
 
 def test_the_site_plan_is_faster_in_the_predicted_wind(windy_model) -> None:  # noqa: ANN001
-    """Planned on the predicted leg times, the plan's predicted completion is at most that
-    of the plan made on straight legs (same search budget), and the plan reports the
+    """With the outcome preference alone (beta = 0: no habit prior to trade time for),
+    the plan made on the predicted leg times completes no later, in the predicted wind,
+    than the plan made on straight legs (same search budget), and the plan reports the
     predicted completion of its own routes (checked by the closed-form wind triangle)."""
     wins = 0
+    w = Weights(beta=0.0)
     for seed in range(3):
         m = random_mission(20 + seed, n_targets=10, uavs=3)
-        site_plan = plan(m, windy_model, PlannerConfig(seed=seed))
-        still_plan = plan(m, windy_model, PlannerConfig(seed=seed, use_site=False))
+        site_plan = plan(m, windy_model, PlannerConfig(seed=seed, weights=w))
+        still_plan = plan(m, windy_model, PlannerConfig(seed=seed, use_site=False, weights=w))
         legs = predict_leg_times(windy_model.site, m, 4)
         done = [completion_samples(m, p.routes, tour_time_samples(legs.samples, p.routes)).mean()
                 for p in (site_plan, still_plan)]
