@@ -34,6 +34,8 @@ SMOKE: dict[str, tuple[list[str], str]] = {
     "bench_online_ablation.py": (["--quick", "--model", "{model}"], "bench_online_ablation"),
     "bench_planner.py": (["--quick", "--model", "{model}"], "bench_planner"),
     "bench_site_model.py": (["--quick"], "bench_site_model"),
+    "bench_site_new_target.py": (["--quick", "--model", "{model}", "--prior-site"],
+                                 "bench_site_new_target"),
     "bench_site_pipeline.py": (["--quick"], "bench_site_pipeline"),
     "fig_completion_distance.py": (["--quick", "--model", "{model}", "--demos", "{demos}",
                                     "--workdir", "{tmp}"], "fig_completion_distance"),

@@ -184,3 +184,51 @@ def test_a_mission_outside_the_site_level_is_refused(windy_model) -> None:  # no
     m = random_mission(42, n_targets=10, uavs=3, area=(1200.0, 1000.0))
     with pytest.raises(InputError, match="by 200 m east"):
         plan(m, windy_model)
+
+
+def test_new_target_eqs_6_and_8_price_legs_with_the_site(windy_model) -> None:  # noqa: ANN001
+    """Eqs. 6 and 8 with the site's leg prices: the straight-line pricer reproduces the
+    default exactly, and with the site's pricer the extra cost of the chosen UAV is the
+    predicted detour (leg times through the valley wind, checked leg by leg)."""
+    from hgm.inference.planning.division import new_city_uav, straight_length
+    from hgm.inference.planning.ordering import insertion_position
+    from hgm.inference.planning.planner import mission_scale, tables_for
+    from hgm.inference.planning.site_outcomes import leg_pricing
+
+    m = random_mission(51, n_targets=11, uavs=3)
+    routes = [list(r) for r in plan(m, windy_model, PlannerConfig(seed=0)).routes]
+    city = routes[0].pop(len(routes[0]) // 2)  # taken out, then offered as the new city
+    w = Weights()
+    tabs = tables_for(windy_model, w.eps)
+    g = windy_model.geometry(m)
+    scale = mission_scale(m)
+    kw = {"tables": tabs["mission"], "weights": w}
+    plain = new_city_uav(windy_model, g, m, routes, city, scale=scale, **kw)
+    priced = new_city_uav(windy_model, g, m, routes, city, scale=scale, leg_cost=straight_length, **kw)
+    assert plain.index == priced.index and np.array_equal(plain.total, priced.total)
+    cost, t_scale = leg_pricing(windy_model, m, scale)
+    assert cost is not None and t_scale == pytest.approx(scale / m.v_max)
+    c6 = new_city_uav(windy_model, g, m, routes, city, scale=t_scale, leg_cost=cost, **kw)
+    u, j = int(c6.chosen), int(c6.extra["insertion"][int(c6.chosen)])
+    path = np.vstack([m.depot, m.targets[routes[u]], m.depot])
+    want = (cost(path[j:j + 1], m.targets[city][None]) + cost(m.targets[city][None], path[j + 1:j + 2])
+            - cost(path[j:j + 1], path[j + 1:j + 2]))
+    assert c6.extra["extra_length"][u] == pytest.approx(float(want[0]), rel=1e-9)
+    c8 = insertion_position(windy_model, g, m, routes[u], city, tables=tabs["route"], weights=w,
+                            scale=t_scale, leg_cost=cost)
+    for pos, length in zip(c8.alternatives, c8.extra["lengths"], strict=True):
+        order = routes[u][:pos] + [city] + routes[u][pos:]
+        pts = np.vstack([m.depot, m.targets[order], m.depot])
+        assert length == pytest.approx(float(cost(pts[:-1], pts[1:]).sum()), rel=1e-9)
+
+
+def test_site_replan_trial_inserts_every_target_once(windy_model) -> None:  # noqa: ANN001
+    """The new-target trial on the site's prices returns a finite ratio to the re-solve on
+    the same predicted times, at least 1 minus GA-RF's own slack (it cannot beat an
+    optimum by much), and a decision timed in CPU seconds."""
+    from hgm.inference.bench.site_replan import site_replan_trial
+    from hgm.sim.expert.garf import GARFConfig
+
+    m = random_mission(61, n_targets=10, uavs=3)
+    out = site_replan_trial(m, windy_model, seed=0, garf=GARFConfig(generations=40))
+    assert 0.9 < out["ratio"] < 1.5 and out["absorb_cpu_seconds"] > 0

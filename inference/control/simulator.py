@@ -45,6 +45,7 @@ from hgm.inference.planning.motion_words import choose_motion_words
 from hgm.inference.planning.ordering import insertion_position
 from hgm.inference.planning.planner import Plan, PlannerConfig, mission_scale, plan, tables_for
 from hgm.inference.planning.scoring import LevelTables, Weights
+from hgm.inference.planning.site_outcomes import leg_pricing
 from hgm.letters import MissionGeometry
 from hgm.sim.metrics import separations, trajectory_metrics
 from hgm.sim.mission import Mission, StaticObstacle
@@ -515,22 +516,22 @@ def _absorb(wm: PlannerModel, g: MissionGeometry, mission: Mission, routes: list
             tabs: dict[str, LevelTables], w: Weights, entry: dict[str, Any]) -> float:
     """Eq. 6 then eq. 8 for one city; updates ``routes`` in place; returns the surprise
     (abnormality increase) and fills ``entry`` with the decision."""
-    scale = mission_scale(mission)
+    leg_cost, scale = leg_pricing(wm, mission, mission_scale(mission))
     # the surprise's baseline (not part of the decision, so not timed)
     msn_before = _msn_without(wm, g, mission, routes, city, tabs, w)
     rte_all = {v: _route_abnormality(wm, g, [routes[v]], [ptr[v]], tabs["route"], w.lam)
                for v in range(len(routes)) if available[v]}
     t0 = time.perf_counter()
     c6 = new_city_uav(wm, g, mission, routes, city, tables=tabs["mission"], weights=w, scale=scale,
-                      visited=ptr, available=available, positions=positions)
+                      visited=ptr, available=available, positions=positions, leg_cost=leg_cost)
     u = int(c6.chosen)
-    others = lengths_without(mission, routes, ptr, positions)
+    others = lengths_without(mission, routes, ptr, positions, leg_cost)
     others = np.where(available, others, 0.0)
     rte_before = rte_all[u]
     c8 = insertion_position(wm, g, mission, routes[u], city, tables=tabs["route"], weights=w,
                             scale=scale, fixed_prefix=ptr[u], other_lengths=np.delete(others, u),
                             start=positions[u] if ptr[u] > 0 or np.any(positions[u] != mission.depot)
-                            else None)
+                            else None, leg_cost=leg_cost)
     j = int(c8.chosen)
     routes[u].insert(j, city)
     entry["decision_seconds"] = entry.get("decision_seconds", 0.0) + time.perf_counter() - t0

@@ -20,6 +20,8 @@ its own beliefs); the swarm takes the minimum.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from hgm.errors import InputError
@@ -124,7 +126,7 @@ def choose_division(wm: PlannerModel, g: MissionGeometry, assignments: np.ndarra
 def new_city_uav(wm: PlannerModel, g: MissionGeometry, mission: Mission, routes: list[list[int]],
                  city: int, *, tables: LevelTables, weights: Weights, scale: float,
                  visited: list[int] | None = None, available: np.ndarray | None = None,
-                 positions: np.ndarray | None = None) -> Choice:
+                 positions: np.ndarray | None = None, leg_cost: LegCost | None = None) -> Choice:
     """Eq. 6: which UAV serves the new city ``city`` (a target index of ``mission``).
 
     Each UAV ``q`` scores its own extended subset: mission abnormality of the phrase
@@ -132,6 +134,8 @@ def new_city_uav(wm: PlannerModel, g: MissionGeometry, mission: Mission, routes:
     of ``c*`` into its remaining route (``visited[q]`` cities already flown; from
     ``positions[q]`` when given, the UAV's current position). Unavailable UAVs
     (``available[q]`` False, e.g. lost) are not offered. The argmin over UAVs is chosen.
+    ``leg_cost`` prices the legs (default: straight-line length, in the unit of
+    ``scale``; with a site level, predicted leg times and a time scale).
     """
     q = len(routes)
     n = mission.n_targets
@@ -148,21 +152,19 @@ def new_city_uav(wm: PlannerModel, g: MissionGeometry, mission: Mission, routes:
     # UAV that would get c* so that every target is counted once
     cands = np.where(cands < 0, np.arange(q)[:, None], cands)
     score = mission_score(wm, g, cands, tables, weights.lam)
-    pts = mission.targets
-    lengths = np.zeros(q)
-    extra = np.zeros(q)
+    cost = leg_cost or straight_length
+    paths = [_remaining_path(mission, routes[u], int(visited[u]),
+                             None if positions is None else positions[u]) for u in range(q)]
+    ins, legs = _insertion_costs(paths, mission.targets[city], cost)
     best_pos = np.zeros(q, dtype=np.int64)
+    extra = np.zeros(q)
+    lengths = np.zeros(q)
     for u in range(q):
-        start = int(visited[u])
-        seq = _remaining_path(mission, routes[u], start, None if positions is None else positions[u])
-        legs = np.linalg.norm(np.diff(seq, axis=0), axis=1)
-        ins = (np.linalg.norm(seq[:-1] - pts[city], axis=1)
-               + np.linalg.norm(seq[1:] - pts[city], axis=1) - legs)
-        j = int(np.argmin(ins))
-        best_pos[u] = start + j
-        extra[u] = ins[j]
-        lengths[u] = legs.sum() + ins[j]
-    current = lengths_without(mission, routes, visited, positions)
+        j = int(np.argmin(ins[u]))
+        best_pos[u] = int(visited[u]) + j
+        extra[u] = ins[u][j]
+        lengths[u] = legs[u].sum() + ins[u][j]
+    current = np.array([leg.sum() for leg in legs])
     current = np.where(avail, current, 0.0)
     full = np.repeat(current[None], q, 0)
     full[np.arange(q), np.arange(q)] = lengths
@@ -172,17 +174,43 @@ def new_city_uav(wm: PlannerModel, g: MissionGeometry, mission: Mission, routes:
                        extra_length=extra.tolist())
 
 
+#: Prices straight legs ``p_from[i] -> p_to[i]`` (both (n, 2)) -> (n,).
+LegCost = Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+
+def straight_length(p_from: np.ndarray, p_to: np.ndarray) -> np.ndarray:
+    """The default :data:`LegCost`: straight-line lengths (m)."""
+    return np.linalg.norm(np.asarray(p_to, float) - np.asarray(p_from, float), axis=-1)
+
+
+def _insertion_costs(paths: list[np.ndarray], point: np.ndarray, cost: LegCost
+                     ) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Per path (M_u, 2): the extra cost of visiting ``point`` between each pair of
+    consecutive points, and the path's own legs; every leg priced in one ``cost`` call."""
+    a = np.vstack([p[:-1] for p in paths])
+    b = np.vstack([p[1:] for p in paths])
+    here = np.broadcast_to(point, a.shape)
+    priced = np.asarray(cost(np.vstack([a, a, here]), np.vstack([b, here, b])), dtype=float)
+    n = len(a)
+    legs, to_pt, from_pt = priced[:n], priced[n:2 * n], priced[2 * n:]
+    cut = np.cumsum([0] + [len(p) - 1 for p in paths])
+    return ([to_pt[i:j] + from_pt[i:j] - legs[i:j] for i, j in zip(cut[:-1], cut[1:], strict=True)],
+            [legs[i:j] for i, j in zip(cut[:-1], cut[1:], strict=True)])
+
+
 def lengths_without(mission: Mission, routes: list[list[int]], visited: list[int] | None,
-                    positions: np.ndarray | None) -> np.ndarray:
-    """Remaining tour length of each UAV (from its current position / last visited city)."""
+                    positions: np.ndarray | None, leg_cost: LegCost | None = None) -> np.ndarray:
+    """Remaining tour cost of each UAV (from its current position / last visited city):
+    length, or ``leg_cost``'s unit."""
     q = len(routes)
     visited = visited if visited is not None else [0] * q
-    out = np.zeros(q)
-    for u in range(q):
-        seq = _remaining_path(mission, routes[u], int(visited[u]),
-                              None if positions is None else positions[u])
-        out[u] = np.linalg.norm(np.diff(seq, axis=0), axis=1).sum()
-    return out
+    paths = [_remaining_path(mission, routes[u], int(visited[u]),
+                             None if positions is None else positions[u]) for u in range(q)]
+    a = np.vstack([p[:-1] for p in paths])
+    b = np.vstack([p[1:] for p in paths])
+    priced = np.asarray((leg_cost or straight_length)(a, b), dtype=float)
+    cut = np.cumsum([0] + [len(p) - 1 for p in paths])
+    return np.array([priced[i:j].sum() for i, j in zip(cut[:-1], cut[1:], strict=True)])
 
 
 def _remaining_path(mission: Mission, route: list[int], start: int,

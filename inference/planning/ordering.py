@@ -23,6 +23,7 @@ import numpy as np
 
 from hgm.errors import InputError
 from hgm.inference.planning.choice import Choice, make_choice
+from hgm.inference.planning.division import LegCost, straight_length
 from hgm.inference.planning.model_view import PlannerModel
 from hgm.inference.planning.scoring import LevelScore, LevelTables, Weights, preference
 from hgm.letters import MissionGeometry
@@ -73,13 +74,14 @@ def swarm_preference(lengths: np.ndarray, other_lengths: np.ndarray | None, scal
 def insertion_position(wm: PlannerModel, g: MissionGeometry, mission: Mission, order: list[int], city: int, *,
                        tables: LevelTables, weights: Weights, scale: float,
                        fixed_prefix: int = 0, other_lengths: np.ndarray | None = None,
-                       start: np.ndarray | None = None) -> Choice:
+                       start: np.ndarray | None = None, leg_cost: LegCost | None = None) -> Choice:
     """Eq. 8: insert ``city`` into ``order`` at the position ``j*`` minimising route
     abnormality + preference of the extended word; positions before ``fixed_prefix``
     (cities already visited) are not offered and their events are history.
     ``other_lengths`` are the other UAVs' (remaining) tour lengths, so the
     completion-time preference sees the swarm's makespan; ``start`` the UAV's current
-    position (default: the depot, i.e. the whole tour is measured)."""
+    position (default: the depot, i.e. the whole tour is measured); ``leg_cost`` prices
+    the legs (default: straight-line length, in the unit of ``scale``)."""
     order = [int(c) for c in order]
     if city in order:
         raise InputError(f"city {city} is already in the route")
@@ -91,27 +93,29 @@ def insertion_position(wm: PlannerModel, g: MissionGeometry, mission: Mission, o
     valid = np.asarray(valid, dtype=bool).copy()
     valid[:, :fixed_prefix] = False  # events already flown are history, not choices
     score = tables.score(ctx, sym, valid, weights.lam)
-    lengths = remaining_lengths(mission, orders, fixed_prefix, start)
+    lengths = remaining_lengths(mission, orders, fixed_prefix, start, leg_cost)
     pref = swarm_preference(lengths, other_lengths, scale, weights)
     return make_choice(positions, score, pref, weights, orders=orders, lengths=lengths)
 
 
 def remaining_lengths(mission: Mission, orders: np.ndarray, fixed_prefix: int,
-                      start: np.ndarray | None) -> np.ndarray:
-    """Length still to fly of each order (R, L): from ``start`` (or the last visited city,
-    or the depot) through ``orders[:, fixed_prefix:]`` back to the depot."""
+                      start: np.ndarray | None, leg_cost: LegCost | None = None) -> np.ndarray:
+    """Cost still to fly of each order (R, L): from ``start`` (or the last visited city,
+    or the depot) through ``orders[:, fixed_prefix:]`` back to the depot; length, or
+    ``leg_cost``'s unit (every leg priced in one call)."""
     orders = np.asarray(orders, dtype=np.int64)
-    if start is None and fixed_prefix == 0:
+    if start is None and fixed_prefix == 0 and leg_cost is None:
         return tour_lengths(mission.targets, mission.depot, orders)
     if start is None:
-        start = mission.targets[orders[0, fixed_prefix - 1]]
+        start = mission.depot if fixed_prefix == 0 else mission.targets[orders[0, fixed_prefix - 1]]
     rest = orders[:, fixed_prefix:]
     pts = mission.targets
-    out = np.zeros(orders.shape[0])
-    for i, o in enumerate(rest):
-        seq = np.vstack([np.asarray(start)[None], pts[o[o >= 0]], mission.depot[None]])
-        out[i] = np.linalg.norm(np.diff(seq, axis=0), axis=1).sum()
-    return out
+    seqs = [np.vstack([np.asarray(start)[None], pts[o[o >= 0]], mission.depot[None]]) for o in rest]
+    a = np.vstack([q[:-1] for q in seqs])
+    b = np.vstack([q[1:] for q in seqs])
+    priced = np.asarray((leg_cost or straight_length)(a, b), dtype=float)
+    cut = np.cumsum([0] + [len(q) - 1 for q in seqs])
+    return np.array([priced[i:j].sum() for i, j in zip(cut[:-1], cut[1:], strict=True)])
 
 
 def choose_orders(wm: PlannerModel, g: MissionGeometry, mission: Mission, routes: list[list[int]], *,

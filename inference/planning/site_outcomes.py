@@ -26,7 +26,7 @@ they attract, expected free energy's epistemic value).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import fields, replace
 from typing import Any, NamedTuple
 
@@ -60,13 +60,7 @@ def predict_leg_times(site: Any, mission: Mission, samples: int = DEFAULT_SAMPLE
     """:class:`LegTimes` of every ordered node pair of ``mission`` under ``samples``
     posterior predictive samples of ``site`` at the mission's airspeed ``v_max``."""
     check_site_area(site, mission)
-    if isinstance(samples, bool) or not isinstance(samples, int | np.integer) or samples < 1:
-        raise InputError(f"site samples must be a positive integer, got {samples!r}")
-    names = {f.name for f in fields(site)}
-    changes: dict[str, Any] = {"airspeed": float(mission.v_max)}
-    if "predictive" in names:
-        changes["predictive"] = int(samples)
-    level = replace(site, **changes)
+    level = _planning_level(site, mission, samples)
     pts = mission.points
     n = len(pts)
     i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
@@ -90,6 +84,16 @@ def matrix_tour_costs(cost: np.ndarray, orders: np.ndarray) -> np.ndarray:
     seq = np.concatenate([zero, nodes, zero], axis=1)
     a, b = seq[:, :-1], seq[:, 1:]
     return np.where((a == 0) & (b == 0), 0.0, cost[..., a, b]).sum(-1)
+
+
+def _planning_level(site: Any, mission: Mission, samples: int) -> Any:
+    """The site level at the mission's airspeed with ``samples`` predictive samples."""
+    if isinstance(samples, bool) or not isinstance(samples, int | np.integer) or samples < 1:
+        raise InputError(f"site samples must be a positive integer, got {samples!r}")
+    changes: dict[str, Any] = {"airspeed": float(mission.v_max)}
+    if "predictive" in {f.name for f in fields(site)}:
+        changes["predictive"] = int(samples)
+    return replace(site, **changes)
 
 
 def tour_time_samples(times: np.ndarray, routes: Sequence[Sequence[int]]) -> np.ndarray:
@@ -133,3 +137,28 @@ def plan_information(site: Any, mission: Mission, routes: Sequence[Sequence[int]
     if len(p0) == 0:
         return 0.0
     return information_gain(site, p0, p1)
+
+
+def site_leg_cost(site: Any, mission: Mission, samples: int = DEFAULT_SAMPLES
+                  ) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+    """A leg pricer for eqs. 6 and 8 between any points (mid-flight positions included):
+    the mean over ``samples`` posterior predictive samples of the site level's leg times
+    (s) at the mission's airspeed."""
+    check_site_area(site, mission)
+    level = _planning_level(site, mission, samples)
+
+    def cost(p_from: np.ndarray, p_to: np.ndarray) -> np.ndarray:
+        return np.asarray(level.leg_times(np.asarray(p_from, float), np.asarray(p_to, float))).mean(0)
+
+    return cost
+
+
+def leg_pricing(wm: Any, mission: Mission, scale: float, use_site: bool = True
+                ) -> tuple[Callable[[np.ndarray, np.ndarray], np.ndarray] | None, float]:
+    """What eqs. 6 and 8 price legs with, and the preference's scale in that unit: the site
+    level's predicted leg times against ``scale / v_max`` when the model has one (and
+    ``use_site``), else straight lengths (None) against ``scale``."""
+    site = getattr(wm, "site", None) if use_site else None
+    if site is None:
+        return None, scale
+    return site_leg_cost(site, mission), scale / mission.v_max
