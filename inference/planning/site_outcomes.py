@@ -41,6 +41,10 @@ from hgm.sim.mission import Mission
 DEFAULT_SAMPLES = 32
 
 
+#: Legs priced per call of the site level (its segment tables take about 1.3 kB per leg).
+LEG_BLOCK = 20_000
+
+
 class LegTimes(NamedTuple):
     """Predicted leg times (s) between a mission's nodes (node 0 the depot, target ``i``
     node ``i + 1``): ``samples`` (S, N+1, N+1), their ``mean`` (N+1, N+1)."""
@@ -64,10 +68,16 @@ def predict_leg_times(site: Any, mission: Mission, samples: int = DEFAULT_SAMPLE
     pts = mission.points
     n = len(pts)
     i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
-    off = i.ravel() != j.ravel()
-    flat = np.asarray(level.leg_times(pts[i.ravel()[off]], pts[j.ravel()[off]]), dtype=np.float64)
-    times = np.zeros((flat.shape[0], n * n))
-    times[:, off] = flat
+    off = np.flatnonzero(i.ravel() != j.ravel())
+    times = np.zeros((0, n * n))
+    # blocks bound the memory for large missions; every block sees the same predictive
+    # samples (the site level's draws are seeded), so each sample is one coherent field
+    for lo in range(0, max(len(off), 1), LEG_BLOCK):
+        k = off[lo:lo + LEG_BLOCK]
+        block = np.asarray(level.leg_times(pts[i.ravel()[k]], pts[j.ravel()[k]]), dtype=np.float64)
+        if lo == 0:
+            times = np.zeros((block.shape[0], n * n))
+        times[:, k] = block
     cube = times.reshape(-1, n, n)
     if not np.all(np.isfinite(cube)) or np.any(cube < 0):
         raise InputError("site level predicts non-finite or negative leg times for this mission")
