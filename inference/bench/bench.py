@@ -20,7 +20,11 @@ and distance. Ablations show what the world model contributes:
   ``BenchConfig.budget_starts`` best proposals (no crossover rounds);
 - ``ga-rf-matched``: GA-RF from its own starts (sweeps, tour splits, random tours)
   with the planner's population, children and generations: the same compute as the
-  planner's refinement without the world model's proposals.
+  planner's refinement without the world model's proposals;
+- ``sweep-2opt``: the baseline of the model-alone planner's budget (``aif-kl-only``
+  scores ``proposals`` candidates): the best of as many sweep splits, each route
+  polished by 2-opt and or-opt (:func:`hgm.sim.expert.construction.sweep_baseline`).
+  Uniform operators fly the targets in index order, so they are no baseline for it.
 
 Each learned/uniform pair gets a paired per-mission ratio (learned / uniform
 completion time, median with its 95 % interval) and the shares of missions where
@@ -84,7 +88,8 @@ class BenchConfig:
 #: (learned, uniform) variant pairs compared per mission.
 PAIRS = (("aif", "aif-uniform"), ("aif-kl-only", "aif-uniform-kl-only"),
          ("aif-proposal", "aif-uniform-proposal"),
-         ("aif-budget", "aif-uniform-budget"), ("aif", "ga-rf-matched"))
+         ("aif-budget", "aif-uniform-budget"), ("aif", "ga-rf-matched"),
+         ("aif-kl-only", "sweep-2opt"))
 
 
 def _variants(ablations: bool, budget_starts: int = 2) -> dict[str, dict[str, Any]]:
@@ -141,6 +146,10 @@ def run_planners(mission: Mission, wm: PlannerModel, wm_uniform: PlannerModel, t
         t0 = time.perf_counter()
         g = solve(mission, matched, seed=seed)
         record("ga-rf-matched", g.routes, time.perf_counter() - t0)
+        from hgm.sim.expert.construction import sweep_baseline
+
+        t0 = time.perf_counter()
+        record("sweep-2opt", sweep_baseline(mission, starts=d.proposals), time.perf_counter() - t0)
     t0 = time.perf_counter()
     r = ql.plan(mission, wm, table, seed=seed)
     record("qlearning", r, time.perf_counter() - t0)
