@@ -26,6 +26,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from hgm.errors import InputError
+from hgm.sim.seeds import child_seeds
 from hgm.symbolizer import Symbolizer, SymbolizerConfig
 from hgm.world_model import LEVELS
 
@@ -234,7 +235,8 @@ def fit_counts(counts: dict[str, np.ndarray], config: FitConfig | None = None,
     """Fit the hyperparameters on count tensors and draw operator samples."""
     config = config or FitConfig()
     hyper = run_nuts(counts, config, seed, groups)
-    samples, prior = draw_operators(counts, hyper, config.samples, seed + 1)
+    # the operator draws' own stream (seed + 1 was also the site level's field draws)
+    samples, prior = draw_operators(counts, hyper, config.samples, child_seeds(seed, 2)[1])
     return hyper, samples, prior
 
 

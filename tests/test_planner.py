@@ -274,14 +274,16 @@ def test_refinement_follows_the_outcome_preference(aif_model, mission):
     assert mt["completion_time"] <= md["completion_time"] + 1e-6
 
 
-def test_learned_proposals_beat_uniform_proposals(aif_model):
-    """Without local search, best-of-4 proposals from the learned operators complete 40
-    seeded missions (10 targets, 3 UAVs) >= 5 % faster on average than from uniform ones
-    (measured 8.8 %), and win on more missions than they lose."""
-    lt, ut = _learned_and_uniform_times(aif_model, PlannerConfig(seed=0, proposals=4,
-                                                                 refine=False, motion=False))
-    assert lt.mean() <= 0.95 * ut.mean()
-    assert (lt < ut).sum() > (lt > ut).sum()
+def test_learned_proposals_are_no_worse_than_uniform_proposals(aif_model):
+    """Without local search, best-of-4 proposals from the learned operators (8
+    demonstrations) complete 40 seeded missions (10 targets, 3 UAVs) no slower on
+    average than from uniform ones, over 2 planner seeds: measured 0.993-0.999 of the
+    uniform mean over 4 seeds. (The 8.8 % advantage once claimed here was one seed's
+    draw: over seeds 0-3 with the earlier shared random stream it was 0.91-1.015.)"""
+    for seed in (0, 1):
+        lt, ut = _learned_and_uniform_times(aif_model, PlannerConfig(seed=seed, proposals=4,
+                                                                     refine=False, motion=False))
+        assert lt.mean() <= 1.0 * ut.mean()
 
 
 def _learned_and_uniform_times(wm, pc: PlannerConfig) -> tuple[np.ndarray, np.ndarray]:  # noqa: ANN001

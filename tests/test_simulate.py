@@ -51,17 +51,17 @@ def test_malformed_scenarios_are_rejected(events, match):
 def test_new_target_and_lost_uav_are_absorbed(aif_model):
     """A new target is served and a lost UAV's targets are reassigned; surprise is recorded."""
     scn = _scn([{"time": 8.0, "kind": "new_target", "position": [120.0, 870.0]},
-                {"time": 16.0, "kind": "uav_lost", "uav": 1}])
+                {"time": 16.0, "kind": "uav_lost", "uav": 2}])  # UAV 2 has 5 targets left
     res = simulate(scn, aif_model, PlannerConfig(proposals=8, generations=1))
     assert res.mission.n_targets == 10
     assert np.isfinite(res.arrival).all(), "every target, the new one included, is reached"
     new, lost = res.events
     assert new["uav"] in range(3) and new["surprise"] > 0
-    assert all(u != 1 for _, u in lost["reassigned"])
+    assert all(u != 2 for _, u in lost["reassigned"])
     far = [float(np.linalg.norm(res.mission.targets[c] - res.mission.depot))
            for c, _ in lost["reassigned"]]
     assert len(far) > 1 and far == sorted(far, reverse=True), "handed out farthest first"
-    assert np.isnan(res.done[1])
+    assert np.isnan(res.done[2])
     assert res.surprise.sum() > 0 and res.surprise.shape == res.t.shape
     for k in ("mission", "route", "motion"):
         assert res.abnormality[k].shape == res.t.shape

@@ -57,6 +57,7 @@ from hgm.letters import MissionGeometry
 from hgm.sim.expert.garf import GARFConfig, improve_plans
 from hgm.sim.mission import Mission
 from hgm.sim.routes import assignment_from_routes, pad_routes
+from hgm.sim.seeds import child_seeds
 from hgm.world_model import LEVELS
 
 
@@ -257,7 +258,9 @@ def plan(mission: Mission, wm: PlannerModel, config: PlannerConfig | None = None
     config = config or PlannerConfig()
     check_fits(mission, wm)
     w = config.weights
-    rng = np.random.default_rng(config.seed)
+    # one stream for the model's proposals and orders, one for the expert's variation
+    seed_levels, seed_refine = child_seeds(config.seed, 2)
+    rng = np.random.default_rng(seed_levels)
     timing: dict[str, float] = {}
     t0 = time.perf_counter()
     tabs = tables if tables is not None else tables_for(wm, w.eps)
@@ -269,7 +272,7 @@ def plan(mission: Mission, wm: PlannerModel, config: PlannerConfig | None = None
     division, orders = _mission_level(st, config.proposals, rng)
     timing["mission"] = time.perf_counter() - t0 - timing["site"]
     t1 = time.perf_counter()
-    routes, refined = _refine(st, config, division, orders)
+    routes, refined = _refine(st, config, division, orders, seed_refine)
     timing["refine"] = time.perf_counter() - t1
     # ---- route level (eq. 7) per UAV
     t2 = time.perf_counter()
@@ -341,8 +344,8 @@ def _mission_level(st: _Setting, proposals: int, rng: np.random.Generator
     return division, orders
 
 
-def _refine(st: _Setting, config: PlannerConfig, division: Choice, orders: np.ndarray
-            ) -> tuple[list[list[int]], dict[str, Any]]:
+def _refine(st: _Setting, config: PlannerConfig, division: Choice, orders: np.ndarray,
+            seed: int) -> tuple[list[list[int]], dict[str, Any]]:
     """The expert's variation on the model's best proposals (module docstring, step 2):
     the routes kept and what the refinement did (empty when it did not run)."""
     mission, wm, g, tabs, w, scale, legs = st
@@ -362,7 +365,7 @@ def _refine(st: _Setting, config: PlannerConfig, division: Choice, orders: np.nd
                       generations=config.generations,
                       restart_generations=config.generations + 1, elite=1)
     cost = None if legs is None else legs.mean
-    population = improve_plans(mission, starts, gcfg, seed=config.seed, cost=cost, leg_times=cost)
+    population = improve_plans(mission, starts, gcfg, seed=seed, cost=cost, leg_times=cost)
     fit = np.array([f for _, f in population])
     refined: dict[str, Any] = {"starts": [int(b) for b in top],
                                "start_totals": [float(division.total[b]) for b in top],
