@@ -6,14 +6,17 @@
 For each site kind (``make_site(kind, seed)``): ``max(--sizes)`` demonstrations in the
 site (GA-RF blind, flight logs at the default GNSS 3 m / 1 Hz, :func:`generate_demos`);
 every log smoothed once (:func:`smooth_wind`, per-log time measured); for each size n the
-first n demonstrations' logs fit the pooled site level (:func:`fit_site_level`) and the
+first n demonstrations' logs fit the pooled site level (:func:`fit_site_level`, with the
+per-leg overhead from the logs' flown legs of the demonstrations' routes) and the
 free rows (:func:`free_rows`). Held-out missions (another seed, so none is in the
 demonstrations) are planned by GA-RF and flown in the true site
 (:func:`fly` with ``site=``); a UAV's flown tour time is landing - take-off. Printed per
 size: median |predictive mean - flown| / flown over all held-out tours and the share of
 flown tours inside the 90 % predictive interval (5-95 %) for the pooled level, the free
 rows and still air (error only: a point prediction), the pooled level's median 90 %
-interval width and bias (median signed relative error), the same error for straight legs
+interval width and bias (median signed relative error), its error, coverage and bias
+without the overhead (``strt``: the straight legs of the same field), the overhead's
+posterior means, the same error for straight legs
 through the true wind (the floor of any straight-leg prediction), the wind RMSE along
 the flown paths of the smoothed log winds against the truth (``wind_at`` at the smoothed
 interval midpoints, evaluation only) and of the pooled posterior mean field at the
@@ -28,6 +31,7 @@ import argparse
 import sys
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -43,6 +47,7 @@ from hgm.sim.expert.garf import GARFConfig, solve
 from hgm.sim.leg_times import leg_times
 from hgm.sim.motion import MotionConfig, fly, launch_times
 from hgm.sim.site import Site, make_site, save_site, wind_at
+from hgm.site_demos import demos_tours
 from hgm.site_grid import sum_by_route, tour_legs
 from hgm.site_level import SiteFitConfig, StillAir, fit_site_level, free_rows
 from hgm.wind_smoother import smooth_wind
@@ -51,6 +56,7 @@ from hgm.wind_smoother import smooth_wind
 HELD_OUT_SEED = 10_000
 #: Columns of the table (predictor error / coverage, RMSEs, times, NUTS).
 HEAD = (f"{'kind':>6} {'demos':>5} {'logs':>5} {'pool err':>8} {'cov90':>5} {'width':>6} {'bias':>7} "
+        f"{'strt err':>8} {'cov90':>5} {'bias':>7} "
         f"{'free err':>8} {'cov90':>5} {'still err':>9} {'true err':>8} {'log rmse':>8} "
         f"{'map rmse':>8} {'smooth s':>8} {'nuts s':>7} {'r_hat':>6} {'ess':>6} {'div':>4}")
 
@@ -112,17 +118,25 @@ def map_rmse(level: Any, site: Site, tests: list[dict[str, Any]]) -> float:
     return float(np.sqrt(np.mean(np.sum((est - wind_at(site, pos)) ** 2, axis=1))))
 
 
-def train_logs(config: DemoConfig, path: Path, workers: int) -> list[list[FlightLog]]:
-    """The demonstrations of ``config`` generated into ``path``; their logs per mission."""
+Tour = tuple[np.ndarray, np.ndarray]
+
+
+def train_logs(config: DemoConfig, path: Path, workers: int
+               ) -> tuple[list[list[FlightLog]], list[list[Tour]]]:
+    """The demonstrations of ``config`` generated into ``path``; their logs per mission
+    and the route (depot, stops) each log flew."""
     def progress(done: int, total: int) -> None:
         if done % 10 == 0 or done == total:
             print(f"  demonstrations {done}/{total}", file=sys.stderr, flush=True)
 
     generate_demos(path, config, workers=workers, force=True, callback=progress)
     per: list[list[FlightLog]] = [[] for _ in range(config.missions)]
-    for a in iter_flight_logs(load_demos(path)):
+    routes: list[list[Tour]] = [[] for _ in range(config.missions)]
+    ds = load_demos(path)
+    for a, tour in zip(iter_flight_logs(ds), demos_tours(ds), strict=True):
         per[a.mission].append(FlightLog(a.t, a.gnss, a.air, a.gnss_sigma, a.airspeed))
-    return per
+        routes[a.mission].append(tour)
+    return per, routes
 
 
 def run_kind(kind: str, args: argparse.Namespace, fit: SiteFitConfig, garf: GARFConfig,
@@ -133,7 +147,7 @@ def run_kind(kind: str, args: argparse.Namespace, fit: SiteFitConfig, garf: GARF
     base = dict(targets=args.targets, uavs=args.uavs, garf=garf, motion=MotionConfig(),
                 site=DemoSite.load(work / f"{kind}.nc"))
     t0 = time.perf_counter()
-    per = train_logs(DemoConfig(missions=max(args.sizes), seed=args.seed, **base),
+    per, routes = train_logs(DemoConfig(missions=max(args.sizes), seed=args.seed, **base),
                      work / f"{kind}-demos.nc", args.workers)
     t_demos = time.perf_counter() - t0
     tests = held_out(DemoConfig(missions=args.missions, seed=args.seed + HELD_OUT_SEED, **base),
@@ -158,7 +172,10 @@ def run_kind(kind: str, args: argparse.Namespace, fit: SiteFitConfig, garf: GARF
     for n in args.sizes:
         k = sum(len(p) for p in per[:n])
         logs = [lg for p in per[:n] for lg in p]
-        level = fit_site_level(logs, area, fit, smoothed=smoothed[:k])
+        level = fit_site_level(logs, area, fit, smoothed=smoothed[:k],
+                               tours=[r for p in routes[:n] for r in p])
+        assert level.overhead is not None
+        ov = level.overhead.coef.mean(axis=0)
         free = free_rows(logs, area, fit, smoothed=smoothed[:k])
         d = level.diagnostics
         assert d is not None
@@ -166,6 +183,8 @@ def run_kind(kind: str, args: argparse.Namespace, fit: SiteFitConfig, garf: GARF
         mids = np.concatenate([s.midpoint for s in sw])
         err = np.concatenate([s.wind for s in sw]) - wind_at(site, mids)
         row = {"kind": kind, "demos": n, "logs": k, "pooled": score(level, tests),
+               "straight": score(replace(level, overhead=None), tests),
+               "overhead": (*ov, float(level.overhead.noise_sd.mean()), level.overhead.noise_offset),
                "free": score(free, tests), "still": still[0], "truth": truth[0],
                "log_rmse": float(np.sqrt(np.mean(np.sum(err**2, axis=1)))),
                "map_rmse": map_rmse(level, site, tests), "smooth_s": float(np.sum(seconds[:k])),
@@ -173,13 +192,17 @@ def run_kind(kind: str, args: argparse.Namespace, fit: SiteFitConfig, garf: GARF
                "div": d.divergences}
         rows.append(row)
         print(line(row), flush=True)
+        print("{}: overhead a {:+.4f}, b {:+.3f} s, c {:+.3f} s/rad, noise sd {:.3f} s, t0 {:g} s"
+              .format(kind, *row["overhead"]), flush=True)
     return rows
 
 
 def line(r: dict[str, Any]) -> str:
     """One table row."""
     return (f"{r['kind']:>6} {r['demos']:>5} {r['logs']:>5} {r['pooled'][0]:>8.4f} "
-            f"{r['pooled'][1]:>5.2f} {r['pooled'][3]:>6.4f} {r['pooled'][2]:>+7.4f} {r['free'][0]:>8.4f} "
+            f"{r['pooled'][1]:>5.2f} {r['pooled'][3]:>6.4f} {r['pooled'][2]:>+7.4f} "
+            f"{r['straight'][0]:>8.4f} {r['straight'][1]:>5.2f} {r['straight'][2]:>+7.4f} "
+            f"{r['free'][0]:>8.4f} "
             f"{r['free'][1]:>5.2f} {r['still']:>9.4f} {r['truth']:>8.4f} {r['log_rmse']:>8.2f} "
             f"{r['map_rmse']:>8.2f} {r['smooth_s']:>8.1f} {r['nuts_s']:>7.1f} {r['r_hat']:>6.3f} "
             f"{r['ess']:>6.0f} {r['div']:>4}")

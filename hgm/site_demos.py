@@ -51,25 +51,38 @@ def demos_logs(ds: xr.Dataset) -> list[FlightLog]:
             for a in iter_flight_logs(ds)]
 
 
+def demos_tours(ds: xr.Dataset) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The route each log of :func:`demos_logs` flew, in the same order: (depot (2,),
+    stops (K, 2)) from the file's depot, targets and route (what the operator planned)."""
+    from hgm.sim.demos import iter_flight_logs
+
+    depot, targets = ds["depot"].values, ds["targets"].values
+    route, route_len = ds["route"].values, ds["route_len"].values
+    return [(depot[a.mission].astype(float),
+             targets[a.mission][route[a.mission, a.uav, : int(route_len[a.mission, a.uav])]]
+             .astype(float)) for a in iter_flight_logs(ds)]
+
+
 def fit_site_from_demos(ds: xr.Dataset, config: SiteFitConfig, workers: int = 1
                         ) -> SiteLevel | None:
     """The site level of ``ds``'s flight logs on the missions' area, or None when the file
-    holds no logs. ``workers`` processes run the wind smoother."""
+    holds no logs; the per-leg overhead from the logs' flown legs of the file's routes
+    (:func:`demos_tours`). ``workers`` processes run the wind smoother."""
     from hgm.sim.demos import has_flight_logs
     from hgm.site_level import fit_site_level, smooth_logs
 
     if not has_flight_logs(ds):
         return None
     area = demos_area(ds)
-    logs = demos_logs(ds)
+    logs, tours = demos_logs(ds), demos_tours(ds)
     if not logs:
         raise InputError("the demonstrations hold flight-log variables but no log with two "
                          "fixes or more: no site level to fit")
     if workers <= 1:
-        return fit_site_level(logs, area, config)
+        return fit_site_level(logs, area, config, tours=tours)
     t0 = time.perf_counter()
     smoothed = smooth_logs(logs, config, workers=workers)
-    site = fit_site_level(logs, area, config, smoothed=smoothed)
+    site = fit_site_level(logs, area, config, smoothed=smoothed, tours=tours)
     if site.diagnostics is None:
         return site
     return replace(site, diagnostics=site.diagnostics._replace(

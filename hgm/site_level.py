@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import NamedTuple
 
 import numpy as np
@@ -31,6 +31,8 @@ import xarray as xr
 
 from hgm.errors import InputError
 from hgm.flight_log import FlightLog
+from hgm.flown_legs import leg_data, turn_angles
+from hgm.leg_overhead import LegOverhead, fit_overhead
 from hgm.site_field import HYPER_NAMES, CellData, aggregate, draw_fields, run_nuts, sample_prior
 from hgm.site_grid import SiteGrid, segment_legs, sum_by_route, tour_legs, wind_leg_times
 from hgm.wind_smoother import SmoothedWind, SmootherConfig, smooth_wind
@@ -42,7 +44,9 @@ SCHEMA = "hgm-site-level-1"
 @dataclass(frozen=True)
 class SiteFitConfig:
     """How the site level is fitted: grid, sectors and letters, HSGP basis functions per
-    axis, NUTS chains / warmup / samples per chain, predictive samples S, seed."""
+    axis, NUTS chains / warmup / samples per chain, predictive samples S, seed; the
+    per-leg overhead's posterior draws and the pass radius (m) around a target in which a
+    log's closest approach ends a leg (:mod:`hgm.flown_legs`)."""
 
     nx: int = 10
     ny: int = 10
@@ -56,18 +60,22 @@ class SiteFitConfig:
     predictive: int = 200
     seed: int = 0
     target_accept: float = 0.9
+    overhead_draws: int = 1000
+    pass_radius: float = 60.0
     # less temporal smoothing than the smoother's default: the site level averages many
     # passes itself, and a long smoothing window blurs the wind along the track (measured:
     # 90 % leg-time intervals covered 50 % of held-out legs at 0.2 m/s/sqrt(s), 84 % at 0.8)
     smoother: SmootherConfig = field(default_factory=lambda: SmootherConfig(wind_walk_sd=0.8))
 
     def __post_init__(self) -> None:
-        for name in ("basis", "chains", "warmup", "samples", "predictive"):
+        for name in ("basis", "chains", "warmup", "samples", "predictive", "overhead_draws"):
             val = getattr(self, name)
             if int(val) != val or val < 1:
                 raise InputError(f"site fit config: {name} must be a positive integer, got {val}")
         if not 0.5 <= self.target_accept < 1:
             raise InputError(f"site fit config: target_accept must be in [0.5, 1), got {self.target_accept}")
+        if not (np.isfinite(self.pass_radius) and self.pass_radius > 0):
+            raise InputError(f"site fit config: pass_radius must be positive, got {self.pass_radius}")
 
     def grid(self, area: tuple[float, float]) -> SiteGrid:
         return SiteGrid(area=area, nx=self.nx, ny=self.ny, sectors=self.sectors, letters=self.letters,
@@ -97,7 +105,9 @@ class SiteLevel:
 
     field: (chains, draws, C, 2) cell winds, m/s (cells row-major over (y, x));
     hyper: HYPER_NAMES -> (chains, draws) plus ``mean_wind`` (chains, draws, 2);
-    kind: ``"posterior"`` (fitted to logs) or ``"prior"`` (no logs).
+    kind: ``"posterior"`` (fitted to logs) or ``"prior"`` (no logs);
+    overhead: the per-leg flight overhead fitted from the flown legs of the logs
+    (:mod:`hgm.leg_overhead`), None for straight legs only (a prior, or an old model file).
     """
 
     grid: SiteGrid
@@ -108,6 +118,7 @@ class SiteLevel:
     predictive: int = 200
     seed: int = 0
     diagnostics: SiteDiagnostics | None = None
+    overhead: LegOverhead | None = None
 
     def __post_init__(self) -> None:
         if self.field.ndim != 4 or self.field.shape[2:] != (self.grid.n_cells, 2):
@@ -132,14 +143,29 @@ class SiteLevel:
         return flat[pick] + sd[:, None, None] * rng.standard_normal((len(pick),) + flat.shape[1:])
 
     def leg_times(self, points_from: np.ndarray, points_to: np.ndarray) -> np.ndarray:
-        """(S, n) predicted times (s) of the straight legs ``points_from[i] -> points_to[i]``."""
+        """(S, n) predicted flown times (s) of the legs ``points_from[i] -> points_to[i]``:
+        the straight leg through the wind, plus the per-leg overhead with the training
+        legs' mean turn when the site level has one."""
+        return self._leg_times(points_from, points_to, None)
+
+    def _leg_times(self, points_from: np.ndarray, points_to: np.ndarray,
+                   theta: np.ndarray | None) -> np.ndarray:
         seg = segment_legs(self.grid, points_from, points_to)
-        return wind_leg_times(seg, self.predictive_fields(), self.airspeed)
+        straight = wind_leg_times(seg, self.predictive_fields(), self.airspeed)
+        if self.overhead is None:
+            return straight
+        return self.overhead.apply(straight, seg.length, theta)
 
     def tour_times(self, depot: np.ndarray, targets: np.ndarray, routes: Sequence[Sequence[int]]
                    ) -> np.ndarray:
-        """(S, Q) predicted times of the closed tours depot -> targets[route] -> depot."""
-        return _tour_times(self, depot, targets, routes)
+        """(S, Q) predicted times of the closed tours depot -> targets[route] -> depot; the
+        overhead's turn term takes each leg's own heading change."""
+        p0, p1, owner = tour_legs(depot, targets, routes)
+        theta = np.zeros(len(p0))
+        for q in np.unique(owner):
+            on = owner == q
+            theta[on] = turn_angles(p0[on], p1[on])
+        return sum_by_route(self._leg_times(p0, p1, theta), owner, len(routes))
 
     def letter_rows(self) -> np.ndarray:
         """(C, sectors, letters) Dirichlet concentrations of the speed-letter operators:
@@ -278,9 +304,12 @@ def _diagnose(draws: dict[str, np.ndarray], divergences: int, t_smooth: float, t
 
 def fit_site_level(logs: Sequence[FlightLog], area: tuple[float, float],
                    config: SiteFitConfig | None = None,
-                   smoothed: Sequence[SmoothedWind] | None = None) -> SiteLevel:
+                   smoothed: Sequence[SmoothedWind] | None = None,
+                   tours: Sequence[tuple[np.ndarray, np.ndarray]] | None = None) -> SiteLevel:
     """Smooth every log, aggregate per cell, NUTS on the field's hyperparameters and an
-    exact field draw per hyper-draw. ``smoothed`` reuses smoother output of ``logs``."""
+    exact field draw per hyper-draw. ``smoothed`` reuses smoother output of ``logs``.
+    ``tours[i] = (depot, stops)``, the route log ``i`` flew, adds the per-leg overhead
+    (:func:`fit_leg_overhead`); without them the site level predicts straight legs only."""
     config = config or SiteFitConfig()
     grid = config.grid(area)
     t0 = time.perf_counter()
@@ -292,7 +321,20 @@ def fit_site_level(logs: Sequence[FlightLog], area: tuple[float, float],
     fld, mean_wind = draw_fields(grid, config.basis, data, post.draws, config.seed + 1)
     hyper = {k: post.draws[k] for k in HYPER_NAMES} | {"mean_wind": mean_wind}
     diag = _diagnose({**hyper, "field": fld}, int(post.diverging.sum()), t_smooth, post.seconds)
-    return SiteLevel(grid, _airspeed(logs), fld, hyper, "posterior", config.predictive, config.seed, diag)
+    site = SiteLevel(grid, _airspeed(logs), fld, hyper, "posterior", config.predictive, config.seed, diag)
+    return site if tours is None else fit_leg_overhead(site, logs, tours, config)
+
+
+def fit_leg_overhead(site: SiteLevel, logs: Sequence[FlightLog],
+                     tours: Sequence[tuple[np.ndarray, np.ndarray]],
+                     config: SiteFitConfig | None = None) -> SiteLevel:
+    """``site`` with the per-leg overhead fitted to the flown legs of ``logs`` (flying
+    ``tours[i] = (depot, stops)``) against ``site``'s own straight-leg predictions
+    (:mod:`hgm.leg_overhead`; independent of NUTS: any field draws will do)."""
+    config = config or SiteFitConfig()
+    legs = leg_data(replace(site, overhead=None), logs, tours, config.pass_radius)
+    ov = fit_overhead(legs.straight, legs.flown, legs.theta, config.overhead_draws, config.seed)
+    return replace(site, overhead=ov)
 
 
 def prior_site_level(area: tuple[float, float], airspeed: float,

@@ -1,0 +1,174 @@
+"""The per-leg flight overhead of the site level: flown leg times against straight-leg predictions.
+
+A straight-leg prediction (:mod:`hgm.site_grid`, the wind triangle along the segment
+between two points) misses what a flight adds to each leg: the slow-down of the
+potential field near each target, the turn onto the next leg under the heading-rate
+limit, the path the field bends around other UAVs and obstacles, and the gusts. Fitted
+from the flight logs alone (:mod:`hgm.flown_legs`), a Bayesian linear regression of the
+flown leg time ``y`` on the predicted straight time ``T`` (the site level's predictive
+mean) and the heading change ``theta`` at the start of the leg:
+
+    y - T = a T + b + c h(theta) + eps,   eps ~ N(0, sigma^2 w(T)),
+    h(theta) = theta - sin(min(theta, pi/2))   (rad: the heading error integrated over a
+                turn at the heading-rate limit, the speed along the new heading being
+                v cos(error) and floored beyond pi/2),
+    w(T) = ((T + t0) / (T_ref + t0))^2        (the noise sd grows with the leg's length;
+                T_ref the mean training T, so sigma is the sd at a leg of mean length),
+
+with Zellner's g-prior (g = n, the unit-information prior) on ``(a, b, c)`` and the
+Jeffreys prior ``p(sigma^2) ~ 1/sigma^2``: the posterior is normal-inverse-gamma in
+closed form (Liang et al. 2008, JASA 103:410, eq. 5 and the evidence of eq. 6), exact
+draws need no sampler, and the marginal likelihood picks the noise offset ``t0`` from
+:data:`NOISE_OFFSETS` (``inf``: a constant sd). Measured on 30 GA-RF demonstrations in
+the breezy site (1650 legs, mean 7.5 s): residual sd 0.44 s on legs under 8 s, 1.2 s on
+legs of 12-20 s; log evidence (t0 = 5 s) beats a constant sd by about 280 and a
+regression without the turn term by about 20; summed over a tour, the residuals' variance
+is 1.03 times the sum of the legs' (lag-1 correlation 0.12): independent legs suffice.
+
+:meth:`LegOverhead.apply` maps predictive straight-leg samples (S, n) to flown-leg samples:
+sample ``s`` takes posterior draw ``s`` (evenly spaced over the draws), its mean
+``T (1 + a) + b + c h`` and its own independent noise per leg. Without the turn angle (a
+bare leg, :meth:`hgm.site_level.SiteLevel.leg_times`) ``h`` is the training legs' mean
+``h``, so the sum of leg times over a typical tour stays unbiased; a tour
+(:meth:`~hgm.site_level.SiteLevel.tour_times`) knows its turns. A zero-length leg has no
+overhead; a leg time is floored at 0.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.special import gammaln
+
+from hgm.errors import InputError
+
+#: The regression's terms, in the order of :attr:`LegOverhead.coef`.
+TERMS = ("scale", "constant", "turn")
+#: Noise offsets t0 (s) the evidence chooses from (inf: constant noise sd).
+NOISE_OFFSETS = (0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0, float("inf"))
+#: Fewest legs a fit accepts (three coefficients and a noise scale).
+MIN_LEGS = 10
+
+
+def turn_term(theta: np.ndarray) -> np.ndarray:
+    """h(theta) = theta - sin(min(theta, pi/2)) of heading changes ``theta`` (rad)."""
+    th = np.abs(np.asarray(theta, dtype=np.float64))
+    return th - np.sin(np.minimum(th, np.pi / 2))
+
+
+def _noise_shape(straight: np.ndarray, t0: float, t_ref: float) -> np.ndarray:
+    """sqrt(w(T)): the noise sd of legs of straight time ``T`` relative to sigma."""
+    if np.isinf(t0):
+        return np.ones_like(straight)
+    return (straight + t0) / (t_ref + t0)
+
+
+def _design(straight: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    return np.column_stack([straight, np.ones_like(straight), turn_term(theta)])
+
+
+def _gprior(x: np.ndarray, r: np.ndarray, shape: np.ndarray
+            ) -> tuple[float, np.ndarray, np.ndarray, float]:
+    """Log evidence, posterior mean, scale matrix (times sigma^2) and the inverse-gamma
+    rate of the g-prior regression of ``r`` on ``x`` with noise sd ``sigma * shape``."""
+    n, k = x.shape
+    xw, rw = x / shape[:, None], r / shape
+    xtx = xw.T @ xw
+    beta, *_ = np.linalg.lstsq(xw, rw, rcond=None)
+    g = float(n)
+    s = float(rw @ rw - g / (1 + g) * beta @ xtx @ beta)
+    log_ev = (gammaln(n / 2) - n / 2 * np.log(np.pi) - k / 2 * np.log1p(g) - n / 2 * np.log(s)
+              - np.sum(np.log(shape)))
+    return float(log_ev), g / (1 + g) * beta, g / (1 + g) * np.linalg.pinv(xtx), s / 2
+
+
+@dataclass(frozen=True)
+class LegOverhead:
+    """Posterior draws of the overhead regression (module docstring).
+
+    coef: (D, 3) draws of (a, b, c) (:data:`TERMS`); noise_sd: (D,) draws of sigma (s);
+    noise_offset: t0 (s, inf for a constant sd); t_ref: mean straight time of the training
+    legs (s); mean_turn: their mean h(theta); n_legs: legs fitted; log_evidence: log
+    marginal likelihood of the chosen t0; seed: of the per-leg noise in :meth:`apply`.
+    """
+
+    coef: np.ndarray
+    noise_sd: np.ndarray
+    noise_offset: float
+    t_ref: float
+    mean_turn: float
+    n_legs: int
+    log_evidence: float = 0.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        coef = np.asarray(self.coef, dtype=np.float64)
+        sd = np.asarray(self.noise_sd, dtype=np.float64)
+        if coef.ndim != 2 or coef.shape[1] != len(TERMS) or coef.shape[0] < 1:
+            raise InputError(f"leg overhead: coef must be (draws, {len(TERMS)}), got {coef.shape}")
+        if sd.shape != coef.shape[:1]:
+            raise InputError(f"leg overhead: noise_sd must be ({coef.shape[0]},), got {sd.shape}")
+        if not (np.all(np.isfinite(coef)) and np.all(np.isfinite(sd)) and np.all(sd >= 0)):
+            raise InputError("leg overhead: coef and noise_sd must be finite, noise_sd >= 0")
+        if np.any(coef[:, 0] <= -1):
+            raise InputError("leg overhead: the scale term a must exceed -1 (a leg takes time)")
+        if not (self.noise_offset > 0 and self.t_ref >= 0 and np.isfinite(self.t_ref)
+                and np.isfinite(self.mean_turn) and self.mean_turn >= 0):
+            raise InputError(f"leg overhead: bad noise_offset {self.noise_offset}, t_ref "
+                             f"{self.t_ref} or mean_turn {self.mean_turn}")
+        for name in ("n_legs", "seed"):
+            val = getattr(self, name)
+            if isinstance(val, bool) or not isinstance(val, int | np.integer) or val < 0:
+                raise InputError(f"leg overhead: {name} must be an integer >= 0, got {val!r}")
+        object.__setattr__(self, "coef", coef)
+        object.__setattr__(self, "noise_sd", sd)
+
+    @property
+    def draws(self) -> int:
+        return int(self.coef.shape[0])
+
+    def apply(self, straight: np.ndarray, length: np.ndarray, theta: np.ndarray | None = None
+              ) -> np.ndarray:
+        """(S, n) flown-leg samples of straight-leg samples ``straight`` (S, n) of legs of
+        ``length`` (n,) m; ``theta`` (n,) the heading change at each leg's start (None: the
+        training mean of h). Sample s takes draw ``round(s (D - 1) / (S - 1))``."""
+        straight = np.asarray(straight, dtype=np.float64)
+        n_s, n = straight.shape
+        pick = np.linspace(0, self.draws - 1, n_s).round().astype(int)
+        a, b, c = (self.coef[pick, i][:, None] for i in range(len(TERMS)))
+        h = np.full(n, self.mean_turn) if theta is None else turn_term(theta)
+        if h.shape != (n,):
+            raise InputError(f"leg overhead: theta must be ({n},), got {np.shape(theta)}")
+        sd = self.noise_sd[pick][:, None] * _noise_shape(straight, self.noise_offset, self.t_ref)
+        eps = np.random.default_rng([self.seed, 7]).standard_normal((n_s, n))
+        flown = np.maximum(straight * (1 + a) + b + c * h[None] + sd * eps, 0.0)
+        return np.where(np.asarray(length)[None] > 0, flown, straight)
+
+
+def fit_overhead(straight: np.ndarray, flown: np.ndarray, theta: np.ndarray, draws: int = 1000,
+                 seed: int = 0, offsets: tuple[float, ...] = NOISE_OFFSETS) -> LegOverhead:
+    """The posterior of the overhead regression on legs of predicted straight time
+    ``straight`` (n,), flown time ``flown`` (n,) and starting heading change ``theta``
+    (n,): the noise offset of the largest evidence, then ``draws`` exact draws."""
+    t, y, th = (np.asarray(v, dtype=np.float64).reshape(-1) for v in (straight, flown, theta))
+    if not (t.shape == y.shape == th.shape):
+        raise InputError(f"leg overhead: straight, flown and theta must have one length, got "
+                         f"{t.shape}, {y.shape}, {th.shape}")
+    if t.size < MIN_LEGS:
+        raise InputError(f"leg overhead: {t.size} legs, at least {MIN_LEGS} needed")
+    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(y)) and np.all(np.isfinite(th))
+            and np.all(t > 0) and np.all(y >= 0)):
+        raise InputError("leg overhead: straight times must be positive, flown times >= 0, "
+                         "all finite")
+    if int(draws) != draws or draws < 1:
+        raise InputError(f"leg overhead: draws must be a positive integer, got {draws}")
+    x, r, t_ref = _design(t, th), y - t, float(t.mean())
+    fits = [(_gprior(x, r, _noise_shape(t, t0, t_ref)), t0) for t0 in offsets]
+    (log_ev, mean, scale, rate), t0 = max(fits, key=lambda f: f[0][0])
+    rng = np.random.default_rng([seed, 5])
+    var = rate / rng.standard_gamma(t.size / 2, size=int(draws))  # sigma^2 ~ IG(n/2, rate)
+    chol = np.linalg.cholesky(scale + 1e-12 * np.eye(len(TERMS)) * np.trace(scale))
+    coef = mean + np.sqrt(var)[:, None] * (rng.standard_normal((int(draws), len(TERMS))) @ chol.T)
+    return LegOverhead(coef, np.sqrt(var), float(t0), t_ref, float(turn_term(th).mean()), int(t.size),
+                       log_ev, int(seed))
