@@ -139,7 +139,7 @@ class LegOverhead:
         a, b, c = (self.coef[pick, i][:, None] for i in range(len(TERMS)))
         h = np.full(n, self.mean_turn) if theta is None else turn_term(theta)
         if h.shape != (n,):
-            raise InputError(f"leg overhead: theta must be ({n},), got {np.shape(theta)}")
+            raise InputError(f"leg overhead: theta must be ({n},), got {h.shape}")
         sd = self.noise_sd[pick][:, None] * _noise_shape(straight, self.noise_offset, self.t_ref)
         eps = np.random.default_rng([self.seed, 7]).standard_normal((n_s, n))
         flown = np.maximum(straight * (1 + a) + b + c * h[None] + sd * eps, 0.0)

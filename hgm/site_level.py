@@ -160,7 +160,7 @@ class SiteLevel:
                    ) -> np.ndarray:
         """(S, Q) predicted times of the closed tours depot -> targets[route] -> depot; the
         overhead's turn term takes each leg's own heading change."""
-        p0, p1, owner = tour_legs(depot, targets, routes)
+        p0, p1, owner = tour_legs(depot, targets, [list(r) for r in routes])
         theta = np.zeros(len(p0))
         for q in np.unique(owner):
             on = owner == q
