@@ -15,11 +15,14 @@ mean) and the heading change ``theta`` at the start of the leg:
     w(T) = ((T + t0) / (T_ref + t0))^2        (the noise sd grows with the leg's length;
                 T_ref the mean training T, so sigma is the sd at a leg of mean length),
 
-with Zellner's g-prior (g = n, the unit-information prior) on ``(a, b, c)`` and the
-Jeffreys prior ``p(sigma^2) ~ 1/sigma^2``: the posterior is normal-inverse-gamma in
-closed form (Liang et al. 2008, JASA 103:410, eq. 5 and the evidence of eq. 6), exact
-draws need no sampler, and the marginal likelihood picks the noise offset ``t0`` from
-:data:`NOISE_OFFSETS` (``inf``: a constant sd). Measured on 30 GA-RF demonstrations in
+under the reference prior (flat on ``(a, b, c)``, ``p(sigma^2) ~ 1/sigma^2``): the
+posterior is normal-inverse-gamma in closed form (Gelman et al., BDA3 section 14.2:
+``beta | sigma^2 ~ N(beta_wls, sigma^2 (X' W^-1 X)^-1)``, ``sigma^2 ~ IG((n - k) / 2,
+RSS / 2)``), exact draws need no sampler, and the marginal likelihood (up to the flat
+prior's constant, the same for every ``t0``: the coefficients mean the same) picks the
+noise offset ``t0`` from :data:`NOISE_OFFSETS` (``inf``: a constant sd). (Zellner's
+g-prior with g = n, tried first, shrinks the large, well-measured overhead toward zero
+and inflated sigma by 4 % on simulated legs.) Measured on 30 GA-RF demonstrations in
 the breezy site (1650 legs, mean 7.5 s): residual sd 0.44 s on legs under 8 s, 1.2 s on
 legs of 12-20 s; log evidence (t0 = 5 s) beats a constant sd by about 280 and a
 regression without the turn term by about 20; summed over a tour, the residuals' variance
@@ -68,19 +71,24 @@ def _design(straight: np.ndarray, theta: np.ndarray) -> np.ndarray:
     return np.column_stack([straight, np.ones_like(straight), turn_term(theta)])
 
 
-def _gprior(x: np.ndarray, r: np.ndarray, shape: np.ndarray
-            ) -> tuple[float, np.ndarray, np.ndarray, float]:
-    """Log evidence, posterior mean, scale matrix (times sigma^2) and the inverse-gamma
-    rate of the g-prior regression of ``r`` on ``x`` with noise sd ``sigma * shape``."""
-    n, k = x.shape
-    xw, rw = x / shape[:, None], r / shape
+def _posterior(x: np.ndarray, r: np.ndarray, shape: np.ndarray
+               ) -> tuple[float, np.ndarray, np.ndarray, float]:
+    """Log evidence (up to the flat prior's constant), posterior mean, scale matrix (times
+    sigma^2) and the inverse-gamma rate of the regression of ``r`` on ``x`` with noise sd
+    ``sigma * shape`` under the reference prior; all-zero columns get a zero coefficient."""
+    n = len(r)
+    on = np.any(x != 0, axis=0)
+    k = int(on.sum())
+    xw, rw = x[:, on] / shape[:, None], r / shape
     xtx = xw.T @ xw
-    beta, *_ = np.linalg.lstsq(xw, rw, rcond=None)
-    g = float(n)
-    s = float(rw @ rw - g / (1 + g) * beta @ xtx @ beta)
-    log_ev = (gammaln(n / 2) - n / 2 * np.log(np.pi) - k / 2 * np.log1p(g) - n / 2 * np.log(s)
-              - np.sum(np.log(shape)))
-    return float(log_ev), g / (1 + g) * beta, g / (1 + g) * np.linalg.pinv(xtx), s / 2
+    beta = np.linalg.solve(xtx, xw.T @ rw)
+    rss = float(np.sum((rw - xw @ beta) ** 2))
+    log_ev = (gammaln((n - k) / 2) - (n - k) / 2 * np.log(np.pi * rss)
+              - 0.5 * np.linalg.slogdet(xtx)[1] - np.sum(np.log(shape)))
+    mean, scale = np.zeros(x.shape[1]), np.zeros((x.shape[1], x.shape[1]))
+    mean[on] = beta
+    scale[np.ix_(on, on)] = np.linalg.inv(xtx)
+    return float(log_ev), mean, scale, rss / 2
 
 
 @dataclass(frozen=True)
@@ -90,7 +98,8 @@ class LegOverhead:
     coef: (D, 3) draws of (a, b, c) (:data:`TERMS`); noise_sd: (D,) draws of sigma (s);
     noise_offset: t0 (s, inf for a constant sd); t_ref: mean straight time of the training
     legs (s); mean_turn: their mean h(theta); n_legs: legs fitted; log_evidence: log
-    marginal likelihood of the chosen t0; seed: of the per-leg noise in :meth:`apply`.
+    marginal likelihood of the chosen t0; seed: of the per-leg noise in :meth:`apply`;
+    n_tours: flights sigma was calibrated on (0: on the legs).
     """
 
     coef: np.ndarray
@@ -101,6 +110,7 @@ class LegOverhead:
     n_legs: int
     log_evidence: float = 0.0
     seed: int = 0
+    n_tours: int = 0
 
     def __post_init__(self) -> None:
         coef = np.asarray(self.coef, dtype=np.float64)
@@ -117,7 +127,7 @@ class LegOverhead:
                 and np.isfinite(self.mean_turn) and self.mean_turn >= 0):
             raise InputError(f"leg overhead: bad noise_offset {self.noise_offset}, t_ref "
                              f"{self.t_ref} or mean_turn {self.mean_turn}")
-        for name in ("n_legs", "seed"):
+        for name in ("n_legs", "seed", "n_tours"):
             val = getattr(self, name)
             if isinstance(val, bool) or not isinstance(val, int | np.integer) or val < 0:
                 raise InputError(f"leg overhead: {name} must be an integer >= 0, got {val!r}")
@@ -146,11 +156,16 @@ class LegOverhead:
         return np.where(np.asarray(length)[None] > 0, flown, straight)
 
 
-def fit_overhead(straight: np.ndarray, flown: np.ndarray, theta: np.ndarray, draws: int = 1000,
-                 seed: int = 0, offsets: tuple[float, ...] = NOISE_OFFSETS) -> LegOverhead:
+def fit_overhead(straight: np.ndarray, flown: np.ndarray, theta: np.ndarray,
+                 tour: np.ndarray | None = None, draws: int = 1000, seed: int = 0,
+                 offsets: tuple[float, ...] = NOISE_OFFSETS) -> LegOverhead:
     """The posterior of the overhead regression on legs of predicted straight time
     ``straight`` (n,), flown time ``flown`` (n,) and starting heading change ``theta``
-    (n,): the noise offset of the largest evidence, then ``draws`` exact draws."""
+    (n,): the noise offset of the largest evidence, then ``draws`` exact draws. With
+    ``tour`` (n,), the flight of each leg, sigma is calibrated on whole flights (module
+    docstring: the residuals summed per flight, ``sigma^2 ~ IG(F/2, sum_f R_f^2 / (2 W_f))``
+    with ``W_f`` the flight's summed ``w(T)``), so tour intervals are honest whatever the
+    legs' correlation and the boundary noise between them."""
     t, y, th = (np.asarray(v, dtype=np.float64).reshape(-1) for v in (straight, flown, theta))
     if not (t.shape == y.shape == th.shape):
         raise InputError(f"leg overhead: straight, flown and theta must have one length, got "
@@ -164,11 +179,22 @@ def fit_overhead(straight: np.ndarray, flown: np.ndarray, theta: np.ndarray, dra
     if int(draws) != draws or draws < 1:
         raise InputError(f"leg overhead: draws must be a positive integer, got {draws}")
     x, r, t_ref = _design(t, th), y - t, float(t.mean())
-    fits = [(_gprior(x, r, _noise_shape(t, t0, t_ref)), t0) for t0 in offsets]
+    fits = [(_posterior(x, r, _noise_shape(t, t0, t_ref)), t0) for t0 in offsets]
     (log_ev, mean, scale, rate), t0 = max(fits, key=lambda f: f[0][0])
     rng = np.random.default_rng([seed, 5])
-    var = rate / rng.standard_gamma(t.size / 2, size=int(draws))  # sigma^2 ~ IG(n/2, rate)
-    chol = np.linalg.cholesky(scale + 1e-12 * np.eye(len(TERMS)) * np.trace(scale))
+    shape_n, n_tours = (t.size - len(TERMS)) / 2, 0
+    if tour is not None:
+        ids = np.unique(np.asarray(tour).reshape(-1), return_inverse=True)[1]
+        if ids.shape != t.shape:
+            raise InputError(f"leg overhead: tour must be ({t.size},), got {np.shape(tour)}")
+        n_tours = int(ids.max()) + 1
+        if n_tours < 2:
+            raise InputError("leg overhead: the noise calibrated on flights needs two flights or more")
+        res = np.bincount(ids, r - x @ mean, n_tours)
+        wsum = np.bincount(ids, _noise_shape(t, t0, t_ref) ** 2, n_tours)
+        shape_n, rate = n_tours / 2, float(np.sum(res**2 / wsum)) / 2
+    var = rate / rng.standard_gamma(shape_n, size=int(draws))  # sigma^2 ~ IG(shape, rate)
+    chol = np.linalg.cholesky(scale + 1e-12 * np.eye(len(TERMS)) * max(np.trace(scale), 1e-300))
     coef = mean + np.sqrt(var)[:, None] * (rng.standard_normal((int(draws), len(TERMS))) @ chol.T)
     return LegOverhead(coef, np.sqrt(var), float(t0), t_ref, float(turn_term(th).mean()), int(t.size),
-                       log_ev, int(seed))
+                       log_ev, int(seed), n_tours)

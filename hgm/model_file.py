@@ -40,6 +40,13 @@ two more groups:
 - ``site_operators`` (custom): the derived speed-letter rows ``letter_concentration``
   (cell_y, cell_x, sector, letter), Dirichlet concentrations. The predictive cell winds
   the leg times use are redrawn from ``site_posterior`` and its ``seed`` on loading.
+- ``site_overhead`` (custom, optional, only beside the two above): the per-leg flight
+  overhead (:mod:`hgm.leg_overhead`), exact posterior draws as one chain:
+  ``overhead_scale``, ``overhead_constant`` (s), ``overhead_turn`` (s/rad) and
+  ``noise_sd`` (s) on (chain, draw); attrs ``noise_offset`` (s, -1 for a constant noise
+  sd), ``t_ref`` (s), ``mean_turn``, ``n_legs``, ``log_evidence``, ``seed``,
+  ``schema = "hgm-leg-overhead-1"``. A file without it (written before the overhead
+  existed) loads with no overhead: straight-leg predictions, as when it was written.
 
 Every other group carries the attrs ``schema``, ``schema_version``; ``constant_data`` also
 holds ``symbolizer_config``, ``fit_config``, ``info``, ``levels`` and ``dictionaries``
@@ -150,10 +157,13 @@ def to_groups(result: Any) -> dict[str, xr.Dataset]:
 
 #: The groups of the site level (both or neither).
 SITE_GROUPS = ("site_posterior", "site_operators")
+#: The site level's optional group: its per-leg overhead (only beside SITE_GROUPS).
+OVERHEAD_GROUP = "site_overhead"
 
 
 def _site_groups(result: Any) -> dict[str, xr.Dataset]:
-    """site_posterior and site_operators of a fit with a site level (none without)."""
+    """site_posterior, site_operators and (with an overhead) site_overhead of a fit with a
+    site level (none without)."""
     site = getattr(result, "site", None)
     if site is None:
         return {}
@@ -164,7 +174,12 @@ def _site_groups(result: Any) -> dict[str, xr.Dataset]:
                       else "{}", site_diagnostics=diagnostics_json(site))
     ops = site.letters_dataset().assign_coords(cell_x=post["cell_x"], cell_y=post["cell_y"])
     ops.attrs.update(_attrs())
-    return {"site_posterior": post, "site_operators": ops}
+    groups = {"site_posterior": post, "site_operators": ops}
+    if site.overhead is not None:
+        from hgm.site_io import overhead_to_dataset
+
+        groups[OVERHEAD_GROUP] = overhead_to_dataset(site.overhead)
+    return groups
 
 
 _CONTEXT_NAMES = {"mission": ("q", "n_per_uav", "spread"), "route": ("span", "remaining", "prev"),
@@ -217,12 +232,16 @@ def read_idata(path: str | Path) -> Any:
     if site and len(site) != len(SITE_GROUPS):
         lack = next(g for g in SITE_GROUPS if g not in groups)
         raise InputError(f"{p} has a partial site level ({site[0]} without {lack})")
+    if OVERHEAD_GROUP in groups and not site:
+        raise InputError(f"{p} has a partial site level ({OVERHEAD_GROUP} without site_posterior)")
     return idata
 
 
 def site_from_idata(idata: Any, source: str = "model") -> Any:
     """The :class:`~hgm.site_level.SiteLevel` of a validated InferenceData (None without
-    site groups), its letter rows checked against its grid; one-line InputError."""
+    site groups), its letter rows checked against its grid; one-line InputError. A file
+    without ``site_overhead`` (written before the overhead existed) loads with no overhead:
+    its leg times are the straight legs', as they were when it was written."""
     if "site_posterior" not in idata.groups():
         return None
     from dataclasses import replace
@@ -244,6 +263,10 @@ def site_from_idata(idata: Any, source: str = "model") -> Any:
             site = replace(site, diagnostics=SiteDiagnostics(
                 float(diag["r_hat_max"]), float(diag["ess_bulk_min"]), int(diag["divergences"]),
                 float(diag["smooth_seconds"]), float(diag["nuts_seconds"])))
+        if OVERHEAD_GROUP in idata.groups():
+            from hgm.site_io import overhead_from_dataset
+
+            site = replace(site, overhead=overhead_from_dataset(getattr(idata, OVERHEAD_GROUP)))
     except InputError as exc:
         raise InputError(f"{source}: {exc}") from None
     except (KeyError, ValueError, TypeError) as exc:

@@ -4,7 +4,8 @@
 ``cell_y``, ``cell_x``, ``component``; the hyperparameters; ``mean_wind``), the grid, the
 airspeed and the kind in attributes, so ``az.summary`` works on it as the ``posterior``
 group of an InferenceData. ``letters_to_dataset``: the derived speed-letter rows, for
-their own group.
+their own group. ``overhead_to_dataset``: the per-leg overhead's draws
+(:mod:`hgm.leg_overhead`), for the group ``site_overhead``.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from hgm.site_field import HYPER_NAMES
 from hgm.site_grid import SiteGrid
 
 if TYPE_CHECKING:
+    from hgm.leg_overhead import LegOverhead
     from hgm.site_level import SiteLevel
 
 _ATTRS = ("area_width", "area_height", "nx", "ny", "sectors", "letters", "letter_lo", "letter_hi",
@@ -92,3 +94,56 @@ def site_from_dataset(ds: xr.Dataset) -> SiteLevel:
         raise InputError(f"site level: kind {a['kind']!r} is neither 'posterior' nor 'prior'")
     return SiteLevel(grid, float(a["airspeed"]), fld.reshape(fld.shape[:2] + (grid.n_cells, 2)), hyper,
                      str(a["kind"]), int(a["predictive"]), int(a["seed"]))
+
+
+#: Schema tag of the serialised per-leg overhead (group ``site_overhead`` of the model file).
+OVERHEAD_SCHEMA = "hgm-leg-overhead-1"
+_OVERHEAD_ATTRS = ("noise_offset", "t_ref", "mean_turn", "n_legs", "log_evidence", "seed", "n_tours",
+                   "schema")
+
+
+def overhead_to_dataset(ov: LegOverhead) -> xr.Dataset:
+    """The overhead's exact posterior draws as one chain (``chain`` = 1, ``draw``): the
+    coefficients ``overhead_<term>`` and ``noise_sd`` (s), the rest in attributes
+    (``noise_offset`` = -1 for a constant noise sd: netCDF attributes hold no inf)."""
+    from hgm.leg_overhead import TERMS
+
+    data = {f"overhead_{k}": (("chain", "draw"), ov.coef[None, :, i]) for i, k in enumerate(TERMS)}
+    data["noise_sd"] = (("chain", "draw"), ov.noise_sd[None])
+    attrs = {"noise_offset": -1.0 if np.isinf(ov.noise_offset) else ov.noise_offset,
+             "t_ref": ov.t_ref, "mean_turn": ov.mean_turn, "n_legs": ov.n_legs,
+             "log_evidence": ov.log_evidence, "seed": ov.seed, "n_tours": ov.n_tours,
+             "schema": OVERHEAD_SCHEMA}
+    ds = xr.Dataset(data, coords={"chain": [0], "draw": np.arange(ov.draws)}, attrs=attrs)
+    for k, unit in (("scale", "1"), ("constant", "s"), ("turn", "s rad-1")):
+        ds[f"overhead_{k}"].attrs["units"] = unit
+    ds["noise_sd"].attrs["units"] = "s"
+    return ds
+
+
+def overhead_from_dataset(ds: xr.Dataset) -> LegOverhead:
+    """Inverse of :func:`overhead_to_dataset`; any missing or malformed part is one InputError."""
+    from hgm.leg_overhead import TERMS, LegOverhead
+
+    missing = [a for a in _OVERHEAD_ATTRS if a not in ds.attrs]
+    if missing:
+        raise InputError(f"leg overhead: dataset lacks attribute {missing[0]!r}")
+    if ds.attrs["schema"] != OVERHEAD_SCHEMA:
+        raise InputError(f"leg overhead: schema {ds.attrs['schema']!r}, expected {OVERHEAD_SCHEMA!r}")
+    names = [f"overhead_{k}" for k in TERMS] + ["noise_sd"]
+    for name in names:
+        if name not in ds:
+            raise InputError(f"leg overhead: dataset lacks variable {name!r}")
+        if ds[name].dims != ("chain", "draw"):
+            raise InputError(f"leg overhead: {name} dims {ds[name].dims}, expected ('chain', 'draw')")
+    vals = [np.asarray(ds[n].values, dtype=np.float64).reshape(-1) for n in names]
+    a = ds.attrs
+    try:
+        offset = float(a["noise_offset"])
+        return LegOverhead(np.column_stack(vals[:-1]), vals[-1], np.inf if offset == -1 else offset,
+                           float(a["t_ref"]), float(a["mean_turn"]), int(a["n_legs"]),
+                           float(a["log_evidence"]), int(a["seed"]), int(a["n_tours"]))
+    except InputError:
+        raise
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"leg overhead: bad attributes ({exc})") from None

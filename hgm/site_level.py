@@ -333,7 +333,8 @@ def fit_leg_overhead(site: SiteLevel, logs: Sequence[FlightLog],
     (:mod:`hgm.leg_overhead`; independent of NUTS: any field draws will do)."""
     config = config or SiteFitConfig()
     legs = leg_data(replace(site, overhead=None), logs, tours, config.pass_radius)
-    ov = fit_overhead(legs.straight, legs.flown, legs.theta, config.overhead_draws, config.seed)
+    ov = fit_overhead(legs.straight, legs.flown, legs.theta, legs.tour, config.overhead_draws,
+                      config.seed)
     return replace(site, overhead=ov)
 
 

@@ -36,9 +36,12 @@ def breezy(area: tuple[float, float] = (1000.0, 1000.0), prevailing: float = 5.0
 
 
 def fly(wind: WindFn, waypoints: np.ndarray, airspeed: float = 20.0, dt: float = 0.1,
-        max_steps: int = 200_000
+        max_steps: int = 200_000, slow: np.ndarray | None = None, slow_ratio: float = 0.5
         ) -> tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray], np.ndarray]:
     """Fly K UAVs through their waypoints (K, P, 2) at once.
+
+    ``slow`` (K, P - 1): seconds at the start of each leg flown at ``slow_ratio`` times
+    the airspeed (a known per-leg overhead: ``slow * (1 - slow_ratio)`` s in still air).
 
     Returns per UAV the positions (n_k, 2), the commanded air velocities (n_k - 1, 2) and
     the times (n_k,) of every step of ``dt`` (a step is shortened to land on a waypoint),
@@ -49,6 +52,8 @@ def fly(wind: WindFn, waypoints: np.ndarray, airspeed: float = 20.0, dt: float =
     pos = wp[:, 0].copy()
     target = np.ones(k, dtype=int)
     t = np.zeros(k)
+    slow_s = np.zeros((k, n_wp - 1)) if slow is None else np.asarray(slow, dtype=np.float64)
+    left = slow_s[:, 0].copy()  # slow seconds left on the current leg
     arrival = np.zeros((k, n_wp))
     tracks: list[list[np.ndarray]] = [[pos[i].copy()] for i in range(k)]
     airs: list[list[np.ndarray]] = [[] for _ in range(k)]
@@ -65,20 +70,25 @@ def fly(wind: WindFn, waypoints: np.ndarray, airspeed: float = 20.0, dt: float =
         w = wind(p)
         w_par = np.sum(w * u, axis=1)
         w_perp = u[:, 0] * w[:, 1] - u[:, 1] * w[:, 0]
-        g = w_par + np.sqrt(np.maximum(airspeed**2 - w_perp**2, 0.0))
+        v = np.where(left[active] > 0, slow_ratio * airspeed, airspeed)
+        g = w_par + np.sqrt(np.maximum(v**2 - w_perp**2, 0.0))
         if np.any(g <= 0.5):
             raise ValueError("synthetic wind too strong for the airspeed")
         air = g[:, None] * u - w
         step = np.minimum(dt, dist / g)
+        step = np.where(left[active] > 0, np.minimum(step, left[active]), step)
+        left[active] = np.maximum(left[active] - step, 0.0)
         pos[active] = p + g[:, None] * u * step[:, None]
         t[active] += step
         for j, i in enumerate(active):
             tracks[i].append(pos[i].copy())
             airs[i].append(air[j])
             times[i].append(t[i])
-        arrived = active[dist <= g * dt + 1e-9]
+        arrived = active[dist <= g * step + 1e-9]
         arrival[arrived, target[arrived]] = t[arrived]
         target[arrived] += 1
+        nxt = arrived[target[arrived] < n_wp]
+        left[nxt] = slow_s[nxt, target[nxt] - 1]
     else:
         raise RuntimeError("flight did not finish")
     return ([np.array(tr) for tr in tracks], [np.array(a) for a in airs],

@@ -1,0 +1,200 @@
+"""The per-leg flight overhead: flown legs from logs, the conjugate regression, its use in
+leg and tour times, coverage on held-out tours, serialisation; no NUTS (a fixed field)."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from synthetic_logs import fly, log_from_track
+
+from hgm.errors import InputError
+from hgm.flown_legs import flown_legs, turn_angles
+from hgm.leg_overhead import NOISE_OFFSETS, LegOverhead, fit_overhead, turn_term
+from hgm.site_grid import SiteGrid
+from hgm.site_io import overhead_from_dataset, overhead_to_dataset
+from hgm.site_level import SiteLevel, fit_leg_overhead
+
+AREA = (1000.0, 1000.0)
+V = 20.0
+#: the known overhead of the synthetic flights: b + c h(theta) + N(0, SD^2) s per leg
+B, C, SD = 1.5, 0.8, 0.3
+
+
+def _calm(p: np.ndarray) -> np.ndarray:
+    return np.zeros(np.shape(p))
+
+
+def _still_site(draws: int = 40) -> SiteLevel:
+    """A site level of zero wind: its straight legs are exact in still air."""
+    grid = SiteGrid(AREA, nx=4, ny=4)
+    zeros = np.zeros((1, draws))
+    hyper = {"field_variance": zeros + 1, "lengthscale": zeros + 1, "obs_sd": zeros,
+             "cell_sd": zeros, "mean_wind": np.zeros((1, draws, 2))}
+    return SiteLevel(grid, V, np.zeros((1, draws, grid.n_cells, 2)), hyper, predictive=draws)
+
+
+def _tours(n: int, stops: int, seed: int) -> np.ndarray:
+    """(n, stops + 2, 2) closed tours from the centre through random stops, legs >= 150 m."""
+    rng = np.random.default_rng(seed)
+    out = []
+    while len(out) < n:
+        wp = np.vstack([[500.0, 500.0], rng.uniform(50, 950, (stops, 2)), [500.0, 500.0]])
+        if np.linalg.norm(np.diff(wp, axis=0), axis=1).min() >= 150:
+            out.append(wp)
+    return np.array(out)
+
+
+def _flights(n: int, seed: int, stops: int = 5):  # noqa: ANN202
+    """Still-air flights through random tours with the known overhead at each leg's start
+    (flown at half the airspeed for 2 x overhead s): logs, tours, true leg and tour times."""
+    wp = _tours(n, stops, seed)
+    theta = np.array([turn_angles(w[:-1], w[1:]) for w in wp])  # (n, stops + 1)
+    rng = np.random.default_rng(seed + 1)
+    over = B + C * turn_term(theta) + SD * rng.standard_normal(theta.shape)
+    tracks, airs, times, arrival = fly(_calm, wp, airspeed=V, slow=2 * over, slow_ratio=0.5)
+    logs = [log_from_track(tr, a, t, rng, airspeed=V) for tr, a, t in zip(tracks, airs, times, strict=True)]
+    return logs, [(w[0], w[1:-1]) for w in wp], np.diff(arrival, axis=1), arrival[:, -1], wp
+
+
+def test_flown_legs_match_the_true_leg_times():
+    """Leg boundaries from 3 m GNSS fixes at 1 Hz: flown leg times unbiased (mean within
+    0.1 s), rms under 0.35 s, tours within 1 s (the last leg's end extrapolated from the
+    last fix); from exact fixes within 0.4 s, median under 0.15 s (the synthetic UAV turns
+    instantly: the squared distance about the pass is lopsided); a log off its route is
+    one InputError."""
+    import synthetic_logs
+
+    logs, tours, legs, total, wp = _flights(10, seed=3)
+    err = np.concatenate([flown_legs(lg, *tour).flown - true
+                          for lg, tour, true in zip(logs, tours, legs, strict=True)])
+    assert abs(err.mean()) < 0.1 and np.sqrt(np.mean(err**2)) < 0.35, err
+    tot = np.array([flown_legs(lg, *tour).flown.sum() for lg, tour in zip(logs, tours, strict=True)])
+    np.testing.assert_allclose(tot, total, atol=1.0)
+    rng = np.random.default_rng(0)
+    tracks, airs, times, arrival = fly(_calm, wp, airspeed=V, slow=np.full(legs.shape, 2.0))
+    exact = [synthetic_logs.log_from_track(tr, a, t, rng, gnss_sigma=0.01, airspeed=V)
+             for tr, a, t in zip(tracks, airs, times, strict=True)]
+    err = np.concatenate([flown_legs(lg, *tour).flown - true for lg, tour, true
+                          in zip(exact, tours, np.diff(arrival, axis=1), strict=True)])
+    assert np.max(np.abs(err)) < 0.4 and np.median(np.abs(err)) < 0.15, err
+    with pytest.raises(InputError, match="never passes within"):
+        flown_legs(logs[0], tours[0][0], tours[1][1])
+
+
+def test_regression_matches_weighted_least_squares_and_recovers_known_coefficients():
+    """On simulated legs y = 1.02 T + 1.5 + 0.8 h + N(0, (0.2 (T + 5) / (T_ref + 5))^2): the
+    posterior mean is the weighted least squares fit (closed form), each
+    coefficient within 3 posterior sd of the truth, the noise sd within 5 %, t0 = 5 chosen."""
+    rng = np.random.default_rng(0)
+    n = 3000
+    t = rng.uniform(2, 30, n)
+    th = rng.uniform(0, np.pi, n)
+    shape = (t + 5) / (t.mean() + 5)
+    y = 1.02 * t + 1.5 + 0.8 * turn_term(th) + 0.2 * shape * rng.standard_normal(n)
+    ov = fit_overhead(t, y, th, draws=4000, seed=1)
+    assert ov.noise_offset == 5.0
+    x = np.column_stack([t, np.ones(n), turn_term(th)]) / shape[:, None]
+    wls = np.linalg.lstsq(x, (y - t) / shape, rcond=None)[0]
+    # Monte Carlo error of the mean of 4000 exact draws: 4 sd of it
+    mc = 4 * ov.coef.std(0) / np.sqrt(4000)
+    assert np.all(np.abs(ov.coef.mean(0) - wls) < mc), (ov.coef.mean(0), wls, mc)
+    truth = np.array([0.02, 1.5, 0.8])
+    assert np.all(np.abs(ov.coef.mean(0) - truth) < 3 * ov.coef.std(0)), (ov.coef.mean(0), ov.coef.std(0))
+    assert abs(ov.noise_sd.mean() / 0.2 - 1) < 0.05
+
+
+def test_overhead_fitted_from_synthetic_logs_recovers_the_known_overhead():
+    """From 40 still-air logs (240 legs) with overhead 1.5 s + 0.8 h(theta) + N(0, 0.3^2):
+    a within 0.01, the mean per-leg overhead b + c mean(h) within 0.1 s of the truth's, c
+    positive; sigma (calibrated on the 40 flights) within 0.15 s of 0.3 s. (The split of b
+    and c depends on where a pass is timed: the synthetic UAV's instant turn makes sharp
+    passes late, moving time between neighbouring legs, not out of the tour.)"""
+    logs, tours, _, _, _ = _flights(40, seed=11)
+    site = fit_leg_overhead(_still_site(), logs, tours)
+    ov = site.overhead
+    assert ov is not None and ov.n_legs == 240 and ov.n_tours == 40
+    a, b, c = ov.coef.mean(0)
+    assert abs(a) < 0.01 and c > 0 and abs(b + c * ov.mean_turn - (B + C * ov.mean_turn)) < 0.1, (a, b, c)
+    assert abs(ov.noise_sd.mean() - SD) < 0.15, ov.noise_sd.mean()
+
+
+def test_held_out_tours_are_covered_and_unbiased():
+    """90 % tour intervals of the fitted overhead cover 85-97 % of 200 held-out flown tours
+    (binomial sd 2 %; measured 95.5 %: the training tours' last leg ends by extrapolation
+    from the last fix, about 0.3 s of noise the exact held-out tours lack), median error
+    under 1 %; straight legs alone almost never reach the flown time."""
+    logs, tours, _, _, _ = _flights(60, seed=21)
+    site = fit_leg_overhead(_still_site(200), logs, tours)
+    _, _, _, flown, wp = _flights(200, seed=99)
+    pred = np.concatenate([site.tour_times(w[0], w[1:-1], [list(range(len(w) - 2))]) for w in wp], axis=1)
+    lo, hi = np.percentile(pred, [5, 95], axis=0)
+    cover = float(np.mean((flown >= lo) & (flown <= hi)))
+    assert 0.85 <= cover <= 0.97, cover
+    assert np.median(np.abs(pred.mean(0) / flown - 1)) < 0.01
+    bare = np.concatenate([_still_site().tour_times(w[0], w[1:-1], [list(range(len(w) - 2))])
+                           for w in wp], axis=1)
+    assert np.mean(bare[0] >= flown) < 0.05
+
+
+def test_leg_times_carry_the_per_leg_constant_and_tours_their_turns():
+    """leg_times adds (1 + a) T + b + c mean_h per leg (mean over samples, to 3 sd of the
+    noise mean); tour_times adds each leg's own turn; a zero-length leg costs nothing."""
+    draws = 4000
+    ov = LegOverhead(np.tile([0.1, 2.0, 1.0], (draws, 1)), np.full(draws, 0.5), np.inf, 10.0, 0.3, 100)
+    site = replace(_still_site(draws), overhead=ov)
+    p0, p1 = np.array([[0.0, 0.0], [100.0, 100.0]]), np.array([[400.0, 0.0], [100.0, 100.0]])
+    legs = site.leg_times(p0, p1)
+    assert legs.shape == (draws, 2) and np.all(legs[:, 1] == 0)
+    assert abs(legs[:, 0].mean() - (1.1 * 20.0 + 2.0 + 0.3)) < 3 * 0.5 / np.sqrt(draws)
+    depot, targets = np.array([0.0, 0.0]), np.array([[400.0, 0.0], [400.0, 300.0]])
+    tour = site.tour_times(depot, targets, [[0, 1], []])
+    # legs 20, 15, 25 s; turns 0, pi/2, pi - atan(4/3): h = 0, pi/2 - 1, (pi - atan(4/3)) - 1
+    h = turn_term(np.array([0.0, np.pi / 2, np.pi - np.arctan(4 / 3)]))
+    want = 1.1 * 60.0 + 3 * 2.0 + h.sum()
+    assert abs(tour[:, 0].mean() - want) < 3 * 0.5 * np.sqrt(3 / draws) and np.all(tour[:, 1] == 0)
+
+
+def test_round_trip_and_bad_overhead_datasets():
+    """overhead_to_dataset / overhead_from_dataset keeps every draw and attribute (a constant
+    noise sd included); a missing variable, wrong schema or negative noise is one InputError."""
+    rng = np.random.default_rng(4)
+    for offset in (5.0, np.inf):
+        ov = LegOverhead(rng.normal(0, 0.1, (50, 3)), rng.uniform(0.1, 1, 50), offset, 8.0, 0.4, 300,
+                         -12.5, 7, 30)
+        back = overhead_from_dataset(overhead_to_dataset(ov))
+        np.testing.assert_array_equal(back.coef, ov.coef)
+        np.testing.assert_array_equal(back.noise_sd, ov.noise_sd)
+        assert (back.noise_offset, back.t_ref, back.mean_turn, back.n_legs, back.log_evidence,
+                back.seed, back.n_tours) == (offset, 8.0, 0.4, 300, -12.5, 7, 30)
+    ds = overhead_to_dataset(ov)
+    bad = ds.copy(deep=True)
+    bad["noise_sd"].values[0, 3] = -1.0
+    for broken, match in ((ds.drop_vars("overhead_turn"), "lacks variable"),
+                          (ds.assign_attrs(schema="x"), "schema"), (bad, "noise_sd")):
+        with pytest.raises(InputError, match="leg overhead") as info:
+            overhead_from_dataset(broken)
+        assert match in str(info.value)
+
+
+@pytest.mark.parametrize("kw, match", [({"flown": np.full(20, np.nan)}, "finite"),
+                                       ({"straight": np.zeros(20)}, "positive"),
+                                       ({"theta": np.zeros(5)}, "one length"),
+                                       ({"draws": 0}, "draws")])
+def test_bad_regression_input_is_refused(kw, match):
+    """Non-finite or impossible legs, mismatched lengths, no draws: one-line InputError."""
+    args = {"straight": np.linspace(1, 20, 20), "flown": np.linspace(2, 21, 20), "theta": np.zeros(20)}
+    args.update(kw)
+    with pytest.raises(InputError, match=match):
+        fit_overhead(**args)
+
+
+def test_noise_offsets_include_a_constant_sd():
+    """The evidence can choose a constant noise sd (inf among the offsets) and picks it for
+    homoscedastic legs."""
+    assert np.inf in NOISE_OFFSETS
+    rng = np.random.default_rng(2)
+    t = rng.uniform(2, 30, 2000)
+    ov = fit_overhead(t, t + 1.0 + 0.3 * rng.standard_normal(2000), np.zeros(2000))
+    assert ov.noise_offset >= 20.0
