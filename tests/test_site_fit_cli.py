@@ -219,6 +219,43 @@ def test_damaged_site_groups_are_refused_on_load(files, tmp_path):
         assert "\n" not in str(info.value)
 
 
+def test_overhead_is_stored_and_old_files_load_without_it(files, tmp_path):
+    """The model file holds site_overhead (az.summary works on it); the loaded site level's
+    leg times are its straight legs plus that overhead; a file without the group (written
+    before it existed) loads with no overhead and predicts the straight legs; the group
+    without the site level, or with a negative noise sd, is one-line InputError."""
+    from dataclasses import replace
+
+    import hgm
+    from hgm import arviz_io
+    from hgm.errors import InputError
+
+    az = _az()
+    summ = az.summary(az.from_netcdf(files["model"]), group="site_overhead", kind="stats")
+    assert {"overhead_scale", "overhead_constant", "overhead_turn", "noise_sd"} <= set(summ.index)
+    site = hgm.load_model(files["model"]).site
+    assert site.overhead is not None and site.overhead.n_legs >= 10 and site.overhead.n_tours >= 2
+    groups = arviz_io.read_netcdf(files["model"])
+    old = tmp_path / "old.nc"
+    arviz_io.write_netcdf(arviz_io.build({k: v for k, v in groups.items() if k != "site_overhead"}), old)
+    straight = hgm.load_model(old).site
+    assert straight.overhead is None
+    p0, p1 = np.array([[100.0, 100.0], [800.0, 200.0]]), np.array([[700.0, 600.0], [300.0, 900.0]])
+    np.testing.assert_array_equal(site.leg_times(p0, p1),
+                                  replace(straight, overhead=site.overhead).leg_times(p0, p1))
+    assert not np.array_equal(site.leg_times(p0, p1), straight.leg_times(p0, p1))
+    lone, bad = tmp_path / "lone.nc", tmp_path / "bad.nc"
+    arviz_io.write_netcdf(arviz_io.build({k: v for k, v in groups.items()
+                                          if k not in ("site_posterior", "site_operators")}), lone)
+    ov = groups["site_overhead"].copy(deep=True)
+    ov["noise_sd"][0, 0] = -1.0
+    arviz_io.write_netcdf(arviz_io.build({**groups, "site_overhead": ov}), bad)
+    for path, match in ((lone, "partial site level"), (bad, "noise_sd")):
+        with pytest.raises(InputError, match=match) as info:
+            hgm.load_model(path)
+        assert "\n" not in str(info.value)
+
+
 def test_fit_help_shows_the_site_fit_config_defaults():
     """The site options' defaults written out in hgm.cli.fit are SiteFitConfig's."""
     from hgm.cli.fit import SITE_DEFAULTS
