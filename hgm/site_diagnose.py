@@ -9,7 +9,8 @@ predictive checks of held-out leg times, and the latent field's convergence.
   :func:`hgm.sim.site.wind_at`, never fed back into the model).
 - :func:`log_legs` / :func:`leg_time_check`: held-out flight logs cut into straight chunks
   of about ``span`` seconds between GNSS fixes; their observed durations against the
-  level's predictive leg-time distribution (``SiteLevel.leg_times``): median prediction,
+  level's predictive leg-time distribution (``SiteLevel.leg_times`` without its per-leg
+  overhead: the chunks follow the flown track): median prediction,
   relative error and the share of observed durations inside the central 90 % interval.
 - :func:`site_summary`: a small JSON-ready dict for ``summary.json`` (r_hat / bulk ESS /
   divergences of the latent field from the level's diagnostics, the map's ranges).
@@ -177,7 +178,13 @@ def interval_check(predicted: np.ndarray, observed: np.ndarray) -> LegCheck:
 
 
 def leg_time_check(level: Any, logs: Sequence[FlightLog], span: float = 30.0) -> LegCheck:
-    """Predicted against observed durations of the held-out ``logs``' chunks (:func:`log_legs`)."""
+    """Predicted against observed durations of the held-out ``logs``' chunks (:func:`log_legs`),
+    through the wind alone: a chunk follows the flown track (its turns and detours are in
+    its sub-segments), so the per-leg overhead of a planned leg does not apply to it."""
+    from dataclasses import replace
+
+    if getattr(level, "overhead", None) is not None:
+        level = replace(level, overhead=None)
     legs = log_legs(logs, span)
     sub = np.asarray(level.leg_times(legs.starts, legs.ends), dtype=np.float64)  # (S, m)
     first = np.flatnonzero(np.r_[True, np.diff(legs.chunk) > 0])
@@ -210,10 +217,23 @@ def save_leg_check(check: LegCheck, path: str | Path) -> None:
     plt.close(fig)
 
 
+def _overhead_summary(ov: Any) -> dict[str, Any] | None:
+    """Posterior means of the per-leg overhead (:mod:`hgm.leg_overhead`), None without one."""
+    if ov is None:
+        return None
+    from hgm.leg_overhead import TERMS
+
+    return {**{k: float(v) for k, v in zip(TERMS, ov.coef.mean(axis=0), strict=True)},
+            "noise_sd": float(ov.noise_sd.mean()),
+            "noise_offset": None if np.isinf(ov.noise_offset) else float(ov.noise_offset),
+            "legs": int(ov.n_legs), "flights": int(ov.n_tours)}
+
+
 def site_summary(level: Any, check: LegCheck | None = None) -> dict[str, Any]:
     """The ``site`` section of ``summary.json``: kind, grid, airspeed, the latent field's
     convergence (worst r_hat, least bulk ESS, divergences, NUTS seconds; None for a prior
-    level), the map's mean speed range and largest sd, and the leg check if given."""
+    level), the map's mean speed range and largest sd, the per-leg overhead's posterior
+    means (None without one) and the leg check if given."""
     m = wind_map(level)
     d = level.diagnostics
     conv = None if d is None else {"r_hat_max": float(d.r_hat_max),
@@ -224,7 +244,7 @@ def site_summary(level: Any, check: LegCheck | None = None) -> dict[str, Any]:
         "kind": level.kind, "cells": [int(level.grid.nx), int(level.grid.ny)],
         "airspeed": float(level.airspeed), "convergence": conv,
         "mean_speed_min": float(m.speed.min()), "mean_speed_max": float(m.speed.max()),
-        "sd_max": float(m.sd.max()),
+        "sd_max": float(m.sd.max()), "overhead": _overhead_summary(getattr(level, "overhead", None)),
     }
     if check is not None:
         out["leg_check"] = check.to_json()

@@ -198,3 +198,22 @@ def test_noise_offsets_include_a_constant_sd():
     t = rng.uniform(2, 30, 2000)
     ov = fit_overhead(t, t + 1.0 + 0.3 * rng.standard_normal(2000), np.zeros(2000))
     assert ov.noise_offset >= 20.0
+
+
+def test_diagnose_reports_the_overhead_and_checks_log_chunks_without_it():
+    """site_summary carries the overhead's posterior means (printed by format_site); the
+    leg check of log chunks (which follow the flown track) ignores the overhead."""
+    from hgm.diagnose import format_site
+    from hgm.site_diagnose import leg_time_check, site_summary
+
+    logs, tours, _, _, _ = _flights(12, seed=5)
+    bare = _still_site()
+    site = fit_leg_overhead(bare, logs, tours)
+    summary = site_summary(site)
+    ov = summary["overhead"]
+    assert ov["legs"] == 72 and ov["flights"] == 12
+    assert site.overhead is not None and abs(ov["constant"] - site.overhead.coef[:, 1].mean()) < 1e-12
+    assert "per-leg overhead (72 legs, 12 flights)" in format_site(summary)
+    assert site_summary(bare)["overhead"] is None
+    for a, b in zip(leg_time_check(site, logs[:3]), leg_time_check(bare, logs[:3]), strict=True):
+        np.testing.assert_array_equal(a, b)
