@@ -32,7 +32,7 @@ import xarray as xr
 from hgm.errors import InputError
 from hgm.flight_log import FlightLog
 from hgm.flown_legs import leg_data, turn_angles
-from hgm.leg_overhead import LegOverhead, fit_overhead
+from hgm.leg_overhead import MIN_LEGS, LegOverhead, fit_overhead
 from hgm.site_field import HYPER_NAMES, CellData, aggregate, draw_fields, run_nuts, sample_prior
 from hgm.site_grid import SiteGrid, segment_legs, sum_by_route, tour_legs, wind_leg_times
 from hgm.wind_smoother import SmoothedWind, SmootherConfig, smooth_wind
@@ -330,9 +330,13 @@ def fit_leg_overhead(site: SiteLevel, logs: Sequence[FlightLog],
                      config: SiteFitConfig | None = None) -> SiteLevel:
     """``site`` with the per-leg overhead fitted to the flown legs of ``logs`` (flying
     ``tours[i] = (depot, stops)``) against ``site``'s own straight-leg predictions
-    (:mod:`hgm.leg_overhead`; independent of NUTS: any field draws will do)."""
+    (:mod:`hgm.leg_overhead`; independent of NUTS: any field draws will do). With fewer
+    than :data:`~hgm.leg_overhead.MIN_LEGS` legs there is nothing to learn it from: ``site``
+    without an overhead (straight legs; the model file then has no ``site_overhead``)."""
     config = config or SiteFitConfig()
     legs = leg_data(replace(site, overhead=None), logs, tours, config.pass_radius)
+    if legs.flown.size < MIN_LEGS:
+        return replace(site, overhead=None)
     ov = fit_overhead(legs.straight, legs.flown, legs.theta, legs.tour, config.overhead_draws,
                       config.seed)
     return replace(site, overhead=ov)

@@ -120,6 +120,14 @@ def test_overhead_fitted_from_synthetic_logs_recovers_the_known_overhead():
     assert abs(ov.noise_sd.mean() - SD) < 0.15, ov.noise_sd.mean()
 
 
+def test_too_few_legs_give_no_overhead():
+    """One flight of 5 stops (6 legs, under MIN_LEGS) leaves the site level without an
+    overhead (straight legs), where 2 flights (12 legs) give one."""
+    logs, tours, _, _, _ = _flights(2, seed=8)
+    assert fit_leg_overhead(_still_site(), logs[:1], tours[:1]).overhead is None
+    assert fit_leg_overhead(_still_site(), logs, tours).overhead is not None
+
+
 def test_held_out_tours_are_covered_and_unbiased():
     """90 % tour intervals of the fitted overhead cover 85-97 % of 200 held-out flown tours
     (binomial sd 2 %; measured 95.5 %: the training tours' last leg ends by extrapolation
