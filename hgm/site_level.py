@@ -8,15 +8,19 @@ Three predictors share one interface, ``leg_times(points_from, points_to) -> (S,
   a leg's time under sample s sums length / ground speed over its per-cell segments
   (wind triangle, :mod:`hgm.site_grid`), the wind interpolated bilinearly between the cell
   winds ``f_s(c) + eps``, ``eps ~ N(0, obs_sd_s^2)`` per cell the pass-to-pass variation
-  (posterior predictive).
+  (posterior predictive); plus, when fitted with the routes the logs flew, the per-leg
+  flight overhead (:mod:`hgm.leg_overhead`: slow-downs at targets, turns, detours,
+  gusts), per sample its own posterior draw and independent per-leg noise.
   Its categorical operators over speed letters per (cell, heading sector) are the letter
   frequencies of the same predictive samples at the sector centres, as Dirichlet rows.
 - :class:`FreeRows`, the baseline: counts of observed speed letters per context,
   ``Dir(1/2 + counts)`` rows with no pooling; rows without counts predict still air.
 - :class:`StillAir`: ground speed = airspeed.
 
-``fit_site_level(logs, area, config)`` smooths every log (:mod:`hgm.wind_smoother`) and
-runs NUTS; ``prior_site_level`` is the same model with no logs (planning ablation).
+``fit_site_level(logs, area, config, tours=...)`` smooths every log
+(:mod:`hgm.wind_smoother`), runs NUTS and fits the overhead (:func:`fit_leg_overhead`,
+independent of NUTS); ``prior_site_level`` is the same model with no logs (planning
+ablation; no overhead).
 """
 
 from __future__ import annotations
