@@ -174,8 +174,7 @@ def run_kind(kind: str, args: argparse.Namespace, fit: SiteFitConfig, garf: GARF
         logs = [lg for p in per[:n] for lg in p]
         level = fit_site_level(logs, area, fit, smoothed=smoothed[:k],
                                tours=[r for p in routes[:n] for r in p])
-        assert level.overhead is not None
-        ov = level.overhead.coef.mean(axis=0)
+        lo = level.overhead
         free = free_rows(logs, area, fit, smoothed=smoothed[:k])
         d = level.diagnostics
         assert d is not None
@@ -184,7 +183,8 @@ def run_kind(kind: str, args: argparse.Namespace, fit: SiteFitConfig, garf: GARF
         err = np.concatenate([s.wind for s in sw]) - wind_at(site, mids)
         row = {"kind": kind, "demos": n, "logs": k, "pooled": score(level, tests),
                "straight": score(replace(level, overhead=None), tests),
-               "overhead": (*ov, float(level.overhead.noise_sd.mean()), level.overhead.noise_offset),
+               "overhead": None if lo is None else (*lo.coef.mean(axis=0), float(lo.noise_sd.mean()),
+                                                    lo.noise_offset),
                "free": score(free, tests), "still": still[0], "truth": truth[0],
                "log_rmse": float(np.sqrt(np.mean(np.sum(err**2, axis=1)))),
                "map_rmse": map_rmse(level, site, tests), "smooth_s": float(np.sum(seconds[:k])),
@@ -192,8 +192,11 @@ def run_kind(kind: str, args: argparse.Namespace, fit: SiteFitConfig, garf: GARF
                "div": d.divergences}
         rows.append(row)
         print(line(row), flush=True)
-        print("{}: overhead a {:+.4f}, b {:+.3f} s, c {:+.3f} s/rad, noise sd {:.3f} s, t0 {:g} s"
-              .format(kind, *row["overhead"]), flush=True)
+        if row["overhead"] is None:
+            print(f"{kind}: no overhead (fewer flown legs than it needs)", flush=True)
+        else:
+            print("{}: overhead a {:+.4f}, b {:+.3f} s, c {:+.3f} s/rad, noise sd {:.3f} s, t0 {:g} s"
+                  .format(kind, *row["overhead"]), flush=True)
     return rows
 
 
