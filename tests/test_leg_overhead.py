@@ -132,10 +132,16 @@ def test_held_out_tours_are_covered_and_unbiased():
     """90 % tour intervals of the fitted overhead cover 85-97 % of 200 held-out flown tours
     (binomial sd 2 %; measured 95.5 %: the training tours' last leg ends by extrapolation
     from the last fix, about 0.3 s of noise the exact held-out tours lack), median error
-    under 1 %; straight legs alone almost never reach the flown time."""
+    under 1 %; straight legs alone almost never reach the flown time. Their 1200 legs, each
+    with its own turn, are covered 88-97 % (measured 94.7 %; binomial sd 0.9 %)."""
     logs, tours, _, _, _ = _flights(60, seed=21)
     site = fit_leg_overhead(_still_site(200), logs, tours)
-    _, _, _, flown, wp = _flights(200, seed=99)
+    _, _, legs, flown, wp = _flights(200, seed=99)
+    theta = np.concatenate([turn_angles(w[:-1], w[1:]) for w in wp])
+    leg_pred = site._leg_times(np.concatenate(wp[:, :-1]), np.concatenate(wp[:, 1:]), theta)
+    lo, hi = np.percentile(leg_pred, [5, 95], axis=0)
+    leg_cover = float(np.mean((legs.ravel() >= lo) & (legs.ravel() <= hi)))
+    assert 0.88 <= leg_cover <= 0.97, leg_cover
     pred = np.concatenate([site.tour_times(w[0], w[1:-1], [list(range(len(w) - 2))]) for w in wp], axis=1)
     lo, hi = np.percentile(pred, [5, 95], axis=0)
     cover = float(np.mean((flown >= lo) & (flown <= hi)))
