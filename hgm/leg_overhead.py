@@ -23,10 +23,16 @@ prior's constant, the same for every ``t0``: the coefficients mean the same) pic
 noise offset ``t0`` from :data:`NOISE_OFFSETS` (``inf``: a constant sd). (Zellner's
 g-prior with g = n, tried first, shrinks the large, well-measured overhead toward zero
 and inflated sigma by 4 % on simulated legs.) Measured on 30 GA-RF demonstrations in
-the breezy site (1650 legs, mean 7.5 s): residual sd 0.44 s on legs under 8 s, 1.2 s on
-legs of 12-20 s; log evidence (t0 = 5 s) beats a constant sd by about 280 and a
-regression without the turn term by about 20; summed over a tour, the residuals' variance
-is 1.03 times the sum of the legs' (lag-1 correlation 0.12): independent legs suffice.
+the breezy site (1650 legs of mean 7.5 s, against straight legs through the true wind):
+residual sd 0.44 s on legs under 8 s, 1.2 s on legs of 12-20 s; a BIC-style log score
+with sd ~ T + 5 s beats a constant sd by about 280 and the turn term adds about 20;
+summed over a flight, the residuals' variance is 1.03 (breezy) and 1.25 (valley) times
+the sum of the legs' (lag-1 correlation 0.12-0.13). So sigma is then calibrated on whole
+flights (``tour`` in :func:`fit_overhead`): the residuals of the posterior mean summed
+per flight, ``R_f ~ N(0, sigma^2 W_f)`` with ``W_f`` the flight's summed ``w(T)``, give
+``sigma^2 ~ IG(F / 2, sum_f R_f^2 / (2 W_f))`` over F flights; tour intervals are honest
+whatever the legs' correlation, and the noise of the leg boundaries (which only moves
+time between neighbouring legs) does not widen them.
 
 :meth:`LegOverhead.apply` maps predictive straight-leg samples (S, n) to flown-leg samples:
 sample ``s`` takes posterior draw ``s`` (evenly spaced over the draws), its mean
