@@ -25,6 +25,8 @@ from hgm.flight_log import FlightLog
 
 #: Default radius (m) of the pass around a target in which its closest approach is sought.
 PASS_RADIUS = 60.0
+#: Legs per ``leg_times`` call in :func:`leg_data` (bounds the memory of many thousand logs).
+CHUNK_LEGS = 4096
 
 
 class FlownLegs(NamedTuple):
@@ -112,7 +114,8 @@ class LegData(NamedTuple):
 def leg_data(predictor: Any, logs: Sequence[FlightLog],
              tours: Sequence[tuple[np.ndarray, np.ndarray]], radius: float = PASS_RADIUS) -> LegData:
     """Every leg of every log, with ``predictor.leg_times`` (S, n) averaged over its samples
-    as the straight time; ``tours[i] = (depot, stops)`` is the route log ``i`` flew.
+    as the straight time (in chunks of :data:`CHUNK_LEGS` legs); ``tours[i] = (depot,
+    stops)`` is the route log ``i`` flew.
     Zero-length legs (a stop at the depot) are left out: they have no overhead."""
     if len(tours) != len(logs):
         raise InputError(f"flown legs: {len(logs)} logs but {len(tours)} routes")
@@ -130,5 +133,7 @@ def leg_data(predictor: Any, logs: Sequence[FlightLog],
     tour = np.concatenate([i for _, i in legs])
     length = np.linalg.norm(end - start, axis=1)
     keep = length > 0
-    straight = np.asarray(predictor.leg_times(start[keep], end[keep])).mean(axis=0)
+    p0, p1 = start[keep], end[keep]
+    straight = np.concatenate([np.asarray(predictor.leg_times(p0[i:i + CHUNK_LEGS], p1[i:i + CHUNK_LEGS]))
+                               .mean(axis=0) for i in range(0, len(p0), CHUNK_LEGS)])
     return LegData(straight, flown[keep], theta[keep], length[keep], tour[keep], skipped)

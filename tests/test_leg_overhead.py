@@ -231,3 +231,21 @@ def test_diagnose_reports_the_overhead_and_checks_log_chunks_without_it():
     assert site_summary(bare)["overhead"] is None
     for a, b in zip(leg_time_check(site, logs[:3]), leg_time_check(bare, logs[:3]), strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+def test_leg_data_in_chunks_is_the_same(monkeypatch):
+    """leg_data predicts the straight legs in chunks: 7 legs a chunk gives the same times."""
+    import hgm.flown_legs as fl
+
+    logs, tours, _, _, _ = _flights(3, seed=6)
+    site = _constant_wind_site()
+    whole = fl.leg_data(site, logs, tours)
+    monkeypatch.setattr(fl, "CHUNK_LEGS", 7)
+    np.testing.assert_array_equal(fl.leg_data(site, logs, tours).straight, whole.straight)
+
+
+def _constant_wind_site() -> SiteLevel:
+    """A site level of a 4 m/s easterly with per-cell variation (obs_sd 1 m/s)."""
+    site = _still_site()
+    fld = np.broadcast_to([4.0, 0.0], site.field.shape).copy()
+    return replace(site, field=fld, hyper={**site.hyper, "obs_sd": np.ones((1, 40))})
