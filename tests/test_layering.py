@@ -157,9 +157,12 @@ def test_no_function_over_80_lines():
 
 #: The only files outside sim/ that may import the site's truth (hgm.sim.site): commands that
 #: make or show a site, the oracle expert and evaluation against a flight in the true site,
-#: and the diagnostics' display of the truth beside the learned map.
+#: and the diagnostics' display of the truth beside the learned map. inference/bench/site_bench.py:
+#: the site benchmark flies every plan in the true site and runs the oracle and OR-Tools on the
+#: true leg times (anchors); its planners get the mission and the world model only.
 TRUTH_READERS = {"hgm/cli/site.py", "hgm/cli/expert.py", "hgm/cli/evaluate.py", "hgm/cli/diagnose.py",
-                 "hgm/cli/demos.py", "hgm/diagnose.py", "hgm/site_diagnose.py"}
+                 "hgm/cli/demos.py", "hgm/diagnose.py", "hgm/site_diagnose.py",
+                 "inference/bench/site_bench.py"}
 
 
 @pytest.mark.parametrize("path", sorted([*(ROOT / "hgm").rglob("*.py"), *(ROOT / "inference").rglob("*.py")]),

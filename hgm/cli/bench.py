@@ -9,6 +9,14 @@ held-out random missions (``--seeds`` per size in ``--sizes``) and, with
 longest tour). DIR receives ``bench.md`` and ``bench.csv`` (medians with 95 %
 bootstrap intervals), ``raw.json`` (every plan's metrics) and bar charts
 ``completion_time.png`` and ``total_distance.png``. See :mod:`hgm.inference.bench.bench`.
+
+With ``--site SITE.nc`` (issue 11): held-out missions drawn as the demonstrations'
+(``--missions`` per size in ``--sizes``, default 50 40) are planned by active inference
+(the model, and the same with a prior-only site level), GA-RF blind and oracle, OR-Tools
+on the true leg times and Q-learning, and every plan is flown in the true site; DIR
+receives ``bench_site.md``, ``bench_site.json`` and ``bench_site.png`` (medians, paired
+ratios with 95 % intervals, the learning curve over ``--models``). See
+:mod:`hgm.inference.bench.site_bench`.
 """
 
 from __future__ import annotations
@@ -25,6 +33,7 @@ from hgm.fileio import (
 )
 
 OUTPUTS = ("bench.md", "bench.csv", "raw.json", "completion_time.png", "total_distance.png")
+SITE_OUTPUTS = ("bench_site.md", "bench_site.json", "bench_site.png")
 #: Upper limits of the options (larger values only exhaust memory or time).
 MAX_SEEDS = 10_000
 MAX_STARTS = 1_000
@@ -38,8 +47,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("-o", "--output", required=True, help="output directory")
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
     add_seed(p)
-    p.add_argument("--sizes", type=int_range(1, MAX_TARGETS), nargs="+", default=[40, 50],
-                   help=f"numbers of targets, each at most {MAX_TARGETS} (default 40 50)")
+    p.add_argument("--sizes", type=int_range(1, MAX_TARGETS), nargs="+", default=None,
+                   help=f"numbers of targets, each at most {MAX_TARGETS} (default 40 50; "
+                        f"50 40 with --site)")
     p.add_argument("--seeds", type=int_range(1, MAX_SEEDS), default=20,
                    help=f"missions per size, at most {MAX_SEEDS} (default 20)")
     p.add_argument("--uavs", type=int_range(1, MAX_UAVS), default=5,
@@ -53,12 +63,29 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--no-replan", action="store_true", help="skip the new-target trial")
     p.add_argument("--mtsplib", default=None, help="directory of the public MTSP instances")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+    g = p.add_argument_group("in a site (flown in its true wind)")
+    g.add_argument("--site", metavar="SITE.nc", default=None,
+                   help="the site the held-out missions are flown in (read by the simulator, "
+                        "the oracle and OR-Tools on true times only)")
+    g.add_argument("--models", nargs="+", default=None, metavar="MODEL",
+                   help="models fitted on other numbers of logged demonstrations: the "
+                        "learning curve of active inference / oracle")
+    g.add_argument("--missions", type=int_range(1, MAX_SEEDS), default=None,
+                   help=f"held-out missions per size, at most {MAX_SEEDS} (default --seeds)")
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
     import sys
 
+    if args.site is not None:
+        return run_site(args)
+    given = [o for o, v in (("--models", args.models), ("--missions", args.missions)) if v is not None]
+    if given:
+        from hgm.errors import InputError
+
+        raise InputError(f"{given[0]} needs --site SITE.nc (the calm bench has no learning curve)")
+    args.sizes = args.sizes or [40, 50]
     from hgm.inference.bench.bench import BenchConfig, csv_text, markdown, mtsplib_missions, run_bench
 
     out = check_output_dir(args.output, OUTPUTS, args.force)
@@ -97,4 +124,47 @@ def run(args: argparse.Namespace) -> int:
                      for g, tab in summary.items() if g != "mtsplib"}
             if table:
                 bar_chart(table, metric, stage / f"{metric}.png", label)
+    return 0
+
+
+def run_site(args: argparse.Namespace) -> int:
+    """``hgm bench --site``: every input checked before any planning, outputs swapped in whole."""
+    import sys
+
+    from hgm import load_model
+    from hgm.inference.baselines import qlearning as ql
+    from hgm.inference.bench import site_bench, site_report
+    from hgm.sim.demos import load_demos
+
+    out = check_output_dir(args.output, SITE_OUTPUTS, args.force)
+    models = list(args.models or [])
+    check_distinct({"site": args.site, "model": args.model, "demonstrations": args.demos,
+                    **{f"model {m}": m for m in models}}, [out / name for name in SITE_OUTPUTS])
+    config = site_bench.SiteBenchConfig(
+        sizes=tuple(args.sizes or (50, 40)), missions=args.missions or args.seeds,
+        ortools_seconds=args.ortools_seconds, seed=args.seed)
+    truth = site_bench.load_truth(args.site)
+    wm = load_model(args.model)
+    site_bench.check_model(wm, truth.site, [], what=f"model {args.model}")
+    curve = [(m, load_model(m)) for m in models]
+    for m, other in curve:
+        site_bench.check_model(other, truth.site, [], what=f"model {m}")
+    settings = site_bench.demos_settings(load_demos(args.demos))
+    demos = ql.demos_from_file(args.demos)
+    prior = site_bench.prior_like(wm, site_bench.model_basis(args.model))
+
+    def say(msg: str) -> None:
+        if not args.quiet:
+            sys.stderr.write(msg + "\n")
+
+    result = site_bench.run_site_bench(wm, prior, truth, demos, settings, config, curve, say)
+    result["config"] = {"site": truth.to_json(), "model": args.model, "models": models,
+                        "demos": args.demos, "sizes": list(config.sizes),
+                        "missions": config.missions, "ortools_seconds": config.ortools_seconds,
+                        "seed": config.seed}
+    with new_output_dir(out, owned=SITE_OUTPUTS) as stage:
+        write_json_atomic(stage / "bench_site.json", result)
+        write_text_atomic(stage / "bench_site.md", site_report.markdown(result))
+        site_report.plot(result, stage / "bench_site.png")
+    print(site_report.markdown(result), end="")
     return 0
