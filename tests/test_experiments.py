@@ -35,6 +35,7 @@ SMOKE: dict[str, tuple[list[str], str]] = {
     "bench_planner.py": (["--quick", "--model", "{model}"], "bench_planner"),
     "bench_site_model.py": (["--quick"], "bench_site_model"),
     "bench_site_pipeline.py": (["--quick"], "bench_site_pipeline"),
+    "bench_site_planning.py": (["--quick"], "bench_site_planning"),
     "fig_completion_distance.py": (["--quick", "--model", "{model}", "--demos", "{demos}",
                                     "--workdir", "{tmp}"], "fig_completion_distance"),
     "fig_ekf_obstacles.py": (["--quick", "-o", "{tmp}/fig.png"], "fig_ekf_obstacles"),

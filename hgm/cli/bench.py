@@ -166,5 +166,6 @@ def run_site(args: argparse.Namespace) -> int:
         write_json_atomic(stage / "bench_site.json", result)
         write_text_atomic(stage / "bench_site.md", site_report.markdown(result))
         site_report.plot(result, stage / "bench_site.png")
-    print(site_report.markdown(result), end="")
+    if not args.quiet:
+        print(site_report.markdown(result), end="")
     return 0
