@@ -112,7 +112,8 @@ def test_paired_ratio_against_a_hand_computation():
     assert sum(m == 0.9 for m in meds) == 7
     assert paired_ratio([2.0, 4.0], [1.0, 2.0])["ratio"] == [2.0, 2.0, 2.0]
     assert paired_ratio([1.0, 2.0], [1.0, 1.0])["ratio"][0] == 1.5
-    assert paired_ratio([1, 5, 2, 7], [2, 3, 3, 4], seed=9) == paired_ratio([1, 5, 2, 7], [2, 3, 3, 4], seed=9)
+    a, b = [1, 5, 2, 7, 3], [2, 3, 3, 4, 1]
+    assert paired_ratio(a, b, seed=9) == paired_ratio(a, b, seed=9)
 
 
 def test_summary_counts_a_flight_that_did_not_land():
