@@ -84,7 +84,8 @@ def run(args: argparse.Namespace) -> int:
     if given:
         from hgm.errors import InputError
 
-        raise InputError(f"{given[0]} needs --site SITE.nc (the calm bench has no learning curve)")
+        raise InputError(f"{given[0]} needs --site SITE.nc (the calm bench takes --seeds missions "
+                         f"per size and has no learning curve)")
     args.sizes = args.sizes or [40, 50]
     from hgm.inference.bench.bench import BenchConfig, csv_text, markdown, mtsplib_missions, run_bench
 
