@@ -53,7 +53,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seeds", type=int_range(1, MAX_SEEDS), default=20,
                    help=f"missions per size, at most {MAX_SEEDS} (default 20)")
     p.add_argument("--uavs", type=int_range(1, MAX_UAVS), default=5,
-                   help=f"UAVs, at most {MAX_UAVS} (default 5)")
+                   help=f"UAVs, at most {MAX_UAVS} (default 5; with --site the demonstrations' Q)")
     p.add_argument("--ortools-seconds", type=non_negative_float, default=10.0,
                    help="OR-Tools time limit per mission (finite), 0 to skip (default 10)")
     p.add_argument("--no-ablations", action="store_true", help="skip the ablation variants")
@@ -137,6 +137,10 @@ def run_site(args: argparse.Namespace) -> int:
     from hgm.inference.bench import site_bench, site_report
     from hgm.sim.demos import load_demos
 
+    if args.mtsplib is not None:
+        from hgm.errors import InputError
+
+        raise InputError("--mtsplib and --site are two benchmarks: run them apart")
     out = check_output_dir(args.output, SITE_OUTPUTS, args.force)
     models = list(args.models or [])
     check_distinct({"site": args.site, "model": args.model, "demonstrations": args.demos,
