@@ -2,7 +2,7 @@
 
     python experiments/bench_site_planning.py [--kinds breezy valley] [--curve 10 30 100]
         [--missions 20] [--sizes 50 40] [--targets 50] [--uavs 5] [--ortools-seconds 10]
-        [--workers 1] [--seed 0] [--quick]
+        [--workers 1] [--seed 0] [--fit-args "--site-chains 2 ..."] [--quick]
 
 For each site kind, in a temporary directory, through the command line a user has:
 ``hgm site make --kind KIND --seed S``; ``hgm demos --site`` with ``max(--curve)``
@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shlex
 import shutil
 import sys
 import tempfile
@@ -101,14 +102,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--ortools-seconds", type=float, default=10.0)
     p.add_argument("--workers", type=int, default=1, help="processes of the demos runs")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--fit-args", default="", help="more hgm fit options, one string (NUTS budgets)")
     p.add_argument("--quick", action="store_true", help="a tiny run (smoke test)")
     add_args(p)
     args = p.parse_args(argv)
-    fit: list[str] = []
+    fit: list[str] = shlex.split(args.fit_args)
     if args.quick:
         args.kinds, args.curve, args.missions, args.sizes = args.kinds[:1], [3], 1, [8]
         args.targets, args.uavs, args.ortools_seconds = 8, 2, 1.0
-        fit = QUICK_FIT
+        fit = QUICK_FIT + fit
     args.curve = sorted(set(args.curve))
     results = {}
     with Recorder() as rec, tempfile.TemporaryDirectory() as tmp:
