@@ -173,7 +173,7 @@ def test_planners_never_read_the_site(files, tmp_path, monkeypatch):
     res = site_bench.run_site_bench(wm, site_bench.prior_like(wm), truth,
                                     ql.demos_from_file(str(files["demos"])),
                                     site_bench.demos_settings(load_demos(files["demos"])), config)
-    assert state["plans"] == 2 and state["reads"] == 0
+    assert state["plans"] == 4 and state["reads"] == 0  # warm-up + timed, aif and aif-prior
     assert res["notes"] == ["OR-Tools skipped: --ortools-seconds 0"]
 
 

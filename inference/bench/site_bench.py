@@ -254,6 +254,7 @@ def run_site_bench(wm: Any, wm_prior: Any, truth: DemoSite, demos: list[tuple[An
     (``curve``: (label, world model) pairs; the given model is its first point)."""
     from hgm.inference.baselines import qlearning as ql
     from hgm.inference.bench.site_report import summarise
+    from hgm.inference.planning.planner import PlannerConfig, plan
 
     say = progress or (lambda _m: None)
     site = truth.site
@@ -264,6 +265,9 @@ def run_site_bench(wm: Any, wm_prior: Any, truth: DemoSite, demos: list[tuple[An
         check_model(other, site, every, what=f"model {label}")
     table = ql.train(wm, demos, ql.QLConfig(episodes=config.ql_episodes, seed=config.seed))
     models = {"aif": wm, "aif-prior": wm_prior}
+    warm = held[config.sizes[0]][0].mission  # compile caches once, outside the timings
+    for model in (wm, wm_prior):
+        plan(warm, model, PlannerConfig(seed=config.seed))
     rows: list[dict[str, Any]] = []
     for n, hs in held.items():
         for h in hs:
