@@ -2,7 +2,7 @@
 
     python experiments/bench_site_planning.py [--kinds breezy valley] [--curve 10 30 100]
         [--missions 20] [--sizes 50 40] [--targets 50] [--uavs 5] [--ortools-seconds 10]
-        [--workers 1] [--seed 0] [--fit-args "--site-chains 2 ..."] [--quick]
+        [--workers 1] [--seed 0] [--fit-args "--site-chains 2 ..."] [--work DIR] [--quick]
 
 For each site kind, in a temporary directory, through the command line a user has:
 ``hgm site make --kind KIND --seed S``; ``hgm demos --site`` with ``max(--curve)``
@@ -58,25 +58,30 @@ def first_demos(src: Path, n: int, dst: Path) -> None:
 
 
 def run_kind(kind: str, args: argparse.Namespace, fit: list[str], work: Path) -> dict[str, Any]:
-    """Site, demonstrations, one fit per curve count, the bench; its result (bench_site.json)."""
-    site, demos = work / f"{kind}.nc", work / f"{kind}-demos.nc"
-    call(["site", "make", "--kind", kind, "--seed", str(args.seed), "-o", str(site)])
-    call(["demos", "--missions", str(max(args.curve)), "--targets", str(args.targets),
-          "--uavs", str(args.uavs), "--site", str(site), "--seed", str(args.seed),
-          "--workers", str(args.workers), "--quiet", "-o", str(demos)])
+    """Site, demonstrations, one fit per curve count, the bench; its result (bench_site.json).
+    Files already in ``work`` (``--work``: ``KIND.nc``, ``KIND_demos_N.nc``,
+    ``KIND_model_N.nc``) are reused as they are; the others are made there."""
+    site, demos = work / f"{kind}.nc", work / f"{kind}_demos_{max(args.curve)}.nc"
+    if not site.exists():
+        call(["site", "make", "--kind", kind, "--seed", str(args.seed), "-o", str(site)])
+    if not demos.exists():
+        call(["demos", "--missions", str(max(args.curve)), "--targets", str(args.targets),
+              "--uavs", str(args.uavs), "--site", str(site), "--seed", str(args.seed),
+              "--workers", str(args.workers), "--quiet", "-o", str(demos)])
     models = []
     for n in args.curve:
-        part = demos if n == max(args.curve) else work / f"{kind}-demos-{n}.nc"
-        if part != demos:
+        part = work / f"{kind}_demos_{n}.nc"
+        if not part.exists():
             first_demos(demos, n, part)
-        models.append(work / f"{kind}-model-{n}.nc")
-        call(["fit", str(part), "-o", str(models[-1]), "--seed", str(args.seed), "--quiet", *fit])
+        models.append(work / f"{kind}_model_{n}.nc")
+        if not models[-1].exists():
+            call(["fit", str(part), "-o", str(models[-1]), "--seed", str(args.seed), "--quiet", *fit])
     out = work / f"bench-{kind}"
     extra = ["--models", *map(str, models[:-1])] if len(models) > 1 else []
     call(["bench", "--site", str(site), "--model", str(models[-1]), "--demos", str(demos),
           "-o", str(out), "--missions", str(args.missions), "--sizes", *map(str, args.sizes),
           "--ortools-seconds", str(args.ortools_seconds), "--seed", str(args.seed), "--quiet",
-          *extra])
+          "--force", *extra])
     result = json.loads((out / "bench_site.json").read_text())
     result["png"] = out / "bench_site.png"
     return result
@@ -104,6 +109,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--fit-args", default="", help="more hgm fit options, one string (NUTS budgets)")
     p.add_argument("--quick", action="store_true", help="a tiny run (smoke test)")
+    p.add_argument("--work", default=None,
+                   help="keep the sites, demonstrations and models in this directory and reuse "
+                        "the ones already there (default: a temporary directory)")
     add_args(p)
     args = p.parse_args(argv)
     fit: list[str] = shlex.split(args.fit_args)
@@ -113,7 +121,9 @@ def main(argv: list[str] | None = None) -> int:
         fit = QUICK_FIT + fit
     args.curve = sorted(set(args.curve))
     results = {}
-    with Recorder() as rec, tempfile.TemporaryDirectory() as tmp:
+    with Recorder() as rec, tempfile.TemporaryDirectory() as scratch:
+        tmp = args.work or scratch
+        Path(tmp).mkdir(parents=True, exist_ok=True)
         print(f"demonstrations N = {args.targets}, Q = {args.uavs}, counts {args.curve}; held-out "
               f"{args.missions} missions per N in {args.sizes}; OR-Tools {args.ortools_seconds:g} s; "
               f"flown completion times in s (every plan flown in the true site)\n")
