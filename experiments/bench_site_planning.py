@@ -97,7 +97,7 @@ def report(kind: str, result: dict[str, Any]) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--kinds", nargs="+", default=["breezy", "valley"], choices=["breezy", "valley"])
+    p.add_argument("--kinds", nargs="+", default=["breezy", "valley"], choices=["calm", "breezy", "valley"])
     p.add_argument("--curve", type=int, nargs="+", default=[10, 30, 100],
                    help="logged demonstrations of the fits (the largest is the bench's model)")
     p.add_argument("--missions", type=int, default=20, help="held-out missions per size")
