@@ -6,7 +6,8 @@ predictive checks of held-out leg times, and the latent field's convergence.
 - :func:`save_wind_map`: the map as a figure: quiver of the mean wind over its speed, the
   posterior sd beside it, and the true wind of a site as a third panel only when one is
   given (evaluation display: the truth is sampled at the cell centres with
-  :func:`hgm.sim.site.wind_at`, never fed back into the model).
+  :func:`hgm.sim.site.wind_at`, never fed back into the model); :func:`map_rmse` the
+  learned mean's RMSE against that truth.
 - :func:`log_legs` / :func:`leg_time_check`: held-out flight logs cut into straight chunks
   of about ``span`` seconds between GNSS fixes; their observed durations against the
   level's predictive leg-time distribution (``SiteLevel.leg_times``): median prediction,
@@ -75,9 +76,7 @@ def save_wind_map(level: Any, path: str | Path, truth: Any = None) -> WindMap:
     extent = (0.0, level.grid.area[0], 0.0, level.grid.area[1])
     vmax = float(m.speed.max())
     if truth is not None:
-        from hgm.sim.site import wind_at
-
-        tw = wind_at(truth, np.column_stack([gx.ravel(), gy.ravel()])).reshape(gx.shape + (2,))
+        tw = truth_at_centres(m, truth)
         vmax = max(vmax, float(np.hypot(tw[..., 0], tw[..., 1]).max()))
     _quiver(fig, axes[0], gx, gy, m.u, m.v, extent, vmax, "learned: posterior mean wind (m/s)")
     im = axes[1].imshow(m.sd, origin="lower", extent=extent, cmap="magma")
@@ -95,6 +94,22 @@ def save_wind_map(level: Any, path: str | Path, truth: Any = None) -> WindMap:
         fig.savefig(tmp, dpi=80, format="png")
     plt.close(fig)
     return m
+
+
+def truth_at_centres(m: WindMap, truth: Any) -> np.ndarray:
+    """The true wind (ny, nx, 2) of the site ``truth`` at the map's cell centres
+    (:func:`hgm.sim.site.wind_at`; evaluation and display only)."""
+    from hgm.sim.site import wind_at
+
+    gx, gy = np.meshgrid(m.x, m.y)
+    return wind_at(truth, np.column_stack([gx.ravel(), gy.ravel()])).reshape(gx.shape + (2,))
+
+
+def map_rmse(m: WindMap, truth: Any) -> float:
+    """RMSE (m/s) of the learned mean wind vector against the true wind of ``truth`` over
+    the cell centres: sqrt(mean over cells of |mean - true|^2)."""
+    tw = truth_at_centres(m, truth)
+    return float(np.sqrt(np.mean((m.u - tw[..., 0]) ** 2 + (m.v - tw[..., 1]) ** 2)))
 
 
 def _quiver(fig: Any, ax: Any, gx: np.ndarray, gy: np.ndarray, u: np.ndarray, v: np.ndarray,

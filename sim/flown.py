@@ -43,6 +43,12 @@ def flown_tours(mission: Mission, routes: Sequence[Sequence[int]], site: Site | 
     """Fly ``routes`` in ``site`` (refused with one line if it does not cover the mission)
     and return ``{"tour_times": [...], "completion_time": ..., "wind_limited_s": [...]}``
     (seconds; None where a UAV had not landed)."""
+    return flown_flight(mission, routes, site, seed, config)[1]
+
+
+def flown_flight(mission: Mission, routes: Sequence[Sequence[int]], site: Site | None, seed: int,
+                 config: MotionConfig | None = None) -> tuple[Flight, dict[str, Any]]:
+    """:func:`flown_tours` with the :class:`~hgm.sim.motion.Flight` itself (for figures)."""
     config = config or MotionConfig()
     if site is not None:
         check_covers(site, mission.area)
@@ -51,6 +57,6 @@ def flown_tours(mission: Mission, routes: Sequence[Sequence[int]], site: Site | 
     tours = tour_times(mission, routes, flight, config)
     completion = trajectory_metrics(mission, flight.t, flight.pos, flight.done)["completion_time"]
     limited = (np.zeros(len(routes)) if flight.wind_limited_s is None else flight.wind_limited_s)
-    return {"tour_times": tours,
-            "completion_time": float(completion) if np.isfinite(completion) else None,
-            "wind_limited_s": [float(v) for v in limited]}
+    return flight, {"tour_times": tours,
+                    "completion_time": float(completion) if np.isfinite(completion) else None,
+                    "wind_limited_s": [float(v) for v in limited]}

@@ -66,20 +66,42 @@ def test_resume_without_unfinished_run_exits_2(tmp_path, capsys):
 
 
 def test_quickstart_runs_its_steps(tmp_path, capsys, monkeypatch):
-    """quickstart (shrunk to 2 tiny missions) writes demos.nc and a PNG; a rerun needs --force."""
+    """quickstart (shrunk to 2 tiny missions and a short site fit) writes every step's
+    files in a site, reports both flown completion times and a finite predicted one; a
+    rerun needs --force."""
+    import json
+    import math
+
     import hgm.cli.quickstart as qs
 
     monkeypatch.setitem(qs.QUICK, "missions", 2)
     monkeypatch.setitem(qs.QUICK, "targets", 6)
     monkeypatch.setitem(qs.QUICK, "uavs", 2)
+    monkeypatch.setitem(qs.HELD_OUT, "targets", 6)
+    monkeypatch.setitem(qs.HELD_OUT, "uavs", 2)
+    monkeypatch.setattr(qs, "SITE_FIT", {"nx": 4, "ny": 4, "chains": 1, "warmup": 30, "samples": 30})
     out = tmp_path / "qs"
     assert main(["quickstart", "-o", str(out), "--workers", "1", "--quiet"]) == 0
     lines = capsys.readouterr().out.strip().splitlines()
     assert [ln.split(":")[0] for ln in lines[:-1]] == [f"[{i}/{len(qs.STEPS)}] {s.name}"
                                                       for i, s in enumerate(qs.STEPS, 1)]
+    for name in [n for s in qs.STEPS for n in s.outputs]:
+        assert (out / name).is_file() and (out / name).stat().st_size > 0, name
     assert load_demos(out / "demos.nc").sizes["mission"] == 2
+    for name in ("expert_plan.png", "site_wind.png", "plan.png"):
+        assert (out / name).read_bytes().startswith(b"\x89PNG"), name
     png = (out / "expert_plan.png").read_bytes()
-    assert png.startswith(b"\x89PNG") and len(png) > 10_000
+    assert len(png) > 10_000
+    rec = json.loads((out / "plan.json").read_text())
+    flown = [rec[k]["flown_in_site"]["completion_time"] for k in ("site_plan", "still_air_plan")]
+    assert all(t is not None and math.isfinite(t) and t > 0 for t in flown)
+    predicted = rec["site_plan"]["scores"]["site"]["predicted_completion"]
+    assert math.isfinite(predicted) and predicted > 0 and predicted == rec["predicted_completion_s"]
+    assert "site" not in rec["still_air_plan"]["scores"]  # the still-air plan ignores the site level
+    plan_line = next(ln for ln in lines if ln.startswith(f"[{[s.name for s in qs.STEPS].index('plan') + 1}/"))
+    assert f"model's plan {flown[0]:.0f} s (predicted {predicted:.0f} s)" in plan_line
+    assert f"still-air plan {flown[1]:.0f} s" in plan_line
+    assert "RMSE" in next(ln for ln in lines if "] wind:" in ln)
     assert main(["quickstart", "-o", str(out), "--workers", "1", "--quiet"]) == 2
     assert "--force" in one_error_line(capsys)
     assert (out / "expert_plan.png").read_bytes() == png

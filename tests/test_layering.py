@@ -159,7 +159,10 @@ def test_no_function_over_80_lines():
 #: make or show a site, the oracle expert and evaluation against a flight in the true site,
 #: and the diagnostics' display of the truth beside the learned map.
 TRUTH_READERS = {"hgm/cli/site.py", "hgm/cli/expert.py", "hgm/cli/evaluate.py", "hgm/cli/diagnose.py",
-                 "hgm/cli/demos.py", "hgm/diagnose.py", "hgm/site_diagnose.py"}
+                 "hgm/cli/demos.py", "hgm/diagnose.py", "hgm/site_diagnose.py",
+                 # hgm quickstart makes the site, draws its wind beside the learned map and
+                 # flies the plans in it; its fit and planner get only the demos and the model
+                 "hgm/cli/quickstart.py", "hgm/cli/quickstart_aif.py"}
 
 
 @pytest.mark.parametrize("path", sorted([*(ROOT / "hgm").rglob("*.py"), *(ROOT / "inference").rglob("*.py")]),

@@ -1,8 +1,21 @@
-"""``hgm quickstart``: a small end-to-end run with built-in defaults.
+"""``hgm quickstart``: a small end-to-end run with built-in defaults, in a breezy site.
 
-The run is a list of :class:`Step` (see :data:`STEPS`); each step writes its
-files into the output directory. Later stages of the pipeline (fit, plan,
-simulate) are added by appending steps.
+The run is a list of :class:`Step` (see :data:`STEPS`); each step writes its files
+into the output directory:
+
+- ``site``: a synthetic breezy site (``make_site("breezy", seed)``) -> ``site.nc``, the
+  truth: only the simulator reads it (the demonstrations' flights, the final flights);
+- ``demos``: GA-RF demonstrations flown in the site, with flight logs -> ``demos.nc``;
+- ``plot``: mission 0's expert plan and flight -> ``expert_plan.png``;
+- ``fit``: the world model with its site level (the wind, from the logs) -> ``model.nc``;
+- ``wind``: the learned wind map beside the true wind, and its RMSE -> ``site_wind.png``;
+- ``plan``: a held-out mission planned on the model's predicted leg times and in still
+  air (the same model, ``use_site=False``), both flown in the site -> ``plan.json``,
+  ``plan.png``;
+- ``simulate``: an online run with a new target and a lost UAV -> ``simulation/``.
+
+This module makes the site and hands it to the flights; the fit and the planner get only
+the demonstrations and the model.
 """
 
 from __future__ import annotations
@@ -16,10 +29,20 @@ from typing import Any
 
 from hgm.cli import quickstart_aif
 from hgm.cli.common import add_seed, add_workers
+from hgm.errors import InputError
 from hgm.fileio import atomic_path, check_output_dir
 
-#: The built-in mission set: small enough for about a minute on 2 cores.
+#: The built-in mission set: small enough for about two minutes on 2 cores.
 QUICK = {"missions": 20, "targets": 20, "uavs": 3, "obstacles": 3}
+#: The site level's grid and NUTS (:class:`hgm.site_level.SiteFitConfig`): small, so the
+#: fit stays within the budget; the learned map keeps its shape (its RMSE is reported).
+SITE_FIT = {"nx": 10, "ny": 10, "chains": 2, "warmup": 150, "samples": 150}
+#: The held-out mission planned and flown at the end (the size of ``hgm bench --site``):
+#: at 20 targets the two plans often coincide or differ by less than the gusts (measured
+#: on 4 held-out missions: flown ratio 0.93 to 1.02), at 50 the wind decides more (0.94-0.98).
+HELD_OUT = {"targets": 50, "uavs": 5, "obstacles": 3}
+#: The kind of the built-in site (:func:`hgm.sim.site.make_site`).
+SITE_KIND = "breezy"
 
 
 @dataclass
@@ -44,11 +67,25 @@ class Step:
     dirs: tuple[str, ...] = ()
 
 
+def _site(ctx: Context) -> str:
+    import numpy as np
+
+    from hgm.sim.site import make_site, save_site
+
+    site = make_site(SITE_KIND, ctx.seed)
+    path = ctx.out / "site.nc"
+    save_site(site, path)
+    ctx.results["site"] = path
+    peak = float(np.hypot(site.u, site.v).max())
+    return f"{SITE_KIND} site, wind up to {peak:.1f} m/s (the truth: only the flights read it) -> {path}"
+
+
 def _demos(ctx: Context) -> str:
     from hgm.cli.demos import progress_bar
     from hgm.sim.demos import DemoConfig, generate_demos
+    from hgm.sim.demos.flight_log import DemoSite
 
-    config = DemoConfig(seed=ctx.seed, **QUICK)
+    config = DemoConfig(seed=ctx.seed, site=DemoSite.load(ctx.results["site"]), **QUICK)
     bar = progress_bar(config.missions, ctx.quiet, "demos")
 
     def callback(done: int, total: int) -> None:
@@ -62,8 +99,9 @@ def _demos(ctx: Context) -> str:
     finally:
         bar.close()
     ctx.results["demos"] = summary.path
-    return (f"{summary.missions} demonstrations ({config.targets} targets, {config.uavs} UAVs, "
-            f"{config.obstacles} obstacles) -> {summary.path} in {summary.seconds:.1f} s")
+    return (f"{summary.missions} demonstrations in the site with flight logs ({config.targets} "
+            f"targets, {config.uavs} UAVs, {config.obstacles} obstacles) -> {summary.path} in "
+            f"{summary.seconds:.1f} s")
 
 
 def _plot(ctx: Context) -> str:
@@ -102,21 +140,48 @@ def _fit(ctx: Context) -> str:
     from hgm.fit import FitConfig, fit_world_model
     from hgm.model_file import save_model
     from hgm.sim.demos import load_demos
+    from hgm.site_level import SiteFitConfig
 
     config = FitConfig(samples=100, chains=2, warmup=300, draws=300)
-    result = fit_world_model(load_demos(ctx.results["demos"]), config=config, seed=ctx.seed)
+    f = SITE_FIT
+    site_config = SiteFitConfig(nx=f["nx"], ny=f["ny"], chains=f["chains"], warmup=f["warmup"],
+                                samples=f["samples"], seed=ctx.seed)
+    result = fit_world_model(load_demos(ctx.results["demos"]), config=config, seed=ctx.seed,
+                             site_config=site_config)
     path = ctx.out / "model.nc"
     save_model(result, path)
     ctx.results["model"] = path
-    return (f"world model fitted on {result.info['n_missions']} demonstrations in "
-            f"{result.info['seconds_total']:.1f} s -> {path}")
+    d = result.site.diagnostics if result.site is not None else None
+    site = ("" if d is None else f", site level in {result.info['seconds_site']:.1f} s (r_hat max "
+            f"{d.r_hat_max:.2f}, {d.divergences} divergences)")
+    return (f"world model fitted on {result.info['n_missions']} demonstrations: word levels in "
+            f"{result.info['seconds_total']:.1f} s{site} -> {path}")
+
+
+def _wind(ctx: Context) -> str:
+    from hgm.cli.quickstart_aif import load_quick_model
+    from hgm.sim.site import load_site
+    from hgm.site_diagnose import map_rmse, save_wind_map
+
+    level = load_quick_model(ctx).site
+    if level is None:
+        raise InputError(f"quickstart: the model at {ctx.results['model']} has no site level")
+    truth = load_site(ctx.results["site"])  # display and evaluation only
+    path = ctx.out / "site_wind.png"
+    m = save_wind_map(level, path, truth)
+    rmse = map_rmse(m, truth)
+    ctx.results["wind_rmse"] = rmse
+    return (f"learned wind map beside the truth: RMSE {rmse:.2f} m/s over the cell centres "
+            f"(mean learned speed {float(m.speed.mean()):.1f} m/s) -> {path}")
 
 
 #: The quickstart pipeline, in order.
 STEPS: list[Step] = [
+    Step("site", ("site.nc",), _site),
     Step("demos", ("demos.nc",), _demos),
     Step("plot", ("expert_plan.png",), _plot),
     Step("fit", ("model.nc",), _fit),
+    Step("wind", ("site_wind.png",), _wind),
     Step("plan", ("plan.json", "plan.png"), quickstart_aif.plan_step),
     Step("simulate", tuple(f"simulation/{name}" for name in quickstart_aif.SIMULATION_OUTPUTS),
          quickstart_aif.simulate_step, dirs=("simulation",)),
@@ -127,9 +192,14 @@ def add_parser(sub: Any) -> None:
     """Register ``hgm quickstart``."""
     p = sub.add_parser(
         "quickstart", help="small end-to-end run with built-in defaults",
-        description=f"Run the pipeline on a small built-in mission set ({QUICK['missions']} "
-                    f"missions, {QUICK['targets']} targets, {QUICK['uavs']} UAVs): "
-                    + ", ".join(s.name for s in STEPS) + ".")
+        description=f"Run the pipeline on a small built-in mission set in a {SITE_KIND} site "
+                    f"({QUICK['missions']} demonstrations with flight logs, {QUICK['targets']} "
+                    f"targets, {QUICK['uavs']} UAVs): " + ", ".join(s.name for s in STEPS)
+                    + ". Shows what the model learned: the learned wind map beside the true "
+                      "wind (site_wind.png) and a held-out mission planned on the model's "
+                      "predicted flight times beside the still-air plan, both flown in the "
+                      "site (plan.png, plan.json: both flown completion times and the "
+                      "predicted one). Only the flights read the site file.")
     p.add_argument("-o", "--output", default="quickstart", help="output directory (default quickstart)")
     p.add_argument("--force", action="store_true", help="overwrite existing files in the directory")
     add_seed(p)
