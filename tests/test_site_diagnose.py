@@ -13,11 +13,13 @@ from synthetic_logs import breezy, random_logs
 from hgm.cli import main
 from hgm.diagnose import site_section
 from hgm.errors import InputError
-from hgm.sim.site import make_site
+from hgm.sim.site import make_site, wind_at
 from hgm.site_diagnose import (
+    WindMap,
     interval_check,
     leg_time_check,
     log_legs,
+    map_rmse,
     save_wind_map,
     site_summary,
     wind_map,
@@ -74,6 +76,27 @@ def test_wind_map_png_has_a_third_panel_only_with_the_truth(small_level, tmp_pat
     assert h2 == h3 and w3 == pytest.approx(1.5 * w2, rel=0.02)
     np.testing.assert_array_equal(m.u, wind_map(level).u)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["map.png", "truth.png"], "no temp left"
+
+
+def _map_of(u: np.ndarray, v: np.ndarray, x: np.ndarray, y: np.ndarray) -> WindMap:
+    zero = np.zeros_like(u)
+    return WindMap(x, y, u, v, zero, zero, np.hypot(u, v), np.degrees(np.arctan2(v, u)), zero)
+
+
+def test_map_rmse_against_the_truth_at_the_cell_centres() -> None:
+    """A map equal to the site's wind at its centres has RMSE 0; a (3, 4) m/s offset in
+    every cell gives 5; the offset in one cell of n gives 5 / sqrt(n) (closed form)."""
+    site = make_site("breezy", 3)
+    x, y = (np.arange(7) + 0.5) * 1000 / 7, (np.arange(5) + 0.5) * 1000 / 5
+    gx, gy = np.meshgrid(x, y)
+    tw = wind_at(site, np.column_stack([gx.ravel(), gy.ravel()])).reshape(5, 7, 2)
+    u, v = tw[..., 0], tw[..., 1]
+    assert map_rmse(_map_of(u, v, x, y), site) == pytest.approx(0.0, abs=1e-12)
+    assert map_rmse(_map_of(u + 3.0, v + 4.0, x, y), site) == pytest.approx(5.0, rel=1e-12)
+    u1, v1 = u.copy(), v.copy()
+    u1[2, 4] += 3.0
+    v1[2, 4] -= 4.0
+    assert map_rmse(_map_of(u1, v1, x, y), site) == pytest.approx(5.0 / np.sqrt(35), rel=1e-12)
 
 
 def test_interval_check_on_a_known_answer() -> None:
