@@ -196,9 +196,10 @@ def add_parser(sub: Any) -> None:
                     f"({QUICK['missions']} demonstrations with flight logs, {QUICK['targets']} "
                     f"targets, {QUICK['uavs']} UAVs): " + ", ".join(s.name for s in STEPS)
                     + ". Shows what the model learned: the learned wind map beside the true "
-                      "wind (site_wind.png) and a held-out mission planned on the model's "
-                      "predicted flight times beside the still-air plan, both flown in the "
-                      "site (plan.png, plan.json: both flown completion times and the "
+                      "wind (site_wind.png) and a held-out mission ("
+                    + f"{HELD_OUT['targets']} targets, {HELD_OUT['uavs']} UAVs) planned on "
+                      "the model's predicted flight times beside the still-air plan, both "
+                      "flown in the site (plan.png, plan.json: both flown completion times and the "
                       "predicted one). Only the flights read the site file.")
     p.add_argument("-o", "--output", default="quickstart", help="output directory (default quickstart)")
     p.add_argument("--force", action="store_true", help="overwrite existing files in the directory")
