@@ -100,8 +100,7 @@ def _demos(ctx: Context) -> str:
         bar.close()
     ctx.results["demos"] = summary.path
     return (f"{summary.missions} demonstrations in the site with flight logs ({config.targets} "
-            f"targets, {config.uavs} UAVs, {config.obstacles} obstacles) -> {summary.path} in "
-            f"{summary.seconds:.1f} s")
+            f"targets, {config.uavs} UAVs, {config.obstacles} obstacles) -> {summary.path}")
 
 
 def _plot(ctx: Context) -> str:
@@ -210,13 +209,16 @@ def add_parser(sub: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run every step, printing one line per step."""
+    """Run every step, printing one line per step (with its wall time)."""
     out = check_output_dir(args.output, [name for s in STEPS for name in s.outputs], args.force,
                            dirs=[name for s in STEPS for name in s.dirs])
     out.mkdir(exist_ok=True)
     ctx = Context(out=out, seed=args.seed, workers=args.workers, quiet=args.quiet, results={})
     t0 = time.perf_counter()
     for i, step in enumerate(STEPS, 1):
-        print(f"[{i}/{len(STEPS)}] {step.name}: {step.run(ctx)}", flush=True)
+        t_step = time.perf_counter()
+        summary = step.run(ctx)
+        print(f"[{i}/{len(STEPS)}] {step.name}: {summary} [{time.perf_counter() - t_step:.1f} s]",
+              flush=True)
     print(f"quickstart done in {time.perf_counter() - t0:.1f} s; files in {out}/")
     return 0
