@@ -150,8 +150,9 @@ def test_predicted_completion_counts_the_take_off_schedule(files):
 
 def test_flown_tour_time_is_landing_minus_take_off(files):
     """sim.flown: tour = landing - take-off (launch_interval apart), completion the last
-    landing (trajectory_metrics); an empty route's tour is 0."""
-    from hgm.sim.flown import flown_tours
+    landing (trajectory_metrics); an empty route's tour is 0; flown_flight returns that
+    flight beside the same times."""
+    from hgm.sim.flown import flown_flight, flown_tours
     from hgm.sim.mission import load_mission
     from hgm.sim.motion import MotionConfig, fly, launch_times
     from hgm.sim.site import load_site
@@ -163,6 +164,9 @@ def test_flown_tour_time_is_landing_minus_take_off(files):
     launch = launch_times(m, routes, cfg.launch_interval, cfg.launch_order)
     assert out["tour_times"] == [pytest.approx(flight.done[0] - launch[0]), 0.0]
     assert out["completion_time"] == pytest.approx(np.nanmax(flight.done))
+    same, again = flown_flight(m, routes, site, seed=1, config=cfg)
+    assert again == out
+    np.testing.assert_array_equal(same.pos, flight.pos)
 
 
 def _one_error(capsys) -> str:  # noqa: ANN001
