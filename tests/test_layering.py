@@ -162,7 +162,10 @@ def test_no_function_over_80_lines():
 #: true leg times (anchors); its planners get the mission and the world model only.
 TRUTH_READERS = {"hgm/cli/site.py", "hgm/cli/expert.py", "hgm/cli/evaluate.py", "hgm/cli/diagnose.py",
                  "hgm/cli/demos.py", "hgm/diagnose.py", "hgm/site_diagnose.py",
-                 "inference/bench/site_bench.py"}
+                 "inference/bench/site_bench.py",
+                 # hgm quickstart makes the site, draws its wind beside the learned map and
+                 # flies the plans in it; its fit and planner get only the demos and the model
+                 "hgm/cli/quickstart.py", "hgm/cli/quickstart_aif.py"}
 
 
 @pytest.mark.parametrize("path", sorted([*(ROOT / "hgm").rglob("*.py"), *(ROOT / "inference").rglob("*.py")]),
