@@ -144,11 +144,13 @@ class LegOverhead:
     def draws(self) -> int:
         return int(self.coef.shape[0])
 
-    def apply(self, straight: np.ndarray, length: np.ndarray, theta: np.ndarray | None = None
-              ) -> np.ndarray:
+    def apply(self, straight: np.ndarray, length: np.ndarray, theta: np.ndarray | None = None,
+              eps: np.ndarray | None = None) -> np.ndarray:
         """(S, n) flown-leg samples of straight-leg samples ``straight`` (S, n) of legs of
         ``length`` (n,) m; ``theta`` (n,) the heading change at each leg's start (None: the
-        training mean of h). Sample s takes draw ``round(s (D - 1) / (S - 1))``."""
+        training mean of h). Sample s takes draw ``round(s (D - 1) / (S - 1))``. ``eps``
+        (S, n): the noise's standard-normal draws (None: seeded draws, one per sample and
+        position in the call; zeros: no noise, the expected flown time of each draw)."""
         straight = np.asarray(straight, dtype=np.float64)
         n_s, n = straight.shape
         pick = np.linspace(0, self.draws - 1, n_s).round().astype(int)
@@ -157,7 +159,10 @@ class LegOverhead:
         if h.shape != (n,):
             raise InputError(f"leg overhead: theta must be ({n},), got {h.shape}")
         sd = self.noise_sd[pick][:, None] * _noise_shape(straight, self.noise_offset, self.t_ref)
-        eps = np.random.default_rng([self.seed, 7]).standard_normal((n_s, n))
+        if eps is None:
+            eps = np.random.default_rng([self.seed, 7]).standard_normal((n_s, n))
+        elif np.shape(eps) != (n_s, n):
+            raise InputError(f"leg overhead: eps must be ({n_s}, {n}), got {np.shape(eps)}")
         flown = np.maximum(straight * (1 + a) + b + c * h[None] + sd * eps, 0.0)
         return np.where(np.asarray(length)[None] > 0, flown, straight)
 

@@ -146,19 +146,22 @@ class SiteLevel:
         rng = np.random.default_rng(self.seed)
         return flat[pick] + sd[:, None, None] * rng.standard_normal((len(pick),) + flat.shape[1:])
 
-    def leg_times(self, points_from: np.ndarray, points_to: np.ndarray) -> np.ndarray:
+    def leg_times(self, points_from: np.ndarray, points_to: np.ndarray,
+                  eps: np.ndarray | None = None) -> np.ndarray:
         """(S, n) predicted flown times (s) of the legs ``points_from[i] -> points_to[i]``:
         the straight leg through the wind, plus the per-leg overhead with the training
-        legs' mean turn when the site level has one."""
-        return self._leg_times(points_from, points_to, None)
+        legs' mean turn when the site level has one. ``eps`` (S, n): the overhead's
+        standard-normal noise draws per sample and leg (None: the level's own seeded
+        draws, one per position in the call; zeros: the expected overhead)."""
+        return self._leg_times(points_from, points_to, None, eps)
 
     def _leg_times(self, points_from: np.ndarray, points_to: np.ndarray,
-                   theta: np.ndarray | None) -> np.ndarray:
+                   theta: np.ndarray | None, eps: np.ndarray | None = None) -> np.ndarray:
         seg = segment_legs(self.grid, points_from, points_to)
         straight = wind_leg_times(seg, self.predictive_fields(), self.airspeed)
         if self.overhead is None:
             return straight
-        return self.overhead.apply(straight, seg.length, theta)
+        return self.overhead.apply(straight, seg.length, theta, eps)
 
     def tour_times(self, depot: np.ndarray, targets: np.ndarray, routes: Sequence[Sequence[int]]
                    ) -> np.ndarray:

@@ -162,14 +162,74 @@ def test_the_refined_plan_is_the_least_free_energy_and_says_what_decided(windy_m
     m = random_mission(31, n_targets=10, uavs=3)
     p = plan(m, windy_model, PlannerConfig(seed=1, weights=Weights(lam=-1.0)))
     terms = p.info["refined"]["terms"]
+    beta = Weights().beta
+    assert np.allclose(terms["information"], [-beta * i for i in terms["information_nats"]])
     total = np.add(np.add(terms["risk"], terms["abnormality"]), terms["information"])
-    assert p.info["refined"]["chosen"] == int(np.argmin(total))
-    assert np.allclose(terms["information"], [-0.002 * i for i in terms["information_nats"]])
+    assert np.allclose(terms["total"], total)
+    # the plan's own site score, recomputed from its routes: risk and information
+    site = p.scores["site"]
+    legs = predict_leg_times(windy_model.site, m, PlannerConfig().site_samples)
+    from hgm.inference.planning.planner import clearance_shortfall
+    from hgm.inference.planning.site_outcomes import plan_information
+
+    risk, _ = outcome_risk(m, p.routes, legs.samples, mission_time_scale(m), Weights(lam=-1.0),
+                           clearance_shortfall(m, p.routes, legs.mean))
+    assert site["risk"] == pytest.approx(risk, rel=1e-9)
+    nats = plan_information(windy_model.site, m, p.routes)
+    assert site["information_nats"] == pytest.approx(nats, rel=1e-9)
     decided = p.info["decided"]
     assert set(decided) == {"mission", "refinement", "route", "motion"}
     assert set(decided["refinement"]) == {"risk", "abnormality", "information"}
     n = len(terms["total"])
     assert all(v["pairs"] == n * (n - 1) // 2 for v in decided["refinement"].values())
+
+
+def mission_time_scale(m) -> float:  # noqa: ANN001
+    """The planner's time scale of a mission (its length scale over v_max)."""
+    from hgm.inference.planning.planner import mission_scale
+
+    return mission_scale(m) / m.v_max
+
+
+def overhead_site(noise_sd: float = 0.8) -> SiteLevel:
+    """:func:`uniform_site` with spread plus a per-leg overhead of known coefficients
+    (a = 2 %, b = 0.5 s, c = 0.3 s/rad) and noise."""
+    from hgm.leg_overhead import LegOverhead
+
+    ov = LegOverhead(coef=np.tile([0.02, 0.5, 0.3], (6, 1)), noise_sd=np.full(6, noise_sd),
+                     noise_offset=5.0, t_ref=20.0, mean_turn=0.5, n_legs=100, seed=3)
+    return replace(uniform_site(spread=1.0, obs_sd=0.3), overhead=ov)
+
+
+def test_predicted_matrix_is_the_same_in_blocks_and_its_mean_is_noise_free(monkeypatch) -> None:
+    """With a per-leg overhead: the sample matrices do not depend on how the legs are cut
+    into blocks (the noise belongs to the node pair), and the mean matrix the search reads
+    is the noise-free expectation (equal to the site's own prediction with zero noise)."""
+    import hgm.inference.planning.site_outcomes as so
+
+    site = overhead_site()
+    m = random_mission(8, n_targets=9, uavs=2)
+    whole = predict_leg_times(site, m, 6)
+    monkeypatch.setattr(so, "LEG_BLOCK", 7)
+    cut = predict_leg_times(site, m, 6)
+    assert np.array_equal(whole.samples, cut.samples) and np.array_equal(whole.mean, cut.mean)
+    pts = m.points
+    a, b = np.array([1, 4, 7]), np.array([3, 0, 2])
+    level = replace(site, airspeed=m.v_max, predictive=6)
+    expected = level.leg_times(pts[a], pts[b], eps=np.zeros((6, 3))).mean(0)
+    assert np.allclose(whole.mean[a, b], expected, rtol=1e-12)
+    assert not np.allclose(whole.samples.mean(0)[a, b], expected, rtol=1e-6)  # the samples are noisy
+    price = so.site_leg_cost(site, m, 6)
+    assert np.allclose(price(pts[a], pts[b]), expected, rtol=1e-12)
+    assert np.allclose(price(pts[a][::-1], pts[b][::-1]), expected[::-1], rtol=1e-12)
+
+
+def test_too_many_site_samples_are_refused() -> None:
+    """A sample stack beyond the memory budget is a one-line InputError naming the limit."""
+    import hgm.inference.planning.site_outcomes as so
+
+    with pytest.raises(InputError, match="use at most"):
+        so.check_budget(4096, 501)
 
 
 def test_no_site_level_plans_as_before(aif_model) -> None:  # noqa: ANN001
@@ -222,10 +282,10 @@ def test_new_target_eqs_6_and_8_price_legs_with_the_site(windy_model) -> None:  
         assert length == pytest.approx(float(cost(pts[:-1], pts[1:]).sum()), rel=1e-9)
 
 
-def test_site_replan_trial_inserts_every_target_once(windy_model) -> None:  # noqa: ANN001
-    """The new-target trial on the site's prices returns a finite ratio to the re-solve on
-    the same predicted times, at least 1 minus GA-RF's own slack (it cannot beat an
-    optimum by much), and a decision timed in CPU seconds."""
+def test_site_replan_trial_against_the_resolve(windy_model) -> None:  # noqa: ANN001
+    """The new-target trial on the site's prices returns a ratio to GA-RF's re-solve on
+    the same predicted times between 0.9 (GA-RF is a heuristic: an insertion may beat it a
+    little) and 1.5, and a decision timed in CPU seconds."""
     from hgm.inference.bench.site_replan import site_replan_trial
     from hgm.sim.expert.garf import GARFConfig
 

@@ -12,7 +12,7 @@ and distance. Ablations show what the world model contributes:
 - ``aif-kl-only`` / ``aif-uniform-kl-only``: abnormality only (no outcome
   preference), against the learned / a uniform reference (what the model alone
   knows of the expert's plans);
-- ``aif-lam0`` / ``aif-lam-1``: plug-in KL / expected free energy;
+- ``aif-lam0`` / ``aif-lam-1``: plug-in KL / information seeking (lambda = -1);
 - ``aif-proposal`` / ``aif-uniform-proposal``: no refinement at all, the plan is
   the best of the proposals sampled from the learned / uniform operators and scored
   (what the model contributes as a proposal distribution);
@@ -21,9 +21,10 @@ and distance. Ablations show what the world model contributes:
 - ``ga-rf-matched``: GA-RF from its own starts (sweeps, tour splits, random tours)
   with the planner's population, children and generations: the same compute as the
   planner's refinement without the world model's proposals;
-- ``sweep-2opt``: the baseline of the model-alone planner's budget (``aif-kl-only``
-  scores ``proposals`` candidates): the best of as many sweep splits, each route
-  polished by 2-opt and or-opt (:func:`hgm.sim.expert.construction.sweep_baseline`).
+- ``sweep-2opt``: a simple baseline as many candidates as the model-alone planner
+  scores (``aif-kl-only``: ``proposals`` of them): the best of as many sweep splits, each
+  route polished by 2-opt and or-opt (:func:`hgm.sim.expert.construction.sweep_baseline`;
+  the polish is more than the model-alone planner gets).
   Uniform operators fly the targets in index order, so they are no baseline for it.
 
 Each learned/uniform pair gets a paired per-mission ratio (learned / uniform

@@ -279,7 +279,8 @@ def _start(scn: Scenario, wm: PlannerModel, planner: PlannerConfig, config: SimC
         from hgm.inference.estimation.sensing import Sensor, SensorConfig
         from hgm.sim.seeds import child_seeds
 
-        sensor = Sensor(SensorConfig(), seed=child_seeds(scn.seed, 2)[1])  # not the planner's
+        # the third child: the planner (seed scn.seed) uses the first two of the same seed
+        sensor = Sensor(SensorConfig(), seed=child_seeds(scn.seed, 3)[2])
         est = est_obj.init(mission, pos)
     run = _Run(wm, tabs, w, config, mission, g, routes, SwarmState(pos, np.zeros((q, 2)), 0.0),
                launch_times(mission, routes, config.launch_interval), est_obj, sensor, est,

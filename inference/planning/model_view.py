@@ -55,7 +55,8 @@ class SiteView(Protocol):
         """The site grid (``area`` (W, H) m, cells)."""
 
     def leg_times(self, points_from: np.ndarray, points_to: np.ndarray) -> np.ndarray:
-        """(S, n) predicted times (s) of the straight legs ``points_from[i] -> points_to[i]``."""
+        """(S, n) predicted flown times (s) of the legs ``points_from[i] -> points_to[i]``
+        (through the learned wind, with the learned per-leg overhead where there is one)."""
 
 
 class PlannerModel(Protocol):

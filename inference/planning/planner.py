@@ -13,7 +13,11 @@
    (:func:`hgm.sim.expert.garf.improve_plans`), starting from the model's proposals instead
    of GA-RF's own sweep and random starts. The plan kept is the best of the refined
    population on the expert's fitness (completion time + repulsion penalty); among
-   plans equal on it, eq. 11's ``preference + beta * (A_msn + A_rte)`` decides.
+   plans equal on it, eq. 11's ``preference + beta * (A_msn + A_rte)`` decides. With a
+   site level the variation runs on the predicted (mean) leg times and the plan kept
+   is the one of least expected free energy over the posterior samples,
+   ``risk + beta * (A_msn + A_rte + lambda * I_site)``
+   (:mod:`~hgm.inference.planning.site_outcomes`).
    (Ranking the population by eq. 11 alone traded up to 0.5 % of completion time
    and straight-leg clearance for more expert-like words: see the README.) With no
    outcome preference at all (``time = distance = 0``: abnormality only) there is
@@ -21,7 +25,8 @@
 3. **Order (eq. 7).** For the chosen division each UAV chooses its order among the
    refined one, the greedy one and orders sampled from the route operator.
 4. **Motion (eq. 9).** Each leg chooses its motion word, with the threat predicted
-   from the planned straight-leg separations.
+   from the planned straight-leg separations (timed at ``v_max``; the legs' times are
+   the predicted ones with a site level).
 5. **Total (eq. 11).** ``A_total = A_msn + A_rte + A_mot``, reported with its risk /
    information split and the preference beside it.
 

@@ -8,20 +8,27 @@ other). The search (GA-RF's variation) runs on the mean matrix; a candidate plan
 outcomes are its per-sample tour and completion times (:func:`tour_time_samples`), the
 take-off schedule included as a flight measures it.
 
-Expected free energy of a plan ``pi`` (DESIGN.md, "The site"; the risk + ambiguity
-form with outcomes observed directly, so the ambiguity is zero):
+Expected free energy of a plan ``pi`` (DESIGN.md, "The site"), in its risk + epistemic
+form with outcomes observed directly (no ambiguity term):
 
-    G(pi) = E_{q(o | pi)}[-log p(o | C)]  -  E_{q(o | pi)} KL(q(theta | o) || q(theta))
-          =            risk               -         information gain about the site
+    G(pi) = E_{q(o | pi)}[C(o)]  +  lambda * I_site(pi)
 
-with ``-log p(o | C)`` the outcome preference (:func:`~hgm.inference.planning.scoring.
-preference`: completion time, total flight time and clearance shortfall, scaled by the
-mission's time scale), the expectation taken over the S samples, and the information
-gain in nats (:func:`hgm.site_information.information_gain`). The planner scores
-``risk + beta * (A + lambda * I_site)``: nats are weighed against the preference by the
-same ``beta`` that weighs the paper's abnormality ``A`` (eq. 11), and ``lambda`` has
-the sign convention of eq. 4's information term (``+1``: poorly known legs cost, ``-1``:
-they attract, expected free energy's epistemic value).
+``C(o)`` is the outcome preference (:func:`~hgm.inference.planning.scoring.preference`:
+completion time with the take-off schedule, total flight time and clearance shortfall,
+dimensionless by the mission's time scale; ``p(o | C)`` proportional to ``exp(-C(o) /
+tau)``), its expectation taken over the S samples; ``I_site`` is the expected information
+gain about the site, ``E_o KL(q(theta | o) || q(theta))`` in nats
+(:func:`hgm.site_information.information_gain`). The planner scores
+``risk + beta * (A + lambda * I_site)``: quantities in nats (the paper's abnormality ``A``
+and ``I_site``) are weighed against the dimensionless preference by the same ``beta``
+(eq. 11), i.e. the preference's temperature is ``tau = 1 / beta`` nats. ``lambda`` has
+the sign convention of eq. 4's information term: ``+1`` (the default) makes poorly known
+legs cost, ``-1`` makes them attract (expected free energy's epistemic value), ``0``
+ignores them.
+
+What straight lines still decide: the greedy proposal orders of the route kernel and the
+orders eq. 7 samples are built on the targets' coordinates (they are candidates, scored on
+predicted times), and the motion level's threat is timed along straight legs at ``v_max``.
 """
 
 from __future__ import annotations
@@ -67,21 +74,41 @@ def predict_leg_times(site: Any, mission: Mission, samples: int = DEFAULT_SAMPLE
     level = _planning_level(site, mission, samples)
     pts = mission.points
     n = len(pts)
-    i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
-    off = np.flatnonzero(i.ravel() != j.ravel())
-    times = np.zeros((0, n * n))
-    # blocks bound the memory for large missions; every block sees the same predictive
-    # samples (the site level's draws are seeded), so each sample is one coherent field
-    for lo in range(0, max(len(off), 1), LEG_BLOCK):
+    i, j = (x.ravel() for x in np.meshgrid(np.arange(n), np.arange(n), indexing="ij"))
+    off = np.flatnonzero(i != j)
+    noisy = getattr(level, "overhead", None) is not None
+    rows = _rows(level)
+    check_budget(rows, n)
+    # the overhead's per-leg noise drawn once per (sample, node pair), so blocks and calls
+    # agree; the mean matrix (search and pricing) is the noise-free expectation
+    eps = np.random.default_rng([int(getattr(level, "seed", 0)), 11]).standard_normal((rows, n * n))
+    times = np.zeros((rows, n * n))
+    expected = np.zeros((rows, n * n))
+    for lo in range(0, len(off), LEG_BLOCK):  # blocks bound the segment tables' memory
         k = off[lo:lo + LEG_BLOCK]
-        block = np.asarray(level.leg_times(pts[i.ravel()[k]], pts[j.ravel()[k]]), dtype=np.float64)
-        if lo == 0:
-            times = np.zeros((block.shape[0], n * n))
-        times[:, k] = block
+        if noisy:
+            times[:, k] = level.leg_times(pts[i[k]], pts[j[k]], eps=eps[:, k])
+            expected[:, k] = level.leg_times(pts[i[k]], pts[j[k]], eps=np.zeros((rows, len(k))))
+        else:
+            times[:, k] = level.leg_times(pts[i[k]], pts[j[k]])
+    if not noisy:
+        expected = times
     cube = times.reshape(-1, n, n)
     if not np.all(np.isfinite(cube)) or np.any(cube < 0):
         raise InputError("site level predicts non-finite or negative leg times for this mission")
-    return LegTimes(cube, cube.mean(0))
+    return LegTimes(cube, expected.reshape(-1, n, n).mean(0))
+
+
+#: Largest predicted leg-time stack the planner builds (samples x (N+1)^2 floats: 1.6 GB).
+MAX_STACK = 200_000_000
+
+
+def check_budget(samples: int, nodes: int) -> None:
+    """InputError when ``samples`` leg-time matrices of ``nodes`` nodes exceed :data:`MAX_STACK`."""
+    if samples * nodes * nodes > MAX_STACK:
+        raise InputError(f"{samples} site samples of a {nodes - 1}-target mission need "
+                         f"{samples * nodes * nodes * 8 / 2**30:.1f} GiB of leg times; use at most "
+                         f"{max(1, MAX_STACK // (nodes * nodes))} samples")
 
 
 def matrix_tour_costs(cost: np.ndarray, orders: np.ndarray) -> np.ndarray:
@@ -152,15 +179,25 @@ def plan_information(site: Any, mission: Mission, routes: Sequence[Sequence[int]
 def site_leg_cost(site: Any, mission: Mission, samples: int = DEFAULT_SAMPLES
                   ) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
     """A leg pricer for eqs. 6 and 8 between any points (mid-flight positions included):
-    the mean over ``samples`` posterior predictive samples of the site level's leg times
-    (s) at the mission's airspeed."""
+    the mean over ``samples`` posterior predictive samples of the site level's expected leg
+    times (s) at the mission's airspeed (the overhead without its noise, so a leg's price
+    is the leg's, wherever it stands in a call)."""
     check_site_area(site, mission)
     level = _planning_level(site, mission, samples)
+    rows = _rows(level) if getattr(level, "overhead", None) is not None else 0
 
     def cost(p_from: np.ndarray, p_to: np.ndarray) -> np.ndarray:
-        return np.asarray(level.leg_times(np.asarray(p_from, float), np.asarray(p_to, float))).mean(0)
+        a, b = np.asarray(p_from, float), np.asarray(p_to, float)
+        if rows == 0:
+            return np.asarray(level.leg_times(a, b)).mean(0)
+        return np.asarray(level.leg_times(a, b, eps=np.zeros((rows, len(a))))).mean(0)
 
     return cost
+
+
+def _rows(level: Any) -> int:
+    """Samples the site level returns per leg."""
+    return int(np.asarray(level.leg_times(np.zeros((1, 2)), np.zeros((1, 2)))).shape[0])
 
 
 def leg_pricing(wm: Any, mission: Mission, scale: float, use_site: bool = True
