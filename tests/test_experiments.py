@@ -33,6 +33,7 @@ SMOKE: dict[str, tuple[list[str], str]] = {
     "bench_motion.py": (["--quick"], "bench_motion"),
     "bench_online_ablation.py": (["--quick", "--model", "{model}"], "bench_online_ablation"),
     "bench_planner.py": (["--quick", "--model", "{model}"], "bench_planner"),
+    "bench_plan_latency.py": (["--quick", "--model", "{model}"], "bench_plan_latency"),
     "bench_site_model.py": (["--quick"], "bench_site_model"),
     "bench_site_pipeline.py": (["--quick"], "bench_site_pipeline"),
     "fig_completion_distance.py": (["--quick", "--model", "{model}", "--demos", "{demos}",
