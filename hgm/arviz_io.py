@@ -10,7 +10,7 @@ alone, and importing arviz costs seconds (it loads matplotlib and scipy.stats).
 from __future__ import annotations
 
 import warnings
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Collection, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -53,26 +53,27 @@ def _idata(data: Any) -> Any:
     return build(data) if isinstance(data, Groups) else data
 
 
-def _encoding(ds: xr.Dataset) -> dict[str, dict[str, Any]]:
-    """netCDF encoding of every variable: zlib and the fletcher32 checksum (strings as
-    char arrays: HDF5 filters do not apply to variable-length strings)."""
+def _encoding(ds: xr.Dataset, zlib: bool = True) -> dict[str, dict[str, Any]]:
+    """netCDF encoding of every variable: the fletcher32 checksum, and zlib unless
+    ``zlib`` is False (strings as char arrays: HDF5 filters do not apply to
+    variable-length strings)."""
     enc: dict[str, dict[str, Any]] = {}
     for name, var in ds.variables.items():
-        enc[str(name)] = {"zlib": True, "fletcher32": True}
+        enc[str(name)] = {"zlib": zlib, "fletcher32": True}
         if var.dtype.kind in "UO":
             enc[str(name)]["dtype"] = "S1"
     return enc
 
 
-def write_netcdf(idata: Any, path: str | Path) -> None:
+def write_netcdf(idata: Any, path: str | Path, uncompressed: Collection[str] = ()) -> None:
     """Write ``idata`` to ``path`` as netCDF4 via h5netcdf, one HDF5 group per arviz group,
-    every variable compressed and checksummed (what ``InferenceData.to_netcdf`` does,
-    plus the checksums)."""
+    every variable checksummed and compressed, except the groups named in
+    ``uncompressed`` (what ``InferenceData.to_netcdf`` does, plus the checksums)."""
     mode = "w"
     for group in idata.groups():
         ds = getattr(idata, group)
         ds.to_netcdf(str(path), mode=mode, group=group, engine="h5netcdf",
-                     encoding=_encoding(ds))
+                     encoding=_encoding(ds, zlib=group not in uncompressed))
         mode = "a"
 
 

@@ -44,7 +44,10 @@ two more groups:
 Every other group carries the attrs ``schema``, ``schema_version``; ``constant_data`` also
 holds ``symbolizer_config``, ``fit_config``, ``info``, ``levels`` and ``dictionaries``
 (JSON). Every variable is written with HDF5's fletcher32 checksum, so corrupted data is
-refused on reading. :func:`load_model` validates all of it and raises
+refused on reading, and zlib-compressed except the operator samples
+(:data:`UNCOMPRESSED_GROUPS`). :func:`load_model` reads the file with h5py alone
+(:func:`read_groups`, no xarray: the one-shot ``hgm plan`` pays no xarray import),
+:func:`read_idata` with xarray for arviz; both validate all of it and raise
 :class:`InputError` on a file of the wrong kind, version or shape, or with impossible
 values (non-finite symbolizer arrays; operator samples that are not probability rows,
 negative counts, non-positive prior: see :class:`~hgm.world_model.Level`); nothing is
@@ -55,20 +58,26 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import xarray as xr
 
 from hgm.errors import InputError
 from hgm.fileio import atomic_path
 from hgm.world_model import LEVELS, Level, WorldModel
+
+if TYPE_CHECKING:  # xarray is imported where a file is written (reading needs h5py only)
+    import xarray as xr
 
 SCHEMA = "hgm.model"
 SCHEMA_VERSION = 2
 #: Groups :func:`read_idata` requires (sample_stats and log_likelihood are for arviz only).
 REQUIRED_GROUPS = ("posterior", "posterior_operators", "prior_operators", "observed_data",
                    "constant_data")
+#: Groups written without zlib (still checksummed): the operator samples are float32
+#: probabilities that deflate shrinks by under a tenth and that take ten times longer to
+#: read compressed (0.4 s against 0.03 s for 200 samples of a 50-target model).
+UNCOMPRESSED_GROUPS = ("posterior_operators",)
 _SYMBOLIZER_ARRAYS = ("share_edges", "span_edges", "radial_edges", "feature_mean",
                       "feature_std", "centroids")
 
@@ -79,6 +88,8 @@ def _attrs() -> dict[str, Any]:
 
 def _draw_groups(result: Any) -> dict[str, xr.Dataset]:
     """posterior, sample_stats, prior and log_likelihood: everything on (chain, draw)."""
+    import xarray as xr
+
     hyper = result.hyper
     n_chain, n_draw = next(iter(hyper.draws.values())).shape[:2]
     coords = {"chain": np.arange(n_chain), "draw": np.arange(n_draw)}
@@ -99,6 +110,8 @@ def _draw_groups(result: Any) -> dict[str, xr.Dataset]:
 
 def _operator_groups(result: Any) -> dict[str, xr.Dataset]:
     """posterior_operators (theta samples with their NUTS draw) and prior_operators."""
+    import xarray as xr
+
     chain, draw = result.sample_draw
     theta = {f"theta_{lvl}": (("sample", f"{lvl}_context", f"{lvl}_symbol"),
                               np.asarray(result.samples[lvl], dtype=np.float32)) for lvl in LEVELS}
@@ -112,6 +125,8 @@ def _operator_groups(result: Any) -> dict[str, xr.Dataset]:
 
 def _constant_data(result: Any) -> xr.Dataset:
     """Symbolizer arrays, base measures, dictionaries and the JSON attrs."""
+    import xarray as xr
+
     sym = result.symbolizer
     const: dict[str, Any] = {}
     arrays = sym.to_arrays()
@@ -137,6 +152,8 @@ def _constant_data(result: Any) -> xr.Dataset:
 
 def to_groups(result: Any) -> dict[str, xr.Dataset]:
     """The InferenceData groups of a :class:`hgm.fit.FitResult` (see module docstring)."""
+    import xarray as xr
+
     obs: dict[str, Any] = {}
     for lvl in LEVELS:
         for key, src in (("counts", result.counts), ("counts_train", result.counts_train),
@@ -182,13 +199,30 @@ def save_model(result: Any, path: str | Path) -> None:
 
     idata = arviz_io.build(to_groups(result))
     with atomic_path(path, suffix=".nc") as tmp:
-        arviz_io.write_netcdf(idata, tmp)
+        arviz_io.write_netcdf(idata, tmp, uncompressed=UNCOMPRESSED_GROUPS)
 
 
 def read_idata(path: str | Path) -> Any:
-    """Read and validate the model file's InferenceData (InputError on anything wrong)."""
+    """Read and validate the model file's InferenceData, its groups as xarray Datasets
+    (for arviz and ``hgm diagnose``; InputError on anything wrong)."""
     from hgm import arviz_io
 
+    p = _existing(path)
+    return _validated(arviz_io.read_netcdf(p, what="model file"), p)
+
+
+def read_groups(path: str | Path) -> Any:
+    """Read and validate the model file's groups through h5py alone
+    (:func:`hgm.netcdf_h5.read_groups`: the same arrays and attributes as
+    :func:`read_idata`, without importing xarray); what :func:`load_model` reads."""
+    from hgm import netcdf_h5
+
+    p = _existing(path)
+    return _validated(netcdf_h5.read_groups(p, what="model file"), p)
+
+
+def _existing(path: str | Path) -> Path:
+    """``path`` as a Path, InputError unless it is a non-empty file."""
     p = Path(path)
     if not p.exists():
         raise InputError(f"model file {p} not found")
@@ -196,7 +230,11 @@ def read_idata(path: str | Path) -> Any:
         raise InputError(f"model file {p} is a directory")
     if p.stat().st_size == 0:
         raise InputError(f"model file {p} is empty")
-    idata = arviz_io.read_netcdf(p, what="model file")
+    return p
+
+
+def _validated(idata: Any, p: Path) -> Any:
+    """``idata`` (groups read by either reader) after the schema and group checks."""
     groups = set(idata.groups())
     if "constant_data" not in groups:
         raise InputError(f"{p} is not an hgm model file (no constant_data group)")
@@ -221,8 +259,9 @@ def read_idata(path: str | Path) -> Any:
 
 
 def site_from_idata(idata: Any, source: str = "model") -> Any:
-    """The :class:`~hgm.site_level.SiteLevel` of a validated InferenceData (None without
-    site groups), its letter rows checked against its grid; one-line InputError."""
+    """The :class:`~hgm.site_level.SiteLevel` of validated groups (:func:`read_idata` or
+    :func:`read_groups`; None without site groups), its letter rows checked against its
+    grid; one-line InputError."""
     if "site_posterior" not in idata.groups():
         return None
     from dataclasses import replace
@@ -252,7 +291,8 @@ def site_from_idata(idata: Any, source: str = "model") -> Any:
 
 
 def model_from_idata(idata: Any, source: str = "model") -> WorldModel:
-    """Build the :class:`WorldModel` from a validated InferenceData."""
+    """Build the :class:`WorldModel` from validated groups (:func:`read_idata` or
+    :func:`read_groups`)."""
     from hgm.symbolizer import Symbolizer, config_from_json
 
     const = idata.constant_data
@@ -304,5 +344,6 @@ def read_dictionaries(idata: Any) -> dict[str, Any]:
 
 
 def load_model(path: str | Path) -> WorldModel:
-    """Load ``path`` (written by ``hgm fit``) as a :class:`WorldModel`."""
-    return model_from_idata(read_idata(path), source=f"model file {path}")
+    """Load ``path`` (written by ``hgm fit``) as a :class:`WorldModel` (read with h5py:
+    :func:`read_groups`)."""
+    return model_from_idata(read_groups(path), source=f"model file {path}")

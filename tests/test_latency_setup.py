@@ -38,6 +38,15 @@ def test_parser_imports_no_heavy_library():
     assert json.loads(_python(code)) == []
 
 
+def test_load_model_imports_no_xarray(aif_model_file):
+    """A fresh interpreter that loads a model file (what ``hgm plan`` does) has imported
+    none of xarray, pandas, h5netcdf, arviz or JAX: h5py reads the file."""
+    code = (f"import sys, json; from hgm import load_model; load_model({str(aif_model_file)!r});"
+            "print(json.dumps(sorted(m for m in ('xarray', 'pandas', 'h5netcdf', 'arviz', 'jax')"
+            " if m in sys.modules)))")
+    assert json.loads(_python(code)) == []
+
+
 def test_configure_sets_jax_cache_defaults_and_keeps_the_users():
     """configure() puts the cache in $XDG_CACHE_HOME/hgm/jax (~/.cache without it), caches
     every compilation, and never overrides a variable the user set."""
