@@ -77,18 +77,13 @@ def write_netcdf(idata: Any, path: str | Path, uncompressed: Collection[str] = (
         mode = "a"
 
 
-#: What a damaged or foreign file raises while h5py/h5netcdf/xarray read it.
-READ_ERRORS = (OSError, ValueError, KeyError, IndexError, TypeError, RuntimeError,
-               AttributeError, EOFError, OverflowError, UnicodeError)
-
-
 def read_netcdf(path: str | Path, what: str = "file") -> Any:
     """Read the groups of an InferenceData netCDF file (as :class:`Groups`, without
     importing arviz), loading (and so checksum-verifying) every group; any read failure is
     a one-line InputError naming ``what`` and the file."""
     import h5py
 
-    from hgm.errors import InputError
+    from hgm.netcdf_h5 import READ_ERRORS, unreadable
 
     try:
         # h5py first: h5netcdf leaves a half-built File behind when the root attributes are
@@ -101,9 +96,7 @@ def read_netcdf(path: str | Path, what: str = "file") -> Any:
             with xr.open_dataset(str(path), group=g, engine="h5netcdf") as ds:
                 idata[g] = ds.load()
     except READ_ERRORS as exc:
-        detail = str(exc).strip().splitlines()[0][:120] if str(exc).strip() else ""
-        why = f"{type(exc).__name__}: {detail}" if detail else type(exc).__name__
-        raise InputError(f"{what} {path} is not readable (damaged or not netCDF: {why})") from None
+        raise unreadable(exc, what, path) from None
     return idata
 
 

@@ -31,7 +31,7 @@ import numpy as np
 
 from hgm.errors import InputError
 
-#: What a damaged or foreign file raises while h5py reads it.
+#: What a damaged or foreign file raises while h5py (or h5netcdf, xarray) reads it.
 READ_ERRORS = (OSError, ValueError, KeyError, IndexError, TypeError, RuntimeError,
                AttributeError, EOFError, OverflowError, UnicodeError)
 #: Attributes netCDF4 uses for its own bookkeeping (h5netcdf hides the same ones).
@@ -101,9 +101,14 @@ def read_groups(path: str | Path, what: str = "file") -> Groups:
             dim_names = _dimension_ids(groups, h5py)
             return Groups((name, _group(g, dim_names, h5py)) for name, g in groups)
     except READ_ERRORS as exc:
-        detail = str(exc).strip().splitlines()[0][:120] if str(exc).strip() else ""
-        why = f"{type(exc).__name__}: {detail}" if detail else type(exc).__name__
-        raise InputError(f"{what} {path} is not readable (damaged or not netCDF: {why})") from None
+        raise unreadable(exc, what, path) from None
+
+
+def unreadable(exc: BaseException, what: str, path: str | Path) -> InputError:
+    """The one-line InputError of a file that failed to read with ``exc``."""
+    detail = str(exc).strip().splitlines()[0][:120] if str(exc).strip() else ""
+    why = f"{type(exc).__name__}: {detail}" if detail else type(exc).__name__
+    return InputError(f"{what} {path} is not readable (damaged or not netCDF: {why})")
 
 
 def _dimension_ids(groups: list[tuple[str, Any]], h5py: Any) -> dict[int, str]:
