@@ -55,13 +55,15 @@ def _idata(data: Any) -> Any:
 
 def _encoding(ds: xr.Dataset, zlib: bool = True) -> dict[str, dict[str, Any]]:
     """netCDF encoding of every variable: the fletcher32 checksum, and zlib unless
-    ``zlib`` is False (strings as char arrays: HDF5 filters do not apply to
-    variable-length strings)."""
+    ``zlib`` is False, then in one chunk per variable (no padded edge chunks; strings as
+    char arrays: HDF5 filters do not apply to variable-length strings)."""
     enc: dict[str, dict[str, Any]] = {}
     for name, var in ds.variables.items():
         enc[str(name)] = {"zlib": zlib, "fletcher32": True}
         if var.dtype.kind in "UO":
             enc[str(name)]["dtype"] = "S1"
+        elif not zlib and var.ndim:
+            enc[str(name)]["chunksizes"] = tuple(max(1, n) for n in var.shape)
     return enc
 
 

@@ -44,8 +44,8 @@ two more groups:
 Every other group carries the attrs ``schema``, ``schema_version``; ``constant_data`` also
 holds ``symbolizer_config``, ``fit_config``, ``info``, ``levels`` and ``dictionaries``
 (JSON). Every variable is written with HDF5's fletcher32 checksum, so corrupted data is
-refused on reading, and zlib-compressed except the operator samples
-(:data:`UNCOMPRESSED_GROUPS`). :func:`load_model` reads the file with h5py alone
+refused on reading, and zlib-compressed except the operator samples and the
+log-likelihoods (:data:`UNCOMPRESSED_GROUPS`). :func:`load_model` reads the file with h5py alone
 (:func:`read_groups`, no xarray: the one-shot ``hgm plan`` pays no xarray import),
 :func:`read_idata` with xarray for arviz; both validate all of it and raise
 :class:`InputError` on a file of the wrong kind, version or shape, or with impossible
@@ -74,10 +74,11 @@ SCHEMA_VERSION = 2
 #: Groups :func:`read_idata` requires (sample_stats and log_likelihood are for arviz only).
 REQUIRED_GROUPS = ("posterior", "posterior_operators", "prior_operators", "observed_data",
                    "constant_data")
-#: Groups written without zlib (still checksummed): the operator samples are float32
-#: probabilities that deflate shrinks by under a tenth and that take ten times longer to
-#: read compressed (0.4 s against 0.03 s for 200 samples of a 50-target model).
-UNCOMPRESSED_GROUPS = ("posterior_operators",)
+#: Groups written without zlib (still checksummed): the operator samples and the
+#: pointwise log-likelihoods are floats that deflate shrinks by under a tenth and that
+#: take ten times longer to read compressed (0.4 s against 0.03 s for 200 operator
+#: samples of a 50-target model).
+UNCOMPRESSED_GROUPS = ("posterior_operators", "log_likelihood")
 _SYMBOLIZER_ARRAYS = ("share_edges", "span_edges", "radial_edges", "feature_mean",
                       "feature_std", "centroids")
 
