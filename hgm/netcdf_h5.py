@@ -97,9 +97,12 @@ def read_groups(path: str | Path, what: str = "file") -> Groups:
     try:
         with h5py.File(str(path), "r") as f:
             dict(f.attrs)
-            groups = [(k, v) for k, v in f.items() if isinstance(v, h5py.Group)]
-            dim_names = _dimension_ids(groups, h5py)
-            return Groups((name, _group(g, dim_names, h5py)) for name, g in groups)
+            found = {name: (g, [(k, ds, _raw_attrs(ds)) for k, ds in g.items()
+                                if isinstance(ds, h5py.Dataset)])
+                     for name, g in f.items() if isinstance(g, h5py.Group)}
+            dim_names = {int(a["_Netcdf4Dimid"]): k for _, entries in found.values()
+                         for k, _, a in entries if _is_scale(a) and "_Netcdf4Dimid" in a}
+            return Groups((name, _group(g, entries, dim_names)) for name, (g, entries) in found.items())
     except READ_ERRORS as exc:
         raise unreadable(exc, what, path) from None
 
@@ -111,26 +114,24 @@ def unreadable(exc: BaseException, what: str, path: str | Path) -> InputError:
     return InputError(f"{what} {path} is not readable (damaged or not netCDF: {why})")
 
 
-def _dimension_ids(groups: list[tuple[str, Any]], h5py: Any) -> dict[int, str]:
-    """netCDF dimension id -> dimension name, over the dimension scales of every group."""
-    out: dict[int, str] = {}
-    for _, g in groups:
-        for name, ds in g.items():
-            if (isinstance(ds, h5py.Dataset) and ds.attrs.get("CLASS") == b"DIMENSION_SCALE"
-                    and "_Netcdf4Dimid" in ds.attrs):
-                out[int(ds.attrs["_Netcdf4Dimid"])] = name
-    return out
+def _raw_attrs(ds: Any) -> dict[str, Any]:
+    """A dataset's attributes as stored, but the dimension-scale references (object
+    references, slow to read; :func:`_dims` reads them only when it needs them)."""
+    a = ds.attrs
+    return {k: a[k] for k in a if k not in ("DIMENSION_LIST", "REFERENCE_LIST")}
 
 
-def _group(g: Any, dim_names: dict[int, str], h5py: Any) -> Group:
-    """One HDF5 group as a :class:`Group` (every dataset read, bare dimensions skipped)."""
+def _is_scale(raw: Mapping[str, Any]) -> bool:
+    return bool(raw.get("CLASS") == b"DIMENSION_SCALE")
+
+
+def _group(g: Any, entries: list[tuple[str, Any, dict[str, Any]]], dim_names: dict[int, str]) -> Group:
+    """One HDF5 group (its datasets with their attributes) as a :class:`Group`: every
+    dataset read, bare dimensions skipped."""
     variables: dict[str, Variable] = {}
     coords: set[str] = set()
-    for name, ds in g.items():
-        if not isinstance(ds, h5py.Dataset):
-            continue
-        raw = dict(ds.attrs)
-        is_scale = raw.get("CLASS") == b"DIMENSION_SCALE"
+    for name, ds, raw in entries:
+        is_scale = _is_scale(raw)
         if is_scale and bytes(raw.get("NAME", b"")).startswith(_BARE_DIMENSION):
             continue
         if is_scale:
@@ -150,10 +151,11 @@ def _dims(name: str, ds: Any, raw: dict[str, Any], is_scale: bool,
         return tuple(dim_names[int(i)] for i in np.ravel(ids))
     if is_scale and ds.ndim == 1:
         return (name,)
-    refs = raw.get("DIMENSION_LIST")
+    refs = ds.attrs.get("DIMENSION_LIST")
     if refs is None:
         return tuple(f"phony_dim_{i}" for i in range(ds.ndim))
-    return tuple(ds.file[r[0]].name.rsplit("/", 1)[-1] for r in refs)
+    return tuple(ds.file[r[0]].name.rsplit("/", 1)[-1] if len(r) else f"phony_dim_{i}"
+                 for i, r in enumerate(refs))
 
 
 def _attrs(raw: dict[str, Any]) -> dict[str, Any]:

@@ -130,3 +130,22 @@ def test_not_netcdf_is_one_input_error(tmp_path):
     with pytest.raises(InputError, match=r"^model file .*x\.nc is not readable") as info:
         read_groups(bad, what="model file")
     assert "\n" not in str(info.value)
+
+
+def test_dimensions_without_netcdf_ids_come_from_the_scale_references(tmp_path):
+    """An HDF5 file with dimension scales but no netCDF bookkeeping (not written by
+    netCDF4/h5netcdf): dims are the attached scales' names; a dataset without scales
+    gets phony dims; the scale itself is a coordinate."""
+    import h5py
+
+    path = tmp_path / "plain.h5"
+    with h5py.File(path, "w") as f:
+        g = f.create_group("g")
+        g["time"] = np.arange(3.0)
+        g["time"].make_scale("time")
+        g["v"] = np.ones((3, 2))
+        g["v"].dims[0].attach_scale(g["time"])
+        g["w"] = np.zeros(4)
+    g = read_groups(path).g
+    assert g["time"].dims == ("time",) and g["w"].dims == ("phony_dim_0",)
+    assert g["v"].dims == ("time", "phony_dim_1") and g.data_vars == ["v", "w"]
