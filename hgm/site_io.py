@@ -12,13 +12,14 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 import numpy as np
-import xarray as xr
 
 from hgm.errors import InputError
 from hgm.site_field import HYPER_NAMES
 from hgm.site_grid import SiteGrid
 
-if TYPE_CHECKING:
+if TYPE_CHECKING:  # xarray is imported where a dataset is built (loading needs none)
+    import xarray as xr
+
     from hgm.site_level import SiteLevel
 
 _ATTRS = ("area_width", "area_height", "nx", "ny", "sectors", "letters", "letter_lo", "letter_hi",
@@ -27,6 +28,8 @@ _ATTRS = ("area_width", "area_height", "nx", "ny", "sectors", "letters", "letter
 
 def site_to_dataset(site: SiteLevel) -> xr.Dataset:
     """The posterior (or prior) draws of ``site`` with ``chain``, ``draw`` dims."""
+    import xarray as xr
+
     from hgm.site_level import SCHEMA
 
     g = site.grid
@@ -50,6 +53,8 @@ def site_to_dataset(site: SiteLevel) -> xr.Dataset:
 
 def letters_to_dataset(site: SiteLevel) -> xr.Dataset:
     """Dirichlet concentrations of the speed-letter rows on (cell_y, cell_x, sector, letter)."""
+    import xarray as xr
+
     g = site.grid
     rows = site.letter_rows().reshape(g.ny, g.nx, g.sectors, g.letters)
     edges = g.letter_edges()

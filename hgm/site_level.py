@@ -24,16 +24,18 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
-import xarray as xr
 
 from hgm.errors import InputError
 from hgm.flight_log import FlightLog
 from hgm.site_field import HYPER_NAMES, CellData, aggregate, draw_fields, run_nuts, sample_prior
 from hgm.site_grid import SiteGrid, segment_legs, sum_by_route, tour_legs, wind_leg_times
 from hgm.wind_smoother import SmoothedWind, SmootherConfig, smooth_wind
+
+if TYPE_CHECKING:  # xarray is imported where a dataset is built (loading needs none)
+    import xarray as xr
 
 #: Schema tag of the serialised site level.
 SCHEMA = "hgm-site-level-1"
@@ -264,6 +266,7 @@ def free_rows(logs: Sequence[FlightLog], area: tuple[float, float], config: Site
 
 def _diagnose(draws: dict[str, np.ndarray], divergences: int, t_smooth: float, t_nuts: float
               ) -> SiteDiagnostics:
+    import xarray as xr
     from numpyro.diagnostics import split_gelman_rubin
 
     from hgm import arviz_io

@@ -20,13 +20,15 @@ the winds come from ``gtsam.Marginals`` on the same graph.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
-import gtsam
 import numpy as np
 
 from hgm.errors import InputError
 from hgm.flight_log import FlightLog
+
+if TYPE_CHECKING:  # gtsam is imported where a log is smoothed (loading a model needs none)
+    import gtsam
 
 
 @dataclass(frozen=True)
@@ -69,15 +71,21 @@ class SmoothedWind(NamedTuple):
 
 
 def _x(i: int) -> int:
+    import gtsam
+
     return gtsam.symbol("x", i)
 
 
 def _w(i: int) -> int:
+    import gtsam
+
     return gtsam.symbol("w", i)
 
 
 def build_graph(log: FlightLog, config: SmootherConfig) -> gtsam.GaussianFactorGraph:
     """The linear-Gaussian factor graph of ``log`` (see the module docstring)."""
+    import gtsam
+
     n = log.n_fixes
     dt = log.dt
     graph = gtsam.NonlinearFactorGraph()
@@ -111,6 +119,8 @@ def smooth_wind(log: FlightLog, config: SmootherConfig | None = None,
 
     With ``covariances=False`` the marginals are skipped (``wind_cov`` is NaN).
     """
+    import gtsam
+
     config = config or SmootherConfig()
     n = log.n_fixes
     graph = build_graph(log, config)

@@ -271,3 +271,36 @@ def test_loaded_site_level_is_the_stored_field_and_deterministic(files):
     np.testing.assert_array_equal(a.field, fld.reshape(fld.shape[0], fld.shape[1], -1, 2))
     p0, p1 = np.array([[100.0, 100.0], [900.0, 500.0]]), np.array([[800.0, 900.0], [50.0, 500.0]])
     np.testing.assert_array_equal(a.leg_times(p0, p1), b.leg_times(p0, p1))
+
+
+def test_site_level_reads_alike_through_h5py_and_xarray(files):
+    """The site level built from the h5py reading (what load_model does) equals the one built
+    from xarray's (read_idata): grid, airspeed, kind, seed, field and hyperparameter draws
+    bit for bit, and the same predicted leg times."""
+    from hgm.model_file import read_groups, read_idata, site_from_idata
+
+    a, b = site_from_idata(read_groups(files["model"])), site_from_idata(read_idata(files["model"]))
+    assert a is not None and b is not None
+    assert (a.grid, a.airspeed, a.kind, a.predictive, a.seed) == (b.grid, b.airspeed, b.kind,
+                                                                  b.predictive, b.seed)
+    np.testing.assert_array_equal(a.field, b.field)
+    assert a.hyper.keys() == b.hyper.keys()
+    for k in a.hyper:
+        np.testing.assert_array_equal(a.hyper[k], b.hyper[k])
+    p0, p1 = np.array([[100.0, 100.0], [900.0, 500.0]]), np.array([[800.0, 900.0], [50.0, 500.0]])
+    np.testing.assert_array_equal(a.leg_times(p0, p1), b.leg_times(p0, p1))
+
+
+def test_loading_a_site_model_imports_no_xarray_or_gtsam(files):
+    """A fresh interpreter that loads a model with a site level has imported neither xarray
+    nor gtsam (nor pandas, JAX, numpyro): the site groups are read with h5py and the
+    smoother's gtsam is imported only where a flight log is smoothed."""
+    import subprocess
+    import sys
+
+    code = (f"import sys, json; from hgm import load_model; s = load_model({str(files['model'])!r}).site;"
+            "assert s is not None; print(json.dumps(sorted(m for m in ('xarray', 'gtsam', 'pandas', "
+            "'jax', 'numpyro', 'arviz') if m in sys.modules)))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         timeout=300)
+    assert json.loads(out.stdout) == []
