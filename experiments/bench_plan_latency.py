@@ -96,6 +96,24 @@ def run(args: argparse.Namespace) -> None:
     report(args, samples)
 
 
+def describe(path: str) -> str:
+    """One line on the model file: size, demonstrations, operator samples, zlib on them."""
+    import json
+
+    import h5py
+
+    from hgm.model_file import read_groups
+
+    g = read_groups(path)
+    info = json.loads(g.constant_data.attrs.get("info", "{}"))
+    with h5py.File(path, "r") as f:
+        zlib = f["posterior_operators/theta_route"].compression is not None
+    return (f"model `{Path(path).name}` ({Path(path).stat().st_size / 2**20:.1f} MiB, "
+            f"{info.get('n_missions', '?')} demonstrations, "
+            f"{g.posterior_operators['theta_route'].shape[0]} operator samples stored "
+            f"{'with' if zlib else 'without'} zlib)")
+
+
 def report(args: argparse.Namespace, samples: dict[str, list[tuple[float, float]]]) -> None:
     """The markdown table of medians and ratios."""
     med = {k: (statistics.median(w for w, _ in v), statistics.median(c for _, c in v))
@@ -103,8 +121,7 @@ def report(args: argparse.Namespace, samples: dict[str, list[tuple[float, float]
     base_w, base_c = med["hgm --help"]
     seeds = ", ".join(str(101 + i) for i in range(args.missions))
     print(f"`hgm plan` one-shot on random missions of N = {args.targets} targets, Q = {args.uavs} UAVs "
-          f"(seeds {seeds}), model `{Path(args.model).name}` "
-          f"({Path(args.model).stat().st_size / 2**20:.1f} MiB); medians of {args.repeats} fresh "
+          f"(seeds {seeds}), {describe(args.model)}; medians of {args.repeats} fresh "
           f"processes per mission, after one untimed warm-up run per mission.\n")
     print("| command | wall s | CPU s | wall / `hgm --help` | wall / `python -c pass` |")
     print("|---|---|---|---|---|")
