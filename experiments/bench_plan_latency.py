@@ -8,9 +8,13 @@ numba cache and the JAX compilation cache already filled by one untimed run per 
 busy machine slows all of them alike: the ratios are the figures to compare between
 commits; the CPU seconds (user + system of the child) move less with the load than the
 wall seconds. A fourth command splits the reading of the model from the rest
-(``load_model`` alone, in a fresh process).
+(``load_model`` alone, in a fresh process). ``--against REV`` also times another commit's
+``load_model`` and ``hgm plan`` (exported with ``git archive``), interleaved with this
+checkout's, and checks that both write the same plans (every field but
+``timing_seconds``, the one wall-clock field of a plan file).
 
     python experiments/bench_plan_latency.py --model model.nc [--missions 3] [--repeats 5]
+    python experiments/bench_plan_latency.py --model model.nc --against main
     python experiments/bench_plan_latency.py --model model.nc --quick
 """
 
@@ -39,17 +43,25 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--uavs", type=int, default=5, help="UAVs per mission (default 5)")
     p.add_argument("--repeats", type=int, default=5,
                    help="fresh processes per command and mission; the median is reported (default 5)")
+    p.add_argument("--against", default=None, metavar="REV",
+                   help="also time load_model and hgm plan of the git commit REV, interleaved "
+                        "(its own numba cache: the untimed warm-up compiles its kernels)")
     p.add_argument("--quick", action="store_true",
                    help="smoke run: 1 mission of 10 targets and 3 UAVs, 1 repeat")
     return record(parse(p, argv), argv, __file__, "One-shot hgm plan latency (fresh process, warm caches)",
                   run, fence=False)
 
 
-def timed(cmd: list[str], env: dict[str, str]) -> tuple[float, float]:
-    """(wall s, CPU s of the child) of one run of ``cmd``; a failure stops the script."""
+def timed(run: tuple[list[str], str | None], env: dict[str, str], cwd: Path) -> tuple[float, float]:
+    """(wall s, CPU s of the child) of one run of ``run`` = (argv, PYTHONPATH or None) in
+    ``cwd`` (not a checkout: ``python -c`` puts the working directory first on sys.path);
+    a failure stops the script."""
+    cmd, path = run
+    if path is not None:
+        env = dict(env, PYTHONPATH=path)
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)
+    proc = subprocess.run(cmd, env=env, cwd=cwd, capture_output=True, text=True, check=False)
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if proc.returncode != 0:
@@ -59,22 +71,54 @@ def timed(cmd: list[str], env: dict[str, str]) -> tuple[float, float]:
     return wall, cpu
 
 
-def commands(args: argparse.Namespace, work: Path, missions: list[Path]) -> dict[str, list[list[str]]]:
-    """label -> the command of each mission (the baselines repeat one command)."""
+#: One timed command per mission: (argv, PYTHONPATH or None for this checkout).
+Runs = list[tuple[list[str], str | None]]
+
+
+def commands(args: argparse.Namespace, work: Path, missions: list[Path],
+             other: Path | None) -> dict[str, Runs]:
+    """label -> the command of each mission (the baselines repeat one command); with
+    ``other`` (a checkout of ``--against``) its ``load_model`` and ``hgm plan`` too."""
     hgm = hgm_executable()
-    load = f"from hgm import load_model; load_model({str(Path(args.model).resolve())!r})"
-    plans = [[*hgm, "plan", str(m), "--model", args.model, "-o", str(work / f"plan-{i}.json"), "--force"]
-             for i, m in enumerate(missions)]
-    return {"python -c pass": [[sys.executable, "-c", "pass"]] * len(missions),
-            "hgm --help": [[*hgm, "--help"]] * len(missions),
-            "load_model alone": [[sys.executable, "-c", load]] * len(missions),
-            "hgm plan": plans}
+    load = f"from hgm import load_model; load_model({args.model!r})"
+
+    def plans(tag: str, path: str | None) -> Runs:
+        return [([*hgm, "plan", str(m), "--model", args.model, "-o", str(work / f"plan-{tag}{i}.json"),
+                  "--force"], path) for i, m in enumerate(missions)]
+
+    n = len(missions)
+    out: dict[str, Runs] = {"python -c pass": [([sys.executable, "-c", "pass"], None)] * n,
+                            "hgm --help": [([*hgm, "--help"], None)] * n,
+                            "load_model alone": [([sys.executable, "-c", load], None)] * n,
+                            "hgm plan": plans("", None)}
+    if other is not None:
+        out[f"load_model alone @ {args.against}"] = [([sys.executable, "-c", load], str(other))] * n
+        out[f"hgm plan @ {args.against}"] = plans("against-", str(other))
+    return out
+
+
+def checkout(rev: str, root: Path) -> Path:
+    """Commit ``rev`` of this repository laid out as installed (``hgm/``, with ``sim/`` and
+    ``inference/`` linked in as ``hgm.sim`` and ``hgm.inference``) under ``root``: the
+    directory to put first on PYTHONPATH to run that commit's ``hgm``."""
+    import io
+    import tarfile
+
+    from _results import ROOT
+
+    tar = subprocess.run(["git", "-C", str(ROOT), "archive", rev], capture_output=True, check=True)
+    with tarfile.open(fileobj=io.BytesIO(tar.stdout)) as t:
+        t.extractall(root, filter="data")
+    for sub in ("sim", "inference"):
+        (root / "hgm" / sub).symlink_to(root / sub, target_is_directory=True)
+    return root
 
 
 def run(args: argparse.Namespace) -> None:
     """Warm the caches, time every command ``--repeats`` times per mission, print the table."""
     if args.quick:
         args.missions, args.targets, args.uavs, args.repeats = 1, 10, 3, 1
+    args.model = str(Path(args.model).resolve())
     from hgm.sim.mission import random_mission, save_mission
 
     env = dict(os.environ, MPLBACKEND="Agg")
@@ -85,15 +129,30 @@ def run(args: argparse.Namespace) -> None:
         for i in range(args.missions):
             missions.append(work / f"mission-{i}.json")
             save_mission(random_mission(101 + i, args.targets, args.uavs), missions[-1])
-        cmds = commands(args, work, missions)
-        for cmd in cmds["hgm plan"]:
-            timed(cmd, env)  # warm-up: fills the numba and JAX caches, untimed
+        other = checkout(args.against, work / "against") if args.against else None
+        cmds = commands(args, work, missions, other)
+        for label, runs in cmds.items():
+            if label.startswith("hgm plan"):
+                for run_ in runs:  # warm-up: fills the numba and JAX caches, untimed
+                    timed(run_, env, work)
         samples: dict[str, list[tuple[float, float]]] = {k: [] for k in cmds}
         for _ in range(args.repeats):
             for i in range(args.missions):
-                for label, per_mission in cmds.items():  # interleaved: same load for all
-                    samples[label].append(timed(per_mission[i], env))
-    report(args, samples)
+                for label, runs in cmds.items():  # interleaved: the same load for all
+                    samples[label].append(timed(runs[i], env, work))
+        same = [same_plan(work / f"plan-{i}.json", work / f"plan-against-{i}.json")
+                for i in range(args.missions)] if other else []
+    report(args, samples, same)
+
+
+def same_plan(a: Path, b: Path) -> bool:
+    """Whether two plan files hold the same JSON but for ``timing_seconds``."""
+    import json
+
+    da, db = (json.loads(p.read_text()) for p in (a, b))
+    da.pop("timing_seconds", None)
+    db.pop("timing_seconds", None)
+    return json.dumps(da) == json.dumps(db)
 
 
 def describe(path: str) -> str:
@@ -114,7 +173,8 @@ def describe(path: str) -> str:
             f"{'with' if zlib else 'without'} zlib)")
 
 
-def report(args: argparse.Namespace, samples: dict[str, list[tuple[float, float]]]) -> None:
+def report(args: argparse.Namespace, samples: dict[str, list[tuple[float, float]]],
+           same: list[bool]) -> None:
     """The markdown table of medians and ratios."""
     med = {k: (statistics.median(w for w, _ in v), statistics.median(c for _, c in v))
            for k, v in samples.items()}
@@ -129,6 +189,11 @@ def report(args: argparse.Namespace, samples: dict[str, list[tuple[float, float]
     for label, (w, c) in med.items():
         print(f"| `{label}` | {w:.3f} | {c:.3f} | {w / base_w:.2f} | {w / pw:.1f} |")
     w, c = med["hgm plan"]
+    if args.against:
+        w0, c0 = med[f"hgm plan @ {args.against}"]
+        print(f"\n`hgm plan` of this checkout against commit `{args.against}`, same runs interleaved: "
+              f"{w / w0:.2f} x the wall time, {c / c0:.2f} x the CPU time; plans identical to "
+              f"its (timing_seconds aside) on {sum(same)} of {len(same)} missions.")
     print(f"\nTarget (issue 12): at most 1 s warm. Measured here: {w:.2f} s wall, {c:.2f} s CPU "
           f"(on a busy machine the wall time exceeds the CPU time by the waiting for a core).")
 
