@@ -47,6 +47,25 @@ def test_load_model_imports_no_xarray(aif_model_file):
     assert json.loads(_python(code)) == []
 
 
+def test_console_run_freezes_the_collector_and_library_calls_do_not(monkeypatch, capsys):
+    """main() on the process's own command line (argv None, as the console script runs it)
+    ends with gc.freeze, so the exit skips the final collections; main(argv) called as a
+    library leaves the collector unfrozen."""
+    import gc
+
+    from hgm.cli import main
+
+    gc.unfreeze()
+    assert main([]) == 2 and gc.get_freeze_count() == 0
+    monkeypatch.setattr(sys, "argv", ["hgm"])
+    try:
+        assert main() == 2
+        assert gc.get_freeze_count() > 0
+    finally:
+        gc.unfreeze()
+    assert "usage: hgm" in capsys.readouterr().out
+
+
 def test_configure_sets_jax_cache_defaults_and_keeps_the_users():
     """configure() puts the cache in $XDG_CACHE_HOME/hgm/jax (~/.cache without it), caches
     every compilation, and never overrides a variable the user set."""

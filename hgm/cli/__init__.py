@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import gc
 import importlib
 import os
 import signal
@@ -59,7 +60,21 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     The SIGINT handler is installed first, before the subcommands (and their heavy
     imports) load, so a Ctrl-C at any moment exits 130 with one line. The outputs
-    (``-o`` and ``--png``) are locked for the whole run (:func:`_locked_outputs`)."""
+    (``-o`` and ``--png``) are locked for the whole run (:func:`_locked_outputs`).
+
+    Run as the process's own command line (``argv`` None: the console script, ``python
+    -m hgm``), it ends with :func:`gc.freeze`: the process is about to exit, and the
+    interpreter's final garbage collections over numba's and llvmlite's heaps would
+    cost 0.15 s, a sixth of a one-shot ``hgm plan`` (every output is closed by then;
+    exit handlers still run). A caller passing ``argv`` keeps its collector as it was."""
+    try:
+        return _main(argv)
+    finally:
+        if argv is None:
+            gc.freeze()
+
+
+def _main(argv: Sequence[str] | None) -> int:
     note = ["no output was written or changed"]
     previous = _install_interrupt_handler(note)
     configure_jit_cache()
