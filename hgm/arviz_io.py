@@ -3,8 +3,10 @@
 Builds the model file's :class:`arviz.InferenceData` from plain dicts of arrays, reads
 and writes it as netCDF (h5netcdf), and wraps the diagnostics and plots
 ``hgm diagnose`` uses. arviz itself is imported only where an arviz function runs
-(:func:`_az`): reading a model file for planning (:func:`read_netcdf`) needs xarray
-alone, and importing arviz costs seconds (it loads matplotlib and scipy.stats).
+(:func:`_az`): reading a model file as xarray Datasets (:func:`read_netcdf`) needs xarray
+alone, and importing arviz costs seconds (it loads matplotlib and scipy.stats). Loading a
+model for planning needs neither: :func:`hgm.model_file.load_model` reads the file with
+h5py (:mod:`hgm.netcdf_h5`).
 """
 
 from __future__ import annotations
