@@ -3,14 +3,16 @@
 Builds the model file's :class:`arviz.InferenceData` from plain dicts of arrays, reads
 and writes it as netCDF (h5netcdf), and wraps the diagnostics and plots
 ``hgm diagnose`` uses. arviz itself is imported only where an arviz function runs
-(:func:`_az`): reading a model file for planning (:func:`read_netcdf`) needs xarray
-alone, and importing arviz costs seconds (it loads matplotlib and scipy.stats).
+(:func:`_az`): reading a model file as xarray Datasets (:func:`read_netcdf`) needs xarray
+alone, and importing arviz costs seconds (it loads matplotlib and scipy.stats). Loading a
+model for planning needs neither: :func:`hgm.model_file.load_model` reads the file with
+h5py (:mod:`hgm.netcdf_h5`).
 """
 
 from __future__ import annotations
 
 import warnings
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Collection, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -53,32 +55,30 @@ def _idata(data: Any) -> Any:
     return build(data) if isinstance(data, Groups) else data
 
 
-def _encoding(ds: xr.Dataset) -> dict[str, dict[str, Any]]:
-    """netCDF encoding of every variable: zlib and the fletcher32 checksum (strings as
+def _encoding(ds: xr.Dataset, zlib: bool = True) -> dict[str, dict[str, Any]]:
+    """netCDF encoding of every variable: the fletcher32 checksum, and zlib unless
+    ``zlib`` is False, then in one chunk per variable (no padded edge chunks; strings as
     char arrays: HDF5 filters do not apply to variable-length strings)."""
     enc: dict[str, dict[str, Any]] = {}
     for name, var in ds.variables.items():
-        enc[str(name)] = {"zlib": True, "fletcher32": True}
+        enc[str(name)] = {"zlib": zlib, "fletcher32": True}
         if var.dtype.kind in "UO":
             enc[str(name)]["dtype"] = "S1"
+        elif not zlib and var.ndim:
+            enc[str(name)]["chunksizes"] = tuple(max(1, n) for n in var.shape)
     return enc
 
 
-def write_netcdf(idata: Any, path: str | Path) -> None:
+def write_netcdf(idata: Any, path: str | Path, uncompressed: Collection[str] = ()) -> None:
     """Write ``idata`` to ``path`` as netCDF4 via h5netcdf, one HDF5 group per arviz group,
-    every variable compressed and checksummed (what ``InferenceData.to_netcdf`` does,
-    plus the checksums)."""
+    every variable checksummed and compressed, except the groups named in
+    ``uncompressed`` (what ``InferenceData.to_netcdf`` does, plus the checksums)."""
     mode = "w"
     for group in idata.groups():
         ds = getattr(idata, group)
         ds.to_netcdf(str(path), mode=mode, group=group, engine="h5netcdf",
-                     encoding=_encoding(ds))
+                     encoding=_encoding(ds, zlib=group not in uncompressed))
         mode = "a"
-
-
-#: What a damaged or foreign file raises while h5py/h5netcdf/xarray read it.
-READ_ERRORS = (OSError, ValueError, KeyError, IndexError, TypeError, RuntimeError,
-               AttributeError, EOFError, OverflowError, UnicodeError)
 
 
 def read_netcdf(path: str | Path, what: str = "file") -> Any:
@@ -87,7 +87,7 @@ def read_netcdf(path: str | Path, what: str = "file") -> Any:
     a one-line InputError naming ``what`` and the file."""
     import h5py
 
-    from hgm.errors import InputError
+    from hgm.netcdf_h5 import READ_ERRORS, unreadable
 
     try:
         # h5py first: h5netcdf leaves a half-built File behind when the root attributes are
@@ -100,9 +100,7 @@ def read_netcdf(path: str | Path, what: str = "file") -> Any:
             with xr.open_dataset(str(path), group=g, engine="h5netcdf") as ds:
                 idata[g] = ds.load()
     except READ_ERRORS as exc:
-        detail = str(exc).strip().splitlines()[0][:120] if str(exc).strip() else ""
-        why = f"{type(exc).__name__}: {detail}" if detail else type(exc).__name__
-        raise InputError(f"{what} {path} is not readable (damaged or not netCDF: {why})") from None
+        raise unreadable(exc, what, path) from None
     return idata
 
 

@@ -13,13 +13,14 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 import numpy as np
-import xarray as xr
 
 from hgm.errors import InputError
 from hgm.site_field import HYPER_NAMES
 from hgm.site_grid import SiteGrid
 
-if TYPE_CHECKING:
+if TYPE_CHECKING:  # xarray is imported where a dataset is built (loading needs none)
+    import xarray as xr
+
     from hgm.leg_overhead import LegOverhead
     from hgm.site_level import SiteLevel
 
@@ -29,6 +30,8 @@ _ATTRS = ("area_width", "area_height", "nx", "ny", "sectors", "letters", "letter
 
 def site_to_dataset(site: SiteLevel) -> xr.Dataset:
     """The posterior (or prior) draws of ``site`` with ``chain``, ``draw`` dims."""
+    import xarray as xr
+
     from hgm.site_level import SCHEMA
 
     g = site.grid
@@ -52,6 +55,8 @@ def site_to_dataset(site: SiteLevel) -> xr.Dataset:
 
 def letters_to_dataset(site: SiteLevel) -> xr.Dataset:
     """Dirichlet concentrations of the speed-letter rows on (cell_y, cell_x, sector, letter)."""
+    import xarray as xr
+
     g = site.grid
     rows = site.letter_rows().reshape(g.ny, g.nx, g.sectors, g.letters)
     edges = g.letter_edges()
@@ -106,6 +111,8 @@ def overhead_to_dataset(ov: LegOverhead) -> xr.Dataset:
     """The overhead's exact posterior draws as one chain (``chain`` = 1, ``draw``): the
     coefficients ``overhead_<term>`` and ``noise_sd`` (s), the rest in attributes
     (``noise_offset`` = -1 for a constant noise sd: netCDF attributes hold no inf)."""
+    import xarray as xr
+
     from hgm.leg_overhead import TERMS
 
     data = {f"overhead_{k}": (("chain", "draw"), ov.coef[None, :, i]) for i, k in enumerate(TERMS)}
