@@ -197,6 +197,15 @@ def test_plan_png_needs_a_png_name(files: dict[str, Path], tmp_path: Path,
     assert "--png" in _error(capsys) and not (tmp_path / "o.json").exists()
 
 
+def test_plan_site_samples_need_a_site_level(files: dict[str, Path], aif_model_file: Path,
+                                             tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """--site-samples on a model without a site level has no effect: refused, nothing written."""
+    argv = ["plan", str(files["mission"]), "--model", str(aif_model_file), "-o",
+            str(tmp_path / "o.json"), "--allow-unseen", "--site-samples", "8"]
+    assert _code(argv) == 2
+    assert "--site-samples has no effect" in _error(capsys) and not (tmp_path / "o.json").exists()
+
+
 @pytest.mark.parametrize("command,inside,kind", [
     ("bench", "raw.json", "dir"),
     ("diagnose", "summary.json", "dir"),

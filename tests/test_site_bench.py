@@ -200,12 +200,15 @@ def _one_error(capsys) -> str:  # noqa: ANN001
     ("inf_seconds", "--ortools-seconds"),
     ("models_without_site", "--models needs --site"),
     ("exists", "exists; pass --force"),
+    ("other_site", "were flown in another site"),
+    ("uavs_with_site", "--uavs has no effect with --site"),
 ])
 def test_bad_input_exits_2_with_one_line_and_overwrites_nothing(files, aif_model_file, tmp_path,
                                                                 capsys, case, match):
     """A model without a site level, a site not covering the missions, missions outside the
     model's fitted area, non-finite OR-Tools seconds, --models without --site, an existing
-    output: exit 2, one line, the output directory as it was."""
+    output, demonstrations flown in another site, an option the site bench ignores: exit 2,
+    one line, the output directory as it was."""
     from hgm.sim.demos import load_demos
     from hgm.sim.demos.schema import write_dataset
 
@@ -220,13 +223,23 @@ def test_bad_input_exits_2_with_one_line_and_overwrites_nothing(files, aif_model
         site = tmp_path / "site.nc"
         side = "500" if case == "small_site" else "1500"
         assert main(["site", "make", "--kind", "breezy", "--area", side, side, "-o", str(site)]) == 0
+        from hgm.sim.demos.flight_log import DemoSite
+
+        ds = load_demos(files["demos"])
+        cfg = json.loads(ds.attrs["config"])
         if case == "wide_missions":
-            ds = load_demos(files["demos"])
-            cfg = json.loads(ds.attrs["config"])
             cfg["mission_params"] = {"area": [1500.0, 1000.0]}
-            demos = tmp_path / "demos.nc"
-            write_dataset(ds, demos, {**ds.attrs, "config": json.dumps(cfg)})
+        demos = tmp_path / "demos.nc"
+        # flown in this other site, as far as the file says: the area check is the one hit
+        write_dataset(ds, demos, {**ds.attrs, "config": json.dumps(cfg),
+                                  "site_sha256": DemoSite.load(site).sha256})
         capsys.readouterr()
+    elif case == "other_site":
+        site = tmp_path / "other.nc"
+        assert main(["site", "make", "--kind", "breezy", "--seed", "99", "-o", str(site)]) == 0
+        capsys.readouterr()
+    elif case == "uavs_with_site":
+        argv = ["--uavs", "3"]
     elif case in ("nan_seconds", "inf_seconds"):
         argv = ["--ortools-seconds", case[:3]]
     elif case == "models_without_site":

@@ -133,14 +133,19 @@ def run_site(args: argparse.Namespace) -> int:
     import sys
 
     from hgm import load_model
+    from hgm.errors import InputError
     from hgm.inference.baselines import qlearning as ql
     from hgm.inference.bench import site_bench, site_report
     from hgm.sim.demos import load_demos
 
     if args.mtsplib is not None:
-        from hgm.errors import InputError
-
         raise InputError("--mtsplib and --site are two benchmarks: run them apart")
+    ignored = [flag for flag, on in (("--uavs", args.uavs != 5), ("--no-ablations", args.no_ablations),
+                                     ("--budget-starts", args.budget_starts != 2),
+                                     ("--no-replan", args.no_replan)) if on]
+    if ignored:
+        raise InputError(f"{ignored[0]} has no effect with --site (the missions take the "
+                         f"demonstrations' UAVs; the site bench has no ablation variants)")
     out = check_output_dir(args.output, SITE_OUTPUTS, args.force)
     models = list(args.models or [])
     check_distinct({"site": args.site, "model": args.model, "demonstrations": args.demos,
@@ -154,7 +159,12 @@ def run_site(args: argparse.Namespace) -> int:
     curve = [(m, load_model(m)) for m in models]
     for m, other in curve:
         site_bench.check_model(other, truth.site, [], what=f"model {m}")
-    settings = site_bench.demos_settings(load_demos(args.demos))
+    ds = load_demos(args.demos)
+    flown_in = ds.attrs.get("site_sha256")
+    if flown_in and flown_in != truth.sha256:
+        raise InputError(f"demonstrations {args.demos} were flown in another site (sha256 "
+                         f"{str(flown_in)[:12]}...), not in {args.site} ({truth.sha256[:12]}...)")
+    settings = site_bench.demos_settings(ds)
     demos = ql.demos_from_file(args.demos)
     prior = site_bench.prior_like(wm, site_bench.model_basis(args.model))
 

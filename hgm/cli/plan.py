@@ -115,6 +115,10 @@ def run(args: argparse.Namespace) -> int:
     from hgm.inference.planning.planner import check_fits, model_geometry
 
     wm = load_model(args.model)
+    if args.site_samples is not None and (args.no_site or wm.site is None or args.planner != "aif"):
+        why = ("--no-site" if args.no_site else f"model {args.model} has no site level"
+               if wm.site is None else "--planner qlearning reads no site level")
+        raise InputError(f"--site-samples has no effect: {why}")
     # the fit check asks the learned model which contexts its demonstrations cover
     check_fits(mission, wm, allow_unseen=args.allow_unseen)
     _, context_note = model_geometry(mission, wm)

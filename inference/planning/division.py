@@ -183,6 +183,16 @@ def straight_length(p_from: np.ndarray, p_to: np.ndarray) -> np.ndarray:
     return np.linalg.norm(np.asarray(p_to, float) - np.asarray(p_from, float), axis=-1)
 
 
+def path_costs(paths: list[np.ndarray], leg_cost: LegCost | None = None) -> np.ndarray:
+    """(len(paths),) cost of flying each path (M_i, 2) point to point, every leg of every
+    path priced in one ``leg_cost`` call (default: straight-line lengths)."""
+    a = np.vstack([p[:-1] for p in paths])
+    b = np.vstack([p[1:] for p in paths])
+    priced = np.asarray((leg_cost or straight_length)(a, b), dtype=float)
+    cut = np.cumsum([0] + [len(p) - 1 for p in paths])
+    return np.array([priced[i:j].sum() for i, j in zip(cut[:-1], cut[1:], strict=True)])
+
+
 def _insertion_costs(paths: list[np.ndarray], point: np.ndarray, cost: LegCost
                      ) -> tuple[list[np.ndarray], list[np.ndarray]]:
     """Per path (M_u, 2): the extra cost of visiting ``point`` between each pair of
@@ -206,11 +216,7 @@ def lengths_without(mission: Mission, routes: list[list[int]], visited: list[int
     visited = visited if visited is not None else [0] * q
     paths = [_remaining_path(mission, routes[u], int(visited[u]),
                              None if positions is None else positions[u]) for u in range(q)]
-    a = np.vstack([p[:-1] for p in paths])
-    b = np.vstack([p[1:] for p in paths])
-    priced = np.asarray((leg_cost or straight_length)(a, b), dtype=float)
-    cut = np.cumsum([0] + [len(p) - 1 for p in paths])
-    return np.array([priced[i:j].sum() for i, j in zip(cut[:-1], cut[1:], strict=True)])
+    return path_costs(paths, leg_cost)
 
 
 def _remaining_path(mission: Mission, route: list[int], start: int,

@@ -23,7 +23,7 @@ import numpy as np
 
 from hgm.errors import InputError
 from hgm.inference.planning.choice import Choice, make_choice
-from hgm.inference.planning.division import LegCost, straight_length
+from hgm.inference.planning.division import LegCost, path_costs
 from hgm.inference.planning.model_view import PlannerModel
 from hgm.inference.planning.scoring import LevelScore, LevelTables, Weights, preference
 from hgm.letters import MissionGeometry
@@ -111,11 +111,7 @@ def remaining_lengths(mission: Mission, orders: np.ndarray, fixed_prefix: int,
     rest = orders[:, fixed_prefix:]
     pts = mission.targets
     seqs = [np.vstack([np.asarray(start)[None], pts[o[o >= 0]], mission.depot[None]]) for o in rest]
-    a = np.vstack([q[:-1] for q in seqs])
-    b = np.vstack([q[1:] for q in seqs])
-    priced = np.asarray((leg_cost or straight_length)(a, b), dtype=float)
-    cut = np.cumsum([0] + [len(q) - 1 for q in seqs])
-    return np.array([priced[i:j].sum() for i, j in zip(cut[:-1], cut[1:], strict=True)])
+    return path_costs(seqs, leg_cost)
 
 
 def choose_orders(wm: PlannerModel, g: MissionGeometry, mission: Mission, routes: list[list[int]], *,
