@@ -10,6 +10,7 @@ import json
 from pathlib import Path
 
 import pytest
+from cli_errors import one_error_line
 
 from hgm.cli import main
 from hgm.errors import InputError
@@ -23,13 +24,6 @@ def _code(argv: list[str]) -> int:
         return main(argv)
     except SystemExit as exc:
         return int(exc.code or 0)
-
-
-def _error(capsys: pytest.CaptureFixture[str]) -> str:
-    """The single stderr line of a failed command (asserts there is exactly one)."""
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("hgm: error:"), err
-    return err[0]
 
 
 @pytest.fixture
@@ -116,7 +110,7 @@ def test_an_output_may_not_be_an_input(files: dict[str, Path], tmp_path: Path, a
     before = _snapshot(files)
     names = {k: str(v) for k, v in files.items()} | {"dir": str(tmp_path)}
     assert _code([a.format(**names) for a in argv]) == 2
-    assert needle in _error(capsys)
+    assert needle in one_error_line(capsys)
     assert _snapshot(files) == before
 
 
@@ -145,7 +139,7 @@ def test_seed_out_of_range_is_an_argument_error(files: dict[str, Path], tmp_path
                                                 capsys: pytest.CaptureFixture[str]) -> None:
     """Every command's --seed takes an integer in [0, 2**63 - 1]."""
     assert _code(_argv(command, files, tmp_path, "--seed", seed)) == 2
-    assert "--seed" in _error(capsys)
+    assert "--seed" in one_error_line(capsys)
     assert not (tmp_path / "o").exists() and not (tmp_path / "o.json").exists()
 
 
@@ -169,7 +163,7 @@ def test_counts_and_limits_are_bounded(files: dict[str, Path], tmp_path: Path, c
                                        capsys: pytest.CaptureFixture[str]) -> None:
     """Huge counts fail at once with the limit named; non-finite time limits are refused."""
     assert _code(_argv(command, files, tmp_path, *extra)) == 2
-    assert needle in _error(capsys)
+    assert needle in one_error_line(capsys)
 
 
 def test_output_below_a_regular_file(files: dict[str, Path], tmp_path: Path,
@@ -177,16 +171,16 @@ def test_output_below_a_regular_file(files: dict[str, Path], tmp_path: Path,
     """``-o mission.json/x.json``: one line naming the file that is not a directory."""
     m = files["mission"]
     assert _code(["expert", str(m), "-o", f"{m}/x.json"]) == 2
-    assert "is not a directory" in _error(capsys)
+    assert "is not a directory" in one_error_line(capsys)
     assert _code(["demos", "--missions", "2", "-o", f"{m}/x.nc"]) == 2
-    assert "is not a directory" in _error(capsys)
+    assert "is not a directory" in one_error_line(capsys)
 
 
 def test_demos_parts_path_that_is_a_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """A regular file where the unfinished-run directory goes: refused, left alone."""
     (tmp_path / "d.nc.parts").write_text("mine")
     assert _code(["demos", "--missions", "2", "-o", str(tmp_path / "d.nc"), "--force"]) == 2
-    assert "d.nc.parts" in _error(capsys)
+    assert "d.nc.parts" in one_error_line(capsys)
     assert (tmp_path / "d.nc.parts").read_text() == "mine"
 
 
@@ -194,7 +188,7 @@ def test_plan_png_needs_a_png_name(files: dict[str, Path], tmp_path: Path,
                                    capsys: pytest.CaptureFixture[str]) -> None:
     """--png x.txt is refused before any planning (matplotlib would fail at the end)."""
     assert _code(_argv("plan", files, tmp_path, "--png", str(tmp_path / "x.txt"))) == 2
-    assert "--png" in _error(capsys) and not (tmp_path / "o.json").exists()
+    assert "--png" in one_error_line(capsys) and not (tmp_path / "o.json").exists()
 
 
 def test_plan_site_samples_need_a_site_level(files: dict[str, Path], aif_model_file: Path,
@@ -203,7 +197,7 @@ def test_plan_site_samples_need_a_site_level(files: dict[str, Path], aif_model_f
     argv = ["plan", str(files["mission"]), "--model", str(aif_model_file), "-o",
             str(tmp_path / "o.json"), "--allow-unseen", "--site-samples", "8"]
     assert _code(argv) == 2
-    assert "--site-samples has no effect" in _error(capsys) and not (tmp_path / "o.json").exists()
+    assert "--site-samples has no effect" in one_error_line(capsys) and not (tmp_path / "o.json").exists()
 
 
 @pytest.mark.parametrize("command,inside,kind", [
@@ -226,7 +220,7 @@ def test_force_with_an_output_of_the_wrong_kind(files: dict[str, Path], tmp_path
         target.parent.mkdir(parents=True)
         target.write_text("mine")
     assert _code(_argv(command, files, tmp_path, "--force")) == 2
-    err = _error(capsys)
+    err = one_error_line(capsys)
     assert inside in err and ("is a directory" in err or "is not a directory" in err)
     assert target.is_dir() if kind == "dir" else target.read_text() == "mine"
 
@@ -265,7 +259,7 @@ def test_broken_mtsplib_fails_before_any_planning(files: dict[str, Path], tmp_pa
     """Each broken mtsplib directory: one line naming the file, before the model is read."""
     d = _mtsplib(tmp_path / "mt", best, instance)
     assert _code(_argv("bench", files, tmp_path, "--mtsplib", str(d))) == 2
-    assert needle in _error(capsys)
+    assert needle in one_error_line(capsys)
     assert not (tmp_path / "o").exists()
 
 
@@ -295,7 +289,7 @@ def test_diagnose_leaves_no_directory_when_it_fails(files: dict[str, Path], tmp_
 
     out = tmp_path / "dg"
     assert _code(["diagnose", str(files["model"]), "-o", str(out)]) == 2
-    _error(capsys)
+    one_error_line(capsys)
     assert not out.exists()
 
     def broken(model: object, out_dir: Path, seed: int = 0) -> dict:
@@ -305,12 +299,12 @@ def test_diagnose_leaves_no_directory_when_it_fails(files: dict[str, Path], tmp_
     monkeypatch.setattr(hgm.model_file, "load_model", lambda path: None)
     monkeypatch.setattr(hgm.diagnose, "diagnose", broken)
     assert _code(["diagnose", str(files["model"]), "-o", str(out)]) == 2
-    assert "counts_train_route" in _error(capsys)
+    assert "counts_train_route" in one_error_line(capsys)
     assert not out.exists()
     out.mkdir()
     (out / "keep.txt").write_text("mine")
     assert _code(["diagnose", str(files["model"]), "-o", str(out), "--force"]) == 2
-    _error(capsys)
+    one_error_line(capsys)
     assert (out / "keep.txt").read_text() == "mine"
 
 

@@ -3,19 +3,13 @@
 from __future__ import annotations
 
 import pytest
+from cli_errors import one_error_line
 
 from hgm.cli import main
 from hgm.sim.demos import load_demos, parts_dir
 
 SMALL = ["--missions", "2", "--targets", "6", "--uavs", "2", "--obstacles", "1",
          "--workers", "1", "--quiet"]
-
-
-def one_error_line(capsys) -> str:
-    """The single stderr line of a failed command (asserts there is exactly one)."""
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("hgm: error:"), err
-    return err[0]
 
 
 def test_demos_writes_a_readable_file(tmp_path, capsys):

@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+from cli_errors import one_error_line
 
 from hgm.cli import main
 from hgm.sim.demos import has_flight_logs, iter_flight_logs, load_demos, parts_dir
@@ -15,13 +16,6 @@ from hgm.sim.site import make_site, save_site
 SMALL = ["--missions", "2", "--targets", "6", "--uavs", "2", "--obstacles", "1",
          "--workers", "1", "--quiet"]
 FAST = ["--generations", "5", "--population", "6"]
-
-
-def one_error_line(capsys) -> str:
-    """The single stderr line of a failed command (asserts there is exactly one)."""
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("hgm: error:"), err
-    return err[0]
 
 
 @pytest.fixture(scope="module")

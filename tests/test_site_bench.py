@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_errors import one_error_line
 
 from hgm.cli import main
 
@@ -185,13 +186,6 @@ def _code(argv: list[str]) -> int:
         return int(exc.code or 0)
 
 
-def _one_error(capsys) -> str:  # noqa: ANN001
-    cap = capsys.readouterr()
-    err = cap.err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("hgm: error:") and cap.out == "", (cap.out, err)
-    return err[0]
-
-
 @pytest.mark.parametrize("case, match", [
     ("no_site_level", "has no site level"),
     ("small_site", "reaches outside the site grid [0, 500] x [0, 500] m by 500 m east"),
@@ -245,14 +239,14 @@ def test_bad_input_exits_2_with_one_line_and_overwrites_nothing(files, aif_model
     elif case == "models_without_site":
         assert main(["bench", "--model", str(files["model"]), "--demos", str(files["demos"]),
                      "-o", str(out), "--models", str(files["model"])]) == 2
-        assert match in _one_error(capsys)
+        assert match in one_error_line(capsys, quiet_stdout=True)
         return
     elif case == "exists":
         force = []
     base = ["bench", "--site", str(site), "--model", str(files["model"]), "--demos", str(demos),
             "-o", str(out), *BENCH, *force]
     assert _code(base + (argv or [])) == 2
-    assert match in _one_error(capsys)
+    assert match in one_error_line(capsys, quiet_stdout=True)
     assert sorted(p.name for p in out.iterdir()) == ["bench_site.md"]
     assert (out / "bench_site.md").read_text() == "keep"
 

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_errors import one_error_line
 
 from hgm.cli import main
 from hgm.sim.mission import random_mission, save_mission
@@ -169,13 +170,6 @@ def test_flown_tour_time_is_landing_minus_take_off(files):
     np.testing.assert_array_equal(same.pos, flight.pos)
 
 
-def _one_error(capsys) -> str:  # noqa: ANN001
-    cap = capsys.readouterr()
-    err = cap.err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("hgm: error:") and cap.out == "", (cap.out, err)
-    return err[0]
-
-
 @pytest.mark.parametrize("case, match", [
     ("no_site_level", "has no site level (fit it from demonstrations made with hgm demos --site)"),
     ("area", "reaches outside the area the site level was fitted on (1000 x 1000 m) by 200 m east"),
@@ -200,7 +194,7 @@ def test_evaluate_bad_input_exits_2_with_one_line(files, tmp_path, capsys, case,
     else:
         argv = ["--site", str(tmp_path / "missing.nc")]
     assert main(["evaluate", str(mission), str(files["plan"]), *argv]) == 2
-    assert match in _one_error(capsys)
+    assert match in one_error_line(capsys, quiet_stdout=True)
 
 
 def test_damaged_site_groups_are_refused_on_load(files, tmp_path):
@@ -299,7 +293,8 @@ def test_missions_of_different_areas_are_refused_for_the_site_level(files, tmp_p
     write_dataset(ds.assign(area_w=("mission", w)), odd, dict(ds.attrs))
     out = tmp_path / "m.nc"
     assert main(["fit", str(odd), "-o", str(out), *FIT]) == 2
-    assert "mission 0 has 1000 x 1000 m, mission 3 has 1100 x 1000 m" in _one_error(capsys)
+    err = one_error_line(capsys, quiet_stdout=True)
+    assert "mission 0 has 1000 x 1000 m, mission 3 has 1100 x 1000 m" in err
     assert not out.exists()
 
 
