@@ -148,7 +148,9 @@ def test_operator_samples_record_their_nuts_draw(aif_model_file):
     ops = idata.posterior_operators
     chain, draw = ops.sample_chain.values, ops.sample_draw.values
     np.testing.assert_array_equal(np.stack([chain, draw]), np.stack(sample_draws(1, 150, 32)))
-    rng = np.random.default_rng(0 + 1)  # draw_operators' stream of a fit with seed 0
+    from hgm.sim.seeds import child_seeds
+
+    rng = np.random.default_rng(child_seeds(0, 2)[1])  # draw_operators' stream of a fit with seed 0
     for lvl in LEVELS:
         alpha = np.exp(idata.posterior[f"log_alpha_{lvl}"].values.astype(np.float64))
         base = idata.constant_data[f"base_{lvl}"].values.astype(np.float64)
