@@ -33,6 +33,19 @@ def check_area(site: Any, mission: Any) -> None:
                          f"was fitted on ({w0:g} x {h0:g} m) by {', '.join(over)}")
 
 
+def completion_times(mission: Any, routes: Sequence[Sequence[int]], tours: np.ndarray,
+                     motion: Any = None) -> np.ndarray:
+    """(S,) completion time per sample of tour times ``tours`` (S, Q): the last return
+    ``max_q (launch_q + tour_sq)``, the take-offs scheduled by ``motion`` (a
+    :class:`hgm.sim.motion.MotionConfig`; default settings when None)."""
+    from hgm.sim.motion import MotionConfig, launch_times
+
+    motion = motion or MotionConfig()
+    launch = launch_times(mission, routes, motion.launch_interval, motion.launch_order)
+    flies = np.array([len(r) > 0 for r in routes])
+    return np.where(flies[None], launch[None] + np.asarray(tours), 0.0).max(axis=1)
+
+
 def _summary(x: np.ndarray) -> tuple[Any, Any, Any]:
     lo, hi = np.quantile(x, QUANTILES, axis=0)
     return x.mean(axis=0), lo, hi
@@ -44,16 +57,11 @@ def predicted_tours(site: Any, mission: Any, routes: Sequence[Sequence[int]],
     "completion_time_p05", "completion_time_p95"}`` (s) of ``routes`` on ``mission``, the
     take-offs scheduled by ``motion`` (a :class:`hgm.sim.motion.MotionConfig`; default
     settings when None)."""
-    from hgm.sim.motion import MotionConfig, launch_times
-
     check_area(site, mission)
-    motion = motion or MotionConfig()
-    launch = launch_times(mission, routes, motion.launch_interval, motion.launch_order)
-    flies = np.array([len(r) > 0 for r in routes])
     level = replace(site, airspeed=float(mission.v_max))
     tours = np.asarray(level.tour_times(mission.depot, mission.targets, [list(r) for r in routes]))
     mean, lo, hi = _summary(tours)
-    c_mean, c_lo, c_hi = _summary(np.where(flies, launch + tours, 0.0).max(axis=1))
+    c_mean, c_lo, c_hi = _summary(completion_times(mission, routes, tours, motion))
     return {"tour_times": mean.tolist(), "tour_times_p05": lo.tolist(),
             "tour_times_p95": hi.tolist(), "completion_time": float(c_mean),
             "completion_time_p05": float(c_lo), "completion_time_p95": float(c_hi)}

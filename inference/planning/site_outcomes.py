@@ -42,6 +42,7 @@ import numpy as np
 from hgm.errors import InputError
 from hgm.inference.planning.scoring import Weights
 from hgm.sim.mission import Mission
+from hgm.tour_prediction import check_area
 
 #: Posterior predictive samples the planner draws per mission (a 51 x 51 matrix costs about
 #: 3 ms per sample; the mean over 32 has a relative standard error below 1 % of a leg's spread).
@@ -60,17 +61,10 @@ class LegTimes(NamedTuple):
     mean: np.ndarray
 
 
-def check_site_area(site: Any, mission: Mission) -> None:
-    """InputError when the mission's area reaches outside the site level's (by how much)."""
-    from hgm.tour_prediction import check_area
-
-    check_area(site, mission)
-
-
 def predict_leg_times(site: Any, mission: Mission, samples: int = DEFAULT_SAMPLES) -> LegTimes:
     """:class:`LegTimes` of every ordered node pair of ``mission`` under ``samples``
     posterior predictive samples of ``site`` at the mission's airspeed ``v_max``."""
-    check_site_area(site, mission)
+    check_area(site, mission)
     level = _planning_level(site, mission, samples)
     pts = mission.points
     n = len(pts)
@@ -144,14 +138,13 @@ def tour_time_samples(times: np.ndarray, routes: Sequence[Sequence[int]]) -> np.
 def completion_samples(mission: Mission, routes: Sequence[Sequence[int]], tours: np.ndarray,
                        launch_interval: float | None = None) -> np.ndarray:
     """(S,) completion time per sample: the last return ``max_q (launch_q + tour_sq)``,
-    take-offs as the flight schedules them (:func:`hgm.sim.motion.launch_times`)."""
-    from hgm.sim.motion import MotionConfig, launch_times
+    take-offs as the flight schedules them (:func:`hgm.tour_prediction.completion_times`)."""
+    from hgm.sim.motion import MotionConfig
+    from hgm.tour_prediction import completion_times
 
-    cfg = MotionConfig()
-    interval = cfg.launch_interval if launch_interval is None else launch_interval
-    launch = launch_times(mission, routes, interval, cfg.launch_order)
-    flies = np.array([len(r) > 0 for r in routes])
-    return np.where(flies[None], launch[None] + tours, 0.0).max(1)
+    motion = MotionConfig() if launch_interval is None else replace(
+        MotionConfig(), launch_interval=launch_interval)
+    return completion_times(mission, routes, tours, motion)
 
 
 def outcome_risk(mission: Mission, routes: Sequence[Sequence[int]], times: np.ndarray,
@@ -182,7 +175,7 @@ def site_leg_cost(site: Any, mission: Mission, samples: int = DEFAULT_SAMPLES
     the mean over ``samples`` posterior predictive samples of the site level's expected leg
     times (s) at the mission's airspeed (the overhead without its noise, so a leg's price
     is the leg's, wherever it stands in a call)."""
-    check_site_area(site, mission)
+    check_area(site, mission)
     level = _planning_level(site, mission, samples)
     rows = _rows(level) if getattr(level, "overhead", None) is not None else 0
 
