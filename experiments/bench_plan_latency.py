@@ -4,7 +4,9 @@
 Each timed command is a new process, as a user's: ``hgm plan MISSION --model MODEL -o
 plan.json`` on random missions (``--targets``, ``--uavs``, seeds 101, 102, ...), with the
 numba cache and the JAX compilation cache already filled by one untimed run per mission
-(the warm case of issue 12: at most 1 s). The baselines run interleaved with it, so a
+(the warm case of issue 12: at most 1 s), and Python's bytecode cache as an install has it
+(``PYTHONDONTWRITEBYTECODE`` is dropped from the children's environment: with it set, every
+run compiles the package's modules again, about 0.2 s here). The baselines run interleaved with it, so a
 busy machine slows all of them alike: the ratios are the figures to compare between
 commits; the CPU seconds (user + system of the child) move less with the load than the
 wall seconds. A fourth command splits the reading of the model from the rest
@@ -122,6 +124,7 @@ def run(args: argparse.Namespace) -> None:
     from hgm.sim.mission import random_mission, save_mission
 
     env = dict(os.environ, MPLBACKEND="Agg")
+    env.pop("PYTHONDONTWRITEBYTECODE", None)  # a user's install keeps its .pyc files
     env.setdefault("JAX_PLATFORMS", "cpu")
     with tempfile.TemporaryDirectory(prefix="hgm-latency-") as tmp:
         work = Path(tmp)
