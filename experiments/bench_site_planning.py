@@ -31,7 +31,7 @@ from typing import Any
 from _results import Recorder, add_args, finish
 
 from hgm.cli import main as hgm
-from hgm.fileio import atomic_path
+from hgm.fileio import atomic_path, write_json_atomic
 from hgm.sim.demos import load_demos
 from hgm.sim.demos.schema import write_dataset
 
@@ -87,6 +87,22 @@ def run_kind(kind: str, args: argparse.Namespace, fit: list[str], work: Path) ->
     return result
 
 
+def check_work(work: Path, args: argparse.Namespace, fit: list[str]) -> None:
+    """Refuse to reuse ``--work`` files made with other settings: ``work/manifest.json``
+    holds what decides them (seed, demonstrations' N and Q, fit options); written on first
+    use, compared on every later one (one line, exit 2, on a difference)."""
+    made = {"seed": args.seed, "targets": args.targets, "uavs": args.uavs, "fit": fit}
+    path = work / "manifest.json"
+    if path.exists():
+        old = json.loads(path.read_text())
+        diff = sorted(k for k in made if old.get(k) != made[k])
+        if diff:
+            raise SystemExit(f"error: --work {work} holds files made with other {', '.join(diff)} "
+                             f"({', '.join(f'{k}={old.get(k)!r}' for k in diff)}); use another directory")
+    else:
+        write_json_atomic(path, made)
+
+
 def report(kind: str, result: dict[str, Any]) -> None:
     """Print a kind's medians, paired ratios and learning curve."""
     from hgm.inference.bench.site_report import markdown
@@ -124,6 +140,7 @@ def main(argv: list[str] | None = None) -> int:
     with Recorder() as rec, tempfile.TemporaryDirectory() as scratch:
         tmp = args.work or scratch
         Path(tmp).mkdir(parents=True, exist_ok=True)
+        check_work(Path(tmp), args, fit)
         print(f"demonstrations N = {args.targets}, Q = {args.uavs}, counts {args.curve}; held-out "
               f"{args.missions} missions per N in {args.sizes}; OR-Tools {args.ortools_seconds:g} s; "
               f"flown completion times in s (every plan flown in the true site)\n")

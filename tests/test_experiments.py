@@ -121,3 +121,20 @@ def test_results_page_header_and_atomic_overwrite(tmp_path: Path) -> None:
     assert [p.name for p in tmp_path.iterdir()] == ["x.md"], "no temporary file left behind"
     with pytest.raises(ValueError, match="file stem"):
         _results.write_result("../y", "T", "b", "python y.py", tmp_path)
+
+
+def test_site_planning_work_dir_refuses_files_of_other_settings(tmp_path: Path) -> None:
+    """bench_site_planning --work reuses its files only when they were made with the same
+    seed, demonstration size and fit options (manifest.json), and says which differ."""
+    import argparse
+
+    sys.path.insert(0, str(EXPERIMENTS))
+    try:
+        import bench_site_planning as bench
+    finally:
+        sys.path.remove(str(EXPERIMENTS))
+    same = argparse.Namespace(seed=0, targets=8, uavs=2)
+    bench.check_work(tmp_path, same, ["--site-chains", "1"])  # first use: writes the manifest
+    bench.check_work(tmp_path, same, ["--site-chains", "1"])  # same settings: reused
+    with pytest.raises(SystemExit, match=r"other fit, seed \(fit=\['--site-chains', '1'\], seed=0\)"):
+        bench.check_work(tmp_path, argparse.Namespace(seed=1, targets=8, uavs=2), [])
