@@ -67,6 +67,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from hgm.errors import InputError
+from hgm.sim.flight_monitor import FlightMonitor, Monitoring
 from hgm.sim.metrics import check_routes, route_lengths
 from hgm.sim.mission import Mission
 from hgm.sim.potential import EPS_DISTANCE
@@ -446,7 +447,6 @@ class _Course(NamedTuple):
 
 def _course(mission: Mission, routes: list[list[int]], config: MotionConfig,
             hidden: np.ndarray) -> _Course:
-    q = mission.uavs
     horizon = config.horizon(mission, routes)
     every = config.record_every
     n_steps = int(math.ceil(horizon / config.dt / every - 1e-9)) * every
@@ -456,11 +456,7 @@ def _course(mission: Mission, routes: list[list[int]], config: MotionConfig,
     wps = [np.asarray(o.waypoints, dtype=float) for o in dyn]
     cz = _as_complex(np.vstack([static[:, :2], np.zeros((len(dyn), 2)), hidden[:, :2]]))
     cr = np.concatenate([static[:, 2], [o.radius for o in dyn], hidden[:, 2]])
-    depot = complex(*mission.depot)
-    lens = np.array([len(r) for r in routes])
-    table = np.full((q, int(lens.max()) + 1), depot, dtype=complex)
-    for i, r in enumerate(routes):
-        table[i, : len(r)] = _as_complex(mission.targets[r])
+    table, lens = _goal_table(mission, routes)
     launch = launch_times(mission, routes, config.launch_interval, config.launch_order)
     return _Course(table, lens, launch, cz, cr, static.shape[0], wps, n_steps)
 
@@ -511,6 +507,7 @@ def fly(
     *,
     site: Site | None = None,
     seed: int = 0,
+    monitor: FlightMonitor | None = None,
 ) -> Flight:
     """Fly ``routes`` (one list of 0-based target indices per UAV) on ``mission``,
     in still air or in ``site`` (its wind as given: pass :func:`hgm.sim.site.wind_of_day`
@@ -524,18 +521,35 @@ def fly(
     obstacle covering the depot or a target is an :class:`InputError`
     (:func:`hgm.sim.site.check_hidden_clear`, as for static obstacles). See the
     module docstring for the launch, goal switching, landing and time-cap rules.
+
+    ``monitor`` (:class:`hgm.sim.flight_monitor.FlightMonitor`): called every
+    ``monitor.every`` s with what the UAVs' logs hold (never the truth); it may return new
+    remaining routes, which the UAVs fly from where they are. Without one (None) the
+    flight is exactly the unmonitored one; the time cap stays the initial routes'.
     """
     config = config or MotionConfig()
     checked = check_routes(mission, list(routes))
     if site is not None:
         check_hidden_clear(site, mission.depot, mission.targets)
-    return _fly(mission, checked, config, None if site is None or site.is_calm else site, seed)
+    return _fly(mission, checked, config, None if site is None or site.is_calm else site, seed,
+                monitor)
+
+
+def _goal_table(mission: Mission, routes: list[list[int]]) -> tuple[np.ndarray, np.ndarray]:
+    """Goal table (Q, L) (route targets, then the depot) and route lengths (Q,)."""
+    lens = np.array([len(r) for r in routes])
+    table = np.full((mission.uavs, int(lens.max()) + 1), complex(*mission.depot), dtype=complex)
+    for i, r in enumerate(routes):
+        table[i, : len(r)] = _as_complex(mission.targets[r])
+    return table, lens
 
 
 def _fly(mission: Mission, routes: list[list[int]], config: MotionConfig,
-         site: Site | None, seed: int) -> Flight:
+         site: Site | None, seed: int, monitor: FlightMonitor | None = None) -> Flight:
     """The flight loop of :func:`fly`; ``site=None`` takes the still-air kernel."""
     q, p, every = mission.uavs, _params(mission, config), config.record_every
+    mon = None if monitor is None else Monitoring(monitor, q, config.record_dt)
+    routes = [list(r) for r in routes]
     c = _course(mission, routes, config, np.zeros((0, 3)) if site is None else site.hidden)
     wind = None if site is None else _WindFlight(site, q, c.cz.size - site.hidden.shape[0],
                                                  config, seed)
@@ -569,6 +583,13 @@ def _fly(mission: Mission, routes: list[list[int]], config: MotionConfig,
             acc = np.zeros(q, dtype=complex)
             if landed.all() or k >= c.n_steps:
                 break
+            if mon is not None:
+                mon.sample(t, z, a, np.zeros(q, complex) if wind is None else wind.est, flying)
+                new = mon.call(routes, leg, landed) if mon.due() else None
+                if new is not None:
+                    routes = [r[: int(leg[u])] + new[u] for u, r in enumerate(routes)]
+                    table, lens = _goal_table(mission, routes)
+                    c = c._replace(table=table, lens=lens)
         z, a, g = z_new, a_new, g_new
         acc = acc + a_new
         k += 1
