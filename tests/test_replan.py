@@ -1,0 +1,142 @@
+"""replan_remaining: the rest of a mission re-planned from mid-flight positions (issue 13)."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from hgm.errors import InputError
+from hgm.inference.planning.replan import Replan, replan_remaining
+from hgm.sim.mission import Mission, random_mission
+
+
+class _StillAir:
+    """A planner model without a site level: legs priced as straight lengths."""
+
+    site = None
+
+
+def _route_cost(route, start, node_costs, mission):  # noqa: ANN001, ANN202
+    """Cost of ``start -> route -> depot``: the start leg a straight length, the rest read
+    from ``node_costs`` (node 0 the depot, target i node i + 1)."""
+    if not route:
+        return float(np.linalg.norm(start - mission.depot))
+    c = float(np.linalg.norm(mission.targets[route[0]] - start))
+    nodes = [x + 1 for x in route] + [0]
+    return c + float(sum(node_costs[a, b] for a, b in zip(nodes[:-1], nodes[1:], strict=True)))
+
+
+def _brute_force(targets, starts, node_costs, mission):  # noqa: ANN001, ANN202
+    """Min over every assignment of ``targets`` to the UAVs at ``starts`` and every order
+    of each route of the longest route's cost."""
+    best = np.inf
+    q = len(starts)
+    for assign in itertools.product(range(q), repeat=len(targets)):
+        worst = 0.0
+        for u in range(q):
+            mine = [t for t, a in zip(targets, assign, strict=True) if a == u]
+            worst = max(worst, min(_route_cost(list(p), starts[u], node_costs, mission)
+                                   for p in itertools.permutations(mine)))
+        best = min(best, worst)
+    return best
+
+
+def _tiny(seed: int) -> tuple[Mission, np.ndarray, np.ndarray, list[list[int]]]:
+    """5 targets, 3 UAVs mid-flight (UAV 2 lost with two targets), an asymmetric matrix:
+    legs flown eastward cost 1.6 x their length, westward 0.7 x."""
+    m = random_mission(100 + seed, n_targets=5, uavs=3)
+    pts = m.points
+    d = pts[None] - pts[:, None]
+    cost = np.linalg.norm(d, axis=-1) * np.where(d[..., 0] > 0, 1.6, 0.7)
+    rng = np.random.default_rng(seed)
+    pos = rng.uniform(0, 1000, (3, 2))
+    perm = [int(x) for x in rng.permutation(5)]
+    return m, cost, pos, [perm[:2], perm[2:3], perm[3:]]
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_replan_reaches_the_brute_force_optimum_on_asymmetric_legs(seed):
+    """On 5 targets, 2 alive UAVs and asymmetric leg costs, the re-plan's longest route
+    equals the optimum over all assignments and orders (relative tolerance 1e-9)."""
+    m, cost, pos, rem = _tiny(seed)
+    alive = np.array([True, True, False])
+    res = replan_remaining(m, _StillAir(), pos, rem, alive, seed=0, budget_s=5.0,
+                           node_costs=cost)
+    opt = _brute_force(list(range(5)), pos[:2], cost, m)
+    assert res.predicted_completion == pytest.approx(opt, rel=1e-9)
+    got = max(_route_cost(r, pos[u], cost, m) for u, r in enumerate(res.routes[:2]))
+    assert got == pytest.approx(res.predicted_completion, rel=1e-12)
+
+
+def test_every_remaining_target_once_and_the_lost_uav_gets_none():
+    """N = 30, Q = 4 mid-flight, UAV 1 lost: the routes hold exactly the remaining targets
+    once each, UAV 1's route is empty, and visited targets are not re-planned."""
+    m = random_mission(5, n_targets=30, uavs=4)
+    rem = [list(range(k, 30, 4))[2:] for k in range(4)]  # two visited per UAV
+    pos = m.targets[[r[0] for r in rem]] + 5.0
+    alive = np.array([True, False, True, True])
+    res = replan_remaining(m, _StillAir(), pos, rem, alive, seed=1)
+    assert isinstance(res, Replan)
+    assert res.routes[1] == []
+    flat = sorted(c for r in res.routes for c in r)
+    assert flat == sorted(c for r in rem for c in r)
+    assert res.seconds > 0
+
+
+def test_predicted_completion_includes_the_start_leg():
+    """The objective is the longest route from each UAV's position (straight lengths),
+    recomputed here; moving a UAV's start 300 m away raises it."""
+    m = random_mission(9, n_targets=12, uavs=3)
+    rem = [[0, 1, 2, 3], [4, 5, 6, 7], [8, 9, 10, 11]]
+    alive = np.ones(3, bool)
+    pos = np.repeat(m.depot[None], 3, 0)
+    res = replan_remaining(m, _StillAir(), pos, rem, alive, budget_s=1.0)
+    d = m.distance_matrix()
+    lengths = [_route_cost(r, pos[u], d, m) for u, r in enumerate(res.routes)]
+    assert max(lengths) == pytest.approx(res.predicted_completion, rel=1e-12)
+    far = pos + np.array([[300.0, 0.0], [0.0, 0.0], [0.0, 0.0]])
+    far[0] = np.clip(far[0], 0, 1000)
+    moved = replan_remaining(m, _StillAir(), far, rem, alive, budget_s=1.0)
+    lengths = [_route_cost(r, far[u], d, m) for u, r in enumerate(moved.routes)]
+    assert max(lengths) == pytest.approx(moved.predicted_completion, rel=1e-12)
+    assert moved.predicted_completion != res.predicted_completion
+
+
+def test_same_seed_same_routes():
+    """Two calls with the same inputs and seed (a budget that does not bind) return the
+    same routes."""
+    m = random_mission(11, n_targets=25, uavs=4)
+    rem = [list(range(k, 25, 4)) for k in range(4)]
+    pos = np.repeat(m.depot[None], 4, 0)
+    alive = np.array([True, True, False, True])
+    a = replan_remaining(m, _StillAir(), pos, rem, alive, seed=3, budget_s=30.0)
+    b = replan_remaining(m, _StillAir(), pos, rem, alive, seed=3, budget_s=30.0)
+    assert a.routes == b.routes
+    assert a.predicted_completion == b.predicted_completion
+
+
+_M = random_mission(2, n_targets=6, uavs=2)
+_POS = np.repeat(_M.depot[None], 2, 0)
+_OK = dict(positions=_POS, remaining=[[0, 1, 2], [3, 4, 5]], alive=np.array([True, True]))
+
+
+@pytest.mark.parametrize(("change", "match"), [
+    ({"positions": np.zeros((3, 2))}, "positions must be finite, shape"),
+    ({"positions": np.full((2, 2), np.nan)}, "positions must be finite"),
+    ({"alive": np.array([False, False])}, "at least one alive UAV"),
+    ({"alive": np.array([1, 1])}, "alive must be a"),
+    ({"remaining": [[0, 1, 2], [2, 3, 4, 5]]}, "target 2 is in two routes"),
+    ({"remaining": [[0, 1, 9], [3, 4, 5]]}, "outside 0..5"),
+    ({"remaining": [[0, 1, 2]]}, "one target list per UAV"),
+    ({"budget_s": 0.0}, "budget_s must be a positive"),
+    ({"seed": -1}, "seed must be an integer"),
+])
+def test_bad_input_is_one_line_input_error(change, match):
+    """Wrong shapes, NaN, a target in two routes, no alive UAV, a bad budget or seed:
+    one-line InputError."""
+    kw = {**_OK, **change}
+    with pytest.raises(InputError, match=match) as err:
+        replan_remaining(_M, _StillAir(), **kw)
+    assert "\n" not in str(err.value)
