@@ -193,28 +193,23 @@ def _insert_all(D: np.ndarray, base: StartPlan, orphans: Sequence[int], objectiv
     q = len(base)
     m = D.shape[0] - 1 - q
     plan = [list(r) for r in base]
-    cost = plan_cost(D, plan)
+    seqs = [np.asarray([m + 1 + u, *[x + 1 for x in r], 0], dtype=np.int64)
+            for u, r in enumerate(plan)]
+    cost = np.array([D[s[:-1], s[1:]].sum() for s in seqs])
     for j in orphans:
         v = int(j) + 1
-        best: tuple[float, float, int, int] | None = None
-        for u, r in enumerate(plan):
-            seq = np.asarray([m + 1 + u, *[x + 1 for x in r], 0], dtype=np.int64)
-            delta = D[seq[:-1], v] + D[v, seq[1:]] - D[seq[:-1], seq[1:]]
-            k = int(np.argmin(delta))
-            new = cost.copy()
-            new[u] += delta[k]
-            key = (float(new.max()), float(new.sum())) if objective == "makespan" else (
-                float(new.sum()), float(new.max()))
-            if best is None or key < best[:2]:
-                best = (*key, u, k)
-        assert best is not None
-        u, k = best[2], best[3]
+        a = np.concatenate([s[:-1] for s in seqs])
+        b = np.concatenate([s[1:] for s in seqs])
+        cuts = np.cumsum([0] + [s.size - 1 for s in seqs])
+        delta = D[a, v] + D[v, b] - D[a, b]
+        dmin = np.minimum.reduceat(delta, cuts[:-1])
+        top = np.argsort(cost)[::-1]
+        rest = np.where(np.arange(q) == top[0], cost[top[1]] if q > 1 else 0.0, cost[top[0]])
+        longest = np.maximum(rest, cost + dmin)
+        total = cost.sum() + dmin
+        u = int(np.lexsort((total, longest) if objective == "makespan" else (longest, total))[0])
+        k = int(np.argmin(delta[cuts[u]:cuts[u + 1]]))
         plan[u].insert(k, int(j))
-        cost[u] = _route_cost(D, m, u, plan[u])
+        seqs[u] = np.insert(seqs[u], k + 1, v)
+        cost[u] += delta[cuts[u] + k]
     return plan
-
-
-def _route_cost(D: np.ndarray, m: int, u: int, r: list[int]) -> float:
-    """Cost of UAV ``u``'s route ``s_u -> r -> depot`` on the start-node matrix."""
-    seq = np.asarray([m + 1 + u, *[x + 1 for x in r], 0], dtype=np.int64)
-    return float(D[seq[:-1], seq[1:]].sum())

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
+from dataclasses import replace
 
 import numpy as np
 
@@ -36,6 +37,10 @@ __all__ = ["StartPlan", "improve_from_starts", "plan_cost", "solve_from_starts",
            "start_node_matrix"]
 
 StartPlan = list[list[int]]  #: per UAV, its targets (0-based, 0..M-1) in flying order
+
+#: A generation's time in local searches of a start plan per child (a child's split tour is
+#: further from a local optimum than a warm start): the time limit keeps that much room.
+GENERATION_MARGIN = 2.0
 
 
 def start_node_matrix(legs: np.ndarray, uavs: int) -> np.ndarray:
@@ -117,12 +122,19 @@ def improve_from_starts(D: np.ndarray, pts: np.ndarray, uavs: int, starts: Seque
     :func:`start_node_matrix`; ``pts`` (1 + M + Q, 2) the nodes' positions, for the
     giant-tour encoding): the starts improved by the local search form the population,
     ``config.generations`` generations follow (``config.time_limit`` counted from ``t0``,
-    default now). The final population as ``(plan, objective)``, best first."""
+    default now; no generation starts that would end past it, its length estimated from
+    the starts' local searches, :data:`GENERATION_MARGIN`). The final population as
+    ``(plan, objective)``, best first."""
     if not starts:
         raise InputError("the start-node search needs at least one start plan")
     prob = _StartProblem(D, pts, uavs, _config(config))
     t0 = time.perf_counter() if t0 is None else t0
+    t1 = time.perf_counter()
     pop = _select(*prob.arrays(starts), prob.wa, prob.wb, 0.0, config.population)
+    if config.time_limit is not None:  # stop before a generation that would overrun it
+        per_child = (time.perf_counter() - t1) / len(starts)
+        limit = config.time_limit - GENERATION_MARGIN * config.offspring * per_child
+        prob.config = replace(config, time_limit=max(limit, 1e-9))
     pop, _, _ = _evolve(prob, pop, np.random.default_rng(seed), t0)
     return [(prob.plan(pop, i), float(pop.fit[i])) for i in range(pop.fit.size)]
 
