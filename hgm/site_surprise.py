@@ -8,10 +8,14 @@ along the centre of ``u_j``'s sector (the heading the row was built at) over the
 airspeed (:func:`observed_letters`). The leg's surprise is the divergence of what it
 saw from what the model predicted for the contexts it flew:
 
-    S(leg) = KL(q || p) = sum_k q_k log(q_k / p_k),
+    S(leg) = KL(q || p) - (m - 1) / (2 n) = sum_k q_k log(q_k / p_k) - (m - 1) / (2 n),
 
-``q`` the leg's observed letter frequencies, ``p = mean_j E[theta | row(c_j, h_j)]`` the
-predicted letter distribution over the same observations (each row's Dirichlet mean).
+``q`` the leg's observed letter frequencies over its ``n`` estimates (``m`` letters seen),
+``p = mean_j E[theta | row(c_j, h_j)]`` the predicted letter distribution over the same
+observations (each row's Dirichlet mean). The second term is the Miller-Madow correction
+of the plug-in divergence's small-sample bias (``E[KL(q || p)] = (m - 1) / (2 n) + O(1 /
+n^2)`` when the letters do follow ``p``), so a short leg flown as predicted is not
+surprising on average; the value is floored at 0.
 It is 0 when the letters fall where the rows put their mass, ``-log p_k`` when all of them
 fall in one letter ``k``, and it grows as the day's wind moves letters to where the model
 gave little mass. Above a threshold the remaining mission is re-planned
@@ -54,4 +58,5 @@ def leg_surprise(rows: np.ndarray, cells: np.ndarray, sectors: np.ndarray, lette
     p = (pred / pred.sum(-1, keepdims=True)).mean(0)
     q = np.bincount(letters, minlength=r.shape[-1]) / letters.size
     on = q > 0
-    return float(np.sum(q[on] * np.log(q[on] / p[on])))
+    kl = float(np.sum(q[on] * np.log(q[on] / p[on])))
+    return max(kl - (int(on.sum()) - 1) / (2 * letters.size), 0.0)

@@ -20,15 +20,16 @@ visited; never the truth) and
    replan, at most ``max_replans`` times) the remaining mission of every UAV is
    re-planned from the mid-flight positions (the last fixes) by
    ``hgm.inference.planning.replan.replan_remaining`` on the world model with its site
-   level replaced by the online one; the new routes go back to the flight, and the
-   surprise is measured from then on against the updated belief.
+   level replaced by the online one; when the new routes shorten the predicted
+   completion (now plus the longest remaining route) by at least ``min_gain`` of it
+   against the current routes under the same belief, they go back to the flight. Either way the surprise is
+   measured from then on against the updated belief.
 
 ``learn=False`` keeps the model frozen (the surprise then keeps its reference).
 """
 
 from __future__ import annotations
 
-import importlib
 import math
 from dataclasses import dataclass, field, replace
 from typing import Any, NamedTuple
@@ -38,6 +39,8 @@ import numpy as np
 from hgm.errors import InputError
 from hgm.inference.planning.model_view import PlannerModel
 from hgm.inference.planning.planner import PlannerConfig
+from hgm.inference.planning.replan import replan_remaining
+from hgm.inference.planning.site_outcomes import site_leg_cost
 from hgm.sim.flight_monitor import FlightMonitor, InFlight
 from hgm.sim.mission import Mission
 from hgm.site_level import SiteLevel
@@ -50,7 +53,9 @@ class OnlineConfig:
     """Settings of :class:`OnlineFlight` (module docstring): monitor period ``every`` (s),
     surprise ``threshold`` (nats per leg), ``estimate_sd`` (m/s) and ``correlation_s`` (s)
     of the onboard estimate's error, ``settle_s`` (s) after take-off before estimates count,
-    ``min_obs`` estimates per leg, ``cooldown_s`` between replans, ``max_replans``, the
+    ``min_obs`` estimates per leg, ``cooldown_s`` between replans, ``max_replans``,
+    ``min_gain``: a replan is flown only if it shortens the predicted completion (now plus
+    the longest remaining route, priced by the updated belief) by this fraction; the
     ``daily`` prior of the wind of the day, the replan's time ``budget_s`` and planner
     settings, ``learn`` (False: a frozen model that still replans on surprise)."""
 
@@ -59,9 +64,10 @@ class OnlineConfig:
     estimate_sd: float = 1.0
     correlation_s: float = 20.0
     settle_s: float = 10.0
-    min_obs: int = 10
-    cooldown_s: float = 60.0
-    max_replans: int = 2
+    min_obs: int = 5
+    cooldown_s: float = 20.0
+    max_replans: int = 3
+    min_gain: float = 0.01
     daily: DailyPrior = field(default_factory=DailyPrior)
     budget_s: float = 2.0
     planner: PlannerConfig = field(default_factory=PlannerConfig)
@@ -72,7 +78,7 @@ class OnlineConfig:
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise InputError(f"online config {name!r} must be a positive number, got {v!r}")
-        for name in ("settle_s", "cooldown_s"):
+        for name in ("settle_s", "cooldown_s", "min_gain"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
                 raise InputError(f"online config {name!r} must be a non-negative number, got {v!r}")
@@ -84,22 +90,15 @@ class OnlineConfig:
 
 class Check(NamedTuple):
     """One monitor call: time (s), estimates absorbed, surprise (nats per leg, NaN when no
-    leg had enough estimates), whether it replanned, the posterior mean of ``m``."""
+    leg had enough estimates), whether it replanned and whether the new routes were flown
+    (``min_gain``), the posterior mean of ``m``."""
 
     t: float
     n_obs: int
     surprise: float
     replanned: bool
+    rerouted: bool
     multiplier: complex
-
-
-def _replan_remaining() -> Any:
-    """``hgm.inference.planning.replan.replan_remaining`` (issue 13, branch ``replan``)."""
-    try:
-        return importlib.import_module("hgm.inference.planning.replan").replan_remaining
-    except ModuleNotFoundError:
-        raise InputError("replanning in flight needs hgm.inference.planning.replan "
-                         "(replan_remaining)") from None
 
 
 class OnlineFlight:
@@ -152,7 +151,7 @@ class OnlineFlight:
               and sum(c.replanned for c in self.checks) < cfg.max_replans
               and any(len(r) for r in s.remaining))
         routes = self._replan(s) if go else None
-        self.checks.append(Check(now, len(pts), surprise, routes is not None,
+        self.checks.append(Check(now, len(pts), surprise, go, routes is not None,
                                  self.online.multiplier()[0]))
         return routes
 
@@ -165,16 +164,33 @@ class OnlineFlight:
                     vals.append(leg_surprise(self.rows, obs[0], obs[1], obs[2]))
         return float(np.mean(vals)) if vals else math.nan
 
-    def _replan(self, s: InFlight) -> list[list[int]]:
+    def _replan(self, s: InFlight) -> list[list[int]] | None:
         level = self.online.level() if self.config.learn else self.wm.site
         wm = replace(self.wm, site=level)  # type: ignore[type-var]
         positions = s.gnss[:, -1, :]
         alive = ~np.asarray(s.landed, dtype=bool)
-        fn = self.replan or _replan_remaining()
-        out = fn(self.mission, wm, positions, [list(r) for r in s.remaining], alive,
-                 self.config.planner, self.seed + len(self.checks), self.config.budget_s)
+        fn = self.replan or replan_remaining
+        current = [list(r) for r in s.remaining]
+        out = fn(self.mission, wm, positions, current, alive, self.config.planner,
+                 self.seed + len(self.checks), self.config.budget_s)
         self.last_replan = float(s.t[-1])
         if self.config.learn:
             self.rows = level.letter_rows()  # type: ignore[union-attr]
         self.legs = [[] for _ in self.legs]
+        now = remaining_completion(level, self.mission, positions, current)
+        if out.predicted_completion > now - self.config.min_gain * (float(s.t[-1]) + now):
+            return None
         return [[int(x) for x in r] for r in out.routes]
+
+
+def remaining_completion(site: Any, mission: Mission, positions: np.ndarray,
+                         routes: list[list[int]]) -> float:
+    """The longest remaining route (s): from each UAV's position through its remaining
+    targets to the depot, legs priced as the planner prices them (mean predicted time)."""
+    cost = site_leg_cost(site, mission)
+    longest = 0.0
+    for u, r in enumerate(routes):
+        if r:
+            pts = np.vstack([positions[u], mission.targets[r], mission.depot])
+            longest = max(longest, float(np.sum(cost(pts[:-1], pts[1:]))))
+    return longest
