@@ -5,9 +5,11 @@ Held-out missions fly on days whose strength differs from the site's mean by
 (:mod:`hgm.inference.bench.wind_of_day`): ``online`` (the frozen plan flown with the
 in-flight monitor: conjugate updates of the site posterior from the onboard wind
 estimates, surprise, replans of the remaining mission from the mid-flight positions),
-``frozen`` (the world model's plan, never updated) and ``blind`` (GA-RF in still air).
-Printed: the paired ratios online / frozen, frozen / blind and online / blind of flown
-completion times (median, 95 % percentile-bootstrap interval, share below 1), replans
+``frozen`` (the world model's plan, never updated) and ``blind`` (GA-RF in still air),
+beside ``oracle`` (GA-RF on the day's true leg times: the anchor, reads the truth).
+Printed: the paired ratios online / frozen, frozen / blind, online / blind and both
+against the oracle of flown completion times (median and geometric mean, each with a
+95 % percentile-bootstrap interval, share below 1), replans
 per mission, the surprise, and the learned against the true day multiplier. Target of
 issue 13: online <= 0.97 x frozen.
 
@@ -50,6 +52,9 @@ def main(argv: list[str] | None = None) -> int:
                    help="least |strength - 1| of a day")
     p.add_argument("--budget", type=float, default=1.0, help="seconds per replan")
     p.add_argument("--threshold", type=float, default=None, help="surprise threshold (nats per leg)")
+    p.add_argument("--every", type=float, default=None, help="seconds between monitor calls")
+    p.add_argument("--min-gain", type=float, default=None,
+                   help="share of the predicted completion a replan must save to be flown")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--quick", action="store_true",
                    help="smoke run: made breezy site, prior site level, 2 missions of 10 targets, 3 UAVs")
@@ -103,8 +108,8 @@ def run(a: argparse.Namespace) -> int:
         from hgm.inference.control.online_flight import OnlineConfig
 
         wm, site, missions = _setup(a)
-        cfg = OnlineConfig(budget_s=a.budget) if a.threshold is None else OnlineConfig(
-            budget_s=a.budget, threshold=a.threshold)
+        given = {"threshold": a.threshold, "every": a.every, "min_gain": a.min_gain}
+        cfg = OnlineConfig(budget_s=a.budget, **{k: v for k, v in given.items() if v is not None})
         rows = []
         t0 = time.perf_counter()
         for m, gust, number in missions:
@@ -114,13 +119,26 @@ def run(a: argparse.Namespace) -> int:
             f = r["flown"]
             print(f"mission {number:3d}: day x{abs(mult):.2f} {np.degrees(np.angle(mult)):+5.1f} deg, "
                   f"learned x{np.hypot(*r['m_learned']):.2f}; completion online "
-                  f"{_fmt(f['online'])} frozen {_fmt(f['frozen'])} blind {_fmt(f['blind'])} s; "
+                  f"{_fmt(f['online'])} frozen {_fmt(f['frozen'])} blind {_fmt(f['blind'])} oracle "
+                  f"{_fmt(f['oracle'])} s; "
                   f"replans {r['replans']} (flown {r['rerouted']})", file=sys.stderr, flush=True)
     except InputError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     report(a, rows, time.perf_counter() - t0)
     return 0
+
+
+def geometric_mean_ratio(a: list[float | None], b: list[float | None], seed: int = 0,
+                         n: int = 2000) -> tuple[float, float, float]:
+    """Geometric mean of the paired ratios ``a_i / b_i`` and its 95 % percentile-bootstrap
+    interval (pairs with a missing value dropped; informative where many ratios tie at 1)."""
+    r = np.log([x / y for x, y in zip(a, b, strict=True) if x is not None and y is not None])
+    if r.size == 0:
+        return (float("nan"),) * 3
+    boot = r[np.random.default_rng(seed).integers(0, r.size, (n, r.size))].mean(1)
+    return (float(np.exp(r.mean())), float(np.exp(np.percentile(boot, 2.5))),
+            float(np.exp(np.percentile(boot, 97.5))))
 
 
 def _fmt(v: float | None) -> str:
@@ -131,22 +149,27 @@ def report(a: argparse.Namespace, rows: list[dict[str, Any]], seconds: float) ->
     """The page: setting, paired ratios with intervals, replans, surprise, learned days."""
     from hgm.inference.bench.bench import bootstrap_median
     from hgm.inference.bench.site_report import paired_ratio
+    from hgm.inference.control.online_flight import OnlineConfig
 
     print(f"missions={len(rows)} N={a.targets} Q={a.uavs} days |strength - 1| >= "
-          f"{a.min_deviation:g}; replan budget {a.budget:g} s; seed {a.seed}; "
+          f"{a.min_deviation:g}; replan budget {a.budget:g} s; seed {a.seed}; monitor "
+          f"{OnlineConfig().every if a.every is None else a.every:g} s; "
           f"{seconds:.0f} s in all\n")
     print("flown completion (s), median [95 % bootstrap]")
-    for arm in ("online", "frozen", "blind"):
+    for arm in ("online", "frozen", "blind", "oracle"):
         v = np.array([np.nan if r["flown"][arm] is None else r["flown"][arm] for r in rows])
         med = bootstrap_median(v, seed=a.seed)
         print(f"  {arm:7s} {med[0]:8.1f} [{med[1]:.1f}, {med[2]:.1f}]  not landed {int(np.isnan(v).sum())}")
     print("\npaired ratios of flown completion, median [95 % bootstrap], share < 1")
-    for num, den in (("online", "frozen"), ("frozen", "blind"), ("online", "blind")):
+    for num, den in (("online", "frozen"), ("frozen", "blind"), ("online", "blind"),
+                     ("frozen", "oracle"), ("online", "oracle")):
         pr = paired_ratio([r["flown"][num] for r in rows], [r["flown"][den] for r in rows],
                           seed=a.seed)
         lo, mid, hi = pr["ratio"][1], pr["ratio"][0], pr["ratio"][2]
+        gm = geometric_mean_ratio([r["flown"][num] for r in rows], [r["flown"][den] for r in rows],
+                                  seed=a.seed)
         print(f"  {num} / {den}: {mid:.4f} [{lo:.4f}, {hi:.4f}]  below 1: {pr['below_1']:.2f}  "
-              f"pairs {pr['pairs']}")
+              f"geometric mean {gm[0]:.4f} [{gm[1]:.4f}, {gm[2]:.4f}]  pairs {pr['pairs']}")
     for tag, sel in (("stronger", lambda r: np.hypot(*r["m_true"]) > 1), ("weaker",
                      lambda r: np.hypot(*r["m_true"]) < 1)):
         sub = [r for r in rows if sel(r)]

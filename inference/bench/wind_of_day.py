@@ -10,7 +10,9 @@ xi_2``), drawn so that its strength differs from the mean by ``min_deviation`` o
 - ``online``: the same plan, flown with :class:`~hgm.inference.control.online_flight.OnlineFlight`
   as the monitor (the site posterior updated from the UAVs' onboard wind estimates,
   surprise, replans of the remaining mission from the mid-flight positions);
-- ``blind``: GA-RF in still air (the paper's expert, no site knowledge).
+- ``blind``: GA-RF in still air (the paper's expert, no site knowledge);
+- ``oracle``: GA-RF on the day's true leg times from the start (reads the truth: the
+  benchmark's anchor, what knowing the day before take-off would give).
 
 The truth (the day's site) only moves the UAVs; the planners and the monitor read the
 world model, the mission and the UAVs' logs. The online prior of the day's multiplier is
@@ -32,6 +34,7 @@ from hgm.inference.control.online_flight import OnlineConfig, OnlineFlight
 from hgm.inference.planning.model_view import PlannerModel
 from hgm.inference.planning.planner import PlannerConfig, plan
 from hgm.sim.expert.garf import GARFConfig, solve
+from hgm.sim.expert.oracle import solve_oracle
 from hgm.sim.metrics import trajectory_metrics
 from hgm.sim.mission import Mission
 from hgm.sim.motion import MotionConfig, fly
@@ -39,7 +42,7 @@ from hgm.sim.site import Site, wind_of_day
 from hgm.site_online import DailyPrior
 
 #: Ways every mission is flown, in table order.
-ARMS = ("online", "frozen", "blind")
+ARMS = ("online", "frozen", "blind", "oracle")
 #: Day seeds tried per mission before giving up on a day far enough from the mean.
 MAX_DAY_DRAWS = 1000
 
@@ -93,10 +96,12 @@ def wind_of_day_trial(mission: Mission, wm: PlannerModel, site: Site, day_seed: 
     blind_routes = solve(mission, garf or GARFConfig(), seed=seed).routes
     t_blind = time.perf_counter() - t0
     blind = fly(mission, blind_routes, motion, site=day, seed=gust)
+    oracle = fly(mission, solve_oracle(mission, day, garf or GARFConfig(), seed=seed).routes,
+                 motion, site=day, seed=gust)
     checks = monitor.checks
     first = next((c.surprise for c in checks if np.isfinite(c.surprise)), math.nan)
     return {"flown": {"online": _completion(mission, flown), "frozen": _completion(mission, frozen),
-                      "blind": _completion(mission, blind)},
+                      "blind": _completion(mission, blind), "oracle": _completion(mission, oracle)},
             "seconds": {"plan": t_plan, "online_flight": t_online, "blind_plan": t_blind},
             "replans": sum(c.replanned for c in checks),
             "rerouted": sum(c.rerouted for c in checks),
