@@ -55,6 +55,13 @@ repel as static ones once a UAV has come within ``MotionConfig.sensing_range``.
 A calm site flies through the still-air kernel, exactly as ``site=None``
 (``tests/test_motion_wind.py`` also checks that the wind path with zero wind gives
 the same trajectories array-equal).
+
+Pausing a flight (``fly(..., monitor=...)``, :mod:`hgm.sim.flight_monitor`): every
+``monitor.every`` seconds a callback sees what the UAVs' logs hold since its last call
+(noisy GNSS fixes, commanded air velocities, onboard wind estimates, targets visited and
+remaining; never the truth) and may return new remaining routes, flown from where the
+UAVs are. Without a monitor the flight is byte-identical to the flight before the hook
+existed (``tests/test_flight_monitor.py``).
 """
 
 from __future__ import annotations
