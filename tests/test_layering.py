@@ -163,6 +163,10 @@ def test_no_function_over_80_lines():
 TRUTH_READERS = {"hgm/cli/site.py", "hgm/cli/expert.py", "hgm/cli/evaluate.py", "hgm/cli/diagnose.py",
                  "hgm/cli/demos.py", "hgm/diagnose.py", "hgm/site_diagnose.py",
                  "inference/bench/site_bench.py",
+                 # the wind-of-the-day bench draws each mission's day from the site, flies every
+                 # arm in it and runs the day's oracle (anchor); its planners and the in-flight
+                 # monitor get the mission, the world model and the UAVs' logs only
+                 "inference/bench/wind_of_day.py",
                  # hgm quickstart makes the site, draws its wind beside the learned map and
                  # flies the plans in it; its fit and planner get only the demos and the model
                  "hgm/cli/quickstart.py", "hgm/cli/quickstart_aif.py"}
