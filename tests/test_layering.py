@@ -165,7 +165,10 @@ TRUTH_READERS = {"hgm/cli/site.py", "hgm/cli/expert.py", "hgm/cli/evaluate.py", 
                  "inference/bench/site_bench.py",
                  # hgm quickstart makes the site, draws its wind beside the learned map and
                  # flies the plans in it; its fit and planner get only the demos and the model
-                 "hgm/cli/quickstart.py", "hgm/cli/quickstart_aif.py"}
+                 "hgm/cli/quickstart.py", "hgm/cli/quickstart_aif.py",
+                 # the closed loop's truth side (sense, act); its controller
+                 # (inference/control/loop.py) receives observations only
+                 "inference/control/world.py"}
 
 
 @pytest.mark.parametrize("path", sorted([*(ROOT / "hgm").rglob("*.py"), *(ROOT / "inference").rglob("*.py")]),

@@ -43,21 +43,24 @@ import logging
 import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field, replace
-from typing import Any
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from hgm.errors import InputError
-from hgm.inference.control.collision import collision_risk, obstacle_tracks
-from hgm.inference.control.detour import detour_path, fixed_circles
+from hgm.inference.control.collision import obstacle_tracks
+from hgm.inference.control.detour import fixed_circles
 from hgm.inference.control.escape import REST_SPEED, escape_clearance, escape_velocities
-from hgm.inference.estimation.estimator import Estimate, EstimatorConfig, prior_estimate
-from hgm.inference.estimation.sensing import Sensor, SensorConfig
+from hgm.inference.estimation.estimator import EstimatorConfig
+from hgm.inference.estimation.sensing import SensorConfig
 from hgm.inference.estimation.smoother import FactorGraphSmoother, PlanConfig
 from hgm.sim.metrics import check_routes, log_dimensionless_jerk, separations
 from hgm.sim.mission import Mission
-from hgm.sim.motion import MotionConfig, SwarmState, launch_order, step
+
+if TYPE_CHECKING:
+    from hgm.inference.control.world import Site
+from hgm.sim.motion import MotionConfig
 from hgm.sim.potential import obstacle_potential, uav_potential
 
 log = logging.getLogger(__name__)
@@ -252,269 +255,68 @@ def _limit(v_cmd: np.ndarray, v_prev: np.ndarray, v_max: float, max_turn: float)
     return s[:, None] * np.stack([np.cos(h), np.sin(h)], axis=1)
 
 
-@dataclass(eq=False)
-class _Loop:
-    """State of one :func:`run_guarded` flight, updated in place by its steps."""
-
-    mission: Mission
-    routes: list[list[int]]
-    cfg: GuardConfig
-    mcfg: MotionConfig
-    rng: np.random.Generator
-    sensor: Sensor
-    sm: FactorGraphSmoother | None
-    est: Estimate
-    lens: np.ndarray
-    table: np.ndarray  #: (Q, L + 1, 2) goal positions of every leg (the depot last)
-    launched: np.ndarray
-    order: np.ndarray
-    pos: np.ndarray
-    vel: np.ndarray
-    leg: np.ndarray
-    landed: np.ndarray
-    done: np.ndarray
-    reached: np.ndarray
-    arrival: np.ndarray
-    best_d: np.ndarray
-    best_t: np.ndarray
-    detours: list[list[np.ndarray]]
-    v_applied: np.ndarray
-    pred_next: np.ndarray
-    last_launch: float = -np.inf
-    n_detours: int = 0
-    n_filtered: int = 0
-    rec: dict[str, list[np.ndarray]] = field(default_factory=lambda: {
-        k: [] for k in ("t", "pos", "vel", "meas", "est", "sd", "pred", "risk", "air", "fac")})
-    step_s: list[float] = field(default_factory=list)
-    est_s: list[float] = field(default_factory=list)
-
-
 def run_guarded(mission: Mission, routes: Sequence[Sequence[int]],
                 config: GuardConfig | None = None, seed: int = 0,
-                smoother: FactorGraphSmoother | None = None) -> GuardedFlight:
-    """Fly ``routes`` on ``mission`` in closed loop (module docstring); seeded."""
+                smoother: FactorGraphSmoother | None = None,
+                site: Site | None = None) -> GuardedFlight:
+    """Fly ``routes`` on ``mission`` in closed loop (module docstring), in ``site`` (None:
+    still air); seeded. A thin driver over :func:`hgm.inference.control.loop.init` /
+    :func:`~hgm.inference.control.loop.step` that records every step."""
+    from hgm.inference.control.loop import init, step
+    from hgm.inference.control.world import check_site
+
     cfg = config or GuardConfig()
     checked = check_routes(mission, list(routes))
     check_scenario(mission)
-    lp = _start_loop(mission, checked, cfg, seed, smoother)
-    dt = cfg.dt
-    q = mission.uavs
-    ec = cfg.estimator
-    horizon = cfg.max_time if cfg.max_time is not None else lp.mcfg.horizon(mission, checked)
-    n_steps = int(math.ceil(horizon / dt))
-    for k in range(n_steps + 1):
+    check_site(site, mission)
+    state = init(mission, checked, cfg, seed, site=site, smoother=smoother)
+    dt, q = cfg.dt, mission.uavs
+    horizon = cfg.max_time if cfg.max_time is not None \
+        else state.course.mcfg.horizon(mission, checked)
+    rec: dict[str, list[np.ndarray]] = {k: [] for k in ("t", "pos", "vel", "meas", "est", "sd",
+                                                        "pred", "risk", "air", "fac")}
+    step_s, est_s = [], []
+    for _ in range(int(math.ceil(horizon / dt)) + 1):
         t0 = time.perf_counter()
-        t = k * dt
-        _launch(lp, t)
-        flying = lp.launched & ~lp.landed
-        meas = lp.sensor.measure(lp.pos, t)
-        t_est = _estimate(lp, k, t, meas)
-        goals = _switch_goals(lp, t, flying)
-        _stall_watch(lp, t, flying, goals)
-        v_cmd, risk, n_fac, plan_pos, t_plan = _command(lp, t, flying, goals)
-        _record_step(lp, t, meas, risk, flying, n_fac)
-        lp.est_s.append(t_est + t_plan)
-        lp.pred_next = plan_pos
-        if bool(lp.landed.all()):
-            lp.step_s.append(time.perf_counter() - t0)
+        pred, before = state.belief.pred_next, state.truth
+        state = step(state)
+        step_s.append(time.perf_counter() - t0)
+        info, est = state.info, state.belief.est
+        assert info is not None
+        rec["t"].append(np.asarray(state.t))
+        rec["pos"].append(before.pos)
+        rec["vel"].append(before.vel)
+        rec["meas"].append(np.full((q, 2), np.nan))
+        j = int(round(info.meas.t_meas / dt))
+        if 0 <= j < len(rec["meas"]):
+            rec["meas"][j] = info.meas.z.copy()
+        rec["est"].append(est.mean.copy())
+        rec["sd"].append(np.sqrt((est.cov[:, 0, 0] + est.cov[:, 1, 1]) / 2))
+        rec["pred"].append(pred)
+        rec["risk"].append(info.risk)
+        rec["air"].append(info.flying)
+        rec["fac"].append(np.asarray(info.factors))
+        est_s.append(info.estimator_seconds)
+        if info.finished:
             break
-        # Truth: actuation noise and wind, the estimators' model.
-        noise_v = lp.rng.normal(0.0, ec.sigma_u, (q, 2))
-        noise_p = lp.rng.normal(0.0, ec.sigma_w * math.sqrt(dt), (q, 2))
-        lp.vel = np.where(flying[:, None], v_cmd + noise_v, 0.0)
-        lp.pos = lp.pos + np.where(flying[:, None], dt * lp.vel + noise_p, 0.0)
-        lp.v_applied = v_cmd
-        lp.step_s.append(time.perf_counter() - t0)
-    failures = lp.sm.failures if lp.sm is not None else 0
-    st = lambda key: np.stack(lp.rec[key], axis=1)  # noqa: E731
+    sm = state.belief.smoother
+    counts = state.counts._replace(failures=sm.failures if sm is not None else 0)
+    st = lambda key: np.stack(rec[key], axis=1)  # noqa: E731
     return GuardedFlight(
-        t=np.asarray(lp.rec["t"]), pos=st("pos"), vel=st("vel"), meas=st("meas"),
+        t=np.asarray(rec["t"]), pos=st("pos"), vel=st("vel"), meas=st("meas"),
         est=st("est"), est_sd=st("sd"), pred=st("pred"), risk=st("risk"),
-        step_seconds=np.asarray(lp.step_s), estimator_seconds=np.asarray(lp.est_s),
-        done=lp.done, reached=lp.reached, arrival=lp.arrival, failures=failures,
-        factors=np.asarray(lp.rec["fac"]), mode=cfg.mode,
-        extra={"airborne": st("air"), "detours": lp.n_detours, "filtered": lp.n_filtered},
+        step_seconds=np.asarray(step_s), estimator_seconds=np.asarray(est_s),
+        done=state.progress.done, reached=state.reached, arrival=state.arrival,
+        failures=counts.failures, factors=np.asarray(rec["fac"]), mode=cfg.mode,
+        extra={"airborne": st("air"), "detours": counts.detours, "filtered": counts.filtered,
+               "layers": counts._asdict(), "sensed": state.belief.sensed},
     )
-
-
-def _start_loop(mission: Mission, routes: list[list[int]], cfg: GuardConfig, seed: int,
-                smoother: FactorGraphSmoother | None) -> _Loop:
-    """Every UAV at the depot, at rest, before its launch; the estimator initialised."""
-    mcfg = replace(cfg.motion, dt=cfg.dt)
-    rng = np.random.default_rng(seed)
-    sensor = Sensor(cfg.sensor, rng.spawn(1)[0])
-    q = mission.uavs
-    lens = np.array([len(r) for r in routes])
-    table = np.empty((q, int(lens.max()) + 1, 2))
-    for i, r in enumerate(routes):
-        table[i, : len(r)] = mission.targets[r]
-        table[i, len(r):] = mission.depot
-    pos = np.repeat(mission.depot[None, :], q, axis=0)
-    vel = np.zeros((q, 2))
-    sm = None
-    if cfg.mode == "smoothed":
-        sm = smoother or FactorGraphSmoother(cfg.estimator, cfg.plan)
-        est = sm.init(mission, pos, 0.0)
-    else:
-        est = prior_estimate(np.hstack([pos, vel]), cfg.estimator, 0.0)
-    landed = lens == 0
-    return _Loop(mission, routes, cfg, mcfg, rng, sensor, sm, est, lens, table,
-                 launched=lens == 0, order=launch_order(mission, routes, mcfg.launch_order),
-                 pos=pos, vel=vel, leg=np.zeros(q, dtype=int), landed=landed,
-                 done=np.where(landed, 0.0, np.nan),
-                 reached=np.zeros(mission.n_targets, dtype=bool),
-                 arrival=np.full(mission.n_targets, np.nan), best_d=np.full(q, np.inf),
-                 best_t=np.zeros(q), detours=[[] for _ in range(q)],
-                 v_applied=np.zeros((q, 2)), pred_next=np.full((q, 2), np.nan))
-
-
-def _launch(lp: _Loop, t: float) -> None:
-    """The next UAV in launch order takes off when the interval has passed and the
-    depot is clear of obstacles."""
-    nxt = lp.order[~lp.launched[lp.order]]
-    if nxt.size and t >= lp.last_launch + lp.mcfg.launch_interval - 1e-9 \
-            and _depot_clear(lp.mission, t, lp.cfg.launch_clearance):
-        lp.launched[nxt[0]] = True
-        lp.last_launch = t
-
-
-def _estimate(lp: _Loop, k: int, t: float, meas: Any) -> float:
-    """The estimate at ``t`` from the measurements and the last applied command (per
-    mode); returns the seconds it took."""
-    te = time.perf_counter()
-    if k > 0:
-        est = lp.est
-        if lp.cfg.mode == "smoothed":
-            assert lp.sm is not None
-            lp.est = lp.sm.update(meas.z, t, command=lp.v_applied, meas_time=meas.t_meas)
-        elif lp.cfg.mode == "raw":
-            dead = est.pos + lp.cfg.dt * lp.v_applied
-            have = ~np.isnan(meas.z[:, 0])
-            p_hat = np.where(have[:, None], meas.z, dead)
-            lp.est = Estimate(np.hstack([p_hat, lp.v_applied]), est.cov, t)
-        else:
-            lp.est = Estimate(np.hstack([lp.pos, lp.vel]), est.cov, t)
-    return time.perf_counter() - te
-
-
-def _switch_goals(lp: _Loop, t: float, flying: np.ndarray) -> np.ndarray:
-    """Goal switching on the estimated positions (targets reached, UAVs landed: no
-    longer ``flying``, updated in place); returns the goals (Q, 2)."""
-    mission, acc = lp.mission, lp.mcfg.acceptance_radius
-    rows = np.arange(mission.uavs)
-    goals = lp.table[rows, lp.leg]
-    near = flying & (np.linalg.norm(lp.est.pos - goals, axis=1) <= acc)
-    for i in np.flatnonzero(near).tolist():
-        if lp.leg[i] < lp.lens[i]:
-            tgt = lp.routes[i][lp.leg[i]]
-            if np.linalg.norm(lp.pos[i] - mission.targets[tgt]) <= acc + lp.cfg.reach_slack:
-                lp.reached[tgt] = True
-                lp.arrival[tgt] = t
-            lp.leg[i] += 1
-        else:
-            lp.landed[i] = True
-            lp.done[i] = t
-            flying[i] = False
-        lp.best_d[i], lp.best_t[i], lp.detours[i] = np.inf, t, []
-    return lp.table[rows, lp.leg]
-
-
-def _stall_watch(lp: _Loop, t: float, flying: np.ndarray, goals: np.ndarray) -> None:
-    """No progress toward the goal for ``stall_time`` -> a detour path, whose next
-    waypoint replaces the goal (``goals`` updated in place)."""
-    cfg, est = lp.cfg, lp.est
-    dist = np.linalg.norm(est.pos - goals, axis=1)
-    better = dist < lp.best_d - cfg.stall_progress
-    lp.best_d[better] = dist[better]
-    lp.best_t[better | ~flying] = t
-    for i in np.flatnonzero(flying & (t - lp.best_t > cfg.stall_time)).tolist():
-        if not lp.detours[i]:
-            path = detour_path(lp.mission, est.pos[i], goals[i], t=t)
-            if path is not None and len(path) > 1:
-                lp.detours[i] = path[:-1]
-                lp.n_detours += 1
-        lp.best_t[i] = t
-    for i in np.flatnonzero(flying).tolist():
-        while lp.detours[i] and np.linalg.norm(est.pos[i] - lp.detours[i][0]) < cfg.waypoint_radius:
-            lp.detours[i].pop(0)
-            lp.best_d[i], lp.best_t[i] = np.inf, t
-        if lp.detours[i]:
-            goals[i] = lp.detours[i][0]
-
-
-def _command(lp: _Loop, t: float, flying: np.ndarray, goals: np.ndarray
-             ) -> tuple[np.ndarray, np.ndarray, int, np.ndarray, float]:
-    """Steps 4-6 of the module docstring: the potential-field command from the estimate,
-    the repulsive-word switch on the collision prediction, the smoother's correction,
-    the hard limits and the safety filter. Returns the command, the collision risk,
-    the plan's factor count, the planned next positions and the seconds the plan took."""
-    cfg, mcfg, mission, est, sm = lp.cfg, lp.mcfg, lp.mission, lp.est, lp.sm
-    dt = cfg.dt
-    q = mission.uavs
-    risk = np.zeros(q)
-    if sm is not None:
-        risk = collision_risk(est, mission, t, cfg.risk_horizon, n_times=11,
-                              active=flying).probability
-    repulsive = risk > cfg.risk_threshold
-    extra = _goal_relief(est.pos, goals, mission, t, cfg.goal_relief, flying)
-    if np.any(repulsive):
-        # Repulsive motion word (the eq. 9 switch): attraction scaled by
-        # attraction_scale, repulsion gain raised in the plan below.
-        damp = np.where(repulsive, cfg.attraction_scale - 1.0, 0.0)[:, None] \
-            * mission.k_att * (est.pos - goals)
-        extra = damp if extra is None else extra + damp
-    new, _, _ = step(SwarmState(est.pos, est.vel, t), goals, mission, mcfg, flying, extra)
-    u_pf = new.vel
-    n_fac = 0
-    t_plan = 0.0
-    v_cmd = u_pf
-    plan_pos = np.full((q, 2), np.nan)
-    if sm is not None and cfg.use_plan:
-        te = time.perf_counter()
-        away = np.linalg.norm(est.pos - mission.depot, axis=1) >= cfg.depot_zone
-        gain = np.where(repulsive, cfg.risk_gain, 1.0)
-        turn = np.linalg.norm(lp.v_applied, axis=1) >= mcfg.min_speed
-        v_plan = sm.plan(u_pf, t + dt, active=flying, repel=flying & away, gain=gain, turn=turn)
-        t_plan = time.perf_counter() - te
-        n_fac = sum(sm.factor_counts.values())
-        if v_plan is not None:
-            v_cmd = np.where(flying[:, None], v_plan, 0.0)
-            plan_pos = est.pos + dt * v_cmd
-    v_cmd = _limit(v_cmd, lp.vel, mission.v_max, mission.phi_max * dt)
-    v_cmd[~flying] = 0.0
-    if sm is not None and cfg.safety_filter:
-        sd = np.sqrt((est.cov[:, 0, 0] + est.cov[:, 1, 1]) / 2)
-        v_cmd, n_safe = _safety_filter(est.pos, v_cmd, lp.vel, flying, mission, t + dt, dt,
-                                       cfg.margin_sigmas * sd, cfg.depot_zone,
-                                       escape_steps=int(round(cfg.escape_horizon / dt)))
-        lp.n_filtered += n_safe
-    return v_cmd, risk, n_fac, plan_pos, t_plan
-
-
-def _record_step(lp: _Loop, t: float, meas: Any, risk: np.ndarray, flying: np.ndarray,
-                 n_fac: int) -> None:
-    """One recorded control step (a measurement filed under the time it was taken)."""
-    rec, est = lp.rec, lp.est
-    q = lp.mission.uavs
-    rec["t"].append(np.asarray(t))
-    rec["pos"].append(lp.pos.copy())
-    rec["vel"].append(lp.vel.copy())
-    rec["meas"].append(np.full((q, 2), np.nan))
-    j = int(round(meas.t_meas / lp.cfg.dt))
-    if 0 <= j < len(rec["meas"]):
-        rec["meas"][j] = meas.z.copy()
-    rec["est"].append(est.mean.copy())
-    rec["sd"].append(np.sqrt((est.cov[:, 0, 0] + est.cov[:, 1, 1]) / 2))
-    rec["pred"].append(lp.pred_next.copy())
-    rec["risk"].append(risk)
-    rec["air"].append(flying.copy())
-    rec["fac"].append(np.asarray(n_fac))
 
 
 def _safety_filter(pos: np.ndarray, v_cmd: np.ndarray, v_prev: np.ndarray, flying: np.ndarray,
                    mission: Mission, t_next: float, dt: float, margin: np.ndarray,
                    depot_zone: float, steps: int = 3,
-                   escape_steps: int = 0) -> tuple[np.ndarray, int]:
+                   escape_steps: int = 0) -> tuple[np.ndarray, int, int]:
     """Last guard on the commands, ``steps`` control steps ahead from the estimates.
 
     For each flying UAV (in order; earlier UAVs' filtered commands are used for the
@@ -532,7 +334,8 @@ def _safety_filter(pos: np.ndarray, v_cmd: np.ndarray, v_prev: np.ndarray, flyin
     obstacle for ``escape_steps`` steps; the first candidate passing both tests is
     taken (the candidates then include the first steps of the escape manoeuvres), else
     the short-horizon admissible one whose best escape comes closest.
-    Returns the commands and the number of UAVs changed.
+    Returns the commands, the number of UAVs changed and how many of those only for the
+    escape look-ahead (their command kept the short-horizon clearance).
     """
     v = v_cmd.copy()
     ahead = t_next + dt * np.arange(steps)
@@ -573,6 +376,7 @@ def _safety_filter(pos: np.ndarray, v_cmd: np.ndarray, v_prev: np.ndarray, flyin
         return escape_clearance(pos[i] + dt * cand, cand, long_tracks, mission.v_max,
                                 mission.phi_max, dt, d_min, float(margin[i]))
 
+    escaped = 0
     for i in np.flatnonzero(flying).tolist():
         now = clearance(i, v[i][None])[0]
         way_out = viability(i, v[i][None])[0]
@@ -584,7 +388,8 @@ def _safety_filter(pos: np.ndarray, v_cmd: np.ndarray, v_prev: np.ndarray, flyin
         if new is not None:
             v[i] = new
             changed += 1
-    return v, changed
+            escaped += int(now >= 0)  # admissible now: changed for the way out only
+    return v, changed, escaped
 
 
 #: Headings tried for a UAV at rest (its heading is free).

@@ -15,7 +15,11 @@ The motion model (one model for all three, :func:`transition`):
   ``e_w ~ N(0, sigma_w^2 dt I)`` (actuation noise and wind);
 - without one: constant velocity with white-noise acceleration of spectral density
   ``q = accel_sigma^2``, ``x_k = F x_{k-1} + w``, ``F = [[I, dt I], [0, I]]``,
-  ``Q = q [[dt^3/3 I, dt^2/2 I], [dt^2/2 I, dt I]]``.
+  ``Q = q [[dt^3/3 I, dt^2/2 I], [dt^2/2 I, dt I]]``;
+- in wind (``EstimatorConfig.wind_sigma > 0``, :func:`wind_transition`), ``u`` is the air
+  velocity flown and the wind ``w = v - u`` (ground minus air velocity) is a latent
+  random walk carried by the velocity state: ``v_k = v_{k-1} + (u_k - u_{k-1}) + e``,
+  ``e ~ N(0, (wind_sigma^2 dt + sigma_u^2) I)``, ``p_k = p_{k-1} + dt v_k + e_w``.
 """
 
 from __future__ import annotations
@@ -57,7 +61,8 @@ class EstimatorConfig:
     noise on a commanded velocity (m/s). ``sigma_w``: position random walk (wind),
     m per sqrt(s). ``accel_sigma``: white-noise acceleration (m/s^2 per sqrt(s)) used
     when no command is known. ``init_sigma_pos`` / ``init_sigma_vel``: prior on the
-    first state. ``window``: smoother lag in control steps.
+    first state. ``window``: smoother lag in control steps. ``wind_sigma``: random walk
+    of the latent wind (m/s per sqrt(s)); 0 (default) is the still-air model.
     """
 
     sigma_meas: float = 2.0
@@ -67,6 +72,7 @@ class EstimatorConfig:
     init_sigma_pos: float = 5.0
     init_sigma_vel: float = 2.0
     window: int = 8
+    wind_sigma: float = 0.0
 
     def __post_init__(self) -> None:
         for key in ("sigma_meas", "sigma_u", "sigma_w", "accel_sigma", "init_sigma_pos",
@@ -74,6 +80,10 @@ class EstimatorConfig:
             v = getattr(self, key)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise InputError(f"estimator {key} must be a positive finite number, got {v!r}")
+        if not (isinstance(self.wind_sigma, int | float) and math.isfinite(self.wind_sigma)
+                and self.wind_sigma >= 0):
+            raise InputError(f"estimator wind_sigma must be a finite number >= 0, got "
+                             f"{self.wind_sigma!r}")
         if not (isinstance(self.window, int) and 1 <= self.window <= 1000):
             raise InputError(f"estimator window must be an integer in 1..1000, got {self.window!r}")
 
@@ -122,6 +132,19 @@ def transition(dt: float, cfg: EstimatorConfig, commanded: bool) -> tuple[np.nda
         q = qa * np.block([[dt**3 / 3 * i2, dt**2 / 2 * i2], [dt**2 / 2 * i2, dt * i2]])
         # The position random walk keeps Q positive definite for any dt.
         q[:2, :2] += cfg.sigma_w**2 * dt * i2
+    return f, g, q
+
+
+def wind_transition(dt: float, cfg: EstimatorConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The wind model over ``dt`` (module docstring): ``F`` (4, 4), ``G`` (4, 2), ``Q`` (4, 4)
+    with ``x_k = F x_{k-1} + G (u_k - u_{k-1}) + w``, ``w ~ N(0, Q)``, ``u`` the air velocity."""
+    i2 = np.eye(2)
+    z2 = np.zeros((2, 2))
+    f = np.block([[i2, dt * i2], [z2, i2]])
+    g = np.vstack([dt * i2, i2])
+    s2 = cfg.wind_sigma**2 * dt + cfg.sigma_u**2
+    q = np.block([[(dt * dt * s2 + cfg.sigma_w**2 * dt) * i2, dt * s2 * i2],
+                  [dt * s2 * i2, s2 * i2]])
     return f, g, q
 
 

@@ -7,7 +7,10 @@ short window (``EstimatorConfig.window`` control steps; older states are margina
 from the previous state (C++ linear factor, :func:`hgm.inference.estimation.estimator.transition`:
 commanded velocity plus actuation noise and wind, or constant velocity when no command
 is known) and the position measurement (C++ linear factor; dropouts skipped; a delayed
-measurement is attached to the state of the time it was taken).
+measurement is attached to the state of the time it was taken). With
+``EstimatorConfig.wind_sigma > 0`` the command is the air velocity flown and the
+motion prior is the wind model (:func:`hgm.inference.estimation.estimator.wind_transition`:
+the wind, ground minus air velocity, is a latent random walk).
 
 :meth:`FactorGraphSmoother.plan` (the *prediction*) adds the next state of every UAV
 with temporary factors: a kinematic/smoothness prior from the current state, the
@@ -43,6 +46,7 @@ from hgm.inference.estimation.estimator import (
     prior_estimate,
     start_mean,
     transition,
+    wind_transition,
 )
 from hgm.inference.estimation.factors import (
     linear_factor,
@@ -123,6 +127,7 @@ class FactorGraphSmoother:
         """Start at ``pos0`` (Q, 2) with the configured prior; see the protocol."""
         self._mission = mission
         self._q = mission.uavs
+        self._u_prev = np.zeros((self._q, 2))
         est = prior_estimate(start_mean(mission, pos0, vel0), self.config, t0)
         self._start(est, k=0)
         return est
@@ -165,6 +170,15 @@ class FactorGraphSmoother:
         self._start(est, self._k + 2)
         return est
 
+    def observe(self, mission: Mission) -> None:
+        """Replace the obstacle map the plan's repulsion factors see (same UAVs, e.g. with
+        hidden obstacles sensed in flight)."""
+        if self._mission is None:
+            raise InputError("smoother.observe called before init")
+        if mission.uavs != self._q:
+            raise InputError(f"smoother.observe: mission has {mission.uavs} UAVs, not {self._q}")
+        self._mission = mission
+
     @property
     def estimate(self) -> Estimate:
         """The last estimate returned by :meth:`FactorGraphSmoother.update`."""
@@ -188,15 +202,23 @@ class FactorGraphSmoother:
         graph = gtsam.NonlinearFactorGraph()
         values = gtsam.Values()
         stamps: dict[int, float] = {}
-        f, g, qcov = transition(dt, self.config, commanded=u is not None)
+        wind = u is not None and self.config.wind_sigma > 0
+        if wind:
+            f, g, qcov = wind_transition(dt, self.config)
+        else:
+            f, g, qcov = transition(dt, self.config, commanded=u is not None)
+        du = None if u is None else (u - self._u_prev if wind else u)
         for q in range(self._q):
             ka, kb = self._key(q, k_prev), self._key(q, k)
-            b = g @ u[q] if u is not None else np.zeros(4)
+            b = g @ du[q] if du is not None else np.zeros(4)
             graph.add(linear_factor([ka, kb], [-f, np.eye(4)], b, qcov))
             if not self._pending:
                 values.insert(kb, f @ prev.mean[q] + b)
                 stamps[kb] = float(k)
         self._times[k] = t
+        u_old = self._u_prev
+        if u is not None:
+            self._u_prev = u.copy()
         km = self._meas_step(k, t if meas_time is None else float(meas_time))
         rcov = np.eye(2) * self.config.sigma_meas**2
         if km is not None:
@@ -211,8 +233,9 @@ class FactorGraphSmoother:
             est = self._read(k)
         except RuntimeError as err:
             pred = cv_predict(prev, t, self.config)
-            if u is not None:
-                pred = Estimate(np.hstack([pred.mean[:, :2], u]), pred.cov, t)
+            if u is not None:  # in wind the latent wind (v - u) carries over
+                v = u + (prev.vel - u_old) if wind else u
+                pred = Estimate(np.hstack([pred.mean[:, :2], v]), pred.cov, t)
             est = self._fail("update", err, pred)
         self._times = {j: s for j, s in self._times.items() if j > self._k - self.config.window - 2}
         self._last = est

@@ -1,18 +1,27 @@
 """Recorded run_guarded outputs of commit cb9d754 (before the one-loop refactor), for
-tests/test_loop.py: python tests/data/record_guarded_reference.py (then decimated: pos,
-risk and est positions every 5th step)."""
+tests/test_loop.py: ``python tests/data/record_guarded_reference.py`` on that commit
+(then decimated: pos, risk and estimated positions every 5th step)."""
+
 import numpy as np
-from hgm.inference.control.guarded_motion import GuardConfig, run_guarded, sector_routes, check_scenario
-from hgm.sim.mission import random_mission
+
 from hgm.errors import InputError
+from hgm.inference.control.guarded_motion import (
+    GuardConfig,
+    check_scenario,
+    run_guarded,
+    sector_routes,
+)
+from hgm.sim.mission import random_mission
 
 out = {}
 for seed in (1, 2, 3):
     j = 0
     while True:
-        m = random_mission(seed + 1000 * j, n_targets=16, uavs=8, n_static_obstacles=10, n_dynamic_obstacles=5)
+        m = random_mission(seed + 1000 * j, n_targets=16, uavs=8, n_static_obstacles=10,
+                           n_dynamic_obstacles=5)
         try:
-            check_scenario(m); break
+            check_scenario(m)
+            break
         except InputError:
             j += 1
     f = run_guarded(m, sector_routes(m), GuardConfig(max_time=150.0), seed=seed)
@@ -20,8 +29,7 @@ for seed in (1, 2, 3):
     out[pre + "mission_seed"] = np.asarray(seed + 1000 * j)
     for k in ("t", "pos", "est", "risk", "done", "reached", "arrival", "factors"):
         out[pre + k] = getattr(f, k)
-    out[pre + "detours"] = np.asarray(f.extra["detours"])
-    out[pre + "filtered"] = np.asarray(f.extra["filtered"])
+    for k in ("detours", "filtered"):
+        out[pre + k] = np.asarray(f.extra[k])
     out[pre + "failures"] = np.asarray(f.failures)
-    print(seed, j, f.t.size, f.reached.sum(), f.extra["detours"], f.extra["filtered"], f.failures, (f.risk>0.01).sum())
 np.savez_compressed("tests/data/guarded_reference.npz", **out)
