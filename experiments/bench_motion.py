@@ -14,16 +14,26 @@ ablations ``smoothed-nofilter`` (no safety filter), ``smoothed-noplan`` (no plan
 ``smoothed-estonly`` (the smoother only estimates) and ``smoothed-noescape`` (the
 safety filter without its escape look-ahead).
 
+With ``--site KIND`` every scenario flies in ``make_site(KIND, seed)`` (true wind, OU
+gusts, hidden obstacles sensed within range; a draw with a hidden obstacle within
+``d0 / 2`` of the depot or a target is replaced like the others) and the smoother
+carries the wind as a latent (``--wind-sigma``, m/s per sqrt(s)). Collisions count the
+hidden obstacles too.
+
 Reported per (Q, mode): collisions (UAV-UAV and UAV-obstacle below d_min, airborne),
 minimum separation and clearance, total path length, log dimensionless jerk, position
 RMSE of the controller's states over the measurement RMSE, smoothing-step time
-(update + plan; median and max) and whole-step time, targets reached, GTSAM failures;
+(update + plan; median and max) and whole-step time, the latter also as a ratio to a
+baseline step measured in the same process (one still-air potential-field step,
+:func:`hgm.sim.motion.step`, of the same swarm), targets reached, GTSAM failures, and how
+often each layer of the loop acted (:class:`hgm.inference.control.loop.Counts`);
 then the smoothed/raw ratios measured in the same run.
 
     python experiments/bench_motion.py                 # quick: Q = 5, 10, 2 scenarios each
     python experiments/bench_motion.py --uavs 5,10,20,50 --scenarios 2 --dynamic exit
-    python experiments/bench_motion.py --acceptance --workers 2 -o accept.json
-        # the issue's target: 200 scenarios, Q = 10, 25 targets
+    python experiments/bench_motion.py --acceptance -o accept.json
+        # the issue's target: 200 scenarios, Q = 10, 25 targets, gusty site with hidden
+        # obstacles, mode smoothed; plus 2 scenarios at Q = 50 for the step time
 """
 
 from __future__ import annotations
@@ -43,16 +53,24 @@ from _results import parse, record  # noqa: E402
 
 from hgm.errors import InputError  # noqa: E402
 from hgm.fileio import check_writable, write_json_atomic  # noqa: E402
-from hgm.inference.control.guarded_motion import (
+from hgm.inference.control.guarded_motion import (  # noqa: E402
     GuardConfig,
     check_scenario,
     flight_metrics,
     run_guarded,
     sector_routes,
 )
-from hgm.inference.estimation.estimator import EstimatorConfig
-from hgm.inference.estimation.sensing import SensorConfig
-from hgm.sim.mission import DynamicObstacle, Mission, random_mission
+from hgm.inference.control.world import truth_mission  # noqa: E402
+from hgm.inference.estimation.estimator import EstimatorConfig  # noqa: E402
+from hgm.inference.estimation.sensing import SensorConfig  # noqa: E402
+from hgm.sim.mission import DynamicObstacle, Mission, random_mission  # noqa: E402
+from hgm.sim.motion import MotionConfig, SwarmState  # noqa: E402
+from hgm.sim.motion import step as field_step  # noqa: E402
+from hgm.sim.site import SITE_KINDS, Site, check_hidden_clear, make_site  # noqa: E402
+
+#: Layer counts of the loop reported per scenario (``GuardedFlight.extra["layers"]``).
+LAYERS = ("word_switches", "repulsive_steps", "plan_corrections", "filtered", "escapes",
+          "detours", "hidden_sensed")
 
 
 def _exit_area(o: DynamicObstacle, mission: Mission) -> DynamicObstacle:
@@ -78,14 +96,22 @@ def _exit_area(o: DynamicObstacle, mission: Mission) -> DynamicObstacle:
                                       (t1 + s * dur, float(end[0]), float(end[1]))))
 
 
-def make_scenario(seed: int, uavs: int, n_targets: int,
-                  dynamic: str = "reject") -> tuple[Mission, int, int]:
-    """A feasible mission of seed stream ``seed``: (mission, seed used, rejected draws).
+def site_seed(seed: int) -> int:
+    """The site's seed for mission seed ``seed``: an independent stream (the same integer
+    would correlate the site's hidden obstacles with the mission's targets)."""
+    return int(np.random.SeedSequence([seed, 1]).generate_state(1)[0])
+
+
+def make_scenario(seed: int, uavs: int, n_targets: int, dynamic: str = "reject",
+                  site: str | None = None) -> tuple[Mission, Site | None, int, int]:
+    """A feasible mission of seed stream ``seed``: (mission, site, seed used, rejected draws).
 
     ``dynamic="reject"``: the first draw that :func:`check_scenario` accepts;
     ``"exit"``: the first draw, with every dynamic obstacle continuing its course out of
     the area instead of parking (needed for many targets, where a parked obstacle
-    almost always lands within ``d0`` of one).
+    almost always lands within ``d0`` of one). With ``site`` (a kind of
+    :func:`make_site`) the draw also needs every hidden obstacle ``d0 / 2`` clear of the
+    depot and the targets.
     """
     for j in range(1000):
         s = seed + 1_000_003 * j
@@ -94,17 +120,39 @@ def make_scenario(seed: int, uavs: int, n_targets: int,
         if dynamic == "exit":
             m = m.replace(dynamic_obstacles=tuple(_exit_area(o, m)
                                                   for o in m.dynamic_obstacles))
+        st = None if site is None else make_site(site, site_seed(s), area=m.area)
         try:
             check_scenario(m)
+            if st is not None:
+                check_hidden_clear(st, m.depot, m.targets, margin=0.5 * m.d0)
         except InputError:
             continue
-        return m, s, j
+        return m, st, s, j
     raise InputError(f"no feasible scenario in seed stream {seed}")
+
+
+def baseline_step_ms(mission: Mission, repeats: int = 50) -> float:
+    """Median wall time (ms) of one still-air potential-field step of the whole swarm
+    (:func:`hgm.sim.motion.step`, every UAV flying, away from the depot): the baseline
+    the loop's step time is reported against, measured in the same process."""
+    q = mission.uavs
+    rng = np.random.default_rng(0)
+    pos = rng.uniform(0.0, 1.0, (q, 2)) * np.asarray(mission.area)
+    state = SwarmState(pos, np.zeros((q, 2)), 0.0)
+    goals = mission.targets[np.arange(q) % mission.n_targets]
+    fly, cfg = np.ones(q, dtype=bool), MotionConfig(dt=0.25)
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        field_step(state, goals, mission, cfg, fly)
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times) * 1e3)
 
 
 def run_scenario(job: dict[str, Any]) -> list[dict[str, Any]]:
     """Fly one scenario in every requested mode; one row of metrics per mode."""
-    m, used, rejected = make_scenario(job["seed"], job["uavs"], job["targets"], job["dynamic"])
+    m, site, used, rejected = make_scenario(job["seed"], job["uavs"], job["targets"],
+                                            job["dynamic"], job.get("site"))
     if job["routes"] == "garf":
         from hgm.sim.expert.garf import GARFConfig, solve
 
@@ -121,16 +169,20 @@ def run_scenario(job: dict[str, Any]) -> list[dict[str, Any]]:
             raise InputError(f"unknown mode variant {variant!r} in {mode!r}")
         cfg = GuardConfig(mode=base, max_time=job["max_time"], **extra[variant],
                           sensor=SensorConfig(sigma=job["sigma"]),
-                          estimator=EstimatorConfig(sigma_meas=job["sigma"]))
+                          estimator=EstimatorConfig(sigma_meas=job["sigma"],
+                                                    wind_sigma=job.get("wind_sigma", 0.0)))
         t0 = time.perf_counter()
-        f = run_guarded(m, routes, cfg, seed=job["seed"])
-        met = flight_metrics(m, f)
+        f = run_guarded(m, routes, cfg, seed=job["seed"], site=site)
+        met = flight_metrics(truth_mission(m, site), f)
+        met.update({k: int(f.extra["layers"][k]) for k in LAYERS})
         met.update(mode=mode, uavs=job["uavs"], seed=job["seed"], mission_seed=used,
                    rejected=rejected, wall_seconds=time.perf_counter() - t0,
                    step_ms_median=float(np.median(f.step_seconds) * 1e3),
                    step_ms_max=float(f.step_seconds.max() * 1e3),
                    detours=int(f.extra["detours"]), filtered=int(f.extra["filtered"]),
-                   flight_time=float(f.t[-1]))
+                   flight_time=float(f.t[-1]), baseline_ms=baseline_step_ms(m),
+                   site=job.get("site") or "still air")
+        met["step_over_baseline"] = met["step_ms_median"] / met["baseline_ms"]
         rows.append(met)
     return rows
 
@@ -163,6 +215,9 @@ def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             "detours": sum(r["detours"] for r in rs),
             "filtered": sum(r["filtered"] for r in rs),
             "flight_time_median": float(np.median([r["flight_time"] for r in rs])),
+            "baseline_ms_median": float(np.median([r["baseline_ms"] for r in rs])),
+            "step_over_baseline": float(np.median([r["step_over_baseline"] for r in rs])),
+            **{f"n_{k}": sum(r[k] for r in rs) for k in LAYERS},
         })
     return out
 
@@ -181,6 +236,14 @@ def _print(summary: list[dict[str, Any]]) -> None:
     print(" ".join(f"{h:>{len(fmt.format(summary[0][k]))}}" for k, h, fmt in cols))
     for row in summary:
         print(" ".join(fmt.format(row[k]) for k, _, fmt in cols))
+    print("\nHow often each layer acted (totals over the scenarios; UAV-steps unless said):")
+    lcols = [(f"n_{k}", k) for k in LAYERS]
+    print(f"{'Q':>3} {'mode':>17} " + " ".join(f"{h:>16}" for _, h in lcols)
+          + f" {'step_ms':>8} {'base_ms':>8} {'ratio':>7}")
+    for row in summary:
+        print(f"{row['uavs']:>3} {row['mode']:>17} " + " ".join(f"{row[k]:>16}" for k, _ in lcols)
+              + f" {row['step_ms_median']:>8.2f} {row['baseline_ms_median']:>8.3f}"
+              f" {row['step_over_baseline']:>7.1f}")
     by = {(r["uavs"], r["mode"]): r for r in summary}
     for q in sorted({r["uavs"] for r in summary}):
         a, b = by.get((q, "smoothed")), by.get((q, "raw"))
@@ -195,7 +258,8 @@ def _print(summary: list[dict[str, Any]]) -> None:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--uavs", default="5,10", help="comma-separated swarm sizes Q")
-    p.add_argument("--scenarios", type=int, default=2, help="scenarios per Q")
+    p.add_argument("--scenarios", type=int, default=None,
+                   help="scenarios per Q (default 2; 200 with --acceptance)")
     p.add_argument("--targets", type=int, default=0,
                    help="targets per mission (0: max(25, 2 Q))")
     p.add_argument("--modes", default="smoothed,raw")
@@ -205,10 +269,18 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--dynamic", choices=("reject", "exit"), default="reject",
                    help="infeasible draws (an obstacle parking near a target): reject the "
                         "draw, or let every dynamic obstacle leave the area")
+    p.add_argument("--site", choices=SITE_KINDS, default=None,
+                   help="fly every scenario in make_site(KIND, seed) (default: still air)")
+    p.add_argument("--wind-sigma", type=float, default=None,
+                   help="the smoother's latent-wind random walk, m/s per sqrt(s) (default "
+                        "1.5 in a site with wind, 0 in still air)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--workers", type=int, default=1)
     p.add_argument("--acceptance", action="store_true",
-                   help="the issue's target run: 200 scenarios, Q = 10, 25 targets")
+                   help="the issue's target run: 200 scenarios, Q = 10, 25 targets, gusty "
+                        "site, mode smoothed; then --big-scenarios at Q = 50 for the step time")
+    p.add_argument("--big-scenarios", type=int, default=2,
+                   help="with --acceptance: scenarios at Q = 50 (step time only matters)")
     p.add_argument("-o", "--output", default=None, help="write rows and summary as JSON")
     p.add_argument("--force", action="store_true")
     p.add_argument("--quick", action="store_true",
@@ -224,18 +296,34 @@ def main(argv: list[str] | None = None) -> int:
 def run(a: argparse.Namespace) -> int:
     """The run the module docstring describes; prints its figures (exit code)."""
     try:
+        big: list[dict[str, Any]] = []
         if a.acceptance:
-            a.uavs, a.scenarios, a.targets = "10", 200, 25
+            a.uavs, a.targets = "10", 25
+            a.site = a.site or "gusty"
+            a.modes = "smoothed" if a.modes == "smoothed,raw" else a.modes
+            a.scenarios = 200 if a.scenarios is None else a.scenarios
+        a.scenarios = 2 if a.scenarios is None else a.scenarios
+        wind_sigma = a.wind_sigma if a.wind_sigma is not None else \
+            (1.5 if a.site not in (None, "calm") else 0.0)
         if a.output:
             check_writable(a.output, a.force)
         sizes = [int(x) for x in a.uavs.split(",")]
         modes = a.modes.split(",")
         if a.scenarios < 1 or a.workers < 1 or any(q < 1 for q in sizes):
             raise InputError("--scenarios, --workers and --uavs must be positive")
+        common = {"modes": modes, "routes": a.routes, "sigma": a.sigma, "dynamic": a.dynamic,
+                  "site": a.site, "wind_sigma": wind_sigma}
         jobs = [{"seed": a.seed + i, "uavs": q, "targets": a.targets or max(25, 2 * q),
-                 "modes": modes, "routes": a.routes, "sigma": a.sigma, "max_time": a.max_time,
-                 "dynamic": a.dynamic}
+                 "max_time": a.max_time, **common}
                 for q in sizes for i in range(a.scenarios)]
+        if a.acceptance:  # the step time at Q = 50 (100 targets, obstacles leaving the area)
+            big = [{"seed": a.seed + i, "uavs": 50, "targets": 100, "max_time": 150.0,
+                    **common, "dynamic": "exit"} for i in range(a.big_scenarios)]
+        jobs += big
+        print(f"site: {a.site or 'still air'}; smoother wind_sigma {wind_sigma:g} m/s per "
+              f"sqrt(s); GNSS sigma {a.sigma:g} m; routes {a.routes}; {a.scenarios} scenario(s) "
+              f"per Q" + (f"; plus {len(big)} at Q = 50 (flights capped at 150 s: step time only)"
+                          if big else ""))
         rows: list[dict[str, Any]] = []
         t0 = time.perf_counter()
         if a.workers > 1:
@@ -253,9 +341,28 @@ def run(a: argparse.Namespace) -> int:
         return 2
     summary = summarise(rows)
     _print(summary)
+    if a.acceptance:
+        _verdict(summary)
     if a.output:
         write_json_atomic(a.output, {"args": vars(a), "summary": summary, "rows": rows})
     return 0
+
+
+def _verdict(summary: list[dict[str, Any]]) -> None:
+    """The issue's acceptance targets against the figures of this run."""
+    by = {(r["uavs"], r["mode"]): r for r in summary}
+    a, big = by.get((10, "smoothed")), by.get((50, "smoothed"))
+    if a is None:
+        return
+    print(f"\nAcceptance (Q = 10, {a['scenarios']} scenarios): UAV-UAV collisions "
+          f"{a['uav_collisions']} (target 0), UAV-obstacle {a['obstacle_collisions']} (target 0, "
+          f"hidden included); targets reached {100 * a['targets_reached']:.2f} % (target >= 99); "
+          f"position RMSE / GNSS noise {a['rmse_over_meas']:.3f} (target <= 0.5); median step "
+          f"{a['step_ms_median']:.1f} ms (target 20) = {a['step_over_baseline']:.0f} x the "
+          f"baseline step")
+    if big is not None:
+        print(f"Q = 50 ({big['scenarios']} scenarios): median step {big['step_ms_median']:.1f} ms "
+              f"(target 150) = {big['step_over_baseline']:.0f} x the baseline step")
 
 
 def _progress(i: int, n: int, rows: list[dict[str, Any]], t0: float) -> None:
