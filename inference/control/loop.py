@@ -48,7 +48,15 @@ from hgm.inference.control.guarded_motion import (
     _limit,
     _safety_filter,
 )
-from hgm.inference.control.world import Observation, Site, Truth, act, init_truth, sense
+from hgm.inference.control.world import (
+    Observation,
+    Site,
+    Truth,
+    act,
+    init_truth,
+    score,
+    sense,
+)
 from hgm.inference.estimation.estimator import Estimate, prior_estimate
 from hgm.inference.estimation.sensing import Measurement
 from hgm.inference.estimation.smoother import FactorGraphSmoother
@@ -201,18 +209,17 @@ def init(mission: Mission, routes: list[list[int]], cfg: GuardConfig, seed: int,
 
 def step(state: LoopState) -> LoopState:
     """One control step (module docstring): sense the truth, :func:`control` on the
-    belief, score the legs passed on the truth, :func:`act` (unless every UAV landed)."""
+    belief, score the legs passed on the truth, :func:`act` (unless every UAV landed).
+    Only the truth side (:mod:`hgm.inference.control.world`) touches ``state.truth``."""
     c = state.course
     t = state.k * c.cfg.dt
     flying = state.progress.launched & ~state.progress.landed
     truth, obs = sense(state.truth, flying, c.cfg.sensor, c.mcfg.sensing_range,
                        c.cfg.mode == "truth", t)
     belief, progress, dec = control(state.belief, state.progress, obs, c, state.k, t)
-    reached, arrival = state.reached.copy(), state.arrival.copy()
-    slack = c.mcfg.acceptance_radius + c.cfg.reach_slack
-    for i, tgt in dec.passed:
-        if np.linalg.norm(state.truth.pos[i] - c.mission.targets[tgt]) <= slack:
-            reached[tgt], arrival[tgt] = True, t
+    reached, arrival = score(truth, dec.passed, c.mission.targets,
+                             c.mcfg.acceptance_radius + c.cfg.reach_slack, state.reached,
+                             state.arrival, t)
     finished = bool(progress.landed.all())
     if not finished:
         truth = act(truth, dec.air, dec.flying, c.cfg.estimator, c.cfg.dt)

@@ -21,7 +21,7 @@ from hgm.inference.estimation.sensing import Measurement, SensorConfig
 from hgm.sim.mission import Mission, StaticObstacle
 from hgm.sim.site import Site, check_covers, check_hidden_clear, gust_init, gust_step, wind_at
 
-__all__ = ["Observation", "Site", "Truth", "act", "check_site", "init_truth", "sense",
+__all__ = ["Observation", "Site", "Truth", "act", "check_site", "init_truth", "score", "sense",
            "truth_mission"]
 
 
@@ -105,6 +105,18 @@ def act(truth: Truth, air_cmd: np.ndarray, flying: np.ndarray, noise: EstimatorC
         gust = gust_step(truth.gust, dt, truth.site, truth.gust_rng)
     pos = truth.pos + np.where(flying[:, None], dt * ground + noise_p, 0.0)
     return truth._replace(pos=pos, vel=ground, air=air, gust=gust)
+
+
+def score(truth: Truth, passed: tuple[tuple[int, int], ...], targets: np.ndarray, slack: float,
+          reached: np.ndarray, arrival: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
+    """The evaluator: a leg ``(uav, target)`` the controller switched past counts as
+    reached at ``t`` when the true position is within ``slack`` of the target. Returns
+    new ``reached``, ``arrival`` arrays."""
+    reached, arrival = reached.copy(), arrival.copy()
+    for i, tgt in passed:
+        if np.linalg.norm(truth.pos[i] - targets[tgt]) <= slack:
+            reached[tgt], arrival[tgt] = True, t
+    return reached, arrival
 
 
 def check_site(site: Site | None, mission: Mission) -> None:

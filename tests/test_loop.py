@@ -1,0 +1,217 @@
+"""The one closed loop (inference/control/loop.py, world.py): the regression against the
+recorded run_guarded outputs, the truth / belief split, hidden obstacles, the wind latent."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import hgm.inference.control.loop as loop
+from hgm.errors import InputError
+from hgm.inference.control import world
+from hgm.inference.control.guarded_motion import (
+    GuardConfig,
+    GuardedFlight,
+    run_guarded,
+    sector_routes,
+)
+from hgm.inference.estimation.estimator import EstimatorConfig, wind_transition
+from hgm.sim.metrics import check_routes
+from hgm.sim.mission import Mission, random_mission
+from hgm.sim.site import Site
+
+REFERENCE = Path(__file__).parent / "data" / "guarded_reference.npz"
+
+
+def _uniform_site(u: float, v: float, hidden: np.ndarray | None = None,
+                  gust_sd: float = 0.0) -> Site:
+    """A 1000 x 1000 m site with a uniform wind (u, v) and optional hidden circles."""
+    x = np.arange(25.0, 1000.0, 50.0)
+    return Site(x, x, np.full((x.size, x.size), u), np.full((x.size, x.size), v), gust_sd, 8.0,
+                np.zeros((0, 3)) if hidden is None else hidden)
+
+
+@pytest.fixture(scope="module")
+def recorded() -> dict[int, GuardedFlight]:
+    """The three reference scenarios flown again (8 UAVs, 16 targets, 10 static + 5
+    dynamic obstacles, 150 s cap), by seed."""
+    ref = np.load(REFERENCE)
+    out = {}
+    for seed in (1, 2, 3):
+        m = random_mission(int(ref[f"s{seed}_mission_seed"]), n_targets=16, uavs=8,
+                           n_static_obstacles=10, n_dynamic_obstacles=5)
+        out[seed] = run_guarded(m, sector_routes(m), GuardConfig(max_time=150.0), seed=seed)
+    return out
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_run_guarded_reproduces_the_recorded_flights(recorded: dict[int, GuardedFlight],
+                                                     seed: int) -> None:
+    """On a calm site the thin driver over init/step gives, array-equal, the positions,
+    estimates, risks, arrivals and layer counts run_guarded recorded before the refactor."""
+    ref = np.load(REFERENCE)
+    p = f"s{seed}_"
+    f = recorded[seed]
+    np.testing.assert_array_equal(f.t, ref[p + "t"])
+    np.testing.assert_array_equal(f.pos[:, ::5], ref[p + "pos"])
+    np.testing.assert_array_equal(f.est[:, ::5, :2], ref[p + "est"])
+    np.testing.assert_array_equal(f.risk[:, ::5], ref[p + "risk"])
+    np.testing.assert_array_equal(f.done, ref[p + "done"])
+    np.testing.assert_array_equal(f.reached, ref[p + "reached"])
+    np.testing.assert_array_equal(f.arrival, ref[p + "arrival"])
+    np.testing.assert_array_equal(f.factors, ref[p + "factors"])
+    assert (f.extra["detours"], f.extra["filtered"], f.failures) == \
+        (int(ref[p + "detours"]), int(ref[p + "filtered"]), int(ref[p + "failures"]))
+
+
+class _Poison:
+    """A stand-in for the truth: any use raises."""
+
+    def __getattr__(self, name: str) -> None:
+        raise AssertionError(f"the controller read the truth ({name})")
+
+    def __getitem__(self, key: object) -> None:
+        raise AssertionError("the controller indexed the truth")
+
+
+def _gusty_state(seed: int = 0) -> loop.LoopState:
+    """A 3-UAV mission in a windy, gusty site with a hidden obstacle, 40 steps in."""
+    m = random_mission(5, n_targets=6, uavs=3, n_static_obstacles=2)
+    site = _uniform_site(4.0, -2.0, np.array([[150.0, 150.0, 25.0]]), gust_sd=1.0)
+    routes = check_routes(m, sector_routes(m))
+    state = loop.init(m, routes, GuardConfig(estimator=EstimatorConfig(wind_sigma=1.5)), seed,
+                      site=site)
+    for _ in range(40):
+        state = loop.step(state)
+    return state
+
+
+def test_the_controller_never_reads_the_truth(monkeypatch: pytest.MonkeyPatch) -> None:
+    """With LoopState.truth replaced by an object that raises on any use, a step still
+    runs when only the truth side (sense, score, act) is handed the real truth, and it
+    gives the same belief and command as the unpoisoned step from an identical state."""
+    plain = loop.step(_gusty_state())
+    state = _gusty_state()
+    real = state.truth
+    poisoned = state._replace(truth=_Poison())
+    for name in ("sense", "score", "act"):
+        fn = getattr(world, name)
+
+        def wrapped(truth: object, *a: object, _fn=fn) -> object:  # noqa: ANN001
+            assert isinstance(truth, _Poison | world.Truth)
+            return _fn(real if isinstance(truth, _Poison) else truth, *a)
+        monkeypatch.setattr(loop, name, wrapped)
+    new = loop.step(poisoned)
+    np.testing.assert_array_equal(new.belief.est.mean, plain.belief.est.mean)
+    np.testing.assert_array_equal(new.belief.v_applied, plain.belief.v_applied)
+    np.testing.assert_array_equal(new.truth.pos, plain.truth.pos)
+
+
+def test_observations_carry_no_truth_but_the_oracle_mode() -> None:
+    """The controller's inputs (Belief, Observation) hold no Site; in mode smoothed the
+    observation has no oracle state and its GNSS fixes differ from the true positions."""
+    state = _gusty_state()
+    flying = state.progress.launched & ~state.progress.landed
+    _, obs = world.sense(state.truth, flying, state.course.cfg.sensor, 150.0, False, 10.0)
+    assert obs.oracle is None
+    assert not any(isinstance(v, Site) for v in (*obs, *state.belief))
+    assert np.all(np.abs(obs.meas.z - state.truth.pos)[flying] > 0)
+
+
+def test_hidden_obstacle_known_only_once_within_sensing_range() -> None:
+    """A hidden circle on a UAV's leg enters the controller's obstacle map at the first
+    step some flying UAV's true position is within sensing range of it, never before, and
+    the UAV then keeps d_min from it."""
+    m = Mission(depot=np.array([100.0, 100.0]), targets=np.array([[900.0, 900.0]]), uavs=1)
+    hidden = np.array([[500.0, 500.0, 30.0]])
+    site = _uniform_site(0.0, 0.0, hidden)
+    state = loop.init(m, [[0]], GuardConfig(), 0, site=site)
+    rng_range = state.course.mcfg.sensing_range
+    known_at, pos = [], []
+    while state.info is None or not state.info.finished:
+        before = state.truth.pos[0].copy()
+        state = loop.step(state)
+        pos.append(before)
+        known_at.append(len(state.belief.known.static_obstacles))
+        if state.k > 2000:
+            break
+    gap = np.linalg.norm(np.asarray(pos) - hidden[0, :2], axis=1) - hidden[0, 2]
+    first = int(np.argmax(np.asarray(known_at) > 0))
+    assert known_at[first] == 1 and not any(known_at[:first])
+    assert gap[first] <= rng_range < gap[first - 1]
+    assert gap.min() >= m.d_min
+    assert state.reached.all() and state.counts.hidden_sensed == 1
+
+
+def test_wind_latent_tracks_a_uniform_wind() -> None:
+    """In a uniform 6 m/s wind without gusts the smoother's latent wind (estimated ground
+    minus air velocity), once airborne 30 s, is unbiased within 0.3 m/s (mean) and within
+    1 m/s in the median step (it follows 2 m GNSS noise), and the position RMSE is below
+    a fifth of the still-air model's (which lags the drift) on the same flight seed."""
+    m = Mission(depot=np.array([100.0, 500.0]), targets=np.array([[900.0, 520.0], [900.0, 900.0]]),
+                uavs=1)
+    site = _uniform_site(0.0, 6.0)
+    rmse = {}
+    for ws in (0.0, 1.5):
+        cfg = GuardConfig(estimator=EstimatorConfig(wind_sigma=ws), max_time=60.0)
+        state = loop.init(m, [[0, 1]], cfg, 3, site=site)
+        err, wind = [], []
+        for _ in range(240):
+            truth = state.truth
+            state = loop.step(state)
+            if state.k > 130:  # airborne for > 30 s
+                err.append(state.belief.est.pos[0] - truth.pos[0])
+                wind.append(state.belief.wind[0] - [0.0, 6.0])
+        rmse[ws] = float(np.sqrt(np.mean(np.sum(np.square(err), axis=1))))
+        if ws > 0:
+            assert np.linalg.norm(np.mean(wind, axis=0)) < 0.3
+            assert np.median(np.linalg.norm(wind, axis=1)) < 1.0
+    assert rmse[1.5] < rmse[0.0] / 5
+
+
+def test_wind_transition_propagates_a_constant_wind_exactly() -> None:
+    """Noise-free, x_k = F x_{k-1} + G (u_k - u_{k-1}) keeps v - u equal to a constant wind
+    and moves p by dt (u_k + w), for any sequence of air velocities u."""
+    dt, w = 0.25, np.array([3.0, -1.0])
+    f, g, q = wind_transition(dt, EstimatorConfig(wind_sigma=1.0))
+    rng = np.random.default_rng(0)
+    u_prev = rng.normal(size=2)
+    x = np.concatenate([[10.0, 20.0], u_prev + w])
+    p = x[:2].copy()
+    for _ in range(20):
+        u = rng.normal(0, 5, 2)
+        x = f @ x + g @ (u - u_prev)
+        p = p + dt * (u + w)
+        u_prev = u
+        np.testing.assert_allclose(x[2:] - u, w, atol=1e-12)
+        np.testing.assert_allclose(x[:2], p, atol=1e-9)
+    assert np.all(np.linalg.eigvalsh(q) > 0)
+
+
+def test_layer_counts_agree_with_the_recorded_flight(recorded: dict[int, GuardedFlight]) -> None:
+    """The repulsive-word count equals the airborne samples whose recorded risk exceeds the
+    threshold; switches into the word are at most that; detours and filtered commands are
+    the ones the flight reports."""
+    cfg = GuardConfig()
+    f = recorded[2]
+    layers = f.extra["layers"]
+    assert layers["repulsive_steps"] == int(np.sum((f.risk > cfg.risk_threshold) & f.airborne))
+    assert 0 < layers["word_switches"] <= layers["repulsive_steps"]
+    assert layers["detours"] == f.extra["detours"] and layers["filtered"] == f.extra["filtered"]
+    assert layers["escapes"] <= layers["filtered"]
+
+
+def test_bad_sites_and_wind_settings_are_one_line_errors() -> None:
+    """A site that does not cover the mission area, a hidden obstacle covering a target and
+    a negative wind_sigma are InputErrors."""
+    m = random_mission(5, n_targets=6, uavs=2)
+    small = Site(np.array([25.0, 75.0]), np.array([25.0, 75.0]), np.ones((2, 2)), np.ones((2, 2)))
+    with pytest.raises(InputError, match="outside the site grid"):
+        run_guarded(m, sector_routes(m), GuardConfig(max_time=5.0), site=small)
+    on_target = _uniform_site(1.0, 0.0, np.array([[*m.targets[0], 5.0]]))
+    with pytest.raises(InputError, match="covers target 0"):
+        run_guarded(m, sector_routes(m), GuardConfig(max_time=5.0), site=on_target)
+    with pytest.raises(InputError, match="wind_sigma"):
+        EstimatorConfig(wind_sigma=-1.0)
