@@ -215,3 +215,41 @@ def test_bad_sites_and_wind_settings_are_one_line_errors() -> None:
         run_guarded(m, sector_routes(m), GuardConfig(max_time=5.0), site=on_target)
     with pytest.raises(InputError, match="wind_sigma"):
         EstimatorConfig(wind_sigma=-1.0)
+
+
+def _kalman_bound(cfg: EstimatorConfig, dt: float) -> float:
+    """Steady-state posterior position sd (per axis) of the wind model's Kalman filter
+    with GNSS fixes every ``dt`` (the discrete algebraic Riccati equation)."""
+    from scipy.linalg import solve_discrete_are
+
+    f, _, q = wind_transition(dt, cfg)
+    ax = [0, 2]
+    prior = solve_discrete_are(f[np.ix_(ax, ax)].T, np.array([[1.0], [0.0]]), q[np.ix_(ax, ax)],
+                               np.array([[cfg.sigma_meas**2]]))
+    return float(np.sqrt(prior[0, 0] - prior[0, 0] ** 2 / (prior[0, 0] + cfg.sigma_meas**2)))
+
+
+def test_position_error_in_gusts_matches_the_kalman_bound() -> None:
+    """In OU gusts (3 m/s, 8 s) with wind_sigma set to their increments (3 sqrt(2 / 8)),
+    the loop's per-axis position RMSE, UAVs airborne > 20 s, is within 20 % of the
+    steady-state Kalman filter's posterior sd for that model (closed form, DARE): the
+    smoother is as good as the optimal filter; it cannot beat that bound."""
+    targets = np.array([[900.0, 150.0], [900.0, 500.0], [900.0, 850.0]])
+    m = Mission(depot=np.array([100.0, 500.0]), targets=targets, uavs=3)
+    site = _uniform_site(0.0, 0.0, gust_sd=3.0)
+    est_cfg = EstimatorConfig(wind_sigma=3.0 * np.sqrt(2.0 / 8.0))
+    cfg = GuardConfig(estimator=est_cfg, max_time=60.0)
+    state = loop.init(m, [[0], [1], [2]], cfg, 11, site=site)
+    err = []
+    air_since = np.full(3, np.inf)
+    for _ in range(240):
+        truth = state.truth
+        state = loop.step(state)
+        fly = state.info.flying
+        air_since = np.where(fly & ~np.isfinite(air_since), state.t, air_since)
+        ok = fly & (state.t - air_since > 20.0)
+        err.extend((state.belief.est.pos - truth.pos)[ok])
+    rmse_axis = float(np.sqrt(np.mean(np.square(err))))
+    bound = _kalman_bound(est_cfg, cfg.dt)
+    assert len(err) > 300
+    assert abs(rmse_axis / bound - 1.0) < 0.2, (rmse_axis, bound)
