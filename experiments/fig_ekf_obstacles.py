@@ -148,7 +148,7 @@ def run(a: argparse.Namespace) -> int:
     """The run the module docstring describes; prints its figures (exit code)."""
     try:
         check_writable(a.output, a.force)
-        m, _, _ = make_scenario(a.seed, a.uavs, a.targets)
+        m = make_scenario(a.seed, a.uavs, a.targets)[0]
         f = run_guarded(m, sector_routes(m), GuardConfig(max_time=a.max_time), seed=a.seed)
     except InputError as err:
         print(f"error: {err}", file=sys.stderr)
