@@ -197,7 +197,7 @@ def init(mission: Mission, routes: list[list[int]], cfg: GuardConfig, seed: int,
                              cfg.estimator, 0.0)
     course = Course(mission, tuple(tuple(r) for r in routes), lens, table,
                     launch_order(mission, routes, mcfg.launch_order), cfg, mcfg)
-    belief = Belief(est, sm, mission, zero, zero, zero, np.full((q, 2), np.nan),
+    belief = Belief(est, sm, mission, zero.copy(), zero.copy(), zero.copy(), np.full((q, 2), np.nan),
                     np.zeros(q, dtype=bool), np.zeros((0, 3)))
     landed = lens == 0
     progress = Progress(landed.copy(), landed, np.zeros(q, dtype=int),

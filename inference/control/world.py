@@ -59,10 +59,10 @@ def init_truth(depot: np.ndarray, q: int, site: Site | None, seed: int) -> Truth
     sense_rng = rng.spawn(1)[0]
     gust_rng = rng.spawn(1)[0]
     site = None if site is None or site.is_calm else site
-    zero = np.zeros((q, 2))
-    gust = zero if site is None else np.asarray(gust_init((q,), site, gust_rng), dtype=float)
+    gust = np.zeros((q, 2)) if site is None else np.asarray(gust_init((q,), site, gust_rng),
+                                                             dtype=float)
     pos = np.repeat(np.asarray(depot, dtype=float)[None, :], q, axis=0)
-    return Truth(pos, zero, zero, gust, site, rng, gust_rng, sense_rng, ())
+    return Truth(pos, np.zeros((q, 2)), np.zeros((q, 2)), gust, site, rng, gust_rng, sense_rng, ())
 
 
 def sense(truth: Truth, flying: np.ndarray, sensor: SensorConfig, sensing_range: float,
