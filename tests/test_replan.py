@@ -140,3 +140,42 @@ def test_bad_input_is_one_line_input_error(change, match):
     with pytest.raises(InputError, match=match) as err:
         replan_remaining(_M, _StillAir(), **kw)
     assert "\n" not in str(err.value)
+
+
+def test_the_simulators_lost_uav_event_is_replanned_from_mid_flight(aif_model, monkeypatch):
+    """In ``simulate``, a UAV lost at t = 30 s triggers one replan_remaining call with the
+    alive UAVs' mid-flight positions and every target not yet visited (the lost UAV's
+    included); the event records the routes it chose, the UAVs fly them, all are reached."""
+    from hgm.inference.control import simulator
+    from hgm.inference.planning.planner import PlannerConfig
+    from hgm.sim.scenario import scenario_from_dict
+
+    calls = []
+    real = simulator.replan_remaining
+
+    def spy(*a, **k):  # noqa: ANN002, ANN003, ANN202
+        res = real(*a, **k)
+        calls.append((a, res))
+        return res
+
+    monkeypatch.setattr(simulator, "replan_remaining", spy)
+    scn = scenario_from_dict({"horizon": 400.0, "dt": 1.0, "record_every": 2, "seed": 0,
+                              "mission": {"random": {"seed": 4, "targets": 9, "uavs": 3}},
+                              "events": [{"time": 30.0, "kind": "uav_lost", "uav": 1}]})
+    res = simulator.simulate(scn, aif_model, PlannerConfig(proposals=8, generations=1))
+    (call,) = calls
+    mission, _, positions, remaining, alive = call[0][:5]
+    assert alive.tolist() == [True, False, True] and remaining[1], "UAV 1 lost with targets"
+    k = int(np.searchsorted(res.t, 30.0))
+    air = res.airborne[:, k]
+    assert air.any() and np.allclose(positions[air], res.pos[air, k])
+    assert np.linalg.norm(positions[air] - mission.depot, axis=1).max() > mission.d0
+    visited = {c for c in range(mission.n_targets) if res.arrival[c] <= 30.0}
+    assert sorted(c for r in remaining for c in r) == sorted(set(range(9)) - visited)
+    (ev,) = res.events
+    chosen = call[1].routes
+    assert ev["replanned_routes"] == chosen and chosen[1] == []
+    for v in (0, 2):
+        assert res.routes[v][len(res.routes[v]) - len(chosen[v]):] == chosen[v]
+    assert ev["predicted_completion"] == call[1].predicted_completion
+    assert res.metrics()["all_reached"]

@@ -1,4 +1,5 @@
-"""Online simulation: scenario validation, event handling (eqs. 6 + 8), outputs."""
+"""Online simulation: scenario validation, event handling (eqs. 6 + 8, the lost UAV's
+re-plan), outputs."""
 
 from __future__ import annotations
 
@@ -57,10 +58,11 @@ def test_new_target_and_lost_uav_are_absorbed(aif_model):
     assert np.isfinite(res.arrival).all(), "every target, the new one included, is reached"
     new, lost = res.events
     assert new["uav"] in range(3) and new["surprise"] > 0
-    assert all(u != 2 for _, u in lost["reassigned"])
-    far = [float(np.linalg.norm(res.mission.targets[c] - res.mission.depot))
-           for c, _ in lost["reassigned"]]
-    assert len(far) > 1 and far == sorted(far, reverse=True), "handed out farthest first"
+    assert all(u != 2 for _, u in lost["reassigned"]) and len(lost["reassigned"]) == 5
+    assert lost["decided_by"].startswith("replan_remaining")
+    for c, u in lost["reassigned"]:
+        assert c in lost["replanned_routes"][u] and c in res.routes[u]
+    assert lost["replanned_routes"][2] == [] and lost["replan_seconds"] > 0
     assert np.isnan(res.done[2])
     assert res.surprise.sum() > 0 and res.surprise.shape == res.t.shape
     for k in ("mission", "route", "motion"):
@@ -113,8 +115,8 @@ def _fixed_plan(monkeypatch, routes):  # noqa: ANN001, ANN202
 
 def test_lost_uav_targets_relaunch_a_landed_uav(aif_model, monkeypatch):
     """UAV 0 flies a 1-target route next to the depot and lands within seconds; UAV 1 is lost
-    later with all its targets. Eq. 6 can only hand them to UAV 0 (the only other UAV), which
-    must take off again, as for a new target, so that every target is reached."""
+    later with all its targets. The re-plan can only give them to UAV 0 (the only other UAV),
+    which must take off again, as for a new target, so that every target is reached."""
     mission = {"depot": [100.0, 100.0], "uavs": 2,
                "targets": [[100.0, 170.0], [400.0, 100.0], [400.0, 400.0], [100.0, 400.0]]}
     _fixed_plan(monkeypatch, [[0], [1, 2, 3]])

@@ -13,9 +13,12 @@ eq. 2 limits). Inference is distributed as in the paper:
 - **route level (eq. 8), per UAV**: a UAV given a new city inserts it into its own
   remaining route;
 - **mission level (eq. 6), across UAVs**: a new city goes to the UAV whose own
-  score is the minimum; the targets of a lost UAV are handed out one by one the same way,
-  farthest from the depot first (completion 0.968 [0.955, 0.979] of handing them out in
-  route order, better on 85 % of 60 held-out losses at t = 0).
+  score is the minimum;
+- **a lost UAV**: its remaining targets and the others' are re-planned over the alive
+  UAVs from their believed positions by the planner's search
+  (:func:`~hgm.inference.planning.replan.replan_remaining`: GA-RF's local search and
+  variation on the start-node problem, warm-started from the insertion hand-out, within
+  50 ms); :func:`hand_out` (eqs. 6 + 8, one city at a time) remains as the baseline.
 
 Events come from the scenario (:mod:`hgm.sim.scenario`). The *surprise* of an event
 is the abnormality increase the swarm must accept to absorb it (eq. 6 + eq. 8 for a
@@ -44,8 +47,9 @@ from hgm.inference.planning.model_view import PlannerModel
 from hgm.inference.planning.motion_words import choose_motion_words
 from hgm.inference.planning.ordering import insertion_position
 from hgm.inference.planning.planner import Plan, PlannerConfig, mission_scale, plan, tables_for
+from hgm.inference.planning.replan import replan_remaining
 from hgm.inference.planning.scoring import LevelTables, Weights
-from hgm.inference.planning.site_outcomes import leg_pricing
+from hgm.inference.planning.site_outcomes import leg_pricing, predict_leg_times
 from hgm.letters import MissionGeometry
 from hgm.sim.metrics import separations, trajectory_metrics
 from hgm.sim.mission import Mission, StaticObstacle
@@ -198,6 +202,8 @@ class _Run:
     leg_syms: list[list[int]]
     a_msn: float
     a_rte: float
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    node_costs: np.ndarray | None = None  #: the planner's leg prices between the mission's nodes
     pending_surprise: float = 0.0
     log: list[dict[str, Any]] = field(default_factory=list)
     rec: dict[str, list[Any]] = field(default_factory=lambda: {
@@ -289,6 +295,10 @@ def _start(scn: Scenario, wm: PlannerModel, planner: PlannerConfig, config: SimC
                words=np.full((q, 4), 0, dtype=np.int64), word_rep=np.zeros(q, bool),
                word_abn=np.zeros(q), leg_syms=_leg_symbols(wm, g, routes), a_msn=0.0,
                a_rte=0.0)
+    run.planner = planner
+    if wm.site is not None and planner.use_site and any(e.kind == "uav_lost" for e in scn.events):
+        # a loss re-plans on the planner's mean predicted leg times: priced once, here
+        run.node_costs = predict_leg_times(wm.site, mission, planner.site_samples).mean
     run.a_msn = run.mission_abnormality()
     run.a_rte = run.route_abnormality()
     return run, p0
@@ -307,37 +317,65 @@ def _apply_event(run: _Run, ev: Any) -> None:
         run.g = wm.geometry(run.mission)
         entry["encode_seconds"] = time.perf_counter() - t0
         city = run.mission.n_targets - 1
+        run.node_costs = None  # the leg prices were the mission's before the new city
         inc = _absorb(wm, run.g, run.mission, run.routes, run.ptr, city, ~run.lost,
-                      run.state.pos, tabs, w, entry)
+                      _believed_positions(run), tabs, w, entry)
         _relaunch(entry["uav"], run.landed, run.done)
         run.pending_surprise += inc
     elif ev.kind == "obstacle":
         obs = StaticObstacle(ev.position, float(ev.radius))
         run.mission = run.mission.replace(static_obstacles=(*run.mission.static_obstacles, obs))
     else:
-        u = int(ev.uav)
-        run.lost[u] = True
-        orphans = run.routes[u][run.ptr[u]:]
-        run.routes[u] = run.routes[u][:run.ptr[u]]
-        inc, given, seconds = hand_out(wm, run.g, run.mission, run.routes, run.ptr, orphans,
-                                       ~run.lost, run.state.pos, tabs, w)
-        for _, v in given:
-            _relaunch(v, run.landed, run.done)
-        entry["decision_seconds"] = seconds
-        entry["reassigned"] = given
-        entry["surprise"] = inc
-        run.pending_surprise += inc
-    if "decision_seconds" in entry:  # eqs. 6 + 8 (+ encoding the new city)
+        run.lost[int(ev.uav)] = True
+        _replan_lost(run, entry)
+    if "decision_seconds" in entry:  # eqs. 6 + 8 (+ encoding the new city), or the re-plan
         entry["replan_seconds"] = entry["decision_seconds"] + entry.get("encode_seconds", 0.0)
     else:
         entry["replan_seconds"] = time.perf_counter() - t0
     run.leg_syms = _leg_symbols(wm, run.g, run.routes)
     new_msn = run.mission_abnormality()
     new_rte = run.route_abnormality()
+    if ev.kind == "uav_lost":  # the re-plan's surprise: the abnormality it made the swarm accept
+        entry["surprise"] = new_msn + new_rte - run.a_msn - run.a_rte
+        run.pending_surprise += entry["surprise"]
     entry["abnormality_before"] = {"mission": run.a_msn, "route": run.a_rte}
     entry["abnormality_after"] = {"mission": new_msn, "route": new_rte}
     run.a_msn, run.a_rte = new_msn, new_rte
     run.log.append(entry)
+
+
+def _believed_positions(run: _Run) -> np.ndarray:
+    """(Q, 2) where the planner believes the UAVs are: the estimator's means when the loop
+    has one (else the positions it controls on), the depot for a UAV on the ground."""
+    pos = run.state.pos if run.est is None else np.asarray(run.est.mean[:, :2], float)
+    ground = (run.state.t < run.launch) | run.landed
+    return np.where(ground[:, None], run.mission.depot[None], pos)
+
+
+def _replan_lost(run: _Run, entry: dict[str, Any]) -> None:
+    """A UAV was lost: every alive UAV's remaining targets and the lost ones' re-planned
+    from the believed positions by the planner's search
+    (:func:`~hgm.inference.planning.replan.replan_remaining`); the visited prefixes stay.
+    ``entry`` gets the orphans' new UAVs, the remaining routes chosen, their predicted
+    completion and the re-plan's seconds."""
+    from hgm.sim.seeds import child_seeds
+
+    q = run.mission.uavs
+    remaining = [run.routes[v][run.ptr[v]:] for v in range(q)]
+    orphans = [c for v in range(q) if run.lost[v] for c in remaining[v]]
+    res = replan_remaining(run.mission, run.wm, _believed_positions(run), remaining, ~run.lost,
+                           run.planner, seed=child_seeds(run.planner.seed, 4)[3],
+                           node_costs=run.node_costs)
+    owner = {c: v for v, r in enumerate(res.routes) for c in r}
+    for v in range(q):
+        run.routes[v] = run.routes[v][:run.ptr[v]] + list(res.routes[v])
+        if res.routes[v]:
+            _relaunch(v, run.landed, run.done)
+    entry["decision_seconds"] = res.seconds
+    entry["reassigned"] = [[c, owner[c]] for c in orphans]
+    entry["replanned_routes"] = [list(r) for r in res.routes]
+    entry["predicted_completion"] = res.predicted_completion
+    entry["decided_by"] = "replan_remaining (GA-RF search from the mid-flight positions)"
 
 
 def _threats(run: _Run, t: float, airborne: np.ndarray, believed: np.ndarray,
