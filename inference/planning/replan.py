@@ -60,10 +60,11 @@ class Replan(NamedTuple):
     seconds: float
 
 
-class _Nodes(NamedTuple):
-    """The start-node problem of one call: remaining targets (mission indices, node
+class ReplanProblem(NamedTuple):
+    """The start-node problem of one re-plan: remaining targets (mission indices, node
     ``k + 1`` is ``targets[k]``), alive UAVs (node ``M + 1 + q`` is ``alive_ids[q]``'s
-    start), their positions and the extended cost matrix."""
+    start), the nodes' positions (1 + M + Q_alive, 2) and the extended cost matrix ``D``
+    (:func:`hgm.sim.expert.start_nodes.start_node_matrix`)."""
 
     targets: np.ndarray
     alive_ids: np.ndarray
@@ -87,7 +88,7 @@ def replan_remaining(mission: Mission, wm: PlannerModel, positions: np.ndarray,
     t0 = time.perf_counter()
     config = config or PlannerConfig()
     pos, rem, live = _check(mission, positions, remaining, alive, seed, budget_s)
-    prob = _problem(mission, wm, config, pos, rem, live, node_costs)
+    prob = _problem(mission, wm, config.use_site, pos, rem, live, node_costs)
     q = len(prob.alive_ids)
     objective = "makespan" if config.weights.time > 0 or config.weights.distance <= 0 else "total"
     ga = GARFConfig(**{**REPLAN_GA.to_json(), "objective": objective, "time_limit": budget_s})
@@ -142,14 +143,37 @@ def _check(mission: Mission, positions: Any, remaining: Any, alive: Any, seed: A
     return pos, rem, live
 
 
-def _problem(mission: Mission, wm: PlannerModel, config: PlannerConfig, pos: np.ndarray,
-             rem: list[list[int]], live: np.ndarray, node_costs: np.ndarray | None) -> _Nodes:
+def replan_problem(mission: Mission, wm: PlannerModel, positions: np.ndarray,
+                   remaining: Sequence[Sequence[int]], alive: np.ndarray, use_site: bool = True,
+                   node_costs: np.ndarray | None = None) -> ReplanProblem:
+    """The start-node problem :func:`replan_remaining` searches (validated inputs as there):
+    what a re-solve from the same positions and a hand-out are measured on."""
+    pos, rem, live = _check(mission, positions, remaining, alive, 0, 1.0)
+    return _problem(mission, wm, use_site, pos, rem, live, node_costs)
+
+
+def start_plan(prob: ReplanProblem, routes: Sequence[Sequence[int]]) -> StartPlan:
+    """Per-UAV routes of the mission's targets (one per UAV, lost ones empty) as the
+    start-node problem's plan (per alive UAV, indices into ``prob.targets``)."""
+    index = {int(c): j for j, c in enumerate(prob.targets)}
+    try:
+        plan = [[index[int(c)] for c in routes[int(u)]] for u in prob.alive_ids]
+    except KeyError as err:
+        raise InputError(f"route holds target {err.args[0]}, not a remaining one") from None
+    if sorted(j for r in plan for j in r) != list(range(prob.targets.size)):
+        raise InputError("routes must visit every remaining target once, on alive UAVs")
+    return plan
+
+
+def _problem(mission: Mission, wm: PlannerModel, use_site: bool, pos: np.ndarray,
+             rem: list[list[int]], live: np.ndarray, node_costs: np.ndarray | None
+             ) -> ReplanProblem:
     """The start-node problem: remaining targets, alive UAVs and the priced legs."""
     targets = np.asarray([c for r in rem for c in r], dtype=np.int64)
     ids = np.flatnonzero(live)
     pts = np.vstack([mission.depot[None], mission.targets[targets], pos[ids]])
     m = targets.size
-    leg_cost, _ = leg_pricing(wm, mission, mission_scale(mission), config.use_site)
+    leg_cost, _ = leg_pricing(wm, mission, mission_scale(mission), use_site)
     rows = np.arange(1 + m + ids.size)
     if node_costs is None:  # every leg priced here
         a, b = (x.ravel() for x in np.meshgrid(rows, np.arange(m + 1), indexing="ij"))
@@ -168,10 +192,10 @@ def _problem(mission: Mission, wm: PlannerModel, config: PlannerConfig, pos: np.
     legs[a, b] = np.where(a == b, 0.0, price)
     if not np.all(np.isfinite(legs)) or np.any(legs < 0):
         raise InputError("replan: the leg prices are not finite and non-negative")
-    return _Nodes(targets, ids, pts, start_node_matrix(legs, ids.size))
+    return ReplanProblem(targets, ids, pts, start_node_matrix(legs, ids.size))
 
 
-def _warm_starts(prob: _Nodes, rem: list[list[int]], k: int, rng: np.random.Generator,
+def _warm_starts(prob: ReplanProblem, rem: list[list[int]], k: int, rng: np.random.Generator,
                  objective: str) -> list[StartPlan]:
     """The insertion hand-out (orphans farthest from the depot first) and ``k - 1``
     insertions in random orders, over the alive UAVs' current orders (node indices
