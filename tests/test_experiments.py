@@ -34,6 +34,7 @@ SMOKE: dict[str, tuple[list[str], str]] = {
     "bench_online_ablation.py": (["--quick", "--model", "{model}"], "bench_online_ablation"),
     "bench_planner.py": (["--quick", "--model", "{model}"], "bench_planner"),
     "bench_plan_latency.py": (["--quick", "--model", "{model}"], "bench_plan_latency"),
+    "bench_replan.py": (["--quick", "--model", "{model}"], "bench_replan"),
     "bench_site_model.py": (["--quick"], "bench_site_model"),
     "bench_site_new_target.py": (["--quick", "--model", "{model}", "--prior-site"],
                                  "bench_site_new_target"),

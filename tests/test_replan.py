@@ -179,3 +179,22 @@ def test_the_simulators_lost_uav_event_is_replanned_from_mid_flight(aif_model, m
         assert res.routes[v][len(res.routes[v]) - len(chosen[v]):] == chosen[v]
     assert ev["predicted_completion"] == call[1].predicted_completion
     assert res.metrics()["all_reached"]
+
+
+def test_bench_replan_script_smoke_run(aif_model_file, tmp_path, capsys):
+    """experiments/bench_replan.py --quick runs end to end, prints the ratios to the
+    re-solve and writes its result page (to the test's directory)."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "experiments" / "bench_replan.py"
+    spec = importlib.util.spec_from_file_location("bench_replan", path)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    assert mod.main(["--quick", "--model", str(aif_model_file),
+                     "--results-dir", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "replan_remaining / re-solve: median" in out and "eqs. 6 + 8 / re-solve" in out
+    assert "max rel. gap 0.0e+00" in out, "the reported objective is its routes' cost"
+    assert (tmp_path / "bench_replan.md").is_file()
