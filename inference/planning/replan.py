@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
+from dataclasses import replace
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -91,7 +92,7 @@ def replan_remaining(mission: Mission, wm: PlannerModel, positions: np.ndarray,
     prob = _problem(mission, wm, config.use_site, pos, rem, live, node_costs)
     q = len(prob.alive_ids)
     objective = "makespan" if config.weights.time > 0 or config.weights.distance <= 0 else "total"
-    ga = GARFConfig(**{**REPLAN_GA.to_json(), "objective": objective, "time_limit": budget_s})
+    ga = replace(REPLAN_GA, objective=objective, time_limit=float(budget_s))
     starts = _warm_starts(prob, rem, ga.population, np.random.default_rng(seed), objective)
     if prob.targets.size == 0:
         best: StartPlan = [[] for _ in range(q)]
@@ -137,7 +138,7 @@ def _check(mission: Mission, positions: Any, remaining: Any, alive: Any, seed: A
                          f"(or twice in one)")
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
         raise InputError(f"replan seed must be an integer >= 0, got {seed!r}")
-    if isinstance(budget_s, bool) or not isinstance(budget_s, int | float) or not (
+    if isinstance(budget_s, bool) or not isinstance(budget_s, int | float | np.number) or not (
             0 < budget_s < float("inf")):
         raise InputError(f"replan budget_s must be a positive number of seconds, got {budget_s!r}")
     return pos, rem, live
