@@ -14,6 +14,9 @@ Prints the paired ratios to the re-solve (median with a 95 % bootstrap interval,
 and the median times (:mod:`hgm.inference.bench.replan_trial`).
 
     python experiments/bench_replan.py --model model.nc [--missions 20] [--prior-site]
+
+The page is ``bench_replan`` (straight legs: a model without a site level),
+``bench_replan_site`` (the model's site level) or ``bench_replan_prior_site``.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ import argparse
 import sys
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -46,26 +50,38 @@ def main(argv: list[str] | None = None) -> int:
     a = parse(p, argv)
     if a.quick:
         a.missions, a.targets, a.uavs = 1, 10, 3
-    name = "bench_replan_site" if a.prior_site else "bench_replan"
-    return record(a, argv, __file__, "Mid-flight re-plans against a GA-RF re-solve", run,
-                  name=name)
-
-
-def run(a: argparse.Namespace) -> int:
-    """The run the module docstring describes; prints its figures (exit code)."""
     try:
-        if a.missions < 1 or a.uavs < 2 or a.targets < a.uavs or not a.budget > 0:
-            raise InputError("need --missions >= 1, --targets >= --uavs >= 2, --budget > 0")
-        from hgm import load_model
+        wm = _model(a)
+    except InputError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    # one page per pricing: straight legs, the model's site level, a prior-only one
+    name = ("bench_replan" if wm.site is None else
+            "bench_replan_prior_site" if a.prior_site else "bench_replan_site")
+    return record(a, argv, __file__, "Mid-flight re-plans against a GA-RF re-solve",
+                  lambda args: run(args, wm), name=name)
+
+
+def _model(a: argparse.Namespace) -> Any:
+    """The world model the run plans with (a prior-only site level with ``--prior-site``)."""
+    if a.missions < 1 or a.uavs < 2 or a.targets < a.uavs or not a.budget > 0:
+        raise InputError("need --missions >= 1, --targets >= --uavs >= 2, --budget > 0")
+    from hgm import load_model
+
+    wm = load_model(a.model)
+    if a.prior_site:
+        from hgm.inference.bench.bench import HELDOUT_SEED
+        from hgm.sim.mission import random_mission
         from hgm.site_level import prior_site_level
 
-        wm = load_model(a.model)
-        if a.prior_site:
-            from hgm.inference.bench.bench import HELDOUT_SEED
-            from hgm.sim.mission import random_mission
+        m0 = random_mission(HELDOUT_SEED + 80_000, a.targets, a.uavs)
+        wm = replace(wm, site=prior_site_level(m0.area, m0.v_max))
+    return wm
 
-            m0 = random_mission(HELDOUT_SEED + 80_000, a.targets, a.uavs)
-            wm = replace(wm, site=prior_site_level(m0.area, m0.v_max))
+
+def run(a: argparse.Namespace, wm: Any) -> int:
+    """The run the module docstring describes; prints its figures (exit code)."""
+    try:
         rows = _trials(a, wm)
     except InputError as err:
         print(f"error: {err}", file=sys.stderr)
