@@ -198,3 +198,37 @@ def test_bench_replan_script_smoke_run(aif_model_file, tmp_path, capsys):
     assert "replan_remaining / re-solve: median" in out and "eqs. 6 + 8 / re-solve" in out
     assert "max rel. gap 0.0e+00" in out, "the reported objective is its routes' cost"
     assert (tmp_path / "bench_replan.md").is_file()
+
+
+def test_the_simulator_prices_a_loss_after_a_new_target_as_the_planner_does(aif_model,
+                                                                            monkeypatch):
+    """With a (prior) site level, a loss after a new target re-plans on the planner's mean
+    predicted leg times of the grown mission: the cached matrix handed to replan_remaining
+    equals predict_leg_times(site, final mission).mean (relative 1e-9)."""
+    from dataclasses import replace
+
+    from hgm.inference.control import simulator
+    from hgm.inference.planning.planner import PlannerConfig
+    from hgm.inference.planning.site_outcomes import predict_leg_times
+    from hgm.sim.scenario import scenario_from_dict
+    from hgm.site_level import prior_site_level
+
+    seen = []
+    real = simulator.replan_remaining
+
+    def spy(*a, **k):  # noqa: ANN002, ANN003, ANN202
+        seen.append(k["node_costs"])
+        return real(*a, **k)
+
+    monkeypatch.setattr(simulator, "replan_remaining", spy)
+    scn = scenario_from_dict({"horizon": 300.0, "dt": 1.0, "record_every": 2, "seed": 0,
+                              "mission": {"random": {"seed": 4, "targets": 9, "uavs": 3}},
+                              "events": [{"time": 8.0, "kind": "new_target",
+                                          "position": [120.0, 870.0]},
+                                         {"time": 16.0, "kind": "uav_lost", "uav": 2}]})
+    wm = replace(aif_model, site=prior_site_level(scn.mission.area, scn.mission.v_max))
+    res = simulator.simulate(scn, wm, PlannerConfig(proposals=8, generations=1, site_samples=4))
+    (costs,) = seen
+    want = predict_leg_times(wm.site, res.mission, 4).mean
+    assert costs is not None and costs.shape == (11, 11)
+    np.testing.assert_allclose(costs, want, rtol=1e-9, atol=1e-9)

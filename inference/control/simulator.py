@@ -317,9 +317,9 @@ def _apply_event(run: _Run, ev: Any) -> None:
         run.g = wm.geometry(run.mission)
         entry["encode_seconds"] = time.perf_counter() - t0
         city = run.mission.n_targets - 1
-        run.node_costs = None  # the leg prices were the mission's before the new city
         inc = _absorb(wm, run.g, run.mission, run.routes, run.ptr, city, ~run.lost,
                       _believed_positions(run), tabs, w, entry)
+        _extend_node_costs(run)
         _relaunch(entry["uav"], run.landed, run.done)
         run.pending_surprise += inc
     elif ev.kind == "obstacle":
@@ -350,6 +350,26 @@ def _believed_positions(run: _Run) -> np.ndarray:
     pos = run.state.pos if run.est is None else np.asarray(run.est.mean[:, :2], float)
     ground = (run.state.t < run.launch) | run.landed
     return np.where(ground[:, None], run.mission.depot[None], pos)
+
+
+def _extend_node_costs(run: _Run) -> None:
+    """After a new city: the cached leg prices between the mission's nodes get its row and
+    column (priced as the planner prices them), so a later re-plan reads them all."""
+    if run.node_costs is None:
+        return
+    from hgm.inference.planning.site_outcomes import site_leg_cost
+
+    m = run.mission
+    pts = m.points
+    n = pts.shape[0]
+    cost = site_leg_cost(run.wm.site, m, run.planner.site_samples)
+    new = np.zeros((n, n))
+    new[: n - 1, : n - 1] = run.node_costs
+    others = pts[: n - 1]
+    here = np.repeat(pts[-1:], n - 1, 0)
+    new[-1, : n - 1] = cost(here, others)
+    new[: n - 1, -1] = cost(others, here)
+    run.node_costs = new
 
 
 def _replan_lost(run: _Run, entry: dict[str, Any]) -> None:
