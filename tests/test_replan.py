@@ -232,3 +232,16 @@ def test_the_simulator_prices_a_loss_after_a_new_target_as_the_planner_does(aif_
     want = predict_leg_times(wm.site, res.mission, 4).mean
     assert costs is not None and costs.shape == (11, 11)
     np.testing.assert_allclose(costs, want, rtol=1e-9, atol=1e-9)
+
+
+def test_warm_up_loads_every_kernel_the_search_calls():
+    """After start_nodes.warm_up, the kernels the search calls from Python (local search,
+    split + local search, crossover, the 2-opt tour) each hold a compiled signature (so
+    the first re-plan in flight does not load them)."""
+    from hgm.sim.expert import construction, localsearch, offspring
+    from hgm.sim.expert.start_nodes import warm_up
+
+    warm_up()
+    for kernel in (localsearch.local_search, offspring.make_children, offspring.improve_giant,
+                   construction.nearest_neighbour_tour, construction._optimise_tour):
+        assert kernel.signatures, kernel.__name__

@@ -296,9 +296,13 @@ def _start(scn: Scenario, wm: PlannerModel, planner: PlannerConfig, config: SimC
                word_abn=np.zeros(q), leg_syms=_leg_symbols(wm, g, routes), a_msn=0.0,
                a_rte=0.0)
     run.planner = planner
-    if wm.site is not None and planner.use_site and any(e.kind == "uav_lost" for e in scn.events):
-        # a loss re-plans on the planner's mean predicted leg times: priced once, here
-        run.node_costs = predict_leg_times(wm.site, mission, planner.site_samples).mean
+    if any(e.kind == "uav_lost" for e in scn.events):
+        from hgm.sim.expert.start_nodes import warm_up
+
+        warm_up()  # the re-plan's kernels loaded before take-off, not on its clock
+        if wm.site is not None and planner.use_site:
+            # a loss re-plans on the planner's mean predicted leg times: priced once, here
+            run.node_costs = predict_leg_times(wm.site, mission, planner.site_samples).mean
     run.a_msn = run.mission_abnormality()
     run.a_rte = run.route_abnormality()
     return run, p0

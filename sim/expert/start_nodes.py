@@ -170,3 +170,16 @@ def plan_cost(D: np.ndarray, plan: StartPlan) -> np.ndarray:
         nodes = np.asarray([m + 1 + u, *[int(x) + 1 for x in r]], dtype=np.int64)
         out[u] = route_length(nodes, nodes.size, D)
     return out
+
+
+def warm_up() -> None:
+    """Load every compiled kernel the start-node search calls (split, local search,
+    crossover, the 2-opt tour) on a 3-target, 2-UAV problem, so that a caller on a clock
+    (a re-plan in flight) does not pay numba's loading on its first call (about 40 ms)."""
+    pts = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 1.0], [0.5, 0.5], [0.2, 0.1]])
+    legs = np.linalg.norm(pts[:, None] - pts[None, :4], axis=-1)
+    D = start_node_matrix(legs, 2)
+    config = GARFConfig(population=2, offspring=2, generations=2, restart_generations=1,
+                        elite=1, sweep_starts=1)
+    improve_from_starts(D, pts, 2, [[[0, 1], [2]]], config)
+    solve_from_starts(D, pts, 2, config)
