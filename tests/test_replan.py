@@ -235,13 +235,23 @@ def test_the_simulator_prices_a_loss_after_a_new_target_as_the_planner_does(aif_
 
 
 def test_warm_up_loads_every_kernel_the_search_calls():
-    """After start_nodes.warm_up, the kernels the search calls from Python (local search,
-    split + local search, crossover, the 2-opt tour) each hold a compiled signature (so
-    the first re-plan in flight does not load them)."""
-    from hgm.sim.expert import construction, localsearch, offspring
-    from hgm.sim.expert.start_nodes import warm_up
+    """In a fresh interpreter, the kernels the search calls from Python (local search, split
+    + local search, crossover, the 2-opt tour) hold no compiled signature before
+    start_nodes.warm_up and each holds one after it (the first re-plan in flight does not
+    load them)."""
+    import subprocess
+    import sys
 
-    warm_up()
-    for kernel in (localsearch.local_search, offspring.make_children, offspring.improve_giant,
-                   construction.nearest_neighbour_tour, construction._optimise_tour):
-        assert kernel.signatures, kernel.__name__
+    code = """
+from hgm.sim.expert import construction, localsearch, offspring
+from hgm.sim.expert.start_nodes import warm_up
+ks = (localsearch.local_search, offspring.make_children, offspring.improve_giant,
+      construction.nearest_neighbour_tour, construction._optimise_tour)
+before = [len(k.signatures) for k in ks]
+warm_up()
+print(before, [len(k.signatures) for k in ks])
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=300, check=True).stdout.split("]")
+    assert out[0].strip() == "[0, 0, 0, 0, 0"
+    assert "0" not in out[1].replace("[", "").replace(",", " ").split()
