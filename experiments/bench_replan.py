@@ -121,7 +121,7 @@ def _trials(a: argparse.Namespace, wm: object) -> tuple[list[dict], list[dict]]:
         lost.append(lost_uav_trial(m, wm, routes, leg_times, cost, f, s % a.uavs, tabs, w,  # type: ignore[arg-type]
                                    seed=s, budget_s=a.budget))
         target = np.random.default_rng([HELDOUT_SEED, s]).uniform([0.0, 0.0], m.area)
-        new.append(new_target_trial(m, wm, routes, leg_times, node_costs, f, target, tabs, w,  # type: ignore[arg-type]
+        new.append(new_target_trial(m, wm, routes, leg_times, cost, f, target, tabs, w,  # type: ignore[arg-type]
                                     seed=s))
     return lost, new
 
@@ -157,7 +157,7 @@ def _report(a: argparse.Namespace, wm: object, lost: list[dict], new: list[dict]
           f"worst {x.max():.4f}")
     print(f"new target times: absorb median {1e3 * np.median([r['absorb_seconds'] for r in new]):.2f}"
           f" ms (decision {1e3 * np.median([r['decision_seconds'] for r in new]):.2f} ms + the new "
-          f"city's encoding), re-solve {np.median([r['resolve_seconds'] for r in new]):.2f} s")
+          f"city's encoding and leg prices), re-solve {np.median([r['resolve_seconds'] for r in new]):.2f} s")
 
 
 if __name__ == "__main__":

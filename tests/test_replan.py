@@ -202,9 +202,10 @@ def test_bench_replan_script_smoke_run(aif_model_file, tmp_path, capsys):
 
 def test_the_simulator_prices_a_loss_after_a_new_target_as_the_planner_does(aif_model,
                                                                             monkeypatch):
-    """With a (prior) site level, a loss after a new target re-plans on the planner's mean
-    predicted leg times of the grown mission: the cached matrix handed to replan_remaining
-    equals predict_leg_times(site, final mission).mean (relative 1e-9)."""
+    """With a (prior) site level, a loss after a new target re-plans on leg_pricing's
+    prices of the grown mission (the planner on 4 samples, leg_pricing on its default): the
+    cached matrix handed to replan_remaining equals predict_leg_times(site, final
+    mission).mean at the default samples (relative 1e-9)."""
     from dataclasses import replace
 
     from hgm.inference.control import simulator
@@ -229,7 +230,7 @@ def test_the_simulator_prices_a_loss_after_a_new_target_as_the_planner_does(aif_
     wm = replace(aif_model, site=prior_site_level(scn.mission.area, scn.mission.v_max))
     res = simulator.simulate(scn, wm, PlannerConfig(proposals=8, generations=1, site_samples=4))
     (costs,) = seen
-    want = predict_leg_times(wm.site, res.mission, 4).mean
+    want = predict_leg_times(wm.site, res.mission).mean
     assert costs is not None and costs.shape == (11, 11)
     np.testing.assert_allclose(costs, want, rtol=1e-9, atol=1e-9)
 

@@ -10,7 +10,8 @@ along its legs at the predicted leg times, take-offs ``launch_interval`` apart).
   from its own initial population on the same start-node problem with a generous budget
   (:func:`hgm.sim.expert.start_nodes.solve_from_starts`);
 - **a target appears** (:func:`new_target_trial`): it is absorbed by eqs. 6 + 8 (the
-  simulator's path) and the mission re-solved from the same positions the same way.
+  simulator's path: legs read from a table priced once per event) and the mission
+  re-solved from the same positions the same way.
 
 Every plan is priced on the same start-node matrix (the remaining flight from the
 positions: predicted seconds with a site level, metres in still air), so the ratios
@@ -25,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from hgm.inference.control.simulator import hand_out
+from hgm.inference.planning.leg_table import new_city_pricing
 from hgm.inference.planning.model_view import PlannerModel
 from hgm.inference.planning.replan import replan_problem, replan_remaining, start_plan
 from hgm.inference.planning.scoring import LevelTables, Weights
@@ -91,24 +93,28 @@ def lost_uav_trial(mission: Mission, wm: PlannerModel, routes: list[list[int]],
 
 
 def new_target_trial(mission: Mission, wm: PlannerModel, routes: list[list[int]],
-                     leg_times: np.ndarray, node_costs_of: Any, fraction: float,
+                     leg_times: np.ndarray, node_costs: np.ndarray | None, fraction: float,
                      target: np.ndarray, tabs: dict[str, LevelTables], w: Weights, seed: int,
                      resolve: GARFConfig = RESOLVE_GA) -> dict[str, Any]:
     """A target at ``target`` appears at ``fraction`` of the planned completion: eqs. 6 + 8
-    absorb it from the mid-flight positions (the simulator's path, timed with the new
-    city's encoding); its objective and seconds against the re-solve's.
-    ``node_costs_of(mission)``: the leg prices between a mission's nodes, or None."""
+    absorb it from the mid-flight positions as the simulator does (the new city's encoding
+    and leg prices, :func:`~hgm.inference.planning.leg_table.new_city_pricing`, timed with
+    the decision); its objective and seconds against the re-solve's. ``node_costs``: the
+    leg prices between ``mission``'s nodes (None in still air)."""
     pos, ptr, t = midflight(mission, routes, leg_times, fraction)
     m2 = mission.replace(targets=np.vstack([mission.targets, [target]]))
     city = m2.n_targets - 1
     t0 = time.perf_counter()
     g2 = wm.geometry(m2)
+    heads = np.array([r[p] + 1 if p < len(r) else 0 for r, p in zip(routes, ptr, strict=True)])
+    pricing, grown = new_city_pricing(wm, m2, pos, node_costs, heads)
     encode = time.perf_counter() - t0
     r = [list(x) for x in routes]
     alive = np.ones(mission.uavs, bool)
-    _, given, seconds = hand_out(wm, g2, m2, r, list(ptr), [city], alive, pos, tabs, w)
+    _, given, seconds = hand_out(wm, g2, m2, r, list(ptr), [city], alive, pos, tabs, w,
+                                 pricing=pricing)
     absorbed = [x[p:] for x, p in zip(r, ptr, strict=True)]
-    prob = replan_problem(m2, wm, pos, absorbed, alive, node_costs=node_costs_of(m2))
+    prob = replan_problem(m2, wm, pos, absorbed, alive, node_costs=grown)
     t1 = time.perf_counter()
     _, ref = solve_from_starts(prob.D, prob.pts, mission.uavs, resolve, seed=seed)
     return {"time": t, "fraction": fraction, "uav": int(given[0][1]),

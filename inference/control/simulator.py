@@ -39,17 +39,19 @@ import numpy as np
 
 from hgm.errors import InputError
 from hgm.inference.planning.division import (
+    LegCost,
     lengths_without,
     mission_score,
     new_city_uav,
 )
+from hgm.inference.planning.leg_table import new_city_pricing
 from hgm.inference.planning.model_view import PlannerModel
 from hgm.inference.planning.motion_words import choose_motion_words
 from hgm.inference.planning.ordering import insertion_position
 from hgm.inference.planning.planner import Plan, PlannerConfig, mission_scale, plan, tables_for
 from hgm.inference.planning.replan import replan_remaining
 from hgm.inference.planning.scoring import LevelTables, Weights
-from hgm.inference.planning.site_outcomes import leg_pricing, predict_leg_times
+from hgm.inference.planning.site_outcomes import DEFAULT_SAMPLES, leg_pricing, predict_leg_times
 from hgm.letters import MissionGeometry
 from hgm.sim.metrics import separations, trajectory_metrics
 from hgm.sim.mission import Mission, StaticObstacle
@@ -203,7 +205,7 @@ class _Run:
     a_msn: float
     a_rte: float
     planner: PlannerConfig = field(default_factory=PlannerConfig)
-    node_costs: np.ndarray | None = None  #: the planner's leg prices between the mission's nodes
+    node_costs: np.ndarray | None = None  #: leg_pricing's prices between the mission's nodes
     pending_surprise: float = 0.0
     log: list[dict[str, Any]] = field(default_factory=list)
     rec: dict[str, list[Any]] = field(default_factory=lambda: {
@@ -300,9 +302,10 @@ def _start(scn: Scenario, wm: PlannerModel, planner: PlannerConfig, config: SimC
         from hgm.sim.expert.start_nodes import warm_up
 
         warm_up()  # the re-plan's kernels loaded before take-off, not on its clock
-        if wm.site is not None and planner.use_site:
-            # a loss re-plans on the planner's mean predicted leg times: priced once, here
-            run.node_costs = predict_leg_times(wm.site, mission, planner.site_samples).mean
+    if wm.site is not None and planner.use_site and any(
+            e.kind in ("uav_lost", "new_target") for e in scn.events):
+        # events price legs as leg_pricing does (its samples), node to node once, here
+        run.node_costs = predict_leg_times(wm.site, mission, DEFAULT_SAMPLES).mean
     run.a_msn = run.mission_abnormality()
     run.a_rte = run.route_abnormality()
     return run, p0
@@ -319,11 +322,14 @@ def _apply_event(run: _Run, ev: Any) -> None:
         run.mission = run.mission.replace(targets=np.vstack([run.mission.targets, [ev.position]]))
         run.arrival = np.append(run.arrival, np.nan)
         run.g = wm.geometry(run.mission)
-        entry["encode_seconds"] = time.perf_counter() - t0
+        pos = _believed_positions(run)
+        pricing, run.node_costs = new_city_pricing(wm, run.mission, pos, run.node_costs,
+                                                   _heads(run.routes, run.ptr),
+                                                   run.planner.use_site)
+        entry["encode_seconds"] = time.perf_counter() - t0  # the new city's symbols and prices
         city = run.mission.n_targets - 1
-        inc = _absorb(wm, run.g, run.mission, run.routes, run.ptr, city, ~run.lost,
-                      _believed_positions(run), tabs, w, entry)
-        _extend_node_costs(run)
+        inc = _absorb(wm, run.g, run.mission, run.routes, run.ptr, city, ~run.lost, pos, tabs, w,
+                      entry, pricing)
         _relaunch(entry["uav"], run.landed, run.done)
         run.pending_surprise += inc
     elif ev.kind == "obstacle":
@@ -356,24 +362,9 @@ def _believed_positions(run: _Run) -> np.ndarray:
     return np.where(ground[:, None], run.mission.depot[None], pos)
 
 
-def _extend_node_costs(run: _Run) -> None:
-    """After a new city: the cached leg prices between the mission's nodes get its row and
-    column (priced as the planner prices them), so a later re-plan reads them all."""
-    if run.node_costs is None:
-        return
-    from hgm.inference.planning.site_outcomes import site_leg_cost
-
-    m = run.mission
-    pts = m.points
-    n = pts.shape[0]
-    cost = site_leg_cost(run.wm.site, m, run.planner.site_samples)
-    new = np.zeros((n, n))
-    new[: n - 1, : n - 1] = run.node_costs
-    others = pts[: n - 1]
-    here = np.repeat(pts[-1:], n - 1, 0)
-    new[-1, : n - 1] = cost(here, others)
-    new[: n - 1, -1] = cost(others, here)
-    run.node_costs = new
+def _heads(routes: list[list[int]], ptr: list[int]) -> np.ndarray:
+    """(Q,) each UAV's next node (target ``i`` is node ``i + 1``; 0: the depot)."""
+    return np.array([r[p] + 1 if p < len(r) else 0 for r, p in zip(routes, ptr, strict=True)])
 
 
 def _replan_lost(run: _Run, entry: dict[str, Any]) -> None:
@@ -551,14 +542,17 @@ HAND_OUT_ORDERS = ("farthest", "route")
 def hand_out(wm: PlannerModel, g: MissionGeometry, mission: Mission, routes: list[list[int]], ptr: list[int],
              cities: list[int], available: np.ndarray, positions: np.ndarray,
              tabs: dict[str, LevelTables], w: Weights, order: str = "farthest",
+             pricing: tuple[LegCost | None, float] | None = None,
              ) -> tuple[float, list[list[int]], float]:
     """A lost UAV's ``cities`` handed out one by one, each by eq. 6 then eq. 8
     (:func:`_absorb`); ``routes`` is updated in place.
 
     ``order="farthest"`` (default) places the cities farthest from the depot first
     (farthest insertion: the hardest ones go while the other tours still have room);
-    ``"route"`` keeps the lost UAV's order. Returns the summed surprise, the
-    ``[city, uav]`` pairs and the seconds spent deciding.
+    ``"route"`` keeps the lost UAV's order. ``pricing``: the legs' pricer and the
+    preference's scale (default :func:`~hgm.inference.planning.site_outcomes.leg_pricing`;
+    in flight :func:`~hgm.inference.planning.leg_table.flight_pricing`). Returns the summed
+    surprise, the ``[city, uav]`` pairs and the seconds spent deciding.
     """
     if order not in HAND_OUT_ORDERS:
         raise InputError(f"hand-out order must be one of {', '.join(HAND_OUT_ORDERS)}, got {order!r}")
@@ -569,7 +563,8 @@ def hand_out(wm: PlannerModel, g: MissionGeometry, mission: Mission, routes: lis
     given: list[list[int]] = []
     for city in todo:
         sub: dict[str, Any] = {}
-        inc += _absorb(wm, g, mission, routes, ptr, city, available, positions, tabs, w, sub)
+        inc += _absorb(wm, g, mission, routes, ptr, city, available, positions, tabs, w, sub,
+                       pricing)
         given.append([city, int(sub["uav"])])
         seconds += sub["decision_seconds"]
     return inc, given, seconds
@@ -577,10 +572,12 @@ def hand_out(wm: PlannerModel, g: MissionGeometry, mission: Mission, routes: lis
 
 def _absorb(wm: PlannerModel, g: MissionGeometry, mission: Mission, routes: list[list[int]],
             ptr: list[int], city: int, available: np.ndarray, positions: np.ndarray,
-            tabs: dict[str, LevelTables], w: Weights, entry: dict[str, Any]) -> float:
+            tabs: dict[str, LevelTables], w: Weights, entry: dict[str, Any],
+            pricing: tuple[LegCost | None, float] | None = None) -> float:
     """Eq. 6 then eq. 8 for one city; updates ``routes`` in place; returns the surprise
-    (abnormality increase) and fills ``entry`` with the decision."""
-    leg_cost, scale = leg_pricing(wm, mission, mission_scale(mission))
+    (abnormality increase) and fills ``entry`` with the decision (``pricing`` as in
+    :func:`hand_out`)."""
+    leg_cost, scale = pricing or leg_pricing(wm, mission, mission_scale(mission))
     # the surprise's baseline (not part of the decision, so not timed)
     msn_before = _msn_without(wm, g, mission, routes, city, tabs, w)
     rte_all = {v: _route_abnormality(wm, g, [routes[v]], [ptr[v]], tabs["route"], w.lam)
