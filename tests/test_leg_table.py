@@ -59,7 +59,8 @@ def test_given_node_prices_are_read_and_only_start_legs_priced():
 def test_new_city_pricing_grows_the_node_prices_as_the_site_level_predicts():
     """With a prior site level: the grown node matrix equals predict_leg_times of the grown
     mission (relative 1e-9), the table's legs (from positions, to the new city) equal
-    leg_pricing's pricer, and in still air nothing is priced (None, the length scale)."""
+    leg_pricing's pricer (also when that pricer was built before the new city), and in
+    still air nothing is priced (None, the length scale)."""
     from hgm.inference.planning.site_outcomes import leg_pricing, predict_leg_times
     from hgm.sim.mission import random_mission
     from hgm.site_level import prior_site_level
@@ -82,6 +83,12 @@ def test_new_city_pricing_grows_the_node_prices_as_the_site_level_predicts():
     a = np.vstack([pos, pos, m2.points[[0, 7]]])  # priced in the call, on demand, nodes
     b = m2.points[[7, 0, 5, 4, 7, 2]]
     np.testing.assert_allclose(cost(a, b), price(a, b), rtol=1e-9)
+    before, _ = leg_pricing(Site(), m, mission_scale(m))  # built before the new city
+    (cost2, scale2), grown2 = new_city_pricing(Site(), m2, pos, node, np.array([2, 0]),
+                                               price=before)
+    assert scale2 == scale and grown2 is not None and cost2 is not None
+    np.testing.assert_array_equal(grown2, grown)
+    np.testing.assert_array_equal(cost2(a, b), cost(a, b))
     (none, length_scale), same = new_city_pricing(StillAir(), m2, pos, None, np.array([2, 0]))
     assert none is None and same is None and length_scale == mission_scale(m2)
 

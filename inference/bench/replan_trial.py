@@ -28,8 +28,10 @@ import numpy as np
 from hgm.inference.control.simulator import hand_out
 from hgm.inference.planning.leg_table import new_city_pricing
 from hgm.inference.planning.model_view import PlannerModel
+from hgm.inference.planning.planner import mission_scale
 from hgm.inference.planning.replan import replan_problem, replan_remaining, start_plan
 from hgm.inference.planning.scoring import LevelTables, Weights
+from hgm.inference.planning.site_outcomes import leg_pricing
 from hgm.sim.expert.config import GARFConfig
 from hgm.sim.expert.start_nodes import plan_cost, solve_from_starts
 from hgm.sim.mission import Mission
@@ -104,10 +106,11 @@ def new_target_trial(mission: Mission, wm: PlannerModel, routes: list[list[int]]
     pos, ptr, t = midflight(mission, routes, leg_times, fraction)
     m2 = mission.replace(targets=np.vstack([mission.targets, [target]]))
     city = m2.n_targets - 1
-    t0 = time.perf_counter()
-    g2 = wm.geometry(m2)
+    price = None if node_costs is None else leg_pricing(wm, mission, mission_scale(mission))[0]
     heads = np.array([r[p] + 1 if p < len(r) else 0 for r, p in zip(routes, ptr, strict=True)])
-    pricing, grown = new_city_pricing(wm, m2, pos, node_costs, heads)
+    t0 = time.perf_counter()  # the simulator's pricer and cached node prices exist by now
+    g2 = wm.geometry(m2)
+    pricing, grown = new_city_pricing(wm, m2, pos, node_costs, heads, price=price)
     encode = time.perf_counter() - t0
     r = [list(x) for x in routes]
     alive = np.ones(mission.uavs, bool)

@@ -206,6 +206,7 @@ class _Run:
     a_rte: float
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     node_costs: np.ndarray | None = None  #: leg_pricing's prices between the mission's nodes
+    pricer: LegCost | None = None  #: leg_pricing's pricer (site level), built before take-off
     pending_surprise: float = 0.0
     log: list[dict[str, Any]] = field(default_factory=list)
     rec: dict[str, list[Any]] = field(default_factory=lambda: {
@@ -306,6 +307,7 @@ def _start(scn: Scenario, wm: PlannerModel, planner: PlannerConfig, config: SimC
             e.kind in ("uav_lost", "new_target") for e in scn.events):
         # events price legs as leg_pricing does (its samples), node to node once, here
         run.node_costs = predict_leg_times(wm.site, mission, DEFAULT_SAMPLES).mean
+        run.pricer, _ = leg_pricing(wm, mission, mission_scale(mission))
     run.a_msn = run.mission_abnormality()
     run.a_rte = run.route_abnormality()
     return run, p0
@@ -325,7 +327,7 @@ def _apply_event(run: _Run, ev: Any) -> None:
         pos = _believed_positions(run)
         pricing, run.node_costs = new_city_pricing(wm, run.mission, pos, run.node_costs,
                                                    _heads(run.routes, run.ptr),
-                                                   run.planner.use_site)
+                                                   run.planner.use_site, run.pricer)
         entry["encode_seconds"] = time.perf_counter() - t0  # the new city's symbols and prices
         city = run.mission.n_targets - 1
         inc = _absorb(wm, run.g, run.mission, run.routes, run.ptr, city, ~run.lost, pos, tabs, w,
@@ -551,7 +553,7 @@ def hand_out(wm: PlannerModel, g: MissionGeometry, mission: Mission, routes: lis
     (farthest insertion: the hardest ones go while the other tours still have room);
     ``"route"`` keeps the lost UAV's order. ``pricing``: the legs' pricer and the
     preference's scale (default :func:`~hgm.inference.planning.site_outcomes.leg_pricing`;
-    in flight :func:`~hgm.inference.planning.leg_table.flight_pricing`). Returns the summed
+    in flight :func:`~hgm.inference.planning.leg_table.new_city_pricing`). Returns the summed
     surprise, the ``[city, uav]`` pairs and the seconds spent deciding.
     """
     if order not in HAND_OUT_ORDERS:

@@ -68,7 +68,8 @@ def table_leg_cost(nodes: np.ndarray, starts: np.ndarray, price: LegCost,
 
 
 def new_city_pricing(wm: object, mission: Mission, positions: np.ndarray,
-                     node_costs: np.ndarray | None, heads: np.ndarray, use_site: bool = True
+                     node_costs: np.ndarray | None, heads: np.ndarray, use_site: bool = True,
+                     price: LegCost | None = None
                      ) -> tuple[tuple[LegCost | None, float], np.ndarray | None]:
     """What eqs. 6 and 8 price legs with in flight once ``mission``'s last target has
     appeared, with the preference's scale
@@ -79,8 +80,13 @@ def new_city_pricing(wm: object, mission: Mission, positions: np.ndarray,
     row and column. ``heads`` (P,): each position's next node (0: the depot); the legs
     from a position that eqs. 6 + 8 price (to its next node, to the new city, home) are
     priced with the new row and column in one call of the site level, any other leg from
-    a position when asked."""
-    price, scale = leg_pricing(wm, mission, mission_scale(mission), use_site)
+    a position when asked. ``price``: leg_pricing's pricer for this site level and
+    airspeed when the caller built it before the event (the scale is then leg_pricing's,
+    ``mission_scale / v_max``)."""
+    if price is None:
+        price, scale = leg_pricing(wm, mission, mission_scale(mission), use_site)
+    else:
+        scale = mission_scale(mission) / mission.v_max
     if price is None:
         return (None, scale), node_costs
     pts, pos = mission.points, np.asarray(positions, dtype=np.float64).reshape(-1, 2)
