@@ -104,6 +104,17 @@ def test_predicted_completion_includes_the_start_leg():
     assert moved.predicted_completion != res.predicted_completion
 
 
+def test_nothing_left_to_visit_flies_every_alive_uav_home():
+    """With no target left, every route is empty and the objective is the longest flight
+    home from the alive UAVs' positions (the lost UAV's does not count)."""
+    m = random_mission(13, n_targets=6, uavs=3)
+    pos = np.array([[100.0, 100.0], [900.0, 900.0], [400.0, 700.0]])
+    res = replan_remaining(m, _StillAir(), pos, [[], [], []], np.array([True, False, True]))
+    assert res.routes == [[], [], []]
+    home = np.linalg.norm(pos - m.depot, axis=1)
+    assert res.predicted_completion == pytest.approx(max(home[0], home[2]), rel=1e-12)
+
+
 def test_same_seed_same_routes():
     """Two calls with the same inputs and seed (a budget that does not bind) return the
     same routes."""
