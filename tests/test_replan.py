@@ -70,6 +70,17 @@ def test_replan_reaches_the_brute_force_optimum_on_asymmetric_legs(seed):
     assert got == pytest.approx(res.predicted_completion, rel=1e-12)
 
 
+@pytest.mark.parametrize("seed", range(2))
+def test_replan_without_a_loss_reaches_the_optimum(seed):
+    """No UAV lost (a re-plan on surprise): on 5 targets, 3 UAVs and asymmetric legs the
+    re-plan's longest route equals the brute-force optimum (relative 1e-9)."""
+    m, cost, pos, rem = _tiny(seed)
+    res = replan_remaining(m, _StillAir(), pos, rem, np.ones(3, bool), seed=0, budget_s=5.0,
+                           node_costs=cost)
+    assert res.predicted_completion == pytest.approx(_brute_force(list(range(5)), pos, cost, m),
+                                                     rel=1e-9)
+
+
 def test_every_remaining_target_once_and_the_lost_uav_gets_none():
     """N = 30, Q = 4 mid-flight, UAV 1 lost: the routes hold exactly the remaining targets
     once each, UAV 1's route is empty, and visited targets are not re-planned."""
