@@ -14,7 +14,9 @@ started from
 - the insertion hand-out: the orphans (remaining targets of lost UAVs) inserted one by
   one, farthest from the depot first, where they raise the objective least (eqs. 6 + 8
   on the leg prices alone), the alive UAVs' remaining orders kept; and
-- the same insertion in seeded random orders (the population's diversity),
+- ruin and recreate: the same insertion in seeded random orders after a random share
+  of the alive UAVs' targets has been taken out too (the population's diversity, also
+  when no UAV is lost),
 
 each improved by the local search, then GA-RF's generations until ``budget_s`` seconds
 have passed since the call (the leg pricing included) or the generations stall. The
@@ -48,6 +50,10 @@ from hgm.sim.mission import Mission
 #: generations without improvement that stop it (the budget stops it first at N = 50).
 REPLAN_GA = GARFConfig(population=8, offspring=8, generations=200, stall_generations=15,
                        restart_generations=8, elite=1)
+
+
+#: Share of the alive UAVs' remaining targets a ruin-and-recreate warm start takes out.
+RUIN = 0.15
 
 
 class Replan(NamedTuple):
@@ -198,17 +204,24 @@ def _problem(mission: Mission, wm: PlannerModel, use_site: bool, pos: np.ndarray
 
 def _warm_starts(prob: ReplanProblem, rem: list[list[int]], k: int, rng: np.random.Generator,
                  objective: str) -> list[StartPlan]:
-    """The insertion hand-out (orphans farthest from the depot first) and ``k - 1``
-    insertions in random orders, over the alive UAVs' current orders (node indices
-    0..M-1 of the start-node problem)."""
+    """The insertion hand-out (orphans farthest from the depot first) over the alive UAVs'
+    current orders, and ``k - 1`` ruin-and-recreate variants: a seeded random
+    :data:`RUIN` share of the alive UAVs' targets taken out too and everything
+    re-inserted in a random order (node indices 0..M-1 of the start-node problem)."""
     index = {int(c): j for j, c in enumerate(prob.targets)}
     base: StartPlan = [[index[c] for c in rem[int(u)]] for u in prob.alive_ids]
     alive = set(int(u) for u in prob.alive_ids)
     orphans = [index[c] for u, r in enumerate(rem) if u not in alive for c in r]
     far = np.linalg.norm(prob.pts[1:1 + prob.targets.size] - prob.pts[0], axis=1)
-    orders = [sorted(orphans, key=lambda j: -far[j])]
-    orders += [list(rng.permutation(orphans)) for _ in range(k - 1) if len(orphans) > 1]
-    return [_insert_all(prob.D, base, o, objective) for o in orders]
+    plans = [_insert_all(prob.D, base, sorted(orphans, key=lambda j: -far[j]), objective)]
+    kept = [j for r in base for j in r]
+    for _ in range(k - 1 if len(orphans) + len(kept) > 1 else 0):
+        out = set(rng.choice(kept, size=int(round(RUIN * len(kept))), replace=False).tolist()
+                  if kept else [])
+        ruined = [[j for j in r if j not in out] for r in base]
+        plans.append(_insert_all(prob.D, ruined, list(rng.permutation(orphans + sorted(out))),
+                                 objective))
+    return plans
 
 
 def _insert_all(D: np.ndarray, base: StartPlan, orphans: Sequence[int], objective: str
