@@ -70,6 +70,17 @@ def test_replan_reaches_the_brute_force_optimum_on_asymmetric_legs(seed):
     assert got == pytest.approx(res.predicted_completion, rel=1e-12)
 
 
+@pytest.mark.parametrize("seed", range(2))
+def test_replan_without_a_loss_reaches_the_optimum(seed):
+    """No UAV lost (a re-plan on surprise): on 5 targets, 3 UAVs and asymmetric legs the
+    re-plan's longest route equals the brute-force optimum (relative 1e-9)."""
+    m, cost, pos, rem = _tiny(seed)
+    res = replan_remaining(m, _StillAir(), pos, rem, np.ones(3, bool), seed=0, budget_s=5.0,
+                           node_costs=cost)
+    assert res.predicted_completion == pytest.approx(_brute_force(list(range(5)), pos, cost, m),
+                                                     rel=1e-9)
+
+
 def test_every_remaining_target_once_and_the_lost_uav_gets_none():
     """N = 30, Q = 4 mid-flight, UAV 1 lost: the routes hold exactly the remaining targets
     once each, UAV 1's route is empty, and visited targets are not re-planned."""
@@ -102,6 +113,17 @@ def test_predicted_completion_includes_the_start_leg():
     lengths = [_route_cost(r, far[u], d, m) for u, r in enumerate(moved.routes)]
     assert max(lengths) == pytest.approx(moved.predicted_completion, rel=1e-12)
     assert moved.predicted_completion != res.predicted_completion
+
+
+def test_nothing_left_to_visit_flies_every_alive_uav_home():
+    """With no target left, every route is empty and the objective is the longest flight
+    home from the alive UAVs' positions (the lost UAV's does not count)."""
+    m = random_mission(13, n_targets=6, uavs=3)
+    pos = np.array([[100.0, 100.0], [900.0, 900.0], [400.0, 700.0]])
+    res = replan_remaining(m, _StillAir(), pos, [[], [], []], np.array([True, False, True]))
+    assert res.routes == [[], [], []]
+    home = np.linalg.norm(pos - m.depot, axis=1)
+    assert res.predicted_completion == pytest.approx(max(home[0], home[2]), rel=1e-12)
 
 
 def test_same_seed_same_routes():
@@ -140,3 +162,119 @@ def test_bad_input_is_one_line_input_error(change, match):
     with pytest.raises(InputError, match=match) as err:
         replan_remaining(_M, _StillAir(), **kw)
     assert "\n" not in str(err.value)
+
+
+def test_the_simulators_lost_uav_event_is_replanned_from_mid_flight(aif_model, monkeypatch):
+    """In ``simulate``, a UAV lost at t = 30 s triggers one replan_remaining call with the
+    alive UAVs' mid-flight positions and every target not yet visited (the lost UAV's
+    included); the event records the routes it chose, the UAVs fly them, all are reached."""
+    from hgm.inference.control import simulator
+    from hgm.inference.planning.planner import PlannerConfig
+    from hgm.sim.scenario import scenario_from_dict
+
+    calls = []
+    real = simulator.replan_remaining
+
+    def spy(*a, **k):  # noqa: ANN002, ANN003, ANN202
+        res = real(*a, **k)
+        calls.append((a, res))
+        return res
+
+    monkeypatch.setattr(simulator, "replan_remaining", spy)
+    scn = scenario_from_dict({"horizon": 400.0, "dt": 1.0, "record_every": 2, "seed": 0,
+                              "mission": {"random": {"seed": 4, "targets": 9, "uavs": 3}},
+                              "events": [{"time": 30.0, "kind": "uav_lost", "uav": 1}]})
+    res = simulator.simulate(scn, aif_model, PlannerConfig(proposals=8, generations=1))
+    (call,) = calls
+    mission, _, positions, remaining, alive = call[0][:5]
+    assert alive.tolist() == [True, False, True] and remaining[1], "UAV 1 lost with targets"
+    k = int(np.searchsorted(res.t, 30.0))
+    air = res.airborne[:, k]
+    assert air.any() and np.allclose(positions[air], res.pos[air, k])
+    assert np.linalg.norm(positions[air] - mission.depot, axis=1).max() > mission.d0
+    visited = {c for c in range(mission.n_targets) if res.arrival[c] <= 30.0}
+    assert sorted(c for r in remaining for c in r) == sorted(set(range(9)) - visited)
+    (ev,) = res.events
+    chosen = call[1].routes
+    assert ev["replanned_routes"] == chosen and chosen[1] == []
+    for v in (0, 2):
+        assert res.routes[v][len(res.routes[v]) - len(chosen[v]):] == chosen[v]
+    assert ev["predicted_completion"] == call[1].predicted_completion
+    assert res.metrics()["all_reached"]
+
+
+def test_bench_replan_script_smoke_run(aif_model_file, tmp_path, capsys):
+    """experiments/bench_replan.py --quick runs end to end, prints the ratios to the
+    re-solve and writes its result page (to the test's directory)."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "experiments" / "bench_replan.py"
+    spec = importlib.util.spec_from_file_location("bench_replan", path)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    assert mod.main(["--quick", "--model", str(aif_model_file),
+                     "--results-dir", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "replan_remaining / re-solve: median" in out and "eqs. 6 + 8 / re-solve" in out
+    assert "max rel. gap 0.0e+00" in out, "the reported objective is its routes' cost"
+    assert (tmp_path / "bench_replan.md").is_file()
+
+
+def test_the_simulator_prices_a_loss_after_a_new_target_as_the_planner_does(aif_model,
+                                                                            monkeypatch):
+    """With a (prior) site level, a loss after a new target re-plans on leg_pricing's
+    prices of the grown mission (the planner on 4 samples, leg_pricing on its default): the
+    cached matrix handed to replan_remaining equals predict_leg_times(site, final
+    mission).mean at the default samples (relative 1e-9)."""
+    from dataclasses import replace
+
+    from hgm.inference.control import simulator
+    from hgm.inference.planning.planner import PlannerConfig
+    from hgm.inference.planning.site_outcomes import predict_leg_times
+    from hgm.sim.scenario import scenario_from_dict
+    from hgm.site_level import prior_site_level
+
+    seen = []
+    real = simulator.replan_remaining
+
+    def spy(*a, **k):  # noqa: ANN002, ANN003, ANN202
+        seen.append(k["node_costs"])
+        return real(*a, **k)
+
+    monkeypatch.setattr(simulator, "replan_remaining", spy)
+    scn = scenario_from_dict({"horizon": 300.0, "dt": 1.0, "record_every": 2, "seed": 0,
+                              "mission": {"random": {"seed": 4, "targets": 9, "uavs": 3}},
+                              "events": [{"time": 8.0, "kind": "new_target",
+                                          "position": [120.0, 870.0]},
+                                         {"time": 16.0, "kind": "uav_lost", "uav": 2}]})
+    wm = replace(aif_model, site=prior_site_level(scn.mission.area, scn.mission.v_max))
+    res = simulator.simulate(scn, wm, PlannerConfig(proposals=8, generations=1, site_samples=4))
+    (costs,) = seen
+    want = predict_leg_times(wm.site, res.mission).mean
+    assert costs is not None and costs.shape == (11, 11)
+    np.testing.assert_allclose(costs, want, rtol=1e-9, atol=1e-9)
+
+
+def test_warm_up_loads_every_kernel_the_search_calls():
+    """In a fresh interpreter, the kernels the search calls from Python (local search, split
+    + local search, crossover, the 2-opt tour) hold no compiled signature before
+    start_nodes.warm_up and each holds one after it (the first re-plan in flight does not
+    load them)."""
+    import subprocess
+    import sys
+
+    code = """
+from hgm.sim.expert import construction, localsearch, offspring
+from hgm.sim.expert.start_nodes import warm_up
+ks = (localsearch.local_search, offspring.make_children, offspring.improve_giant,
+      construction.nearest_neighbour_tour, construction._optimise_tour)
+before = [len(k.signatures) for k in ks]
+warm_up()
+print(before, [len(k.signatures) for k in ks])
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=300, check=True).stdout.split("]")
+    assert out[0].strip() == "[0, 0, 0, 0, 0"
+    assert "0" not in out[1].replace("[", "").replace(",", " ").split()

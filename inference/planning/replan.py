@@ -14,7 +14,9 @@ started from
 - the insertion hand-out: the orphans (remaining targets of lost UAVs) inserted one by
   one, farthest from the depot first, where they raise the objective least (eqs. 6 + 8
   on the leg prices alone), the alive UAVs' remaining orders kept; and
-- the same insertion in seeded random orders (the population's diversity),
+- ruin and recreate: the same insertion in seeded random orders after a random share
+  of the alive UAVs' targets has been taken out too (the population's diversity, also
+  when no UAV is lost),
 
 each improved by the local search, then GA-RF's generations until ``budget_s`` seconds
 have passed since the call (the leg pricing included) or the generations stall. The
@@ -26,6 +28,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
+from dataclasses import replace
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -49,6 +52,10 @@ REPLAN_GA = GARFConfig(population=8, offspring=8, generations=200, stall_generat
                        restart_generations=8, elite=1)
 
 
+#: Share of the alive UAVs' remaining targets a ruin-and-recreate warm start takes out.
+RUIN = 0.15
+
+
 class Replan(NamedTuple):
     """A re-plan: one route per UAV (0-based targets, ``[]`` for a lost UAV), the
     objective of the chosen routes (s on predicted leg times, m in still air: the
@@ -60,10 +67,11 @@ class Replan(NamedTuple):
     seconds: float
 
 
-class _Nodes(NamedTuple):
-    """The start-node problem of one call: remaining targets (mission indices, node
+class ReplanProblem(NamedTuple):
+    """The start-node problem of one re-plan: remaining targets (mission indices, node
     ``k + 1`` is ``targets[k]``), alive UAVs (node ``M + 1 + q`` is ``alive_ids[q]``'s
-    start), their positions and the extended cost matrix."""
+    start), the nodes' positions (1 + M + Q_alive, 2) and the extended cost matrix ``D``
+    (:func:`hgm.sim.expert.start_nodes.start_node_matrix`)."""
 
     targets: np.ndarray
     alive_ids: np.ndarray
@@ -87,10 +95,10 @@ def replan_remaining(mission: Mission, wm: PlannerModel, positions: np.ndarray,
     t0 = time.perf_counter()
     config = config or PlannerConfig()
     pos, rem, live = _check(mission, positions, remaining, alive, seed, budget_s)
-    prob = _problem(mission, wm, config, pos, rem, live, node_costs)
+    prob = _problem(mission, wm, config.use_site, pos, rem, live, node_costs)
     q = len(prob.alive_ids)
     objective = "makespan" if config.weights.time > 0 or config.weights.distance <= 0 else "total"
-    ga = GARFConfig(**{**REPLAN_GA.to_json(), "objective": objective, "time_limit": budget_s})
+    ga = replace(REPLAN_GA, objective=objective, time_limit=float(budget_s))
     starts = _warm_starts(prob, rem, ga.population, np.random.default_rng(seed), objective)
     if prob.targets.size == 0:
         best: StartPlan = [[] for _ in range(q)]
@@ -136,20 +144,43 @@ def _check(mission: Mission, positions: Any, remaining: Any, alive: Any, seed: A
                          f"(or twice in one)")
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
         raise InputError(f"replan seed must be an integer >= 0, got {seed!r}")
-    if isinstance(budget_s, bool) or not isinstance(budget_s, int | float) or not (
+    if isinstance(budget_s, bool) or not isinstance(budget_s, int | float | np.number) or not (
             0 < budget_s < float("inf")):
         raise InputError(f"replan budget_s must be a positive number of seconds, got {budget_s!r}")
     return pos, rem, live
 
 
-def _problem(mission: Mission, wm: PlannerModel, config: PlannerConfig, pos: np.ndarray,
-             rem: list[list[int]], live: np.ndarray, node_costs: np.ndarray | None) -> _Nodes:
+def replan_problem(mission: Mission, wm: PlannerModel, positions: np.ndarray,
+                   remaining: Sequence[Sequence[int]], alive: np.ndarray, use_site: bool = True,
+                   node_costs: np.ndarray | None = None) -> ReplanProblem:
+    """The start-node problem :func:`replan_remaining` searches (validated inputs as there):
+    what a re-solve from the same positions and a hand-out are measured on."""
+    pos, rem, live = _check(mission, positions, remaining, alive, 0, 1.0)
+    return _problem(mission, wm, use_site, pos, rem, live, node_costs)
+
+
+def start_plan(prob: ReplanProblem, routes: Sequence[Sequence[int]]) -> StartPlan:
+    """Per-UAV routes of the mission's targets (one per UAV, lost ones empty) as the
+    start-node problem's plan (per alive UAV, indices into ``prob.targets``)."""
+    index = {int(c): j for j, c in enumerate(prob.targets)}
+    try:
+        plan = [[index[int(c)] for c in routes[int(u)]] for u in prob.alive_ids]
+    except KeyError as err:
+        raise InputError(f"route holds target {err.args[0]}, not a remaining one") from None
+    if sorted(j for r in plan for j in r) != list(range(prob.targets.size)):
+        raise InputError("routes must visit every remaining target once, on alive UAVs")
+    return plan
+
+
+def _problem(mission: Mission, wm: PlannerModel, use_site: bool, pos: np.ndarray,
+             rem: list[list[int]], live: np.ndarray, node_costs: np.ndarray | None
+             ) -> ReplanProblem:
     """The start-node problem: remaining targets, alive UAVs and the priced legs."""
     targets = np.asarray([c for r in rem for c in r], dtype=np.int64)
     ids = np.flatnonzero(live)
     pts = np.vstack([mission.depot[None], mission.targets[targets], pos[ids]])
     m = targets.size
-    leg_cost, _ = leg_pricing(wm, mission, mission_scale(mission), config.use_site)
+    leg_cost, _ = leg_pricing(wm, mission, mission_scale(mission), use_site)
     rows = np.arange(1 + m + ids.size)
     if node_costs is None:  # every leg priced here
         a, b = (x.ravel() for x in np.meshgrid(rows, np.arange(m + 1), indexing="ij"))
@@ -168,22 +199,29 @@ def _problem(mission: Mission, wm: PlannerModel, config: PlannerConfig, pos: np.
     legs[a, b] = np.where(a == b, 0.0, price)
     if not np.all(np.isfinite(legs)) or np.any(legs < 0):
         raise InputError("replan: the leg prices are not finite and non-negative")
-    return _Nodes(targets, ids, pts, start_node_matrix(legs, ids.size))
+    return ReplanProblem(targets, ids, pts, start_node_matrix(legs, ids.size))
 
 
-def _warm_starts(prob: _Nodes, rem: list[list[int]], k: int, rng: np.random.Generator,
+def _warm_starts(prob: ReplanProblem, rem: list[list[int]], k: int, rng: np.random.Generator,
                  objective: str) -> list[StartPlan]:
-    """The insertion hand-out (orphans farthest from the depot first) and ``k - 1``
-    insertions in random orders, over the alive UAVs' current orders (node indices
-    0..M-1 of the start-node problem)."""
+    """The insertion hand-out (orphans farthest from the depot first) over the alive UAVs'
+    current orders, and ``k - 1`` ruin-and-recreate variants: a seeded random
+    :data:`RUIN` share of the alive UAVs' targets taken out too and everything
+    re-inserted in a random order (node indices 0..M-1 of the start-node problem)."""
     index = {int(c): j for j, c in enumerate(prob.targets)}
     base: StartPlan = [[index[c] for c in rem[int(u)]] for u in prob.alive_ids]
     alive = set(int(u) for u in prob.alive_ids)
     orphans = [index[c] for u, r in enumerate(rem) if u not in alive for c in r]
     far = np.linalg.norm(prob.pts[1:1 + prob.targets.size] - prob.pts[0], axis=1)
-    orders = [sorted(orphans, key=lambda j: -far[j])]
-    orders += [list(rng.permutation(orphans)) for _ in range(k - 1) if len(orphans) > 1]
-    return [_insert_all(prob.D, base, o, objective) for o in orders]
+    plans = [_insert_all(prob.D, base, sorted(orphans, key=lambda j: -far[j]), objective)]
+    kept = [j for r in base for j in r]
+    for _ in range(k - 1 if len(orphans) + len(kept) > 1 else 0):
+        out = set(rng.choice(kept, size=int(round(RUIN * len(kept))), replace=False).tolist()
+                  if kept else [])
+        ruined = [[j for j in r if j not in out] for r in base]
+        plans.append(_insert_all(prob.D, ruined, list(rng.permutation(orphans + sorted(out))),
+                                 objective))
+    return plans
 
 
 def _insert_all(D: np.ndarray, base: StartPlan, orphans: Sequence[int], objective: str
