@@ -163,6 +163,9 @@ def test_no_function_over_80_lines():
 TRUTH_READERS = {"hgm/cli/site.py", "hgm/cli/expert.py", "hgm/cli/evaluate.py", "hgm/cli/diagnose.py",
                  "hgm/cli/demos.py", "hgm/diagnose.py", "hgm/site_diagnose.py",
                  "inference/bench/site_bench.py",
+                 # hgm campaign flies each plan in the true site on its day and runs the
+                 # oracle; its plans and refits (inference/bench/campaign_model.py) do not
+                 "inference/bench/campaign.py",
                  # hgm quickstart makes the site, draws its wind beside the learned map and
                  # flies the plans in it; its fit and planner get only the demos and the model
                  "hgm/cli/quickstart.py", "hgm/cli/quickstart_aif.py"}

@@ -33,7 +33,7 @@ from hgm.jit_cache import configure as configure_jit_cache
 #: Subcommand modules, in the order ``hgm --help`` lists them.
 COMMANDS: list[str] = [
     "quickstart", "site", "demos", "expert", "evaluate", "fit", "diagnose", "plan", "simulate",
-    "bench",
+    "bench", "campaign",
 ]
 
 
@@ -140,6 +140,8 @@ def _interrupt_note(command: str) -> str:
     """What an interrupted ``command`` leaves behind."""
     if command == "demos":
         return "completed chunks are kept (run again with --resume)"
+    if command == "campaign":
+        return "the completed missions are kept (rerun with the same arguments to resume)"
     if command == "quickstart":
         return "the outputs of the steps completed so far are kept"
     if command in ("diagnose", "simulate", "bench"):
