@@ -24,6 +24,7 @@ SCRIPTS = sorted(p.name for p in EXPERIMENTS.glob("*.py") if not p.name.startswi
 #: script -> (smoke arguments, result page name); {model}, {demos}, {tmp} are filled in.
 SMOKE: dict[str, tuple[list[str], str]] = {
     "bench_aif.py": (["--quick", "--model", "{model}", "--demos", "{demos}"], "bench_aif"),
+    "bench_campaign.py": (["--quick"], "bench_campaign"),
     "bench_demos.py": (["--quick", "--workers", "1"], "bench_demos"),
     "bench_demos_site.py": (["--quick"], "bench_demos_site"),
     "bench_expert.py": (["--quick", "--missions", "1", "--ortools-seconds", "0.5"], "bench_expert"),
