@@ -70,9 +70,9 @@ def report(runs: dict[float, list[dict[str, Any]]], last: int, seed: int) -> Non
     print("|---|---|" + "---|" * len(lams))
     for i in range(n):
         o = runs[lams[0]][i]["oracle_completion"]
-        cells = [f"{r[i]['ratio']:.3f}" if r[i]["ratio"] is not None else "not landed"
-                 for r in runs.values()]
-        print(f"| {i} | {o:.1f} | " + " | ".join(cells) + " |")
+        cells = [f"{r[i]['ratio']:.3f}" if r[i]["ratio"] is not None else
+                 "not landed" if r[i]["flown_completion"] is None else "-" for r in runs.values()]
+        print(f"| {i} | {'not landed' if o is None else f'{o:.1f}'} | " + " | ".join(cells) + " |")
     k = min(last, n)
     print(f"\nMedian ratio flown / oracle (95 % bootstrap interval); target: last {k} <= 1.03\n")
     print(f"| lambda | first {k} | last {k} | flown inside the 90 % predicted interval | "

@@ -1,0 +1,243 @@
+"""hgm campaign (issue 13, item 3): missions in a site, the model refitted on its own logs.
+
+Tiny campaigns (3 missions of 8 targets, 2 UAVs, NUTS 1 chain 20/20, 2 GA-RF seeds) in a
+seeded breezy site; every run through the command line as a user types it, except where
+a library hook is needed (an interruption, the poisoned truth).
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from cli_errors import one_error_line
+
+from hgm.cli import main
+from hgm.errors import InputError
+from hgm.inference.bench import campaign
+from hgm.sim.site import make_site, save_site, wind_at, wind_of_day
+
+ARGS = ["--missions", "3", "--targets", "8", "--uavs", "2", "--warmup", "20", "--samples", "20",
+        "--candidates", "2", "--seed", "4", "--lam", "-1"]
+
+
+@pytest.fixture(scope="module")
+def site_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A seeded breezy site over the default 1000 x 1000 m area."""
+    path = tmp_path_factory.mktemp("campaign_site") / "breezy.nc"
+    save_site(make_site("breezy", 2), path)
+    return path
+
+
+@pytest.fixture(scope="module")
+def full_run(site_file: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """An uninterrupted 3-mission campaign from the prior."""
+    out = tmp_path_factory.mktemp("campaign_full") / "run"
+    assert main(["campaign", str(site_file), *ARGS, "--quiet", "-o", str(out)]) == 0
+    return out
+
+
+def _code(argv: list[str]) -> int:
+    """``hgm argv``'s exit code (argparse's usage errors exit through SystemExit)."""
+    try:
+        return main(argv)
+    except SystemExit as exc:
+        return int(exc.code or 0)
+
+
+def _state(out: Path) -> dict[str, Any]:
+    return json.loads((out / "campaign.json").read_text())
+
+
+def _without_seconds(state: dict[str, Any]) -> dict[str, Any]:
+    """campaign.json with the wall-clock fields removed (the only ones that may differ)."""
+    return {**state, "missions": [{k: v for k, v in m.items() if not k.endswith("_seconds")}
+                                  for m in state["missions"]]}
+
+
+def test_campaign_json_holds_every_field(full_run: Path) -> None:
+    """campaign.json holds the config and per mission the flown and oracle completion, their
+    ratio, the predicted completion inside its 5-95 % interval and the plan / fit times."""
+    state = _state(full_run)
+    assert state["schema"] == campaign.SCHEMA
+    assert state["config"]["campaign"]["missions"] == 3 and state["config"]["campaign"]["lam"] == -1.0
+    recs = state["missions"]
+    assert [r["mission"] for r in recs] == [0, 1, 2]
+    for r in recs:
+        assert r["flown_completion"] > 0 and r["oracle_completion"] > 0
+        assert r["ratio"] == pytest.approx(r["flown_completion"] / r["oracle_completion"], rel=1e-12)
+        assert r["predicted_completion_p05"] <= r["predicted_completion"] <= r["predicted_completion_p95"]
+        assert r["plan_seconds"] > 0
+        assert sorted(x for route in r["routes"] for x in route) == list(range(8))
+    assert recs[0]["fit_seconds"] is None and all(r["fit_seconds"] > 0 for r in recs[1:])
+
+
+def test_logs_hold_fixes_and_air_velocity_only(full_run: Path) -> None:
+    """Each mission's log file holds per UAV the GNSS fixes, the commanded air velocity (one
+    interval fewer) and the route: no wind, no gusts."""
+    for i in range(3):
+        rec = json.loads((full_run / "logs" / f"mission_{i:03d}.json").read_text())
+        assert set(rec) == {"mission", "gnss_sigma", "airspeed", "logs"} and rec["mission"] == i
+        for lg in rec["logs"]:
+            assert set(lg) == {"uav", "route", "t", "gnss", "air"}
+            assert len(lg["air"]) == len(lg["t"]) - 1 and len(lg["gnss"]) == len(lg["t"])
+
+
+def test_the_site_level_learns_after_a_mission(full_run: Path, site_file: Path) -> None:
+    """Mission 0 flies on the prior; after it the refitted site level's mean wind is less than
+    0.3 times as far from the day's true area-mean wind as the prior's (a tiny NUTS budget:
+    the field's mean parameter, not its area mean), and the predicted 90 % interval of
+    mission 1 is narrower than mission 0's."""
+    from hgm.sim.site import load_site
+
+    recs = _state(full_run)["missions"]
+    assert recs[0]["site_level"]["kind"] == "prior" and recs[1]["site_level"]["kind"] == "posterior"
+    day = wind_of_day(load_site(site_file), recs[0]["day_seed"])
+    g = np.stack(np.meshgrid(np.linspace(0, 1000, 21), np.linspace(0, 1000, 21)), -1).reshape(-1, 2)
+    truth = wind_at(day, g).mean(0)
+    prior_gap = np.linalg.norm(np.asarray(recs[0]["site_level"]["mean_wind"]) - truth)
+    learned_gap = np.linalg.norm(np.asarray(recs[1]["site_level"]["mean_wind"]) - truth)
+    assert learned_gap < 0.3 * prior_gap, (prior_gap, learned_gap)
+
+    def width(r: dict[str, Any]) -> float:
+        return r["predicted_completion_p95"] - r["predicted_completion_p05"]
+
+    assert width(recs[1]) < width(recs[0])
+
+
+def test_resume_after_an_interruption_gives_the_uninterrupted_files(
+        full_run: Path, site_file: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Interrupted during mission 1, the campaign keeps mission 0; rerun with the same
+    arguments it resumes there and ends with the uninterrupted run's campaign.json (wall-clock
+    fields aside) and byte-identical log files."""
+    out = tmp_path / "run"
+    real = campaign.mission_record
+    calls = []
+
+    def interrupted(*a: Any, **k: Any) -> dict[str, Any]:
+        calls.append(1)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return real(*a, **k)
+
+    monkeypatch.setattr(campaign, "mission_record", interrupted)
+    assert main(["campaign", str(site_file), *ARGS, "--quiet", "-o", str(out)]) == 130
+    assert [r["mission"] for r in _state(out)["missions"]] == [0]
+    monkeypatch.setattr(campaign, "mission_record", real)
+    assert main(["campaign", str(site_file), *ARGS, "--quiet", "-o", str(out)]) == 0
+    assert _without_seconds(_state(out)) == _without_seconds(_state(full_run))
+    for i in range(3):
+        name = f"logs/mission_{i:03d}.json"
+        assert (out / name).read_bytes() == (full_run / name).read_bytes()
+
+
+def test_changed_arguments_are_refused(full_run: Path, site_file: Path, tmp_path: Path,
+                                       capsys: pytest.CaptureFixture[str]) -> None:
+    """A rerun into a campaign's directory with another lambda exits 2 with one line naming
+    it, and campaign.json is left as it was."""
+    out = tmp_path / "run"
+    shutil.copytree(full_run, out)
+    before = (out / "campaign.json").read_bytes()
+    args = [a if a != "-1" else "0" for a in ARGS]
+    assert main(["campaign", str(site_file), *args, "--quiet", "-o", str(out)]) == 2
+    assert "campaign.lam" in one_error_line(capsys)
+    assert (out / "campaign.json").read_bytes() == before
+
+
+@pytest.mark.parametrize("extra, needle", [
+    (["--missions", "0"], "--missions"),
+    (["--lam", "nan"], "--lam"),
+    (["--gnss-sigma", "-1"], "--gnss-sigma"),
+    (["--uavs", "9"], "must not exceed targets"),
+    (["--demos", "x.nc"], "--demos needs --model"),
+])
+def test_impossible_numbers_exit_2_with_one_line(site_file: Path, tmp_path: Path, extra: list[str],
+                                                 needle: str, capsys: pytest.CaptureFixture[str]) -> None:
+    """Impossible options exit 2 with one line and write nothing."""
+    out = tmp_path / "run"
+    assert _code(["campaign", str(site_file), *ARGS, *extra, "--quiet", "-o", str(out)]) == 2
+    assert needle in one_error_line(capsys)
+    assert not out.exists()
+
+
+def test_a_site_that_does_not_cover_the_missions_exits_2(tmp_path: Path,
+                                                          capsys: pytest.CaptureFixture[str]) -> None:
+    """A site over 500 x 500 m for missions over 1000 x 1000 m: exit 2, one line, nothing written."""
+    small = tmp_path / "small.nc"
+    save_site(make_site("breezy", 2, area=(500.0, 500.0)), small)
+    out = tmp_path / "run"
+    assert main(["campaign", str(small), *ARGS, "--quiet", "-o", str(out)]) == 2
+    assert "outside" in one_error_line(capsys)
+    assert not out.exists()
+
+
+def test_a_model_site_level_of_another_area_is_refused(site_file: Path) -> None:
+    """A site level fitted on 2000 x 2000 m given to a campaign over 1000 x 1000 m: one line."""
+    from hgm.sim.demos.flight_log import DemoSite
+    from hgm.site_level import SiteFitConfig, prior_site_level
+
+    truth = DemoSite.load(site_file)
+    cfg = campaign.CampaignConfig(missions=1, targets=8, uavs=2)
+    missions = [h.mission for h in campaign.campaign_missions(truth, cfg)]
+    other = prior_site_level((2000.0, 2000.0), 20.0, SiteFitConfig(chains=1, samples=10))
+    with pytest.raises(InputError, match="fitted on a 2000 x 2000 m area"):
+        campaign.check_campaign(truth.site, missions, other)
+    campaign.check_campaign(truth.site, missions, None)  # the same site without the model: fine
+
+
+def _poisoned(fn: Any, truth: Any, seen: list[str]) -> Any:
+    """``fn`` run with the truth's wind replaced by NaN and the true-leg-time routes raising;
+    refuses any argument that is the truth itself."""
+    import hgm.sim.expert.oracle as oracle
+    import hgm.sim.leg_times as leg_times
+    from hgm.sim.site import Site
+
+    def boom(*_a: Any, **_k: Any) -> Any:
+        raise AssertionError("the truth was read")
+
+    def wrapped(*args: Any, **kwargs: Any) -> Any:
+        flat = list(args) + list(kwargs.values())
+        flat += [x for a in flat if isinstance(a, tuple) for x in a]
+        assert not any(isinstance(a, Site) for a in flat), "the truth was passed in"
+        saved = truth.u, truth.v
+        patch = pytest.MonkeyPatch()
+        object.__setattr__(truth, "u", np.full_like(saved[0], np.nan))
+        object.__setattr__(truth, "v", np.full_like(saved[1], np.nan))
+        for mod in (oracle, leg_times):
+            patch.setattr(mod, "leg_time_matrix", boom)
+        try:
+            seen.append(fn.__name__)
+            return fn(*args, **kwargs)
+        finally:
+            patch.undo()
+            object.__setattr__(truth, "u", saved[0])
+            object.__setattr__(truth, "v", saved[1])
+
+    return wrapped
+
+
+def test_planner_and_refits_never_read_the_truth(site_file: Path, tmp_path: Path,
+                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    """With the true wind NaN and the true leg times raising while the campaign plans and
+    refits, a 2-mission campaign still completes with finite predictions (the planner and
+    the fits never reach the truth); the same poison makes the oracle fail (it can fail)."""
+    from hgm.sim.demos.flight_log import DemoSite
+
+    truth = DemoSite.load(site_file)
+    seen: list[str] = []
+    monkeypatch.setattr(campaign, "plan_mission", _poisoned(campaign.plan_mission, truth.site, seen))
+    monkeypatch.setattr(campaign, "refit", _poisoned(campaign.refit, truth.site, seen))
+    cfg = campaign.CampaignConfig(missions=2, targets=8, uavs=2, warmup=20, samples=20, candidates=2,
+                                  seed=4)
+    state = campaign.run_campaign(truth, tmp_path / "run", cfg)
+    assert seen == ["plan_mission", "refit", "plan_mission"]
+    assert all(np.isfinite(r["predicted_completion"]) and r["flown_completion"] > 0
+               for r in state["missions"])
+    h = campaign.campaign_missions(truth, cfg)[0]
+    control = _poisoned(lambda: campaign.oracle_completion(h, truth.site), truth.site, [])
+    with pytest.raises(AssertionError, match="the truth was read"):
+        control()
