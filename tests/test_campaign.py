@@ -241,3 +241,34 @@ def test_planner_and_refits_never_read_the_truth(site_file: Path, tmp_path: Path
     control = _poisoned(lambda: campaign.oracle_completion(h, truth.site), truth.site, [])
     with pytest.raises(AssertionError, match="the truth was read"):
         control()
+
+
+def test_with_a_model_the_active_inference_planner_plans(site_file: Path, tmp_path: Path,
+                                                         aif_model: Any) -> None:
+    """Given a world model (the session's tiny one with a prior site level on the missions'
+    area), every mission is planned by the active-inference planner on the current site
+    level: mission 0 on the model's own, mission 1 on the refit over the model's grid."""
+    from dataclasses import replace
+
+    from hgm.sim.demos.flight_log import DemoSite
+    from hgm.site_level import SiteFitConfig, prior_site_level
+
+    grid = SiteFitConfig(nx=6, ny=6, chains=1, samples=40, seed=1)
+    wm = replace(aif_model, site=prior_site_level((1000.0, 1000.0), 20.0, grid))
+    cfg = campaign.CampaignConfig(missions=2, targets=8, uavs=2, warmup=20, samples=20, seed=4)
+    calls: list[int] = []
+    from hgm.inference.planning import planner
+
+    real_plan = planner.plan
+
+    def counted(*a: Any, **k: Any) -> Any:
+        calls.append(1)
+        return real_plan(*a, **k)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(planner, "plan", counted)
+        state = campaign.run_campaign(DemoSite.load(site_file), tmp_path / "run", cfg, wm)
+    recs = state["missions"]
+    assert len(calls) == 2 and [r["site_level"]["kind"] for r in recs] == ["prior", "posterior"]
+    assert all(r["flown_completion"] > 0 and r["oracle_completion"] > 0 for r in recs)
+    assert sorted(x for route in recs[1]["routes"] for x in route) == list(range(8))
