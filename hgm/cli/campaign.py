@@ -1,8 +1,7 @@
 """``hgm campaign SITE.nc -o DIR``: missions flown one after another, the model learning the site.
 
 ``hgm campaign SITE.nc --missions 30 [--model MODEL.nc] --lam L --seed S -o DIR``:
-
-Missions flown one after another in the site, each on its wind of the day, planned with
+missions flown one after another in the site, each on its wind of the day, planned with
 the current model, flown in the true site and logged as a real flight log (noisy GNSS
 fixes and the commanded air velocity); the model's site level is refitted on the
 campaign's logs (plus, with ``--demos``, the logs of the model's own demonstrations)
