@@ -130,21 +130,22 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--site-seed", type=int, default=0)
     p.add_argument("--warmup", type=int, default=150)
     p.add_argument("--samples", type=int, default=150)
-    p.add_argument("--candidates", type=int, default=8)
+    p.add_argument("--candidates", type=int, default=1)
     p.add_argument("--work", default=None, help="keep (and resume) the site and campaigns here")
     p.add_argument("--quick", action="store_true", help="a tiny run (smoke test)")
     add_args(p)
     args = p.parse_args(argv)
     if args.quick:
         args.missions, args.targets, args.uavs, args.last = 2, 8, 2, 1
-        args.warmup, args.samples, args.candidates = 20, 20, 2
+        args.warmup, args.samples = 20, 20
     with Recorder() as rec, tempfile.TemporaryDirectory() as scratch:
         work = Path(args.work or scratch)
         work.mkdir(parents=True, exist_ok=True)
         print(f"breezy site (seed {args.site_seed}); {args.missions} missions of N = {args.targets}, "
               f"Q = {args.uavs}, campaign seed {args.seed}, from the prior (no model: GA-RF on the "
-              f"site level's predicted times, {args.candidates} seeds, expected free energy "
-              f"choosing); refits NUTS 1 chain {args.warmup}/{args.samples}; lambdas {args.lams}\n")
+              f"site level's predicted times, {args.candidates} seeds, refined into 12 distinct "
+              f"plans, expected free energy choosing); refits NUTS 1 chain "
+              f"{args.warmup}/{args.samples}; lambdas {args.lams}\n")
         runs = campaigns(args, work)
         report(runs, args.last, args.seed)
         png = work / "bench_campaign.png"

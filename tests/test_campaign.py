@@ -1,6 +1,6 @@
 """hgm campaign (issue 13, item 3): missions in a site, the model refitted on its own logs.
 
-Tiny campaigns (3 missions of 8 targets, 2 UAVs, NUTS 1 chain 20/20, 2 GA-RF seeds) in a
+Tiny campaigns (3 missions of 8 targets, 2 UAVs, NUTS 1 chain 20/20) in a
 seeded breezy site; every run through the command line as a user types it, except where
 a library hook is needed (an interruption, the poisoned truth).
 """
@@ -22,7 +22,7 @@ from hgm.inference.bench import campaign
 from hgm.sim.site import make_site, save_site, wind_at, wind_of_day
 
 ARGS = ["--missions", "3", "--targets", "8", "--uavs", "2", "--warmup", "20", "--samples", "20",
-        "--candidates", "2", "--seed", "4", "--lam", "-1"]
+        "--seed", "4", "--lam", "-1"]
 
 
 @pytest.fixture(scope="module")
@@ -231,8 +231,7 @@ def test_planner_and_refits_never_read_the_truth(site_file: Path, tmp_path: Path
     seen: list[str] = []
     monkeypatch.setattr(campaign, "plan_mission", _poisoned(campaign.plan_mission, truth.site, seen))
     monkeypatch.setattr(campaign, "refit", _poisoned(campaign.refit, truth.site, seen))
-    cfg = campaign.CampaignConfig(missions=2, targets=8, uavs=2, warmup=20, samples=20, candidates=2,
-                                  seed=4)
+    cfg = campaign.CampaignConfig(missions=2, targets=8, uavs=2, warmup=20, samples=20, seed=4)
     state = campaign.run_campaign(truth, tmp_path / "run", cfg)
     assert seen == ["plan_mission", "refit", "plan_mission"]
     assert all(np.isfinite(r["predicted_completion"]) and r["flown_completion"] > 0

@@ -57,8 +57,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                    help="NUTS samples per chain (default 150)")
     g.add_argument("--cells", type=int_range(2, 100), default=10,
                    help="site-level cells per axis without --model (default 10)")
-    g.add_argument("--candidates", type=int_range(1, 1000), default=8,
-                   help="GA-RF seeds of a plan without --model (default 8)")
+    g.add_argument("--candidates", type=int_range(1, 1000), default=1,
+                   help="GA-RF seeds of the starts of a plan without --model (default 1)")
     g.add_argument("--gnss-sigma", type=number(0.0, 1000.0), default=3.0, help="GNSS noise sd, m (default 3)")
     g.add_argument("--gnss-rate", type=number(1e-6, 1e6), default=1.0, help="GNSS fix rate, Hz (default 1)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")

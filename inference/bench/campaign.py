@@ -67,7 +67,8 @@ class CampaignConfig:
     """A campaign: missions, their size (targets, UAVs, static obstacles), ``lam`` (the
     information weight of expected free energy), seed; the refits' NUTS budget (chains,
     warmup, samples), grid cells per axis and HSGP basis functions (without a model); the
-    GA-RF seeds of the no-model plan; GNSS noise (m) and rate (Hz) of the logs."""
+    no-model plan's GA-RF seeds, posterior predictive samples, refined population and its
+    rounds; GNSS noise (m) and rate (Hz) of the logs."""
 
     missions: int = 30
     targets: int = 50
@@ -80,8 +81,10 @@ class CampaignConfig:
     samples: int = 150
     cells: int = 10
     basis: int = 6
-    candidates: int = 8
+    candidates: int = 1
     site_samples: int = 32
+    population: int = 12
+    generations: int = 4
     gnss_sigma: float = 3.0
     gnss_rate: float = 1.0
 
@@ -89,7 +92,8 @@ class CampaignConfig:
         for key, lo, hi in (("missions", 1, MAX_MISSIONS), ("targets", 1, 10_000), ("uavs", 1, 1000),
                             ("obstacles", 0, 1000), ("seed", 0, 2**63 - 1), ("chains", 1, 64),
                             ("warmup", 1, 100_000), ("samples", 1, 100_000), ("cells", 2, 100),
-                            ("basis", 2, 64), ("candidates", 1, 1000), ("site_samples", 1, 10_000)):
+                            ("basis", 2, 64), ("candidates", 1, 1000), ("site_samples", 1, 10_000),
+                            ("population", 1, 1000), ("generations", 1, 1000)):
             v = getattr(self, key)
             if isinstance(v, bool) or not isinstance(v, int | np.integer) or not lo <= v <= hi:
                 raise InputError(f"campaign {key} must be an integer from {lo} to {hi}, got {v!r}")
@@ -105,7 +109,8 @@ class CampaignConfig:
 
     def settings(self) -> PlanSettings:
         """How every mission is planned."""
-        return PlanSettings(Weights(lam=float(self.lam)), self.candidates, self.site_samples)
+        return PlanSettings(Weights(lam=float(self.lam)), self.candidates, self.site_samples,
+                            self.population, self.generations)
 
 
 def campaign_missions(truth: DemoSite, config: CampaignConfig) -> list[HeldOut]:

@@ -11,11 +11,15 @@ loop, :mod:`hgm.inference.bench.campaign`, holds the truth and flies the plans).
   ``lambda`` from the campaign). Without them (a campaign from the prior with no model
   file) there is no mission / route operator to sample proposals from (hgm has no
   prior-only symbolizer), so the plan is the planner's site path without the symbolic
-  levels (:func:`site_plan`): GA-RF's search on the site level's predicted mean leg times
-  from ``candidates`` seeds, and among its distinct results the one of least expected free
-  energy ``risk + beta * lambda * I_site`` over the posterior predictive samples (the
-  planner's own terms: :func:`~hgm.inference.planning.site_outcomes.outcome_risk`,
+  levels (:func:`site_plan`): GA-RF on the site level's predicted mean leg times from
+  ``candidates`` seeds gives the starts, GA-RF's variation refines them into a population
+  of ``population`` distinct plans (``generations`` rounds, as the planner refines its
+  proposals), and the plan kept is the one of least expected free energy
+  ``risk + beta * lambda * I_site`` over the posterior predictive samples (the planner's
+  own terms: :func:`~hgm.inference.planning.site_outcomes.outcome_risk`,
   :func:`~hgm.inference.planning.site_outcomes.plan_information`; no abnormality term).
+  (GA-RF's results from several seeds alone are one and the same plan on these missions,
+  measured: nothing for lambda to choose between.)
 - :func:`refit`: :func:`hgm.site_level.fit_site_level` on every log so far (the smoothed
   winds cached per log), with the flown routes for the per-leg overhead.
 """
@@ -59,14 +63,17 @@ class PlanOutcome(NamedTuple):
 @dataclass(frozen=True)
 class PlanSettings:
     """How a campaign plans: weights (``lam`` the information weight), GA-RF seeds of the
-    no-model path, posterior predictive samples of the leg times."""
+    no-model path's starts, the size of the population refined from them and its rounds,
+    posterior predictive samples of the leg times."""
 
     weights: Weights
-    candidates: int = 8
+    candidates: int = 1
     site_samples: int = 32
+    population: int = 12
+    generations: int = 4
 
     def __post_init__(self) -> None:
-        for key in ("candidates", "site_samples"):
+        for key in ("candidates", "site_samples", "population", "generations"):
             v = getattr(self, key)
             if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 1:
                 raise InputError(f"campaign {key} must be an integer >= 1, got {v!r}")
@@ -75,19 +82,22 @@ class PlanSettings:
 def site_plan(mission: Mission, site: SiteLevel, settings: PlanSettings, seed: int
               ) -> tuple[list[list[int]], float]:
     """The no-model path (module docstring): the routes of least ``risk + beta * lambda *
-    I_site`` among GA-RF's results from ``settings.candidates`` seeds, and their I_site."""
+    I_site`` in GA-RF's refined population, and their I_site."""
     from hgm.inference.planning.planner import clearance_shortfall, mission_scale
     from hgm.inference.planning.site_outcomes import outcome_risk, plan_information, predict_leg_times
-    from hgm.sim.expert.garf import GARFConfig, solve
+    from hgm.sim.expert.garf import GARFConfig, improve_plans, solve
 
     w = settings.weights
     legs = predict_leg_times(site, mission, settings.site_samples)
-    plans: list[list[list[int]]] = []
-    for s in child_seeds(seed, settings.candidates):
-        routes = [[int(x) for x in r] for r in
-                  solve(mission, GARFConfig(), seed=s, cost=legs.mean, leg_times=legs.mean).routes]
-        if routes not in plans:
-            plans.append(routes)
+    *seeds, seed_refine = child_seeds(seed, settings.candidates + 1)
+    starts = [solve(mission, GARFConfig(), seed=s, cost=legs.mean, leg_times=legs.mean).routes
+              for s in seeds]
+    g = settings.generations
+    refine = GARFConfig(population=settings.population, offspring=settings.population,
+                        generations=g, restart_generations=g + 1, elite=1)
+    population = improve_plans(mission, starts, refine, seed=seed_refine, cost=legs.mean,
+                               leg_times=legs.mean)
+    plans = [[[int(x) for x in r] for r in routes] for routes, _ in population]
     time_scale = mission_scale(mission) / mission.v_max
     scores, infos = [], []
     for routes in plans:
