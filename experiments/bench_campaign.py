@@ -119,6 +119,18 @@ def plot(runs: dict[float, list[dict[str, Any]]], path: Path) -> None:
     plt.close(fig)
 
 
+def measure(args: argparse.Namespace, work: Path, png: Path) -> None:
+    """Print the setting, run (or resume) the campaigns, print the report, draw the plot."""
+    print(f"breezy site (seed {args.site_seed}); {args.missions} missions of N = {args.targets}, "
+          f"Q = {args.uavs}, campaign seed {args.seed}, from the prior (no model: GA-RF on the "
+          f"site level's predicted times, {args.candidates} seed(s), refined into 12 distinct "
+          f"plans, expected free energy choosing); refits NUTS 1 chain "
+          f"{args.warmup}/{args.samples}; lambdas {args.lams}\n")
+    runs = campaigns(args, work)
+    report(runs, args.last, args.seed)
+    plot(runs, png)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--missions", type=int, default=30)
@@ -138,18 +150,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.quick:
         args.missions, args.targets, args.uavs, args.last = 2, 8, 2, 1
         args.warmup, args.samples = 20, 20
-    with Recorder() as rec, tempfile.TemporaryDirectory() as scratch:
+    with tempfile.TemporaryDirectory() as scratch:
         work = Path(args.work or scratch)
         work.mkdir(parents=True, exist_ok=True)
-        print(f"breezy site (seed {args.site_seed}); {args.missions} missions of N = {args.targets}, "
-              f"Q = {args.uavs}, campaign seed {args.seed}, from the prior (no model: GA-RF on the "
-              f"site level's predicted times, {args.candidates} seeds, refined into 12 distinct "
-              f"plans, expected free energy choosing); refits NUTS 1 chain "
-              f"{args.warmup}/{args.samples}; lambdas {args.lams}\n")
-        runs = campaigns(args, work)
-        report(runs, args.last, args.seed)
         png = work / "bench_campaign.png"
-        plot(runs, png)
+        with Recorder() as rec:  # its text is complete once the block is left
+            measure(args, work, png)
         out = finish(args, __file__, "Campaigns from the prior: flown / oracle over missions, per lambda",
                      rec.text + "\n![ratio over missions](bench_campaign.png)\n", argv)
         if out is not None:
