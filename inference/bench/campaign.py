@@ -58,7 +58,13 @@ from hgm.sim.site import Site, check_covers, check_flyable, wind_of_day
 SCHEMA = "hgm-campaign-1"
 #: Most missions of one campaign.
 MAX_MISSIONS = 10_000
-#: The information weight a campaign plans with unless told (see the module docstring).
+#: The information weight a campaign plans with unless told: the planner's own default.
+#: Measured (docs/results/bench_campaign.md: 30 missions from the prior, breezy site, N = 25,
+#: Q = 4): lambda = 0 and +1 flew the same plans in every mission; -1 changed plans from
+#: mission 1 on but not the outcome (paired flown ratio -1 / 0: 1.000 [0.995, 1.005]; last
+#: 10 missions' median flown / oracle 1.003 for -1, 0.984 for 0 and +1, intervals
+#: overlapping). Epistemic value did not pay there (weighed by beta = 0.002 it is about a
+#: hundredth of the risk gaps between the candidate plans), so the default stays +1.
 DEFAULT_LAMBDA = 1.0
 
 
