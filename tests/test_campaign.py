@@ -271,3 +271,33 @@ def test_with_a_model_the_active_inference_planner_plans(site_file: Path, tmp_pa
     assert len(calls) == 2 and [r["site_level"]["kind"] for r in recs] == ["prior", "posterior"]
     assert all(r["flown_completion"] > 0 and r["oracle_completion"] > 0 for r in recs)
     assert sorted(x for route in recs[1]["routes"] for x in route) == list(range(8))
+
+
+def test_a_killed_campaign_resumes_to_the_uninterrupted_files(full_run: Path, site_file: Path,
+                                                              tmp_path: Path) -> None:
+    """``hgm campaign`` killed (SIGKILL) once mission 0 is in campaign.json keeps it; rerun
+    with the same arguments it ends with the uninterrupted run's campaign.json (wall-clock
+    fields aside) and no temporary file left."""
+    import os
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "run"
+    env = dict(os.environ, JAX_PLATFORMS="cpu", MPLBACKEND="Agg")
+    p = subprocess.Popen([sys.executable, "-m", "hgm", "campaign", str(site_file), *ARGS, "--quiet",
+                          "-o", str(out)], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 600
+    try:
+        while not (out / "campaign.json").exists():
+            assert p.poll() is None, p.communicate()[1]
+            assert time.monotonic() < deadline, "no campaign.json within 600 s"
+            time.sleep(0.05)
+    finally:
+        p.kill()
+        p.communicate()
+    kept = _state(out)["missions"]
+    assert 1 <= len(kept) <= 3
+    assert main(["campaign", str(site_file), *ARGS, "--quiet", "-o", str(out)]) == 0
+    assert _without_seconds(_state(out)) == _without_seconds(_state(full_run))
+    assert not [f for f in out.rglob("*") if f.name.endswith(".tmp")]
