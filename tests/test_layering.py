@@ -167,6 +167,9 @@ TRUTH_READERS = {"hgm/cli/site.py", "hgm/cli/expert.py", "hgm/cli/evaluate.py", 
                  # arm in it and runs the day's oracle (anchor); its planners and the in-flight
                  # monitor get the mission, the world model and the UAVs' logs only
                  "inference/bench/wind_of_day.py",
+                 # hgm campaign flies each plan in the true site on its day and runs the
+                 # oracle; its plans and refits (inference/bench/campaign_model.py) do not
+                 "inference/bench/campaign.py",
                  # hgm quickstart makes the site, draws its wind beside the learned map and
                  # flies the plans in it; its fit and planner get only the demos and the model
                  "hgm/cli/quickstart.py", "hgm/cli/quickstart_aif.py",
