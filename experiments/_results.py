@@ -195,7 +195,8 @@ def finish(args: argparse.Namespace, script: str, title: str, body_markdown: str
 
 
 class Recorder:
-    """Context manager: everything printed to stdout inside it is also kept in ``text``.
+    """Context manager: everything printed to stdout inside it is also kept in ``text``
+    (readable inside the block too: a page finished there gets everything printed so far).
 
     Entering it also records the commit and load average of the run's start."""
 
@@ -203,7 +204,11 @@ class Recorder:
         started()
         self._buffer = io.StringIO()
         self._saved: TextIO | None = None
-        self.text = ""
+
+    @property
+    def text(self) -> str:
+        """Everything printed inside the block so far."""
+        return self._buffer.getvalue()
 
     def __enter__(self) -> Recorder:
         self._saved = sys.stdout
@@ -214,7 +219,6 @@ class Recorder:
                  tb: TracebackType | None) -> None:
         if self._saved is not None:
             sys.stdout = self._saved
-        self.text = self._buffer.getvalue()
 
 
 class _Tee(io.TextIOBase):

@@ -100,7 +100,10 @@ def test_script_smoke_run_writes_its_result_page(
     text = page.read_text()
     assert f"- command: `python experiments/{script} " in text
     assert "- commit: `" in text and "- machine: " in text and "- date (end of the run): " in text
-    assert len(text.split("- date (end of the run): ", 1)[1].splitlines()) > 2, "the page has a body"
+    body = text.split("- date (end of the run): ", 1)[1]
+    printed = [ln for ln in proc.stdout.splitlines() if ln.strip() and not ln.startswith("results:")]
+    assert printed, f"{script} printed nothing"
+    assert any(ln in body for ln in printed), "the page's body holds what the script printed"
 
 
 def test_results_page_header_and_atomic_overwrite(tmp_path: Path) -> None:
@@ -141,3 +144,20 @@ def test_site_planning_work_dir_refuses_files_of_other_settings(tmp_path: Path) 
     bench.check_work(tmp_path, same, ["--site-chains", "1"])  # same settings: reused
     with pytest.raises(SystemExit, match=r"other fit, seed \(fit=\['--site-chains', '1'\], seed=0\)"):
         bench.check_work(tmp_path, argparse.Namespace(seed=1, targets=8, uavs=2), [])
+
+
+def test_recorder_text_is_readable_inside_its_block(capsys: pytest.CaptureFixture[str]) -> None:
+    """Recorder.text holds what was printed so far, inside the block as after it (a page
+    finished inside the block once came out without its tables)."""
+    sys.path.insert(0, str(EXPERIMENTS))
+    try:
+        from _results import Recorder
+    finally:
+        sys.path.remove(str(EXPERIMENTS))
+    with Recorder() as rec:
+        print("row 1")
+        inside = rec.text
+        print("row 2")
+    assert inside == "row 1\n"
+    assert rec.text == "row 1\nrow 2\n"
+    assert capsys.readouterr().out == "row 1\nrow 2\n"
