@@ -97,8 +97,10 @@ def check_work(work: Path, args: argparse.Namespace, fit: list[str]) -> None:
         old = json.loads(path.read_text())
         diff = sorted(k for k in made if old.get(k) != made[k])
         if diff:
-            raise SystemExit(f"error: --work {work} holds files made with other {', '.join(diff)} "
-                             f"({', '.join(f'{k}={old.get(k)!r}' for k in diff)}); use another directory")
+            print(f"error: --work {work} holds files made with other {', '.join(diff)} "
+                  f"({', '.join(f'{k}={old.get(k)!r}' for k in diff)}); use another directory",
+                  file=sys.stderr)
+            raise SystemExit(2)
     else:
         write_json_atomic(path, made)
 

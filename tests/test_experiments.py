@@ -129,7 +129,8 @@ def test_results_page_header_and_atomic_overwrite(tmp_path: Path) -> None:
         _results.write_result("../y", "T", "b", "python y.py", tmp_path)
 
 
-def test_site_planning_work_dir_refuses_files_of_other_settings(tmp_path: Path) -> None:
+def test_site_planning_work_dir_refuses_files_of_other_settings(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """bench_site_planning --work reuses its files only when they were made with the same
     seed, demonstration size and fit options (manifest.json), and says which differ."""
     import argparse
@@ -142,8 +143,11 @@ def test_site_planning_work_dir_refuses_files_of_other_settings(tmp_path: Path) 
     same = argparse.Namespace(seed=0, targets=8, uavs=2)
     bench.check_work(tmp_path, same, ["--site-chains", "1"])  # first use: writes the manifest
     bench.check_work(tmp_path, same, ["--site-chains", "1"])  # same settings: reused
-    with pytest.raises(SystemExit, match=r"other fit, seed \(fit=\['--site-chains', '1'\], seed=0\)"):
+    with pytest.raises(SystemExit) as stop:
         bench.check_work(tmp_path, argparse.Namespace(seed=1, targets=8, uavs=2), [])
+    assert stop.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "other fit, seed (fit=['--site-chains', '1'], seed=0)" in err
 
 
 def test_recorder_text_is_readable_inside_its_block(capsys: pytest.CaptureFixture[str]) -> None:
