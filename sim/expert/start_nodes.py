@@ -104,7 +104,8 @@ class _StartProblem(_Problem):
             nodes = pop.R[i, r, : pop.cnt[i, r]]
             starts = np.flatnonzero(nodes > m)
             if starts.size != 1 or starts[0] != 0:
-                raise InputError("start-node search ended on a plan without one start per route")
+                raise RuntimeError("start-node search ended on a plan without one start per route "
+                                   "(an internal invariant: the start prices make such plans dear)")
             out[int(nodes[0]) - m - 1] = [int(x) - 1 for x in nodes[1:]]
         return out
 
