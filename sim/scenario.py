@@ -8,6 +8,8 @@ A scenario is a TOML file::
     record_every = 2             # steps between recorded samples
     seed = 0                     # sensing noise, planner randomness
     estimator = "none"           # "none" | "kalman" | "gtsam" (owner C's estimators)
+    site = "site.nc"             # optional, the truth the UAVs fly in: a site file
+                                 # (relative to the scenario) or { kind = "breezy", seed = 3 }
 
     [mission]                    # exactly one of: file = "m.json" (relative to the
     random = { seed = 3, targets = 20, uavs = 4 }   # scenario), random = {...}, or
@@ -31,17 +33,20 @@ A scenario is a TOML file::
 Validation (:func:`load_scenario`): unknown keys or kinds, events out of time order,
 times outside ``[0, horizon]``, positions outside the area, an obstacle covering the
 depot or a target, a new target inside a static obstacle (the mission's or one that appeared
-earlier), a UAV lost twice or all UAVs lost are rejected with a one-line
-:class:`~hgm.errors.InputError`. The integers of ``random = {...}`` must be integers
-(not floats or strings): ``seed >= 0``, ``1 <= uavs <= targets <=``
-:data:`~hgm.sim.mission.MAX_TARGETS` (UAVs ``MAX_UAVS``), obstacle counts in
+earlier), a UAV lost twice or all UAVs lost, a site that does not cover the mission
+area, whose hidden obstacles cover the depot or a target or whose wind exceeds the
+airspeed over most of the area are rejected with a one-line
+:class:`~hgm.errors.InputError`. The site is the simulator's truth (wind, gusts, hidden
+obstacles): only :mod:`hgm.inference.control.world` reads it, never the controller. The
+integers of ``random = {...}`` must be integers (not floats or strings): ``seed >= 0``,
+``1 <= uavs <= targets <=`` :data:`~hgm.sim.mission.MAX_TARGETS` (UAVs ``MAX_UAVS``), obstacle counts in
 ``0..``:data:`~hgm.sim.mission.MAX_OBSTACLES`.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -61,10 +66,19 @@ from hgm.sim.mission import (
     mission_from_dict,
     random_mission,
 )
+from hgm.sim.site import (
+    SITE_KINDS,
+    Site,
+    check_covers,
+    check_flyable,
+    check_hidden_clear,
+    load_site,
+    make_site,
+)
 
 KINDS = ("new_target", "obstacle", "uav_lost")
 ESTIMATORS = ("none", "kalman", "gtsam")
-_TOP = {"name", "horizon", "dt", "record_every", "seed", "estimator", "mission", "events"}
+_TOP = {"name", "horizon", "dt", "record_every", "seed", "estimator", "mission", "events", "site"}
 _EVENT_KEYS = {"new_target": {"position"}, "obstacle": {"center", "radius"}, "uav_lost": {"uav"}}
 #: Longest scenario horizon (s) and most simulation steps (``horizon / dt``).
 MAX_HORIZON = 1.0e5
@@ -111,9 +125,14 @@ class Scenario:
     seed: int = 0
     estimator: str = "none"
     name: str | None = None
+    site: Site | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
         _check(self)
+        if self.site is not None:
+            check_covers(self.site, self.mission.area)
+            check_hidden_clear(self.site, self.mission.depot, self.mission.targets)
+            check_flyable(self.site, self.mission.v_max, self.mission.area)
 
 
 def _show(v: Any) -> str:
@@ -238,6 +257,23 @@ def _mission(data: Any, base: Path) -> Mission:
     return mission_from_dict(data, source="scenario [mission]")
 
 
+def _site(v: Any, base: Path, area: tuple[float, float]) -> Site:
+    """``site = "file.nc"`` (relative to the scenario) or ``{ kind = K, seed = S }``
+    (:func:`hgm.sim.site.make_site` over the mission area)."""
+    if isinstance(v, str):
+        return load_site(base / v)
+    if not isinstance(v, dict):
+        raise InputError("scenario site must be a file name or a table { kind = ..., seed = ... }")
+    bad = sorted(set(v) - {"kind", "seed"})
+    if bad or "kind" not in v:
+        raise InputError(f"scenario site table takes kind and seed, got "
+                         f"{', '.join(sorted(v)) or 'nothing'}")
+    if v["kind"] not in SITE_KINDS:
+        raise InputError(f"scenario site kind must be one of {', '.join(SITE_KINDS)}, "
+                         f"got {_show(v['kind'])}")
+    return make_site(v["kind"], _int(v.get("seed", 0), "site seed", 0, MAX_SEED), area)
+
+
 def scenario_from_dict(data: Any, base: Path | str = ".") -> Scenario:
     """Build and validate a :class:`Scenario` from parsed TOML."""
     if not isinstance(data, dict):
@@ -290,6 +326,8 @@ def scenario_from_dict(data: Any, base: Path | str = ".") -> Scenario:
         if not isinstance(data["name"], str):
             raise InputError("scenario name must be a string")
         kw["name"] = data["name"]
+    if "site" in data:
+        kw["site"] = _site(data["site"], Path(base), mission.area)
     return Scenario(mission=mission, events=tuple(events), **kw)
 
 

@@ -166,8 +166,9 @@ def test_bad_input_is_one_line_input_error(change, match):
 
 def test_the_simulators_lost_uav_event_is_replanned_from_mid_flight(aif_model, monkeypatch):
     """In ``simulate``, a UAV lost at t = 30 s triggers one replan_remaining call with the
-    alive UAVs' mid-flight positions and every target not yet visited (the lost UAV's
-    included); the event records the routes it chose, the UAVs fly them, all are reached."""
+    alive UAVs' believed mid-flight positions (the loop's estimates at 30 s, not the true
+    ones) and every target not yet visited (the lost UAV's included); the event records
+    the routes it chose, the UAVs fly them, all are reached."""
     from hgm.inference.control import simulator
     from hgm.inference.planning.planner import PlannerConfig
     from hgm.sim.scenario import scenario_from_dict
@@ -190,7 +191,8 @@ def test_the_simulators_lost_uav_event_is_replanned_from_mid_flight(aif_model, m
     assert alive.tolist() == [True, False, True] and remaining[1], "UAV 1 lost with targets"
     k = int(np.searchsorted(res.t, 30.0))
     air = res.airborne[:, k]
-    assert air.any() and np.allclose(positions[air], res.pos[air, k])
+    assert air.any() and np.array_equal(positions[air], res.est[air, k])
+    assert not np.allclose(positions[air], res.pos[air, k]), "the truth never reaches the plan"
     assert np.linalg.norm(positions[air] - mission.depot, axis=1).max() > mission.d0
     visited = {c for c in range(mission.n_targets) if res.arrival[c] <= 30.0}
     assert sorted(c for r in remaining for c in r) == sorted(set(range(9)) - visited)

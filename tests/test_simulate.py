@@ -120,14 +120,17 @@ def test_lost_uav_targets_relaunch_a_landed_uav(aif_model, monkeypatch):
     mission = {"depot": [100.0, 100.0], "uavs": 2,
                "targets": [[100.0, 170.0], [400.0, 100.0], [400.0, 400.0], [100.0, 400.0]]}
     _fixed_plan(monkeypatch, [[0], [1, 2, 3]])
+    # the loop launches the longest tour first: UAV 1 at 0 s, UAV 0 at 3 s, back by ~15 s
     scn = scenario_from_dict({"horizon": 200.0, "dt": 1.0, "record_every": 1, "seed": 0,
                               "mission": mission,
-                              "events": [{"time": 12.0, "kind": "uav_lost", "uav": 1}]})
+                              "events": [{"time": 20.0, "kind": "uav_lost", "uav": 1}]})
     res = simulate(scn, aif_model)
     (lost,) = res.events
-    k = int(np.searchsorted(res.t, 12.0))
-    assert res.arrival[0] < 12.0 and not res.airborne[0, k - 1], "UAV 0 had landed at the loss"
-    assert [u for _, u in lost["reassigned"]] == [0, 0, 0], "the landed UAV got the targets"
+    k = int(np.searchsorted(res.t, 20.0))
+    assert res.arrival[0] < 20.0 and not res.airborne[0, k - 1], "UAV 0 had landed at the loss"
+    left = [c for c in (1, 2, 3) if not res.arrival[c] <= 20.0]  # UAV 1's, unvisited
+    assert len(left) >= 2 and [c for c, _ in lost["reassigned"]] == left
+    assert {u for _, u in lost["reassigned"]} == {0}, "the landed UAV got the targets"
     m = res.metrics()
     assert m["all_reached"] and m["targets_reached"] == 4
     assert res.airborne[0, k:].any(), "UAV 0 took off again"
@@ -169,7 +172,9 @@ def test_grounded_and_lost_uavs_do_not_collide(aif_model, monkeypatch):
     assert res.done[0] < 12.0 and res.arrival[1] < 24.0 and res.events[1]["reassigned"] == []
     grounded = res.t >= 12.0
     assert not res.airborne[0, grounded].any()
-    assert np.allclose(res.pos[0, grounded], res.mission.depot), "UAV 0 waits next to it"
+    # the loop lands a UAV where it switches past the depot (within the acceptance radius)
+    assert np.all(np.linalg.norm(res.pos[0, grounded] - res.mission.depot, axis=1) <= 10.0 + 5.0)
+    assert np.ptp(res.pos[0, grounded], axis=0).max() == 0.0, "UAV 0 waits on the ground"
     m = res.metrics()
     assert m["all_reached"] and m["collisions"] == 0 and m["obstacle_collisions"] == 0
     assert m["min_obstacle_clearance"] > 100.0, "UAV 1, measured while airborne and present"

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import replace
 from typing import NamedTuple
 
@@ -57,6 +58,7 @@ from hgm.inference.control.world import (
     score,
     sense,
 )
+from hgm.inference.estimation.ekf import KalmanFilter
 from hgm.inference.estimation.estimator import Estimate, prior_estimate
 from hgm.inference.estimation.sensing import Measurement
 from hgm.inference.estimation.smoother import FactorGraphSmoother
@@ -75,7 +77,7 @@ class Belief(NamedTuple):
     planned next positions (Q, 2); ``repulsive`` (Q,) words in force; ``sensed`` (M, 3)."""
 
     est: Estimate
-    smoother: FactorGraphSmoother | None
+    smoother: FactorGraphSmoother | KalmanFilter | None
     known: Mission
     air: np.ndarray
     wind: np.ndarray
@@ -88,7 +90,9 @@ class Belief(NamedTuple):
 class Progress(NamedTuple):
     """The controller's mission bookkeeping: ``launched``, ``landed`` (Q,), ``leg`` (Q,),
     ``done`` landing times, stall watch ``best_d``, ``best_t``, ``detours`` (waypoints
-    left per UAV), ``last_launch`` (s)."""
+    left per UAV), ``last_launch`` (s); ``words`` (Q,) bool: repulsive motion words a
+    driver's decide stage put in force (eq. 9; None: none), on top of the collision
+    prediction's."""
 
     launched: np.ndarray
     landed: np.ndarray
@@ -98,6 +102,7 @@ class Progress(NamedTuple):
     best_t: np.ndarray
     detours: tuple[tuple[np.ndarray, ...], ...]
     last_launch: float
+    words: np.ndarray | None = None
 
 
 class Counts(NamedTuple):
@@ -162,8 +167,8 @@ class LoopState(NamedTuple):
 
 class Decision(NamedTuple):
     """What :func:`control` decided: the air-velocity command ``air`` (Q, 2), the legs
-    ``passed`` as ``(uav, target)`` pairs, ``risk``, plan ``factors``, ``flying`` and
-    the counts of this step."""
+    ``passed`` as ``(uav, target)`` pairs, ``risk``, plan ``factors``, ``flying``, the
+    counts of this step and the ``course`` flown from now on (None: unchanged)."""
 
     air: np.ndarray
     passed: tuple[tuple[int, int], ...]
@@ -172,13 +177,23 @@ class Decision(NamedTuple):
     flying: np.ndarray
     estimator_seconds: float
     counts: Counts
+    course: Course | None = None
+
+
+#: A driver's decide stage (:func:`step`'s ``decide``): ``(belief, progress, course, k, t)``
+#: -> the new belief, progress and course (routes, targets, obstacle map, motion words). It
+#: sees what the controller sees, never the truth.
+Decide = Callable[[Belief, Progress, Course, int, float], tuple[Belief, Progress, Course]]
 
 
 def init(mission: Mission, routes: list[list[int]], cfg: GuardConfig, seed: int,
-         site: Site | None = None, smoother: FactorGraphSmoother | None = None) -> LoopState:
+         site: Site | None = None, smoother: FactorGraphSmoother | KalmanFilter | None = None
+         ) -> LoopState:
     """Every UAV at the depot, at rest, before its launch; the estimator initialised.
     ``routes`` must be checked (:func:`hgm.sim.metrics.check_routes`); ``site`` None or
-    calm: still air (:func:`hgm.inference.control.world.init_truth`, seeded)."""
+    calm: still air (:func:`hgm.inference.control.world.init_truth`, seeded). In mode
+    ``"smoothed"`` the estimator is ``smoother`` (default a new GTSAM smoother); a
+    :class:`~hgm.inference.estimation.ekf.KalmanFilter` there estimates only (no plan)."""
     mcfg = replace(cfg.motion, dt=cfg.dt)
     q = mission.uavs
     lens = np.array([len(r) for r in routes])
@@ -207,19 +222,23 @@ def init(mission: Mission, routes: list[list[int]], cfg: GuardConfig, seed: int,
                      np.full(mission.n_targets, np.nan), Counts(), course, None)
 
 
-def step(state: LoopState) -> LoopState:
+def step(state: LoopState, decide: Decide | None = None) -> LoopState:
     """One control step (module docstring): sense the truth, :func:`control` on the
-    belief, score the legs passed on the truth, :func:`act` (unless every UAV landed).
-    Only the truth side (:mod:`hgm.inference.control.world`) touches ``state.truth``."""
+    belief (with the driver's ``decide`` stage, if any, after the estimate), score the
+    legs passed on the truth, :func:`act` (unless every UAV landed). Only the truth side
+    (:mod:`hgm.inference.control.world`) touches ``state.truth``."""
     c = state.course
     t = state.k * c.cfg.dt
     flying = state.progress.launched & ~state.progress.landed
     truth, obs = sense(state.truth, flying, c.cfg.sensor, c.mcfg.sensing_range,
                        c.cfg.mode == "truth", t)
-    belief, progress, dec = control(state.belief, state.progress, obs, c, state.k, t)
+    belief, progress, dec = control(state.belief, state.progress, obs, c, state.k, t, decide)
+    c = dec.course or c
+    grown = c.mission.n_targets - state.reached.size  # targets the decide stage added
+    reached = np.concatenate([state.reached, np.zeros(grown, dtype=bool)])
+    arrival = np.concatenate([state.arrival, np.full(grown, np.nan)])
     reached, arrival = score(truth, dec.passed, c.mission.targets,
-                             c.mcfg.acceptance_radius + c.cfg.reach_slack, state.reached,
-                             state.arrival, t)
+                             c.mcfg.acceptance_radius + c.cfg.reach_slack, reached, arrival, t)
     finished = bool(progress.landed.all())
     if not finished:
         truth = act(truth, dec.air, dec.flying, c.cfg.estimator, c.cfg.dt)
@@ -230,22 +249,47 @@ def step(state: LoopState) -> LoopState:
 
 
 def control(belief: Belief, progress: Progress, obs: Observation, c: Course, k: int,
-            t: float) -> tuple[Belief, Progress, Decision]:
-    """The controller, on the belief only (module docstring): launch, estimate, goal
-    switching, stall watch, command. Returns the new belief, progress and decision
-    (its counts are this step's)."""
+            t: float, decide: Decide | None = None) -> tuple[Belief, Progress, Decision]:
+    """The controller, on the belief only (module docstring): launch, estimate, the
+    driver's ``decide`` stage (events, routes, motion words), goal switching, stall
+    watch, command. Returns the new belief, progress and decision (its counts are this
+    step's; its ``course`` the one ``decide`` returned)."""
     progress = _launch(progress, belief.known, c, t)
-    flying = progress.launched & ~progress.landed
     belief, n_new, t_est = _estimate(belief, obs, c, k, t)
+    c0 = c
+    if decide is not None:
+        known = belief.known
+        belief, progress, c = decide(belief, progress, c, k, t)
+        if belief.known is not known and isinstance(belief.smoother, FactorGraphSmoother):
+            belief.smoother.observe(belief.known)
+    flying = progress.launched & ~progress.landed
     progress, goals, passed, flying = _switch_goals(belief, progress, c, t, flying)
     progress, goals, n_det = _stall_watch(belief, progress, c, t, flying, goals)
-    air, risk, n_fac, plan_pos, t_plan, acted = _command(belief, c, t, flying, goals)
+    air, risk, n_fac, plan_pos, t_plan, acted = _command(belief, c, t, flying, goals,
+                                                         progress.words)
     repulsive = risk > c.cfg.risk_threshold
+    if progress.words is not None:
+        repulsive = repulsive | progress.words
     counts = acted._replace(word_switches=int(np.sum(repulsive & ~belief.repulsive & flying)),
                             repulsive_steps=int(np.sum(repulsive & flying)),
                             detours=n_det, hidden_sensed=n_new)
     belief = belief._replace(pred_next=plan_pos, repulsive=repulsive)
-    return belief, progress, Decision(air, passed, risk, n_fac, flying, t_est + t_plan, counts)
+    return belief, progress, Decision(air, passed, risk, n_fac, flying, t_est + t_plan, counts,
+                                      None if c is c0 else c)
+
+
+def with_routes(c: Course, routes: list[list[int]], mission: Mission | None = None) -> Course:
+    """``c`` flying ``routes`` (visited prefixes kept: :class:`Progress` ``leg`` stays an
+    index into each route) on ``mission`` (default ``c.mission``; a new target is a new
+    row of its targets); the goal table rebuilt, the launch order kept. For a decide stage."""
+    mission = mission or c.mission
+    lens = np.array([len(r) for r in routes])
+    table = np.empty((mission.uavs, int(lens.max()) + 1, 2))
+    for i, r in enumerate(routes):
+        table[i, : len(r)] = mission.targets[r]
+        table[i, len(r):] = mission.depot
+    return c._replace(mission=mission, routes=tuple(tuple(r) for r in routes), lens=lens,
+                      table=table)
 
 
 def add_counts(a: Counts, b: Counts) -> Counts:
@@ -287,7 +331,7 @@ def _estimate(belief: Belief, obs: Observation, c: Course, k: int, t: float
     belief, the number of obstacles newly sensed and the estimator's seconds."""
     known, sensed, n_new = _known_with(belief.known, obs.obstacles, belief.sensed)
     sm, est = belief.smoother, belief.est
-    if n_new and sm is not None:
+    if n_new and isinstance(sm, FactorGraphSmoother):
         sm.observe(known)
     wind_model = c.cfg.estimator.wind_sigma > 0
     te = time.perf_counter()
@@ -372,10 +416,12 @@ def _stall_watch(belief: Belief, progress: Progress, c: Course, t: float, flying
     return progress, goals, n_det
 
 
-def _command(belief: Belief, c: Course, t: float, flying: np.ndarray, goals: np.ndarray
+def _command(belief: Belief, c: Course, t: float, flying: np.ndarray, goals: np.ndarray,
+             words: np.ndarray | None = None
              ) -> tuple[np.ndarray, np.ndarray, int, np.ndarray, float, Counts]:
     """The command from the estimate: potential field with the motion word chosen on the
-    collision prediction (eq. 9), the smoother's plan, then :func:`_to_air` (wind
+    collision prediction (eq. 9) or put in force by a decide stage (``words``), the
+    smoother's plan (if any), then :func:`_to_air` (wind
     triangle, limits, safety filter). Returns the air command, the risk, the plan's
     factor count, the planned next positions, the plan's seconds and the counts."""
     cfg, mcfg, known, est, sm = c.cfg, c.mcfg, belief.known, belief.est, belief.smoother
@@ -385,6 +431,8 @@ def _command(belief: Belief, c: Course, t: float, flying: np.ndarray, goals: np.
         risk = collision_risk(est, known, t, cfg.risk_horizon, n_times=11,
                               active=flying).probability
     repulsive = risk > cfg.risk_threshold
+    if words is not None:
+        repulsive = repulsive | (words & flying)
     extra = _goal_relief(est.pos, goals, known, t, cfg.goal_relief, flying)
     if np.any(repulsive):
         # Repulsive motion word (the eq. 9 switch): attraction scaled by
@@ -396,7 +444,7 @@ def _command(belief: Belief, c: Course, t: float, flying: np.ndarray, goals: np.
     n_fac, t_plan, n_corr = 0, 0.0, 0
     v_cmd = u_pf
     plan_pos = np.full((q, 2), np.nan)
-    if sm is not None and cfg.use_plan:
+    if isinstance(sm, FactorGraphSmoother) and cfg.use_plan:
         te = time.perf_counter()
         away = np.linalg.norm(est.pos - known.depot, axis=1) >= cfg.depot_zone
         gain = np.where(repulsive, cfg.risk_gain, 1.0)
@@ -444,5 +492,5 @@ def _to_air(belief: Belief, c: Course, t: float, flying: np.ndarray, v_ground: n
     return air, n_safe, n_esc
 
 
-__all__ = ["Belief", "Counts", "Course", "Decision", "Info", "LoopState", "Progress",
-           "add_counts", "control", "init", "step"]
+__all__ = ["Belief", "Counts", "Course", "Decide", "Decision", "Info", "LoopState", "Progress",
+           "add_counts", "control", "init", "step", "with_routes"]

@@ -1,15 +1,22 @@
 """Online active inference in the loop (``hgm simulate``): fly, sense, be surprised, revise.
 
 The swarm starts from the hierarchical plan (:func:`hgm.inference.planning.planner.plan`)
-and flies with the motion layer (:func:`hgm.sim.motion.step`, potential fields,
-eq. 2 limits). Inference is distributed as in the paper:
+and flies through the one closed loop (:func:`hgm.inference.control.loop.init` /
+:func:`~hgm.inference.control.loop.step`): the truth side (the scenario's site: wind,
+gusts, hidden obstacles) moves the UAVs and is measured; the controller acts on the
+estimates (scenario ``estimator``: ``"none"`` flies on the GNSS fixes, dead-reckoned
+through dropouts, as ``run_guarded``'s mode ``"raw"``; ``"kalman"`` on a Kalman filter
+with the safety filter; ``"gtsam"`` on the fixed-lag smoother with its plan and the
+safety filter). This module is the loop's *decide stage* (``step(state, decide=...)``),
+on the belief only. Inference is distributed as in the paper:
 
 - **motion level (eq. 9), per UAV, on its own beliefs**: every ``decide_every``
-  seconds each UAV predicts the threat of its next seconds from what it senses
-  (obstacles within the sensing range) and what the others broadcast (their
-  positions; with an estimator, the estimated swarm state and its collision
-  prediction, owner C's :mod:`hgm.inference.control.collision`), and chooses its motion word.
-  A repulsive word strengthens the UAV's repulsive field (``extra_grad``);
+  seconds each UAV predicts the threat of its next seconds from its obstacle map
+  (the mission's, the events', the hidden ones sensed) and the estimated positions of
+  the others (with an estimator, also its collision prediction,
+  :mod:`hgm.inference.control.collision`), and chooses its motion word. A repulsive word
+  is put in force in the loop (:class:`~hgm.inference.control.loop.Progress` ``words``:
+  weaker attraction, stronger repulsion factors in the smoother's plan);
 - **route level (eq. 8), per UAV**: a UAV given a new city inserts it into its own
   remaining route;
 - **mission level (eq. 6), across UAVs**: a new city goes to the UAV whose own
@@ -30,6 +37,7 @@ mission (the current division's phrase), route (the remaining route words), moti
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -38,6 +46,8 @@ from typing import Any
 import numpy as np
 
 from hgm.errors import InputError
+from hgm.inference.control import loop
+from hgm.inference.control.guarded_motion import GuardConfig
 from hgm.inference.planning.division import (
     LegCost,
     lengths_without,
@@ -53,10 +63,9 @@ from hgm.inference.planning.replan import replan_remaining
 from hgm.inference.planning.scoring import LevelTables, Weights
 from hgm.inference.planning.site_outcomes import DEFAULT_SAMPLES, leg_pricing, predict_leg_times
 from hgm.letters import MissionGeometry
-from hgm.sim.metrics import separations, trajectory_metrics
+from hgm.sim.metrics import check_routes, separations, trajectory_metrics
 from hgm.sim.mission import Mission, StaticObstacle
-from hgm.sim.motion import MotionConfig, SwarmState, launch_times, step
-from hgm.sim.potential import obstacle_potential, uav_potential
+from hgm.sim.motion import MotionConfig
 from hgm.sim.routes import assignment_from_routes, pad_routes
 from hgm.sim.scenario import Scenario
 
@@ -64,7 +73,8 @@ from hgm.sim.scenario import Scenario
 @dataclass(frozen=True)
 class SimConfig:
     """Loop settings: seconds between motion decisions, repulsive gain of a repulsive
-    word, sensing range (in ``d0``), launch interval, acceptance radius."""
+    word (the smoother plan's repulsion multiplier, ``GuardConfig.risk_gain``), sensing
+    range (in ``d0``), launch interval, acceptance radius."""
 
     decide_every: float = 1.0
     repulsive_gain: float = 2.0
@@ -87,7 +97,7 @@ class SimResult:
 
     t: np.ndarray
     pos: np.ndarray  #: (Q, T, 2) true positions
-    est: np.ndarray | None  #: (Q, T, 2) estimated positions (with an estimator)
+    est: np.ndarray | None  #: (Q, T, 2) estimated positions (the controller's belief)
     airborne: np.ndarray  #: (Q, T) bool
     repulsive: np.ndarray  #: (Q, T) bool: a repulsive motion word in force
     abnormality: dict[str, np.ndarray]  #: level -> (T,)
@@ -99,6 +109,8 @@ class SimResult:
     done: np.ndarray  #: (Q,) landing time (NaN: not landed / lost)
     arrival: np.ndarray  #: (N_final,) arrival time per target (NaN: never)
     plan_timing: dict[str, float] = field(default_factory=dict)
+    layers: dict[str, int] = field(default_factory=dict)  #: how often each layer acted
+    hidden: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  #: the site's
 
     def metrics(self) -> dict[str, Any]:
         """Trajectory metrics plus targets reached, events and replanning times.
@@ -127,6 +139,7 @@ class SimResult:
         m["abnormality_max"] = {k: float(np.max(v)) for k, v in self.abnormality.items()}
         m["repulsive_fraction"] = float(self.repulsive[self.airborne].mean()) \
             if self.airborne.any() else 0.0
+        m["layers"] = self.layers
         return m
 
     def separations(self) -> tuple[float, float, int, int]:
@@ -149,11 +162,16 @@ class SimResult:
         # the simulator appends event obstacles to the static ones, in event order
         n_static = len(m.static_obstacles)
         since = np.array([0.0] * (n_static - len(appeared)) + appeared
-                         + [0.0] * len(m.dynamic_obstacles))
+                         + [0.0] * (len(self.hidden) + len(m.dynamic_obstacles)))
+        if len(self.hidden):
+            m = m.replace(static_obstacles=(*m.static_obstacles, *(
+                StaticObstacle(center=(float(x), float(y)), radius=float(r))
+                for x, y, r in self.hidden)))
         return separations(m, t, self.pos, present=air, obstacle_since=since)
 
 
 def _estimator(kind: str) -> Any:
+    """The loop's estimator for the scenario's ``estimator`` (None: GNSS fixes only)."""
     if kind == "kalman":
         from hgm.inference.estimation.ekf import KalmanFilter
 
@@ -163,6 +181,20 @@ def _estimator(kind: str) -> Any:
 
         return FactorGraphSmoother()
     return None
+
+
+def guard_config(scn: Scenario, config: SimConfig) -> GuardConfig:
+    """The loop's settings for a scenario: its ``dt`` and horizon; mode ``"raw"`` (GNSS
+    fixes, dead reckoning) for estimator ``"none"``, else ``"smoothed"`` (the smoother's
+    plan only with ``"gtsam"``); the simulation's acceptance radius, launch interval and
+    sensing range; a repulsive word's gain."""
+    d0 = scn.mission.d0
+    motion = MotionConfig(dt=scn.dt, acceptance_radius=config.acceptance_radius,
+                          launch_interval=config.launch_interval,
+                          sensing_range=config.sensing_range * d0)
+    return GuardConfig(dt=scn.dt, mode="raw" if scn.estimator == "none" else "smoothed",
+                       use_plan=scn.estimator == "gtsam", motion=motion,
+                       risk_gain=max(config.repulsive_gain, 1.0), max_time=scn.horizon)
 
 
 def _route_abnormality(wm: PlannerModel, g: MissionGeometry, routes: list[list[int]], ptr: list[int],
@@ -179,7 +211,8 @@ def _route_abnormality(wm: PlannerModel, g: MissionGeometry, routes: list[list[i
 
 @dataclass(eq=False)
 class _Run:
-    """The loop's state, updated in place by the steps of :func:`simulate`."""
+    """The decide stage's bookkeeping (world model side, no truth), updated in place by
+    :meth:`decide` and :func:`_record`; ``ptr`` mirrors the loop's ``Progress.leg``."""
 
     wm: PlannerModel
     tabs: dict[str, LevelTables]
@@ -188,22 +221,19 @@ class _Run:
     mission: Mission
     g: MissionGeometry
     routes: list[list[int]]
-    state: SwarmState
-    launch: np.ndarray
-    est_obj: Any
-    sensor: Any
-    est: Any
+    events: list[Any]
+    steps_per_decision: int
     ptr: list[int]
-    landed: np.ndarray
     lost: np.ndarray
-    done: np.ndarray
-    arrival: np.ndarray
     words: np.ndarray
     word_rep: np.ndarray
     word_abn: np.ndarray
     leg_syms: list[list[int]]
-    a_msn: float
-    a_rte: float
+    estimator: str = "none"
+    a_msn: float = 0.0
+    a_rte: float = 0.0
+    mot: float = 0.0
+    word_steps: int = 0
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     node_costs: np.ndarray | None = None  #: leg_pricing's prices between the mission's nodes
     pricer: LegCost | None = None  #: leg_pricing's pricer (site level), built before take-off
@@ -223,56 +253,94 @@ class _Run:
         return _route_abnormality(self.wm, self.g, self.routes, self.ptr, self.tabs["route"],
                                   self.w.lam)
 
+    def decide(self, belief: loop.Belief, progress: loop.Progress, course: loop.Course, k: int,
+               t: float) -> tuple[loop.Belief, loop.Progress, loop.Course]:
+        """The loop's decide stage at step ``k`` (``t`` s), on the belief: the events due
+        (:func:`_apply_event`), then every ``decide_every`` s the motion words (eq. 9,
+        :func:`_decide_words`), put in force through ``progress.words``."""
+        self.ptr = [int(v) for v in progress.leg]
+        if self.events and self.events[0].time <= t + 1e-9:
+            progress = progress._replace(launched=progress.launched.copy(),
+                                         landed=progress.landed.copy(), done=progress.done.copy())
+            known = belief.known
+            while self.events and self.events[0].time <= t + 1e-9:
+                known = _apply_event(self, self.events.pop(0), belief.est.pos, progress, known)
+            course = loop.with_routes(course, self.routes, self.mission)
+            belief = belief._replace(known=known)
+            progress = _reset_changed_goals(progress, course, self.ptr)
+        flying = progress.launched & ~progress.landed
+        if k % self.steps_per_decision == 0:
+            rows = np.arange(course.mission.uavs)
+            old, new = _decide_words(self, t, belief, flying, course.table[rows, progress.leg])
+            self.mot = float(np.where(flying, old, 0.0).sum())
+            self.word_abn = np.where(flying, new, 0.0)
+        else:
+            self.mot = float(np.where(flying, self.word_abn, 0.0).sum())
+        self.word_steps += int(np.sum(self.word_rep & flying))
+        return belief, progress._replace(words=self.word_rep & flying), course
+
+
+def _reset_changed_goals(progress: loop.Progress, course: loop.Course, ptr: list[int]
+                         ) -> loop.Progress:
+    """After an event: the stall watch and detours restart for every UAV (its goal may
+    have changed)."""
+    q = course.mission.uavs
+    return progress._replace(best_d=np.full(q, np.inf), detours=tuple(() for _ in range(q)),
+                             leg=np.asarray(ptr, dtype=int))
+
 
 def simulate(scn: Scenario, wm: PlannerModel, planner: PlannerConfig | None = None,
              config: SimConfig | None = None,
              callback: Callable[[float, float], None] | None = None) -> SimResult:
-    """Run the scenario (module docstring); ``callback(t, horizon)`` after each sample."""
+    """Run the scenario (module docstring) through the one loop; ``callback(t, horizon)``
+    after each recorded sample. Only this driver's recorder and the loop's truth side
+    see the site; the decide stage and the controller see the belief."""
+    from hgm.sim.seeds import child_seeds
+
     planner = planner or PlannerConfig(seed=scn.seed)
     config = config or SimConfig()
     run, p0 = _start(scn, wm, planner, config)
     routes_initial = [list(r) for r in run.routes]
-    mcfg = MotionConfig(dt=scn.dt, record_every=1, acceptance_radius=config.acceptance_radius)
-    events = list(scn.events)
-    steps_per_decision = max(1, int(round(config.decide_every / scn.dt)))
-    n_steps = int(np.ceil(scn.horizon / scn.dt))
-    for k in range(n_steps + 1):
-        t = k * scn.dt
-        while events and events[0].time <= t + 1e-9:
-            _apply_event(run, events.pop(0))
-        airborne = (t >= run.launch) & ~run.landed & ~run.lost
-        goals = np.empty((run.mission.uavs, 2))
-        for u in range(run.mission.uavs):
-            r = run.routes[u]
-            goals[u] = run.mission.targets[r[run.ptr[u]]] if run.ptr[u] < len(r) \
-                else run.mission.depot
-        new_abn = _decide_words(run, t, airborne, goals) if k % steps_per_decision == 0 \
-            else run.word_abn
-        extra = _repulsive_extra(run, t, airborne, goals)
-        if k % scn.record_every == 0:  # record before stepping
-            _record(run, t, airborne, k % (scn.record_every * 10) == 0)
+    cfg = guard_config(scn, config)
+    # the third child: the planner (seed scn.seed) uses the first two of the same seed
+    state = loop.init(scn.mission, check_routes(scn.mission, run.routes), cfg,
+                      child_seeds(scn.seed, 3)[2], site=scn.site,
+                      smoother=_estimator(scn.estimator))
+    for k in range(int(math.ceil(scn.horizon / scn.dt)) + 1):
+        before = state.truth.pos  # the recorder's true positions at t
+        state = loop.step(state, run.decide)
+        info = state.info
+        assert info is not None
+        if k % scn.record_every == 0:
+            _record(run, state, before, info.flying, k % (scn.record_every * 10) == 0)
             if callback is not None:
-                callback(t, scn.horizon)
-        run.word_abn = np.where(airborne, new_abn, 0.0)
-        run.state, _, _ = step(run.state, goals, run.mission, mcfg, airborne, extra)
-        _arrivals(run, airborne, goals)
-        if (run.landed | run.lost).all() and not events:
+                callback(state.t, scn.horizon)
+        if info.finished and not run.events:
             break
-    rec = run.rec
+    return _result(run, state, routes_initial, p0)
+
+
+def _result(run: _Run, state: loop.LoopState, routes_initial: list[list[int]], p0: Plan
+            ) -> SimResult:
+    """The recorded run as a :class:`SimResult`, with the layer counts."""
+    rec, sm = run.rec, state.belief.smoother
+    layers = state.counts._replace(failures=int(getattr(sm, "failures", 0)))._asdict()
+    layers.update(world_model_repulsive_steps=run.word_steps, events=len(run.log))
+    site = state.truth.site  # the evaluator measures clearances to the hidden obstacles too
     return SimResult(
-        t=np.asarray(rec["t"]), pos=np.stack(rec["pos"], 1),
-        est=None if run.est is None else np.stack(rec["est"], 1),
+        t=np.asarray(rec["t"]), pos=np.stack(rec["pos"], 1), est=np.stack(rec["est"], 1),
         airborne=np.stack(rec["air"], 1), repulsive=np.stack(rec["rep"], 1),
         abnormality={"mission": np.asarray(rec["msn"]), "route": np.asarray(rec["rte"]),
                      "motion": np.asarray(rec["mot"])},
         surprise=np.asarray(rec["surprise"]), events=run.log, routes_initial=routes_initial,
-        routes=run.routes, mission=run.mission, done=run.done, arrival=run.arrival,
-        plan_timing=p0.timing)
+        routes=run.routes, mission=run.mission, done=state.progress.done.copy(),
+        arrival=state.arrival.copy(), plan_timing=p0.timing, layers=layers,
+        hidden=np.zeros((0, 3)) if site is None else site.hidden.copy())
 
 
 def _start(scn: Scenario, wm: PlannerModel, planner: PlannerConfig, config: SimConfig
            ) -> tuple[_Run, Plan]:
-    """The initial plan (eqs. 5, 7, 9, 11) and the loop's state before take-off."""
+    """The initial plan (eqs. 5, 7, 9, 11) and the decide stage's state before take-off."""
     w = planner.weights
     tabs = tables_for(wm, w.eps)
     mission = scn.mission
@@ -280,25 +348,11 @@ def _start(scn: Scenario, wm: PlannerModel, planner: PlannerConfig, config: SimC
     p0 = plan(mission, wm, planner)  # (mission, wm, config): experiments patch this call
     routes = [list(r) for r in p0.routes]
     g = wm.geometry(mission)
-    pos = np.repeat(mission.depot[None], q, 0).astype(float)
-    est_obj = _estimator(scn.estimator)
-    sensor = None
-    est = None
-    if est_obj is not None:
-        from hgm.inference.estimation.sensing import Sensor, SensorConfig
-        from hgm.sim.seeds import child_seeds
-
-        # the third child: the planner (seed scn.seed) uses the first two of the same seed
-        sensor = Sensor(SensorConfig(), seed=child_seeds(scn.seed, 3)[2])
-        est = est_obj.init(mission, pos)
-    run = _Run(wm, tabs, w, config, mission, g, routes, SwarmState(pos, np.zeros((q, 2)), 0.0),
-               launch_times(mission, routes, config.launch_interval), est_obj, sensor, est,
-               ptr=[0] * q, landed=np.zeros(q, bool), lost=np.zeros(q, bool),
-               done=np.full(q, np.nan), arrival=np.full(mission.n_targets, np.nan),
-               words=np.full((q, 4), 0, dtype=np.int64), word_rep=np.zeros(q, bool),
-               word_abn=np.zeros(q), leg_syms=_leg_symbols(wm, g, routes), a_msn=0.0,
-               a_rte=0.0)
-    run.planner = planner
+    run = _Run(wm, tabs, w, config, mission, g, routes, list(scn.events),
+               max(1, int(round(config.decide_every / scn.dt))), ptr=[0] * q,
+               lost=np.zeros(q, bool), words=np.full((q, 4), 0, dtype=np.int64),
+               word_rep=np.zeros(q, bool), word_abn=np.zeros(q),
+               leg_syms=_leg_symbols(wm, g, routes), estimator=scn.estimator, planner=planner)
     if any(e.kind == "uav_lost" for e in scn.events):
         from hgm.sim.expert.start_nodes import warm_up
 
@@ -313,18 +367,21 @@ def _start(scn: Scenario, wm: PlannerModel, planner: PlannerConfig, config: SimC
     return run, p0
 
 
-def _apply_event(run: _Run, ev: Any) -> None:
-    """One scenario event: a new target (eq. 6 + eq. 8), an obstacle, or a lost UAV whose
-    remaining targets are handed out; logs it with its surprise and the abnormality of
-    the mission and route levels before and after."""
+def _apply_event(run: _Run, ev: Any, est_pos: np.ndarray, progress: loop.Progress,
+                 known: Mission) -> Mission:
+    """One scenario event, decided on the believed positions ``est_pos``: a new target
+    (eq. 6 + eq. 8), an obstacle (into the obstacle map), or a lost UAV (grounded; the
+    remaining targets re-planned). ``progress``'s ``launched`` / ``landed`` / ``done`` are
+    updated in place (copies made by the caller). Logs the event with its surprise and
+    the mission and route abnormality before and after; returns the obstacle map."""
     wm, tabs, w = run.wm, run.tabs, run.w
     entry: dict[str, Any] = ev.to_json()
     t0 = time.perf_counter()
+    pos = _believed_positions(est_pos, progress, run.mission.depot)
     if ev.kind == "new_target":
         run.mission = run.mission.replace(targets=np.vstack([run.mission.targets, [ev.position]]))
-        run.arrival = np.append(run.arrival, np.nan)
+        known = known.replace(targets=run.mission.targets)
         run.g = wm.geometry(run.mission)
-        pos = _believed_positions(run)
         pricing, run.node_costs = new_city_pricing(wm, run.mission, pos, run.node_costs,
                                                    _heads(run.routes, run.ptr),
                                                    run.planner.use_site, run.pricer)
@@ -332,19 +389,28 @@ def _apply_event(run: _Run, ev: Any) -> None:
         city = run.mission.n_targets - 1
         inc = _absorb(wm, run.g, run.mission, run.routes, run.ptr, city, ~run.lost, pos, tabs, w,
                       entry, pricing)
-        _relaunch(entry["uav"], run.landed, run.done)
+        _relaunch(entry["uav"], progress)
         run.pending_surprise += inc
     elif ev.kind == "obstacle":
         obs = StaticObstacle(ev.position, float(ev.radius))
         run.mission = run.mission.replace(static_obstacles=(*run.mission.static_obstacles, obs))
+        known = known.replace(static_obstacles=(*known.static_obstacles, obs))
     else:
-        run.lost[int(ev.uav)] = True
-        _replan_lost(run, entry)
+        u = int(ev.uav)
+        run.lost[u] = True
+        progress.launched[u], progress.landed[u], progress.done[u] = True, True, np.nan
+        _replan_lost(run, entry, pos, progress)
     if "decision_seconds" in entry:  # eqs. 6 + 8 (+ encoding the new city), or the re-plan
         entry["replan_seconds"] = entry["decision_seconds"] + entry.get("encode_seconds", 0.0)
     else:
         entry["replan_seconds"] = time.perf_counter() - t0
-    run.leg_syms = _leg_symbols(wm, run.g, run.routes)
+    _log_event(run, ev, entry)
+    return known
+
+
+def _log_event(run: _Run, ev: Any, entry: dict[str, Any]) -> None:
+    """The event's abnormality before / after (the re-plan's surprise for a lost UAV)."""
+    run.leg_syms = _leg_symbols(run.wm, run.g, run.routes)
     new_msn = run.mission_abnormality()
     new_rte = run.route_abnormality()
     if ev.kind == "uav_lost":  # the re-plan's surprise: the abnormality it made the swarm accept
@@ -356,12 +422,12 @@ def _apply_event(run: _Run, ev: Any) -> None:
     run.log.append(entry)
 
 
-def _believed_positions(run: _Run) -> np.ndarray:
-    """(Q, 2) where the planner believes the UAVs are: the estimator's means when the loop
-    has one (else the positions it controls on), the depot for a UAV on the ground."""
-    pos = run.state.pos if run.est is None else np.asarray(run.est.mean[:, :2], float)
-    ground = (run.state.t < run.launch) | run.landed
-    return np.where(ground[:, None], run.mission.depot[None], pos)
+def _believed_positions(est_pos: np.ndarray, progress: loop.Progress, depot: np.ndarray
+                        ) -> np.ndarray:
+    """(Q, 2) where the planner believes the UAVs are: the estimated positions, the depot
+    for a UAV on the ground (not launched yet, or landed)."""
+    ground = ~progress.launched | progress.landed
+    return np.where(ground[:, None], depot[None], np.asarray(est_pos, float))
 
 
 def _heads(routes: list[list[int]], ptr: list[int]) -> np.ndarray:
@@ -369,25 +435,26 @@ def _heads(routes: list[list[int]], ptr: list[int]) -> np.ndarray:
     return np.array([r[p] + 1 if p < len(r) else 0 for r, p in zip(routes, ptr, strict=True)])
 
 
-def _replan_lost(run: _Run, entry: dict[str, Any]) -> None:
+def _replan_lost(run: _Run, entry: dict[str, Any], positions: np.ndarray,
+                 progress: loop.Progress) -> None:
     """A UAV was lost: every alive UAV's remaining targets and the lost ones' re-planned
-    from the believed positions by the planner's search
-    (:func:`~hgm.inference.planning.replan.replan_remaining`); the visited prefixes stay.
-    ``entry`` gets the orphans' new UAVs, the remaining routes chosen, their predicted
-    completion and the re-plan's seconds."""
+    from the believed ``positions`` by the planner's search
+    (:func:`~hgm.inference.planning.replan.replan_remaining`); the visited prefixes stay;
+    a landed UAV given targets flies again. ``entry`` gets the orphans' new UAVs, the
+    remaining routes chosen, their predicted completion and the re-plan's seconds."""
     from hgm.sim.seeds import child_seeds
 
     q = run.mission.uavs
     remaining = [run.routes[v][run.ptr[v]:] for v in range(q)]
     orphans = [c for v in range(q) if run.lost[v] for c in remaining[v]]
-    res = replan_remaining(run.mission, run.wm, _believed_positions(run), remaining, ~run.lost,
+    res = replan_remaining(run.mission, run.wm, positions, remaining, ~run.lost,
                            run.planner, seed=child_seeds(run.planner.seed, 4)[3],
                            node_costs=run.node_costs)
     owner = {c: v for v, r in enumerate(res.routes) for c in r}
     for v in range(q):
         run.routes[v] = run.routes[v][:run.ptr[v]] + list(res.routes[v])
         if res.routes[v]:
-            _relaunch(v, run.landed, run.done)
+            _relaunch(v, progress)
     entry["decision_seconds"] = res.seconds
     entry["reassigned"] = [[c, owner[c]] for c in orphans]
     entry["replanned_routes"] = [list(r) for r in res.routes]
@@ -396,126 +463,91 @@ def _replan_lost(run: _Run, entry: dict[str, Any]) -> None:
 
 
 def _threats(run: _Run, t: float, airborne: np.ndarray, believed: np.ndarray,
-             p_col: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per UAV, the predicted probability of a threat (another UAV or a sensed obstacle
-    within the threat radius) and of a conflict (within ``d0``), at least ``p_col``."""
-    mission = run.mission
-    q = mission.uavs
-    threat_r = run.wm.config.threat_radius * mission.d0
-    sense_r = run.config.sensing_range * mission.d0
-    p_thr = np.zeros(q)
-    p_conf = np.zeros(q)
-    circles = mission.obstacle_circles(t)
-    pos = run.state.pos
-    for u in range(q):
-        if not airborne[u]:
-            continue
-        near = 0.0
-        conf = 0.0
+             p_col: np.ndarray, known: Mission) -> tuple[np.ndarray, np.ndarray]:
+    """Per UAV, on the beliefs (estimated positions, the obstacle map ``known``): the
+    predicted probability of a threat (another UAV or an obstacle within the threat
+    radius and the sensing range) and of a conflict (within ``d0``), at least ``p_col``."""
+    q = known.uavs
+    threat_r = run.wm.config.threat_radius * known.d0
+    sense_r = run.config.sensing_range * known.d0
+    p_thr, p_conf = np.zeros(q), np.zeros(q)
+    circles = known.obstacle_circles(t)
+    for u in np.flatnonzero(airborne).tolist():
+        near = conf = 0.0
         others = [v for v in range(q) if v != u and airborne[v]]
         if others:
-            d = np.linalg.norm(believed[others] - pos[u], axis=1)
-            near = float((d < threat_r).any())
-            conf = float((d < mission.d0).any())
+            d = np.linalg.norm(believed[others] - believed[u], axis=1)
+            near, conf = float((d < threat_r).any()), float((d < known.d0).any())
         if circles.shape[0]:
-            dc = np.linalg.norm(circles[:, :2] - pos[u], axis=1) - circles[:, 2]
+            dc = np.linalg.norm(circles[:, :2] - believed[u], axis=1) - circles[:, 2]
             near = max(near, float(((dc < threat_r) & (dc < sense_r)).any()))
-            conf = max(conf, float((dc < mission.d0).any()))
-        if np.linalg.norm(pos[u] - mission.depot) < mission.d0:
+            conf = max(conf, float((dc < known.d0).any()))
+        if np.linalg.norm(believed[u] - known.depot) < known.d0:
             near = conf = 0.0  # take-off / landing zone is sequenced, not a threat
         p_thr[u] = max(near, float(p_col[u]))
         p_conf[u] = max(conf, float(p_col[u]))
     return p_thr, p_conf
 
 
-def _decide_words(run: _Run, t: float, airborne: np.ndarray, goals: np.ndarray) -> np.ndarray:
-    """Beliefs (sensing, the estimator and its collision prediction) and eq. 9 for every
-    UAV: the words in force are re-scored with the new beliefs (the prediction error,
-    into ``run.word_abn``) and replaced; returns the new words' abnormality."""
-    wm, w, mission = run.wm, run.w, run.mission
-    q = mission.uavs
-    believed = run.state.pos.copy()
+def _decide_words(run: _Run, t: float, belief: loop.Belief, airborne: np.ndarray,
+                  goals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Beliefs (the obstacle map, the estimate and, with an estimator, its collision
+    prediction) and eq. 9 for every UAV: the words in force are re-scored with the new
+    beliefs (the prediction error) and replaced. Returns both abnormalities (Q,)."""
+    wm, w, known = run.wm, run.w, belief.known
+    q = known.uavs
+    believed = np.asarray(belief.est.pos, float)
     p_col = np.zeros(q)
-    if run.est_obj is not None:
-        meas = run.sensor.measure(run.state.pos, t).z
-        run.est = run.est_obj.update(meas, t, command=run.state.vel) if t > 0 else run.est
+    if run.estimator != "none":
         from hgm.inference.control.collision import collision_risk
 
-        believed = np.asarray(run.est.mean[:, :2])
-        risk = collision_risk(run.est, mission, horizon=10.0, active=airborne)
+        risk = collision_risk(belief.est, known, t, horizon=10.0, active=airborne)
         p_col = np.nan_to_num(np.asarray(risk.probability, float))
-    p_thr, p_conf = _threats(run, t, airborne, believed, p_col)
+    p_thr, p_conf = _threats(run, t, airborne, believed, p_col, known)
     k_rte = wm.config.k_route
     legs = np.array([run.leg_syms[u][run.ptr[u]] if run.ptr[u] < len(run.routes[u]) else k_rte
                      for u in range(q)])
-    leg_time = np.linalg.norm(goals - run.state.pos, axis=1) / mission.v_max
+    leg_time = np.linalg.norm(goals - believed, axis=1) / known.v_max
     # the word in force, scored with the new beliefs (the prediction error) ...
     old = _word_abnormality(wm, run.words, legs, p_thr, run.tabs["motion"], w.lam,
                             len(wm.levels["motion"].symbols))
     choices = choose_motion_words(wm, legs, p_thr, tables=run.tabs["motion"], weights=w,
-                                  leg_time=leg_time, time_scale=mission_scale(mission)
-                                  / mission.v_max, p_collision=p_conf)
+                                  leg_time=leg_time, time_scale=mission_scale(known)
+                                  / known.v_max, p_collision=p_conf)
     rep_letter = np.asarray(wm.letter_repulsive, bool)
     for u, c in enumerate(choices):
         run.words[u] = c.chosen
         run.word_rep[u] = bool(rep_letter[run.words[u]].mean() > 0.5)
-    run.word_abn = np.where(airborne, old, 0.0)
-    return np.array([c.abnormality[c.index] for c in choices])
+    return old, np.array([c.abnormality[c.index] for c in choices])
 
 
-def _repulsive_extra(run: _Run, t: float, airborne: np.ndarray, goals: np.ndarray
-                     ) -> np.ndarray | None:
-    """The extra repulsive gradient of the UAVs flying a repulsive word (None: none is)."""
-    if not run.word_rep.any():
-        return None
-    mission, state = run.mission, run.state
-    circles = mission.obstacle_circles(t)
-    _, g_obs = obstacle_potential(state.pos, circles, mission.d0, mission.k_rep)
-    _, g_uav = uav_potential(state.pos, mission.d0, mission.k_rep, airborne)
-    # a repulsive word strengthens the field, except on the final approach to the goal
-    # (a target close to an obstacle must stay reachable)
-    far = np.linalg.norm(goals - state.pos, axis=1) > 2 * mission.d0
-    return (run.config.repulsive_gain - 1.0) * (g_obs + g_uav) * (run.word_rep & far)[:, None]
-
-
-def _record(run: _Run, t: float, airborne: np.ndarray, rescore_route: bool) -> None:
-    """One recorded sample (the route abnormality re-scored every tenth sample)."""
+def _record(run: _Run, state: loop.LoopState, true_pos: np.ndarray, airborne: np.ndarray,
+            rescore_route: bool) -> None:
+    """One recorded sample at ``state.t``: the true positions (evaluation only), the
+    estimates, the words in force and the abnormality per level (the route level
+    re-scored every tenth sample)."""
     rec = run.rec
-    rec["t"].append(t)
-    rec["pos"].append(run.state.pos.copy())
-    rec["est"].append(None if run.est is None else np.asarray(run.est.mean[:, :2]).copy())
+    run.ptr = [int(v) for v in state.progress.leg]
+    rec["t"].append(state.t)
+    rec["pos"].append(np.asarray(true_pos, float).copy())
+    rec["est"].append(np.asarray(state.belief.est.pos, float).copy())
     rec["air"].append(airborne.copy())
-    rec["rep"].append(run.word_rep & airborne)
+    rec["rep"].append(np.asarray(state.belief.repulsive, bool) & airborne)
     rec["msn"].append(run.a_msn)
     rec["rte"].append(run.route_abnormality() if rescore_route or not rec["rte"]
                       else rec["rte"][-1])
-    rec["mot"].append(float(np.where(airborne, run.word_abn, 0.0).sum()))
+    rec["mot"].append(run.mot)
     rec["surprise"].append(run.pending_surprise)
     run.pending_surprise = 0.0
 
 
-def _arrivals(run: _Run, airborne: np.ndarray, goals: np.ndarray) -> None:
-    """Targets reached (next goal) and UAVs back at the depot (landed)."""
-    state = run.state
-    for u in range(run.mission.uavs):
-        if not airborne[u]:
-            continue
-        if np.linalg.norm(state.pos[u] - goals[u]) <= run.config.acceptance_radius:
-            if run.ptr[u] < len(run.routes[u]):
-                run.arrival[run.routes[u][run.ptr[u]]] = state.t
-                run.ptr[u] += 1
-            else:
-                run.landed[u] = True
-                run.done[u] = state.t
-                state.pos[u] = run.mission.depot
-
-
-def _relaunch(u: int, landed: np.ndarray, done: np.ndarray) -> None:
+def _relaunch(u: int, progress: loop.Progress) -> None:
     """UAV ``u`` was just given a city (eq. 6): if it had landed, it flies again (no
-    longer landed, no landing time) so that it serves the city."""
-    if landed[u]:
-        landed[u] = False
-        done[u] = np.nan
+    longer landed, no landing time) so that it serves the city; ``progress``'s arrays
+    are updated in place (copies)."""
+    if progress.landed[u] and progress.launched[u]:
+        progress.landed[u] = False
+        progress.done[u] = np.nan
 
 
 def _leg_symbols(wm: PlannerModel, g: MissionGeometry, routes: list[list[int]]) -> list[list[int]]:
