@@ -1,11 +1,13 @@
 """``hgm simulate SCENARIO.toml --model model.nc -o DIR``: online flight with events.
 
-The swarm flies its active-inference plan with the motion layer in the loop, senses,
+The swarm flies its active-inference plan through the one closed loop (the controller
+acts on the estimates; the scenario's site, if any, is the truth it flies in), senses,
 and handles the scenario's events (new targets, obstacles appearing, a UAV lost):
-the surprise is measured and the plan revised through eqs. 6 and 8 without
-rerunning the expert (see :mod:`hgm.inference.control.simulator`; scenario format in
-:mod:`hgm.sim.scenario`). DIR receives ``metrics.json`` (trajectory metrics,
-events with their decisions, surprise and replanning time), ``trajectories.npz``
+the surprise is measured and the plan revised through eqs. 6 and 8 or the lost UAV's
+re-plan without rerunning the expert (see :mod:`hgm.inference.control.simulator`;
+scenario format in :mod:`hgm.sim.scenario`). DIR receives ``metrics.json`` (trajectory
+metrics, events with their decisions, surprise and replanning time, ``layers``: how
+often each layer of the loop acted), ``trajectories.npz``
 (t, pos, airborne, repulsive, estimates), ``abnormality.csv`` (per-step
 abnormality per level and surprise), ``trajectories.png``, ``abnormality.png`` and
 ``animation.gif``. Nothing in DIR is overwritten without ``--force``. As ``hgm plan``,
