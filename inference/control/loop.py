@@ -206,7 +206,7 @@ def init(mission: Mission, routes: list[list[int]], cfg: GuardConfig, seed: int,
     sm = None
     if cfg.mode == "smoothed":
         sm = smoother or FactorGraphSmoother(cfg.estimator, cfg.plan)
-        est = sm.init(mission, truth.pos.copy(), 0.0)
+        est = sm.init(mission, mission.depot[None, :].repeat(q, 0), 0.0)  # known start: the depot
     else:
         est = prior_estimate(np.hstack([mission.depot[None, :].repeat(q, 0), zero]),
                              cfg.estimator, 0.0)
