@@ -5,9 +5,13 @@
 The snapshot holds only what the UAVs' own logs hold since the previous call, never the
 site's truth: per recorded sample (every ``record_dt`` s) the GNSS fix (the flown position
 plus ``N(0, gnss_sigma^2)`` per component, drawn from the monitor's own seed, so the
-flight's gust stream is untouched), the commanded air velocity, the onboard wind estimate
-(the low-pass of observed ground minus air velocity the guidance flies on), who was
-airborne; and per UAV the targets visited so far and its planned remaining targets.
+flight's gust stream is untouched), the commanded air velocity and its mean over the
+interval ending at the sample, who was airborne; and per UAV the targets visited so far
+and its planned remaining targets. The autopilot's own wind estimate (the low-pass of
+true ground minus air velocity the guidance flies on, inside :func:`~hgm.sim.motion.fly`)
+is the truth side moving the UAV and is never handed to the monitor: a learner estimates
+the wind from the fixes and air velocities itself
+(:mod:`hgm.inference.control.online_flight`).
 
 The callback returns None (carry on) or new remaining routes, one list per UAV that
 together hold every target not yet visited exactly once; a UAV that has landed gets none
@@ -30,14 +34,16 @@ from hgm.errors import InputError
 
 class InFlight(NamedTuple):
     """What the logs hold since the previous call (module docstring): ``t`` (n,) sample
-    times (s); ``gnss``, ``air``, ``wind_estimate`` (Q, n, 2); ``airborne`` (Q, n) bool;
+    times (s); ``gnss``, ``air`` (Q, n, 2) fixes and commanded air velocities, ``air_mean``
+    (Q, n, 2) the mean air velocity over the interval ending at each sample (0 at t = 0);
+    ``airborne`` (Q, n) bool;
     ``visited`` per UAV the targets reached in order; ``remaining`` per UAV its planned
     targets still ahead; ``landed`` (Q,) bool at the last sample."""
 
     t: np.ndarray
     gnss: np.ndarray
     air: np.ndarray
-    wind_estimate: np.ndarray
+    air_mean: np.ndarray
     airborne: np.ndarray
     visited: list[list[int]]
     remaining: list[list[int]]
@@ -89,12 +95,13 @@ class Monitoring:
         self.buf: list[tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
         self.q = q
 
-    def sample(self, t: float, z: np.ndarray, a: np.ndarray, est: np.ndarray,
+    def sample(self, t: float, z: np.ndarray, a: np.ndarray, a_mean: np.ndarray,
                flying: np.ndarray) -> None:
-        """One recorded sample of the logs (complex positions, air velocities, estimates)."""
+        """One recorded sample of the logs (complex positions, air velocities, their mean
+        over the interval ending at ``t``); no wind estimate: the monitor never sees one."""
         fix = z + self.monitor.gnss_sigma * (self.rng.standard_normal(self.q)
                                              + 1j * self.rng.standard_normal(self.q))
-        self.buf.append((t, fix, a.copy(), est.copy(), flying.copy()))
+        self.buf.append((t, fix, a.copy(), a_mean.copy(), flying.copy()))
 
     def due(self) -> bool:
         return len(self.buf) >= self.every_samples
@@ -102,7 +109,7 @@ class Monitoring:
     def call(self, routes: list[list[int]], leg: np.ndarray, landed: np.ndarray
              ) -> list[list[int]] | None:
         """Call back with the buffered samples; the new remaining routes (checked) or None."""
-        t, fix, a, est, fly = (np.array(x) for x in zip(*self.buf, strict=True))
+        t, fix, a, am, fly = (np.array(x) for x in zip(*self.buf, strict=True))
         self.buf = []
 
         def xy(v: np.ndarray) -> np.ndarray:
@@ -110,7 +117,7 @@ class Monitoring:
 
         visited = [r[: int(leg[u])] for u, r in enumerate(routes)]
         remaining = [r[int(leg[u]):] for u, r in enumerate(routes)]
-        new = self.monitor.callback(InFlight(t, xy(fix), xy(a), xy(est), fly.T.copy(), visited,
+        new = self.monitor.callback(InFlight(t, xy(fix), xy(a), xy(am), fly.T.copy(), visited,
                                              remaining, landed.copy()))
         if new is None:
             return None

@@ -58,9 +58,10 @@ the same trajectories array-equal).
 
 Pausing a flight (``fly(..., monitor=...)``, :mod:`hgm.sim.flight_monitor`): every
 ``monitor.every`` seconds a callback sees what the UAVs' logs hold since its last call
-(noisy GNSS fixes, commanded air velocities, onboard wind estimates, targets visited and
-remaining; never the truth) and may return new remaining routes, flown from where the
-UAVs are. Without a monitor the flight is byte-identical to the flight before the hook
+(noisy GNSS fixes, commanded air velocities, targets visited and remaining; never the
+truth, nor the autopilot's truth-derived wind estimate) and may return new remaining
+routes, flown from where the UAVs are; the time cap then grows to the new routes' cap
+(never shrinks). Without a monitor the flight is byte-identical to the flight before the hook
 existed (``tests/test_flight_monitor.py``).
 """
 
@@ -470,8 +471,10 @@ def _course(mission: Mission, routes: list[list[int]], config: MotionConfig,
 
 class _WindFlight:
     """Wind side of a flight in a site: true wind + OU gust move the UAVs, each UAV's
-    onboard wind estimate (low-pass, ``wind_time_constant``) drives the wind-triangle
-    guidance, hidden obstacles repel once sensed (module docstring of :mod:`hgm.sim.site`).
+    onboard wind estimate ``est`` (low-pass, ``wind_time_constant``, of the noise-free
+    ground minus air velocity) drives the wind-triangle guidance, hidden obstacles repel
+    once sensed (module docstring of :mod:`hgm.sim.site`). ``est`` is the truth side
+    flying the UAV: it never leaves :func:`fly` (a monitor does not see it).
     """
 
     def __init__(self, site: Site, q: int, n_known: int, config: MotionConfig, seed: int) -> None:
@@ -532,7 +535,9 @@ def fly(
     ``monitor`` (:class:`hgm.sim.flight_monitor.FlightMonitor`): called every
     ``monitor.every`` s with what the UAVs' logs hold (never the truth); it may return new
     remaining routes, which the UAVs fly from where they are. Without one (None) the
-    flight is exactly the unmonitored one; the time cap stays the initial routes'.
+    flight is exactly the unmonitored one. When a monitor changes the routes the time cap
+    becomes the larger of the current cap and :meth:`MotionConfig.horizon` of the new
+    full routes (visited + remaining), so a lengthening replan is not cut short.
     """
     config = config or MotionConfig()
     checked = check_routes(mission, list(routes))
@@ -549,6 +554,16 @@ def _goal_table(mission: Mission, routes: list[list[int]]) -> tuple[np.ndarray, 
     for i, r in enumerate(routes):
         table[i, : len(r)] = _as_complex(mission.targets[r])
     return table, lens
+
+
+def _rerouted(c: _Course, mission: Mission, routes: list[list[int]], config: MotionConfig
+              ) -> _Course:
+    """The course with new full routes: their goal table, and the time cap raised to
+    theirs when it is longer (a replan that lengthens the routes is flown to the end)."""
+    table, lens = _goal_table(mission, routes)
+    every = config.record_every
+    steps = int(math.ceil(config.horizon(mission, routes) / config.dt / every - 1e-9)) * every
+    return c._replace(table=table, lens=lens, n_steps=max(c.n_steps, steps))
 
 
 def _fly(mission: Mission, routes: list[list[int]], config: MotionConfig,
@@ -585,18 +600,18 @@ def _fly(mission: Mission, routes: list[list[int]], config: MotionConfig,
         else:
             z_new, a_new, g_new, u_att, u_rep = wind.step(z, a, goals, flying, c, p, depot, t)
         if k % every == 0:
-            rec.append((z, g, a, acc / every, u_att * flying, u_rep * flying,
+            a_mean = acc / every
+            rec.append((z, g, a, a_mean, u_att * flying, u_rep * flying,
                         np.where(flying, leg, -1)))
             acc = np.zeros(q, dtype=complex)
             if landed.all() or k >= c.n_steps:
                 break
             if mon is not None:
-                mon.sample(t, z, a, np.zeros(q, complex) if wind is None else wind.est, flying)
+                mon.sample(t, z, a, a_mean, flying)
                 new = mon.call(routes, leg, landed) if mon.due() else None
                 if new is not None:
                     routes = [r[: int(leg[u])] + new[u] for u, r in enumerate(routes)]
-                    table, lens = _goal_table(mission, routes)
-                    c = c._replace(table=table, lens=lens)
+                    c = _rerouted(c, mission, routes, config)
         z, a, g = z_new, a_new, g_new
         acc = acc + a_new
         k += 1

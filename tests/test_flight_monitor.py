@@ -10,7 +10,7 @@ import pytest
 from hgm.errors import InputError
 from hgm.sim.flight_monitor import FlightMonitor, InFlight
 from hgm.sim.mission import random_mission
-from hgm.sim.motion import fly
+from hgm.sim.motion import MotionConfig, fly
 from hgm.sim.site import make_site
 
 FIELDS = ("t", "pos", "vel", "u_att", "u_rep", "leg", "done", "reached", "arrival", "air",
@@ -65,8 +65,27 @@ def test_passive_monitor_changes_nothing_and_sees_only_logs(kind):
     err = np.concatenate([s.gnss for s in seen], axis=1) - plain.pos[:, k]
     sd = float(err.std())
     assert 2.7 < sd < 3.3  # the GNSS noise (3 m), not the truth
-    est = np.concatenate([s.wind_estimate for s in seen], axis=1)
-    assert (np.abs(est).max() > 1.0) == (kind == "breezy")  # onboard estimates; 0 in still air
+    am = np.concatenate([s.air_mean for s in seen], axis=1)
+    np.testing.assert_allclose(am[:, 1:], plain.air_mean[:, k[1:] - 1], atol=1e-12)  # log's own
+    assert not any("wind" in name for name in InFlight._fields)  # no onboard estimate leaves fly
+
+
+def test_a_lengthening_reroute_raises_the_time_cap():
+    """Handing every remaining target to UAV 0 at the first call (far past the initial routes'
+    cap) still lands every UAV: the cap grows to the new routes' horizon."""
+    m = random_mission(3, n_targets=12, uavs=3)
+    config = MotionConfig(time_factor=1.0, time_margin=5.0)
+    routes = _routes(m)
+    cap = config.horizon(m, routes)
+
+    def pile(s: InFlight) -> list[list[int]] | None:
+        if s.t[-1] < 10.0:
+            return None
+        rest = [x for r in s.remaining for x in r]
+        return [rest if u == 0 else [] for u in range(len(s.remaining))]
+
+    f = fly(m, routes, config, monitor=FlightMonitor(pile, every=10.0))
+    assert f.completed and np.nanmax(f.done) > cap
 
 
 def test_monitor_reroutes_the_remaining_targets():
