@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from hgm.errors import InputError
-from hgm.inference.control.online_flight import OnlineConfig, OnlineFlight, remaining_completion
+from hgm.inference.control.online_flight import OnlineConfig, OnlineFlight, current_objective
 from hgm.inference.planning import replan as replan_module
+from hgm.sim import motion
 from hgm.sim.mission import random_mission
 from hgm.sim.motion import fly
 from hgm.sim.site import Site, make_site, wind_at
@@ -85,18 +86,103 @@ def test_a_strong_day_triggers_a_replan_from_the_mid_flight_positions(setting):
     assert sorted(x for r in out.routes for x in r) == sorted(x for r in remaining for x in r)
 
 
-def test_remaining_completion_is_the_longest_priced_route(setting):
-    """remaining_completion equals the largest sum of the site's priced legs position -> targets -> depot."""
-    from hgm.inference.planning.site_outcomes import site_leg_cost
+def test_current_objective_counts_a_uav_flying_home(setting):
+    """With UAV 0 far out and flying home (no targets left) the current objective is its leg
+    home (longest), priced by leg_pricing as the replan prices it; the total adds the others."""
+    from hgm.inference.planning.planner import PlannerConfig, Weights, mission_scale
+    from hgm.inference.planning.site_outcomes import leg_pricing
 
     m, _, wm = setting
-    pos = np.array([[100.0, 200.0], [800.0, 300.0], m.depot])
-    routes = [[0, 1], [2], []]
-    cost = site_leg_cost(wm.site, m)
-    legs = [cost(np.array([pos[0], m.targets[0], m.targets[1]]),
-                 np.array([m.targets[0], m.targets[1], m.depot])).sum(),
-            cost(np.array([pos[1], m.targets[2]]), np.array([m.targets[2], m.depot])).sum()]
-    assert remaining_completion(wm.site, m, pos, routes) == pytest.approx(max(legs), rel=1e-12)
+    near = [int(i) for i in np.argsort(np.hypot(*(m.targets - m.depot).T))[:2]]
+    pos = np.array([_far(m), m.depot + 1.0, m.depot + 2.0])
+    routes = [[], [near[0]], [near[1]]]
+    alive = np.ones(3, dtype=bool)
+    cost, _ = leg_pricing(wm, m, mission_scale(m), True)
+
+    def price(*pts: np.ndarray) -> float:
+        p = np.array(pts)
+        return float(np.sum(cost(p[:-1], p[1:])))
+
+    legs = [price(pos[0], m.depot), price(pos[1], m.targets[near[0]], m.depot),
+            price(pos[2], m.targets[near[1]], m.depot)]
+    assert legs[0] == max(legs)
+    got = current_objective(m, wm, pos, routes, alive, PlannerConfig())
+    assert got == pytest.approx(legs[0], rel=1e-9)
+    total = PlannerConfig(weights=Weights(time=0.0, distance=1.0))
+    assert current_objective(m, wm, pos, routes, alive, total) == pytest.approx(sum(legs), rel=1e-9)
+
+
+def test_a_replan_is_flown_only_when_it_beats_the_current_routes_like_for_like(setting):
+    """A replan predicting 0.5 % below the current objective (a UAV flying home the longest) is
+    flown at min_gain 0 and refused at min_gain 0.01: both sides are priced on one problem."""
+    from hgm.inference.planning.replan import Replan
+
+    m, site, wm = setting
+    snap = _snapshot(m)
+    now = current_objective(m, wm, snap.gnss[:, -1, :], [list(r) for r in snap.remaining],
+                            ~snap.landed, OnlineConfig().planner)
+    for gain, flown in ((0.0, True), (0.01, False)):
+        def stub(mission, wm_, positions, current, *rest):  # noqa: ANN001, ANN002, ANN202
+            return Replan([list(r)[::-1] for r in current], 0.995 * now, 0.0)
+
+        mon = OnlineFlight(m, wm, OnlineConfig(min_gain=gain, learn=False), seed=1, replan=stub)
+        assert (mon._replan(snap) is not None) == flown
+
+
+def _far(m) -> np.ndarray:  # noqa: ANN001
+    """The area's corner farthest from the depot, 5 % inside."""
+    w, h = m.area
+    corners = np.array([[0.0, 0.0], [w, 0.0], [0.0, h], [w, h]])
+    c = corners[np.argmax(np.hypot(*(corners - m.depot).T))]
+    return c + 0.05 * (np.array([w, h]) / 2 - c)
+
+
+def _snapshot(m):  # noqa: ANN001, ANN202
+    """A hand-made snapshot: UAV 0 far out flying home, UAVs 1, 2 near the depot with targets."""
+    from hgm.sim.flight_monitor import InFlight
+
+    pos = np.array([_far(m), m.depot + 1.0, m.depot + 2.0])[:, None, :]
+    z = np.zeros((3, 1, 2))
+    return InFlight(np.array([50.0]), pos, z, z, np.ones((3, 1), bool), [[0], [], []],
+                    [[], [1, 2], [3]], np.zeros(3, bool))
+
+
+class _Poisoned(motion._WindFlight):
+    """The autopilot's wind estimate readable only inside its own step (the truth side)."""
+
+    inside = False
+
+    @property
+    def est(self) -> np.ndarray:  # noqa: D102
+        if not _Poisoned.inside:
+            raise AssertionError("the autopilot's wind estimate was read outside the autopilot")
+        return self._est
+
+    @est.setter
+    def est(self, value: np.ndarray) -> None:
+        self._est = value
+
+    def step(self, *args, **kwargs):  # noqa: ANN002, ANN003, ANN201, D102
+        _Poisoned.inside = True
+        try:
+            return super().step(*args, **kwargs)
+        finally:
+            _Poisoned.inside = False
+
+
+def test_the_learner_never_reads_the_autopilots_wind_estimate(setting, monkeypatch):
+    """With the onboard estimate poisoned outside the autopilot the online flight still runs,
+    learns a 1.5 x day within 8 % from the fixes alone, and flies the same as unpoisoned."""
+    m, site, wm = setting
+    day = _scaled(site, 1.5)
+    plain = OnlineFlight(m, wm, OnlineConfig(max_replans=0), seed=1)
+    f0 = fly(m, _routes(m), site=day, seed=4, monitor=plain.monitor())
+    monkeypatch.setattr(motion, "_WindFlight", _Poisoned)
+    mon = OnlineFlight(m, wm, OnlineConfig(max_replans=0), seed=1)
+    f1 = fly(m, _routes(m), site=day, seed=4, monitor=mon.monitor())
+    assert np.array_equal(f0.pos, f1.pos)
+    assert mon.checks == plain.checks
+    assert abs(abs(mon.checks[-1].multiplier) - 1.5) < 0.08 * 1.5
 
 
 def test_online_flight_needs_a_site_level_and_valid_settings(aif_model):
