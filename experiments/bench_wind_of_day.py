@@ -5,10 +5,15 @@ Held-out missions fly on days whose strength differs from the site's mean by
 (:mod:`hgm.inference.bench.wind_of_day`): ``online`` (the frozen plan flown with the
 in-flight monitor: conjugate updates of the site posterior from the onboard wind
 estimates, surprise, replans of the remaining mission from the mid-flight positions),
+``replan`` (the same monitor with learning off: surprise replans on the frozen belief),
 ``frozen`` (the world model's plan, never updated) and ``blind`` (GA-RF in still air),
-beside ``oracle`` (GA-RF on the day's true leg times: the anchor, reads the truth).
-Printed: the paired ratios online / frozen, frozen / blind, online / blind and both
-against the oracle of flown completion times (median and geometric mean, each with a
+beside ``oracle`` (GA-RF on the day's true leg times, also started from the planned and
+blind plans: the anchor, reads the truth). The monitors estimate the wind from the UAVs'
+noisy GNSS fixes and air velocities only (a GTSAM smoother); their prior of the day's
+variation is ``--daily-strength-sd`` / ``--daily-direction-sd`` (model-side defaults of
+``hgm.site_online.DailyPrior``), never the site file's.
+Printed: the paired ratios online / frozen, online / replan, frozen / blind, online /
+blind and the arms against the oracle of flown completion times (median and geometric mean, each with a
 95 % percentile-bootstrap interval, share below 1), replans
 per mission, the surprise, and the learned against the true day multiplier. Target of
 issue 13: online <= 0.97 x frozen.
@@ -55,6 +60,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--every", type=float, default=None, help="seconds between monitor calls")
     p.add_argument("--min-gain", type=float, default=None,
                    help="share of the predicted completion a replan must save to be flown")
+    p.add_argument("--daily-strength-sd", type=float, default=None,
+                   help="the monitor's prior sd of the day's log strength (default: DailyPrior's)")
+    p.add_argument("--daily-direction-sd", type=float, default=None,
+                   help="the monitor's prior sd of the day's rotation, degrees (default: DailyPrior's)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--quick", action="store_true",
                    help="smoke run: made breezy site, prior site level, 2 missions of 10 targets, 3 UAVs")
@@ -106,21 +115,30 @@ def run(a: argparse.Namespace) -> int:
     try:
         from hgm.inference.bench.wind_of_day import day_of, wind_of_day_trial
         from hgm.inference.control.online_flight import OnlineConfig
+        from hgm.sim.seeds import child_seeds
+        from hgm.site_online import DailyPrior
 
         wm, site, missions = _setup(a)
         given = {"threshold": a.threshold, "every": a.every, "min_gain": a.min_gain}
-        cfg = OnlineConfig(budget_s=a.budget, **{k: v for k, v in given.items() if v is not None})
+        prior = {"strength_sd": a.daily_strength_sd, "direction_sd_deg": a.daily_direction_sd}
+        daily = DailyPrior(**{k: v for k, v in prior.items() if v is not None})
+        cfg = OnlineConfig(budget_s=a.budget, daily=daily,
+                           **{k: v for k, v in given.items() if v is not None})
+        qs = sorted({m.uavs for m, _, _ in missions})  # --demos sets Q
+        a.q_flown = str(qs[0]) if len(qs) == 1 else f"{qs[0]}-{qs[-1]}"
+        a.daily = daily
         rows = []
         t0 = time.perf_counter()
-        for m, gust, number in missions:
+        mon_seeds = child_seeds(a.seed, len(missions))
+        for (m, gust, number), mon_seed in zip(missions, mon_seeds, strict=True):
             day_seed, mult = day_of(site, a.seed, number, a.min_deviation)
-            r = wind_of_day_trial(m, wm, site, day_seed, gust, a.seed, cfg)
+            r = wind_of_day_trial(m, wm, site, day_seed, gust, a.seed, cfg, monitor_seed=mon_seed)
             rows.append(r)
             f = r["flown"]
             print(f"mission {number:3d}: day x{abs(mult):.2f} {np.degrees(np.angle(mult)):+5.1f} deg, "
                   f"learned x{np.hypot(*r['m_learned']):.2f}; completion online "
-                  f"{_fmt(f['online'])} frozen {_fmt(f['frozen'])} blind {_fmt(f['blind'])} oracle "
-                  f"{_fmt(f['oracle'])} s; "
+                  f"{_fmt(f['online'])} replan {_fmt(f['replan'])} frozen {_fmt(f['frozen'])} "
+                  f"blind {_fmt(f['blind'])} oracle {_fmt(f['oracle'])} s; "
                   f"replans {r['replans']} (flown {r['rerouted']})", file=sys.stderr, flush=True)
     except InputError as err:
         print(f"error: {err}", file=sys.stderr)
@@ -151,18 +169,20 @@ def report(a: argparse.Namespace, rows: list[dict[str, Any]], seconds: float) ->
     from hgm.inference.bench.site_report import paired_ratio
     from hgm.inference.control.online_flight import OnlineConfig
 
-    print(f"missions={len(rows)} N={a.targets} Q={a.uavs} days |strength - 1| >= "
+    print(f"missions={len(rows)} N={a.targets} Q={a.q_flown} days |strength - 1| >= "
           f"{a.min_deviation:g}; replan budget {a.budget:g} s; seed {a.seed}; monitor "
-          f"{OnlineConfig().every if a.every is None else a.every:g} s; "
-          f"{seconds:.0f} s in all\n")
+          f"{OnlineConfig().every if a.every is None else a.every:g} s; daily prior "
+          f"sd {a.daily.strength_sd:g} (log strength), {a.daily.direction_sd_deg:g} deg "
+          f"(not the site's); {seconds:.0f} s in all\n")
     print("flown completion (s), median [95 % bootstrap]")
-    for arm in ("online", "frozen", "blind", "oracle"):
+    for arm in ("online", "replan", "frozen", "blind", "oracle"):
         v = np.array([np.nan if r["flown"][arm] is None else r["flown"][arm] for r in rows])
         med = bootstrap_median(v, seed=a.seed)
         print(f"  {arm:7s} {med[0]:8.1f} [{med[1]:.1f}, {med[2]:.1f}]  not landed {int(np.isnan(v).sum())}")
     print("\npaired ratios of flown completion, median [95 % bootstrap], share < 1")
-    for num, den in (("online", "frozen"), ("frozen", "blind"), ("online", "blind"),
-                     ("frozen", "oracle"), ("online", "oracle")):
+    for num, den in (("online", "frozen"), ("online", "replan"), ("replan", "frozen"),
+                     ("frozen", "blind"), ("online", "blind"), ("frozen", "oracle"),
+                     ("replan", "oracle"), ("online", "oracle"), ("blind", "oracle")):
         pr = paired_ratio([r["flown"][num] for r in rows], [r["flown"][den] for r in rows],
                           seed=a.seed)
         lo, mid, hi = pr["ratio"][1], pr["ratio"][0], pr["ratio"][2]
@@ -182,6 +202,10 @@ def report(a: argparse.Namespace, rows: list[dict[str, Any]], seconds: float) ->
     flown = np.array([r["rerouted"] for r in rows])
     print(f"\nreplans per mission: mean {rep.mean():.2f} (flown {flown.mean():.2f}); missions with a "
           f"flown replan {np.mean(flown > 0):.2f}")
+    rep0 = np.array([r["replans_no_learning"] for r in rows])
+    flown0 = np.array([r["rerouted_no_learning"] for r in rows])
+    print(f"replans per mission without learning: mean {rep0.mean():.2f} (flown "
+          f"{flown0.mean():.2f}); missions with a flown replan {np.mean(flown0 > 0):.2f}")
     fs = np.array([r["first_surprise"] for r in rows])
     print(f"surprise at the first check with data: median {np.nanmedian(fs):.3f} nats per leg")
     err = [abs(np.hypot(*r["m_learned"]) - np.hypot(*r["m_true"])) / np.hypot(*r["m_true"])
