@@ -26,8 +26,10 @@ weight keep their prior exactly: their rows of ``Lambda`` are untouched).
 The prior of ``m``: the moments of ``s e^{i theta}`` with ``log s ~ N(0, sd_s^2)`` and
 ``theta ~ N(0, sd_theta^2)`` (the site's daily variation, or a learned spread), divided
 by its mean (the learned field already averages the days it was fitted on), matched by
-a Gaussian. Nothing here reads the site's truth; the estimates come from the UAVs' logs,
-the smoother or the onboard estimate.
+a Gaussian; the spreads are the model's setting (:class:`DailyPrior`'s defaults or the
+caller's), never the site's truth. Nothing here reads the truth; the estimates come from
+the UAVs' logs (the GTSAM smoother on the GNSS fixes,
+:mod:`hgm.inference.control.fix_wind`).
 
 :meth:`OnlineSite.level` gives an :class:`OnlineSiteLevel`: a
 :class:`~hgm.site_level.SiteLevel` whose predictive fields are draws of the day's cell
@@ -49,7 +51,8 @@ from hgm.site_level import SiteLevel
 @dataclass(frozen=True)
 class DailyPrior:
     """The day-to-day variation of the wind: ``strength_sd`` (sd of log strength) and
-    ``direction_sd_deg`` (sd of the rotation, degrees), as a site file states them."""
+    ``direction_sd_deg`` (sd of the rotation, degrees). The defaults (0.25, 20 degrees) are
+    the model side's assumption of a day's spread, not read from any site."""
 
     strength_sd: float = 0.25
     direction_sd_deg: float = 20.0
