@@ -186,9 +186,12 @@ def test_the_learner_never_reads_the_autopilots_wind_estimate(setting, monkeypat
 
 
 def test_online_flight_needs_a_site_level_and_valid_settings(aif_model):
-    """A model without a site level, or a non-positive threshold, is refused in one line."""
+    """A model without a site level, a non-positive threshold or a wind window shorter than
+    the monitor period plus the lag is refused in one line."""
     m = random_mission(11, n_targets=10, uavs=3)
     with pytest.raises(InputError, match="site level"):
         OnlineFlight(m, replace(aif_model, site=None))
     with pytest.raises(InputError, match="threshold"):
         OnlineConfig(threshold=0.0)
+    with pytest.raises(InputError, match="wind window"):
+        OnlineConfig(every=60.0)

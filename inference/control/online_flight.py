@@ -93,6 +93,9 @@ class OnlineConfig:
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise InputError(f"online config {name!r} must be a positive number, got {v!r}")
+        if self.wind.window_s < self.every + self.wind.lag_s:
+            raise InputError(f"online config: the wind window ({self.wind.window_s} s) must span "
+                             f"the monitor period plus the lag ({self.every} + {self.wind.lag_s} s)")
         for name in ("settle_s", "cooldown_s", "min_gain"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
