@@ -237,7 +237,7 @@ def test_planner_and_refits_never_read_the_truth(site_file: Path, tmp_path: Path
     assert all(np.isfinite(r["predicted_completion"]) and r["flown_completion"] > 0
                for r in state["missions"])
     h = campaign.campaign_missions(truth, cfg)[0]
-    control = _poisoned(lambda: campaign.oracle_completion(h, truth.site), truth.site, [])
+    control = _poisoned(lambda: campaign.oracle_completion(h, truth.site, cfg), truth.site, [])
     with pytest.raises(AssertionError, match="the truth was read"):
         control()
 

@@ -61,6 +61,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                    help="GA-RF seeds of the starts of a plan without --model (default 1)")
     g.add_argument("--gnss-sigma", type=number(0.0, 1000.0), default=3.0, help="GNSS noise sd, m (default 3)")
     g.add_argument("--gnss-rate", type=number(1e-6, 1e6), default=1.0, help="GNSS fix rate, Hz (default 1)")
+    g.add_argument("--no-refit", dest="refit", action="store_false",
+                   help="never refit: every mission planned on mission 0's site level (the "
+                        "prior-only arm a campaign's learning is measured against)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(run=run)
 
@@ -111,7 +114,7 @@ def run(args: argparse.Namespace) -> int:
                             obstacles=args.obstacles, lam=args.lam, seed=args.seed,
                             chains=args.chains, warmup=args.warmup, samples=args.samples,
                             cells=args.cells, candidates=args.candidates,
-                            gnss_sigma=args.gnss_sigma, gnss_rate=args.gnss_rate)
+                            gnss_sigma=args.gnss_sigma, gnss_rate=args.gnss_rate, refit=args.refit)
     truth = load_truth(args.site)
     wm, extra, basis, ident = _model(args, truth)
     ident_json = {"campaign": asdict(config), "site_sha256": truth.sha256, **ident,

@@ -10,13 +10,17 @@ Mission ``i`` of a campaign (drawn as the held-out missions of ``hgm bench --sit
    ``day`` stream, gusts from its ``gust`` stream) and logged as a real flight log: noisy
    GNSS fixes (``gnss_sigma`` m at ``gnss_rate`` Hz, the ``gnss`` stream) and the commanded
    air velocity (:func:`hgm.sim.demos.flight_log.flight_logs`), never the wind;
-3. compared with the oracle: GA-RF on the day's true leg times
-   (:func:`hgm.sim.expert.oracle.solve_oracle`, the mission's ``garf`` stream), flown with
-   the same gusts (benchmark anchor only);
+3. compared with the oracle: the campaign's own plan search given the day's true leg
+   times (:func:`hgm.sim.expert.oracle.refined_oracle`: GA-RF from ``candidates`` seeds
+   of the mission's ``garf`` stream, refined into ``population`` plans over
+   ``generations`` rounds, the best on the true times kept), flown with the same gusts
+   (benchmark anchor only; at least the search of the no-model plans, which it anchors);
 4. and before mission ``i + 1`` the site level is refitted on every log so far (plus the
    given model's demonstrations' logs), NUTS with the campaign's small budget; mission 0
    is planned on the prior (:func:`hgm.site_level.prior_site_level`) without a model, on
-   the model's own site level with one.
+   the model's own site level with one. With ``refit=False`` it never is: every mission
+   is planned on mission 0's site level (the prior-only arm a campaign's learning is
+   measured against).
 
 Files in ``DIR``: ``logs/mission_NNN.json`` (the logs of mission NNN and the routes they
 flew; written first) and ``campaign.json`` (the config and one record per completed
@@ -74,7 +78,8 @@ class CampaignConfig:
     information weight of expected free energy), seed; the refits' NUTS budget (chains,
     warmup, samples), grid cells per axis and HSGP basis functions (without a model); the
     no-model plan's GA-RF seeds, posterior predictive samples, refined population and its
-    rounds; GNSS noise (m) and rate (Hz) of the logs."""
+    rounds; GNSS noise (m) and rate (Hz) of the logs; ``refit`` False: the site level is
+    never refitted (every mission planned on mission 0's)."""
 
     missions: int = 30
     targets: int = 50
@@ -93,6 +98,7 @@ class CampaignConfig:
     generations: int = 4
     gnss_sigma: float = 3.0
     gnss_rate: float = 1.0
+    refit: bool = True
 
     def __post_init__(self) -> None:
         for key, lo, hi in (("missions", 1, MAX_MISSIONS), ("targets", 1, 10_000), ("uavs", 1, 1000),
@@ -103,6 +109,8 @@ class CampaignConfig:
             v = getattr(self, key)
             if isinstance(v, bool) or not isinstance(v, int | np.integer) or not lo <= v <= hi:
                 raise InputError(f"campaign {key} must be an integer from {lo} to {hi}, got {v!r}")
+        if not isinstance(self.refit, bool):
+            raise InputError(f"campaign refit must be true or false, got {self.refit!r}")
         if self.uavs > self.targets:
             raise InputError(f"campaign uavs ({self.uavs}) must not exceed targets ({self.targets})")
         if not (np.isfinite(self.lam) and abs(self.lam) <= 1e6):
@@ -190,14 +198,15 @@ def book_entries(record: dict[str, Any], mission: Mission
     return logs, tours
 
 
-def oracle_completion(h: HeldOut, day: Site) -> float | None:
-    """Flown completion (s) of GA-RF on the day's true leg times, with the mission's gusts."""
+def oracle_completion(h: HeldOut, day: Site, config: CampaignConfig) -> float | None:
+    """Flown completion (s), with the mission's gusts, of the campaign's plan search run on
+    the day's true leg times (:func:`hgm.sim.expert.oracle.refined_oracle`)."""
     from hgm.sim.demos.generate import mission_streams
-    from hgm.sim.expert.garf import GARFConfig
-    from hgm.sim.expert.oracle import solve_oracle
+    from hgm.sim.expert.oracle import refined_oracle
     from hgm.sim.flown import flown_tours
 
-    routes = solve_oracle(h.mission, day, GARFConfig(), seed=mission_streams(h.seed, h.number).garf).routes
+    routes = refined_oracle(h.mission, day, config.candidates, config.population, config.generations,
+                            seed=mission_streams(h.seed, h.number).garf)
     return flown_tours(h.mission, routes, day, seed=h.gust)["completion_time"]
 
 
@@ -254,7 +263,7 @@ def mission_record(h: HeldOut, config: CampaignConfig, model: CampaignModel, fit
     p = plan_mission(h.mission, model, config.settings(), plan_seed)
     day = wind_of_day(truth, streams.day)
     flown, logs = flight_record(h, p.routes, day, config)
-    oracle = oracle_completion(h, day)
+    oracle = oracle_completion(h, day, config)
     path = log_path(out, h.number)
     path.parent.mkdir(exist_ok=True)
     write_json_atomic(path, logs)
@@ -305,7 +314,7 @@ def run_campaign(truth: DemoSite, out: str | Path, config: CampaignConfig, wm: A
     area = missions[0].mission.area
     for h in missions[len(done):]:
         fit_seconds = None
-        if records:  # mission 0 flies on the prior or on the given model's own site level
+        if records and config.refit:  # mission 0 flies on the prior or the model's own site level
             site, fit_seconds = refit(book, area)
             model = model._replace(site=site)
         rec = mission_record(h, config, model, fit_seconds, truth.site, out)

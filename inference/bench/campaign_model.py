@@ -85,16 +85,14 @@ def site_plan(mission: Mission, site: SiteLevel, settings: PlanSettings, seed: i
     I_site`` in GA-RF's refined population, and their I_site."""
     from hgm.inference.planning.planner import clearance_shortfall, mission_scale
     from hgm.inference.planning.site_outcomes import outcome_risk, plan_information, predict_leg_times
-    from hgm.sim.expert.garf import GARFConfig, improve_plans, solve
+    from hgm.sim.expert.garf import GARFConfig, improve_plans, refinement_config, solve
 
     w = settings.weights
     legs = predict_leg_times(site, mission, settings.site_samples)
     *seeds, seed_refine = child_seeds(seed, settings.candidates + 1)
     starts = [solve(mission, GARFConfig(), seed=s, cost=legs.mean, leg_times=legs.mean).routes
               for s in seeds]
-    g = settings.generations
-    refine = GARFConfig(population=settings.population, offspring=settings.population,
-                        generations=g, restart_generations=g + 1, elite=1)
+    refine = refinement_config(settings.population, settings.generations)
     population = improve_plans(mission, starts, refine, seed=seed_refine, cost=legs.mean,
                                leg_times=legs.mean)
     plans = [[[int(x) for x in r] for r in routes] for routes, _ in population]

@@ -58,7 +58,7 @@ from hgm.sim.expert.repulsion_penalty import batch_penalty, timed_separation_pen
 from hgm.sim.metrics import check_cost_matrix, check_routes, route_costs, separation_step
 from hgm.sim.mission import Mission
 
-__all__ = ["GARFConfig", "GARFResult", "improve_plans", "solve"]
+__all__ = ["GARFConfig", "GARFResult", "improve_plans", "refinement_config", "solve"]
 
 
 @dataclass(frozen=True)
@@ -241,6 +241,14 @@ def _evolve(prob: _Problem, pop: _Population, rng: np.random.Generator, t0: floa
                           np.concatenate([pop.pen[:e], fresh[3]]),
                           wa, wb, weight, config.population)
     return pop, history, gen
+
+
+def refinement_config(population: int, generations: int) -> GARFConfig:
+    """The GA-RF settings that refine given start plans into ``population`` distinct plans
+    over ``generations`` rounds (no restart, one elite): the campaign's plan search and
+    the oracle that anchors it (:func:`hgm.sim.expert.oracle.refined_oracle`) use it."""
+    return GARFConfig(population=population, offspring=population, generations=generations,
+                      restart_generations=generations + 1, elite=1)
 
 
 def improve_plans(mission: Mission, starts: Sequence[Sequence[Sequence[int]]],

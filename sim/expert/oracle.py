@@ -12,9 +12,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from hgm.sim.expert.garf import GARFConfig, GARFResult, solve
+from hgm.sim.expert.garf import GARFConfig, GARFResult, improve_plans, refinement_config, solve
 from hgm.sim.leg_times import leg_time_matrix
+from hgm.sim.metrics import route_costs
 from hgm.sim.mission import Mission
+from hgm.sim.seeds import child_seeds
 from hgm.sim.site import Site, wind_at
 
 
@@ -28,3 +30,21 @@ def solve_oracle(mission: Mission, site: Site, config: GARFConfig | None = None,
                  seed: int = 0) -> GARFResult:
     """GA-RF on :func:`oracle_cost`: lengths and objective of the result in seconds."""
     return solve(mission, config, seed=seed, cost=oracle_cost(mission, site))
+
+
+def refined_oracle(mission: Mission, site: Site, candidates: int = 1, population: int = 12,
+                   generations: int = 4, seed: int = 0) -> list[list[int]]:
+    """The oracle given a planner's whole search on the true leg times: GA-RF from
+    ``candidates`` seeds (child seeds of ``seed``) on :func:`oracle_cost`, its results
+    refined into ``population`` distinct plans over ``generations`` rounds
+    (:func:`~hgm.sim.expert.garf.refinement_config`, as the campaign refines its plans),
+    and of the starts and the refined plans the one of least true completion (the longest
+    tour in seconds; ties: GA-RF's fitness order). Routes as 0-based targets per UAV."""
+    cost = oracle_cost(mission, site)
+    *seeds, seed_refine = child_seeds(seed, candidates + 1)
+    starts = [solve(mission, GARFConfig(), seed=s, cost=cost).routes for s in seeds]
+    refined = [r for r, _ in improve_plans(mission, starts, refinement_config(population, generations),
+                                           seed=seed_refine, cost=cost)]
+    plans = refined + starts
+    times = [float(np.max(route_costs(cost, routes))) for routes in plans]
+    return [[int(x) for x in r] for r in plans[int(np.argmin(times))]]
