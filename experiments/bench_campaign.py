@@ -44,8 +44,12 @@ class Stop(Exception):
 
 
 def call(argv: list[str]) -> None:
-    """One hgm command; a non-zero exit stops the experiment (:class:`Stop`)."""
-    code = hgm(argv)
+    """One hgm command; a non-zero exit (argparse's usage errors included) stops the
+    experiment (:class:`Stop`)."""
+    try:
+        code = hgm(argv)
+    except SystemExit as exc:
+        code = exc.code if isinstance(exc.code, int) else 2
     if code != 0:
         raise Stop(f"hgm {' '.join(argv)} exited {code}")
 

@@ -11,6 +11,7 @@ h5py (:mod:`hgm.netcdf_h5`).
 
 from __future__ import annotations
 
+import logging
 import warnings
 from collections.abc import Callable, Collection, Mapping, Sequence
 from pathlib import Path
@@ -104,9 +105,26 @@ def read_netcdf(path: str | Path, what: str = "file") -> Any:
     return idata
 
 
-def diagnostics(idata: Any, var_names: Sequence[str]) -> Any:
-    """Per-parameter r_hat, ess_bulk, ess_tail, mcse as a pandas DataFrame."""
-    return _az().summary(_idata(idata), var_names=list(var_names), kind="all", round_to="none")
+class _NotShapeWarning(logging.Filter):
+    """Drops arviz's "Shape validation failed" record (r_hat of one chain)."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return not record.getMessage().startswith("Shape validation failed")
+
+
+def diagnostics(idata: Any, var_names: Sequence[str], one_chain_ok: bool = False) -> Any:
+    """Per-parameter r_hat, ess_bulk, ess_tail, mcse as a pandas DataFrame. With one
+    chain r_hat is NaN and arviz logs "Shape validation failed" (through its own
+    ``arviz._log`` Logger, not ``logging.getLogger("arviz")``); ``one_chain_ok`` drops
+    that one record for the call, for a caller that knows it runs one chain."""
+    az = _az()
+    quiet = _NotShapeWarning()
+    if one_chain_ok:
+        az._log.addFilter(quiet)
+    try:
+        return az.summary(_idata(idata), var_names=list(var_names), kind="all", round_to="none")
+    finally:
+        az._log.removeFilter(quiet)
 
 
 def _save_plot(draw: Callable[[], Any], path: str | Path) -> None:

@@ -90,7 +90,9 @@ class SiteFitConfig:
 
 class SiteDiagnostics(NamedTuple):
     """Convergence of the latent field: worst r_hat and bulk ESS over the hyperparameters
-    and every cell's wind, NUTS divergences, and times (s)."""
+    and every cell's wind, NUTS divergences, and times (s). ``r_hat_max`` is the larger of
+    numpyro's split R-hat and arviz's rank-normalised r_hat; with one chain arviz's is NaN
+    and ``r_hat_max`` is the split R-hat of the chain's two halves alone."""
 
     r_hat_max: float
     ess_bulk_min: float
@@ -306,9 +308,11 @@ def _diagnose(draws: dict[str, np.ndarray], divergences: int, t_smooth: float, t
 
     ds = xr.Dataset({k: (("chain", "draw") + tuple(f"{k}_dim{i}" for i in range(v.ndim - 2)), v)
                      for k, v in draws.items()})
-    summ = arviz_io.diagnostics(arviz_io.build({"posterior": ds}), list(draws))
+    one_chain = next(iter(draws.values())).shape[0] == 1
+    summ = arviz_io.diagnostics(arviz_io.build({"posterior": ds}), list(draws), one_chain_ok=one_chain)
     r_hat = max(float(np.max(split_gelman_rubin(v))) for v in draws.values())
-    r_hat = max(r_hat, float(summ["r_hat"].max()))
+    if not one_chain:  # arviz's rank-normalised r_hat is NaN for one chain: split R-hat alone
+        r_hat = max(r_hat, float(summ["r_hat"].max()))
     return SiteDiagnostics(r_hat, float(summ["ess_bulk"].min()), divergences, t_smooth, t_nuts)
 
 

@@ -161,3 +161,18 @@ def test_recorder_text_is_readable_inside_its_block(capsys: pytest.CaptureFixtur
     assert inside == "row 1\n"
     assert rec.text == "row 1\nrow 2\n"
     assert capsys.readouterr().out == "row 1\nrow 2\n"
+
+
+def test_bench_campaign_bad_input_exits_2_with_one_line(tmp_path: Path) -> None:
+    """bench_campaign.py with impossible sizes (more UAVs than targets) stops with exit 2,
+    its own one stderr line naming the failed hgm command, no traceback and no page."""
+    env = dict(os.environ, MPLBACKEND="Agg", JAX_PLATFORMS="cpu")
+    res = subprocess.run([sys.executable, str(EXPERIMENTS / "bench_campaign.py"), "--missions", "1",
+                          "--targets", "2", "--uavs", "3", "--lams", "0", "--work", str(tmp_path / "w"),
+                          "--results-dir", str(tmp_path / "results")],
+                         cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
+    assert res.returncode == 2, res.stderr
+    assert "Traceback" not in res.stderr
+    ours = [ln for ln in res.stderr.splitlines() if ln.startswith("hgm campaign ")]
+    assert len(ours) == 1 and ours[0].endswith("exited 2"), res.stderr
+    assert not (tmp_path / "results").exists()

@@ -5,13 +5,14 @@ missions flown one after another in the site, each on its wind of the day, plann
 the current model, flown in the true site and logged as a real flight log (noisy GNSS
 fixes and the commanded air velocity); the model's site level is refitted on the
 campaign's logs (plus, with ``--demos``, the logs of the model's own demonstrations)
-after each mission. Without ``--model`` the campaign starts from the prior site level
-and plans by GA-RF on its predicted leg times with expected free energy choosing among
-the results (there are no symbolic levels to sample from). ``DIR/campaign.json`` holds
-per mission the flown and oracle completion (s), the model's predicted completion with
-its 5-95 % interval and the plan / fit seconds; it is written after every mission, and a
-rerun with the same arguments resumes after the last completed one (other arguments are
-refused). See :mod:`hgm.inference.bench.campaign`.
+after each mission (never with ``--no-refit``: the prior-only arm). Without ``--model``
+the campaign starts from the prior site level and plans by GA-RF on its predicted leg
+times with expected free energy choosing among the results (there are no symbolic levels
+to sample from). ``DIR/campaign.json`` holds per mission the flown and oracle completion
+(s; the oracle: the campaign's plan search on the day's true leg times), the model's
+predicted completion with its 5-95 % interval and the plan / fit seconds; it is written
+after every mission, and a rerun with the same arguments resumes after the last
+completed one (other arguments are refused). See :mod:`hgm.inference.bench.campaign`.
 """
 
 from __future__ import annotations

@@ -148,22 +148,12 @@ def check_campaign(site: Site, missions: Sequence[Mission], model_site: Any) -> 
                              f"area, the campaign's missions fly {area[0]:g} x {area[1]:g} m")
 
 
-def landing_samples(flight: Any) -> np.ndarray:
-    """(Q,) recorded samples of each UAV up to its landing sample (all of them if it never
-    landed), as the demonstrations count them."""
-    out = []
-    for done in flight.done:
-        after = np.flatnonzero(flight.t >= done - 1e-9) if np.isfinite(done) else np.array([])
-        out.append(int(after[0]) + 1 if after.size else flight.t.size)
-    return np.asarray(out)
-
-
 def flight_record(h: HeldOut, routes: Sequence[Sequence[int]], day: Site, config: CampaignConfig
                   ) -> tuple[float | None, dict[str, Any]]:
     """Fly ``routes`` on the day; the flown completion (s, None if a UAV never landed) and
     the flight's logs as JSON-ready lists: per UAV with two fixes or more, ``t``, ``gnss``
     and ``air`` (one interval fewer), and the route it flew."""
-    from hgm.sim.demos.flight_log import fix_step, flight_logs
+    from hgm.sim.demos.flight_log import fix_step, flight_logs, landing_samples
     from hgm.sim.demos.generate import mission_streams
     from hgm.sim.flown import flown_flight
     from hgm.sim.motion import MotionConfig

@@ -94,6 +94,17 @@ def log_window(flight: Flight, u: int, length: int) -> tuple[int, int]:
     return int(airborne[0]), length - 2
 
 
+def landing_samples(flight: Flight) -> np.ndarray:
+    """(Q,) recorded samples of each UAV up to and including its landing sample (the
+    first at or after its landing time ``done``; all of them if it never landed): what a
+    demonstration keeps of a flight and what :func:`flight_logs` is given."""
+    out = np.empty(len(flight.done), dtype=int)
+    for u, done in enumerate(flight.done):
+        after = np.flatnonzero(flight.t >= done - 1e-9) if np.isfinite(done) else np.array([])
+        out[u] = int(after[0]) + 1 if after.size else flight.t.size
+    return out
+
+
 def flight_logs(flight: Flight, lens: np.ndarray, step: int, sigma: float,
                 rng: np.random.Generator) -> dict[str, Any]:
     """The logs of every UAV of ``flight`` (module docstring) as unpadded record

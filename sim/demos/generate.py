@@ -41,6 +41,7 @@ from hgm.sim.demos.flight_log import (
     check_gnss_sigma,
     fix_step,
     flight_logs,
+    landing_samples,
 )
 from hgm.sim.demos.schema import SCHEMA_VERSION
 from hgm.sim.expert.garf import GARFConfig, solve
@@ -239,13 +240,7 @@ def _record(mission: Mission, routes: Sequence[Sequence[int]], flight: Flight,
             expert: tuple[float, float, float, float]) -> dict[str, Any]:
     """Unpadded arrays of one demonstration (keys of :data:`VARIABLES`)."""
     q = mission.uavs
-    lens = np.empty(q, dtype=int)
-    for i in range(q):
-        if np.isfinite(flight.done[i]):
-            after = np.flatnonzero(flight.t >= flight.done[i] - 1e-9)
-            lens[i] = int(after[0]) + 1
-        else:
-            lens[i] = flight.t.size
+    lens = landing_samples(flight)
     motion = {"motion_pos": flight.pos, "motion_vel": flight.vel, "motion_u_att": flight.u_att,
               "motion_u_rep": flight.u_rep, "motion_leg": flight.leg}
     for name, arr in motion.items():  # samples after the landing sample are padding
