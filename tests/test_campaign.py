@@ -301,3 +301,72 @@ def test_a_killed_campaign_resumes_to_the_uninterrupted_files(full_run: Path, si
     assert main(["campaign", str(site_file), *ARGS, "--quiet", "-o", str(out)]) == 0
     assert _without_seconds(_state(out)) == _without_seconds(_state(full_run))
     assert not [f for f in out.rglob("*") if f.name.endswith(".tmp")]
+
+
+def test_no_refit_plans_every_mission_on_the_prior(full_run: Path, site_file: Path, tmp_path: Path) -> None:
+    """``--no-refit`` (the prior-only arm) plans every mission on the prior, never fits, and
+    flies the same missions, days and oracle as the refitted run: mission 0 identical, the
+    refitted run's later missions on a posterior (control)."""
+    out = tmp_path / "prior"
+    assert main(["campaign", str(site_file), *ARGS, "--no-refit", "--quiet", "-o", str(out)]) == 0
+    prior, fitted = _state(out)["missions"], _state(full_run)["missions"]
+    assert _state(out)["config"]["campaign"]["refit"] is False
+    assert [r["site_level"]["kind"] for r in prior] == ["prior"] * 3
+    assert all(r["fit_seconds"] is None for r in prior)
+    assert [r["site_level"]["kind"] for r in fitted] == ["prior", "posterior", "posterior"]
+    for key in ("routes", "flown_completion", "predicted_completion"):
+        assert prior[0][key] == fitted[0][key]
+    for key in ("mission_seed", "day_seed", "gust_seed", "oracle_completion"):
+        assert [r[key] for r in prior] == [r[key] for r in fitted]
+
+
+def test_a_refit_flag_that_is_not_a_bool_is_refused() -> None:
+    """CampaignConfig(refit=...) takes only True or False (one line)."""
+    with pytest.raises(InputError, match="refit must be true or false"):
+        campaign.CampaignConfig(refit=1)  # type: ignore[arg-type]
+
+
+def test_the_oracle_is_at_least_the_search_it_anchors(site_file: Path) -> None:
+    """The refined oracle's true completion is the least over its GA-RF starts and their
+    refined population, recomputed here from the same seeds, and never above the former
+    oracle's (one GA-RF run on the true leg times, the first start); deterministic."""
+    from hgm.sim.demos.flight_log import DemoSite
+    from hgm.sim.demos.generate import mission_streams
+    from hgm.sim.expert.garf import GARFConfig, improve_plans, refinement_config
+    from hgm.sim.expert.oracle import oracle_cost, refined_oracle, solve_oracle
+    from hgm.sim.metrics import route_costs
+    from hgm.sim.seeds import child_seeds
+
+    truth = DemoSite.load(site_file)
+    cfg = campaign.CampaignConfig(missions=2, targets=8, uavs=2, seed=4)
+    for h in campaign.campaign_missions(truth, cfg):
+        day = wind_of_day(truth.site, mission_streams(h.seed, h.number).day)
+        cost = oracle_cost(h.mission, day)
+
+        def t(routes: Any, cost: np.ndarray = cost) -> float:
+            return float(np.max(route_costs(cost, routes)))
+
+        best = refined_oracle(h.mission, day, candidates=2, population=6, generations=2, seed=11)
+        assert best == refined_oracle(h.mission, day, candidates=2, population=6, generations=2, seed=11)
+        *seeds, s_refine = child_seeds(11, 3)
+        starts = [solve_oracle(h.mission, day, GARFConfig(), seed=s).routes for s in seeds]
+        pop = improve_plans(h.mission, starts, refinement_config(6, 2), seed=s_refine, cost=cost)
+        every = [t(r) for r in starts] + [t(r) for r, _ in pop]
+        assert t(best) == pytest.approx(min(every), rel=1e-12)
+        assert t(best) <= t(starts[0]) + 1e-9
+        assert sorted(x for r in best for x in r) == list(range(8))
+
+
+def test_landing_samples_end_at_each_landing() -> None:
+    """landing_samples counts each UAV's samples up to the first at or after its landing time
+    (the one before is earlier), and all samples for a UAV that never landed."""
+    from types import SimpleNamespace
+
+    from hgm.sim.demos.flight_log import landing_samples
+
+    t = np.arange(0.0, 10.01, 0.5)
+    flight = SimpleNamespace(t=t, done=np.array([3.2, 4.0, np.inf, 10.0]))
+    lens = landing_samples(flight)  # type: ignore[arg-type]
+    assert lens.tolist() == [8, 9, t.size, t.size]
+    for k, done in zip(lens[:2], flight.done[:2], strict=True):
+        assert t[k - 1] >= done > t[k - 2]
