@@ -273,3 +273,36 @@ def test_posterior_variable_off_chain_draw_is_refused(aif_model_file, tmp_path):
     with pytest.raises(InputError) as info:
         load_model(bad)
     assert "'theta_route' is not on (chain, draw)" in _one_line(info, bad)
+
+
+def test_one_chain_diagnostics_drop_only_the_shape_warning() -> None:
+    """arviz_io.diagnostics with ``one_chain_ok`` logs no "Shape validation failed" record for
+    a one-chain posterior (r_hat NaN, bulk ESS finite), while without it arviz logs one
+    (the control: the test can fail); the filter is removed after the call."""
+    import logging
+
+    import xarray as xr
+
+    from hgm import arviz_io
+
+    az = _az()
+    seen: list[str] = []
+
+    class Catch(logging.Handler):
+        def emit(self, record: logging.LogRecord) -> None:
+            seen.append(record.getMessage())
+
+    catch = Catch()
+    az._log.addHandler(catch)
+    rng = np.random.default_rng(5)
+    try:  # draw counts no other test uses: arviz logs a message once per process
+        quiet = xr.Dataset({"a": (("chain", "draw"), rng.normal(size=(1, 37)))})
+        summ = arviz_io.diagnostics(arviz_io.build({"posterior": quiet}), ["a"], one_chain_ok=True)
+        assert not any(m.startswith("Shape validation failed") for m in seen), seen
+        assert np.isnan(summ["r_hat"].iloc[0]) and np.isfinite(summ["ess_bulk"].iloc[0])
+        assert not az._log.filters
+        loud = xr.Dataset({"a": (("chain", "draw"), rng.normal(size=(1, 41)))})
+        arviz_io.diagnostics(arviz_io.build({"posterior": loud}), ["a"])
+        assert any(m.startswith("Shape validation failed: input_shape: (1, 41)") for m in seen), seen
+    finally:
+        az._log.removeHandler(catch)
