@@ -67,8 +67,10 @@ MAX_MISSIONS = 10_000
 #: Q = 4): lambda = 0 and +1 flew the same plans in every mission; -1 changed plans from
 #: mission 1 on but not the outcome (paired flown ratio -1 / 0: 1.000 [0.995, 1.005]; last
 #: 10 missions' median flown / oracle 1.003 for -1, 0.984 for 0 and +1, intervals
-#: overlapping). Epistemic value did not pay there (weighed by beta = 0.002 it is about a
-#: hundredth of the risk gaps between the candidate plans), so the default stays +1.
+#: overlapping; those ratios are against the former oracle, one GA-RF run on the true leg
+#: times, weaker than the refined search it anchored). Epistemic value did not pay there
+#: (weighed by beta = 0.002 it is about a hundredth of the risk gaps between the candidate
+#: plans), so the default stays +1.
 DEFAULT_LAMBDA = 1.0
 
 
