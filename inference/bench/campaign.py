@@ -64,11 +64,11 @@ SCHEMA = "hgm-campaign-1"
 MAX_MISSIONS = 10_000
 #: The information weight a campaign plans with unless told: the planner's own default.
 #: Measured (docs/results/bench_campaign.md: 30 missions from the prior, breezy site, N = 25,
-#: Q = 4): lambda = 0 and +1 flew the same plans in every mission; -1 changed plans from
-#: mission 1 on but not the outcome (paired flown ratio -1 / 0: 1.000 [0.995, 1.005]; last
-#: 10 missions' median flown / oracle 1.003 for -1, 0.984 for 0 and +1, intervals
-#: overlapping; those ratios are against the former oracle, one GA-RF run on the true leg
-#: times, weaker than the refined search it anchored). Epistemic value did not pay there
+#: Q = 4, the oracle the campaign's own search on the true leg times): lambda = 0 and +1
+#: flew the same plans in every mission; -1 changed plans from mission 1 on but not the
+#: outcome (paired flown ratio -1 / 0: 1.000 [0.995, 1.005]); the refits did pay a little
+#: (flown refitted / prior-only, missions 1-29: 0.988 [0.974, 0.995] for lambda 0, 0.986
+#: [0.975, 0.995] for +1, 0.988 [0.974, 1.011] for -1). Epistemic value did not pay there
 #: (weighed by beta = 0.002 it is about a hundredth of the risk gaps between the candidate
 #: plans), so the default stays +1.
 DEFAULT_LAMBDA = 1.0
