@@ -5,13 +5,14 @@ missions flown one after another in the site, each on its wind of the day, plann
 the current model, flown in the true site and logged as a real flight log (noisy GNSS
 fixes and the commanded air velocity); the model's site level is refitted on the
 campaign's logs (plus, with ``--demos``, the logs of the model's own demonstrations)
-after each mission. Without ``--model`` the campaign starts from the prior site level
-and plans by GA-RF on its predicted leg times with expected free energy choosing among
-the results (there are no symbolic levels to sample from). ``DIR/campaign.json`` holds
-per mission the flown and oracle completion (s), the model's predicted completion with
-its 5-95 % interval and the plan / fit seconds; it is written after every mission, and a
-rerun with the same arguments resumes after the last completed one (other arguments are
-refused). See :mod:`hgm.inference.bench.campaign`.
+after each mission (never with ``--no-refit``: the prior-only arm). Without ``--model``
+the campaign starts from the prior site level and plans by GA-RF on its predicted leg
+times with expected free energy choosing among the results (there are no symbolic levels
+to sample from). ``DIR/campaign.json`` holds per mission the flown and oracle completion
+(s; the oracle: the campaign's plan search on the day's true leg times), the model's
+predicted completion with its 5-95 % interval and the plan / fit seconds; it is written
+after every mission, and a rerun with the same arguments resumes after the last
+completed one (other arguments are refused). See :mod:`hgm.inference.bench.campaign`.
 """
 
 from __future__ import annotations
@@ -61,6 +62,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                    help="GA-RF seeds of the starts of a plan without --model (default 1)")
     g.add_argument("--gnss-sigma", type=number(0.0, 1000.0), default=3.0, help="GNSS noise sd, m (default 3)")
     g.add_argument("--gnss-rate", type=number(1e-6, 1e6), default=1.0, help="GNSS fix rate, Hz (default 1)")
+    g.add_argument("--no-refit", dest="refit", action="store_false",
+                   help="never refit: every mission planned on mission 0's site level (the "
+                        "prior-only arm a campaign's learning is measured against)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(run=run)
 
@@ -111,7 +115,7 @@ def run(args: argparse.Namespace) -> int:
                             obstacles=args.obstacles, lam=args.lam, seed=args.seed,
                             chains=args.chains, warmup=args.warmup, samples=args.samples,
                             cells=args.cells, candidates=args.candidates,
-                            gnss_sigma=args.gnss_sigma, gnss_rate=args.gnss_rate)
+                            gnss_sigma=args.gnss_sigma, gnss_rate=args.gnss_rate, refit=args.refit)
     truth = load_truth(args.site)
     wm, extra, basis, ident = _model(args, truth)
     ident_json = {"campaign": asdict(config), "site_sha256": truth.sha256, **ident,

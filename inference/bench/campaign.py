@@ -10,13 +10,17 @@ Mission ``i`` of a campaign (drawn as the held-out missions of ``hgm bench --sit
    ``day`` stream, gusts from its ``gust`` stream) and logged as a real flight log: noisy
    GNSS fixes (``gnss_sigma`` m at ``gnss_rate`` Hz, the ``gnss`` stream) and the commanded
    air velocity (:func:`hgm.sim.demos.flight_log.flight_logs`), never the wind;
-3. compared with the oracle: GA-RF on the day's true leg times
-   (:func:`hgm.sim.expert.oracle.solve_oracle`, the mission's ``garf`` stream), flown with
-   the same gusts (benchmark anchor only);
+3. compared with the oracle: the campaign's own plan search given the day's true leg
+   times (:func:`hgm.sim.expert.oracle.refined_oracle`: GA-RF from ``candidates`` seeds
+   of the mission's ``garf`` stream, refined into ``population`` plans over
+   ``generations`` rounds, the best on the true times kept), flown with the same gusts
+   (benchmark anchor only; at least the search of the no-model plans, which it anchors);
 4. and before mission ``i + 1`` the site level is refitted on every log so far (plus the
    given model's demonstrations' logs), NUTS with the campaign's small budget; mission 0
    is planned on the prior (:func:`hgm.site_level.prior_site_level`) without a model, on
-   the model's own site level with one.
+   the model's own site level with one. With ``refit=False`` it never is: every mission
+   is planned on mission 0's site level (the prior-only arm a campaign's learning is
+   measured against).
 
 Files in ``DIR``: ``logs/mission_NNN.json`` (the logs of mission NNN and the routes they
 flew; written first) and ``campaign.json`` (the config and one record per completed
@@ -60,11 +64,13 @@ SCHEMA = "hgm-campaign-1"
 MAX_MISSIONS = 10_000
 #: The information weight a campaign plans with unless told: the planner's own default.
 #: Measured (docs/results/bench_campaign.md: 30 missions from the prior, breezy site, N = 25,
-#: Q = 4): lambda = 0 and +1 flew the same plans in every mission; -1 changed plans from
-#: mission 1 on but not the outcome (paired flown ratio -1 / 0: 1.000 [0.995, 1.005]; last
-#: 10 missions' median flown / oracle 1.003 for -1, 0.984 for 0 and +1, intervals
-#: overlapping). Epistemic value did not pay there (weighed by beta = 0.002 it is about a
-#: hundredth of the risk gaps between the candidate plans), so the default stays +1.
+#: Q = 4, the oracle the campaign's own search on the true leg times): lambda = 0 and +1
+#: flew the same plans in every mission; -1 changed plans from mission 1 on but not the
+#: outcome (paired flown ratio -1 / 0: 1.000 [0.995, 1.005]); the refits did pay a little
+#: (flown refitted / prior-only, missions 1-29: 0.988 [0.974, 0.995] for lambda 0, 0.986
+#: [0.975, 0.995] for +1, 0.988 [0.974, 1.011] for -1). Epistemic value did not pay there
+#: (weighed by beta = 0.002 it is about a hundredth of the risk gaps between the candidate
+#: plans), so the default stays +1.
 DEFAULT_LAMBDA = 1.0
 
 
@@ -74,7 +80,8 @@ class CampaignConfig:
     information weight of expected free energy), seed; the refits' NUTS budget (chains,
     warmup, samples), grid cells per axis and HSGP basis functions (without a model); the
     no-model plan's GA-RF seeds, posterior predictive samples, refined population and its
-    rounds; GNSS noise (m) and rate (Hz) of the logs."""
+    rounds; GNSS noise (m) and rate (Hz) of the logs; ``refit`` False: the site level is
+    never refitted (every mission planned on mission 0's)."""
 
     missions: int = 30
     targets: int = 50
@@ -93,6 +100,7 @@ class CampaignConfig:
     generations: int = 4
     gnss_sigma: float = 3.0
     gnss_rate: float = 1.0
+    refit: bool = True
 
     def __post_init__(self) -> None:
         for key, lo, hi in (("missions", 1, MAX_MISSIONS), ("targets", 1, 10_000), ("uavs", 1, 1000),
@@ -103,6 +111,8 @@ class CampaignConfig:
             v = getattr(self, key)
             if isinstance(v, bool) or not isinstance(v, int | np.integer) or not lo <= v <= hi:
                 raise InputError(f"campaign {key} must be an integer from {lo} to {hi}, got {v!r}")
+        if not isinstance(self.refit, bool):
+            raise InputError(f"campaign refit must be true or false, got {self.refit!r}")
         if self.uavs > self.targets:
             raise InputError(f"campaign uavs ({self.uavs}) must not exceed targets ({self.targets})")
         if not (np.isfinite(self.lam) and abs(self.lam) <= 1e6):
@@ -140,22 +150,12 @@ def check_campaign(site: Site, missions: Sequence[Mission], model_site: Any) -> 
                              f"area, the campaign's missions fly {area[0]:g} x {area[1]:g} m")
 
 
-def landing_samples(flight: Any) -> np.ndarray:
-    """(Q,) recorded samples of each UAV up to its landing sample (all of them if it never
-    landed), as the demonstrations count them."""
-    out = []
-    for done in flight.done:
-        after = np.flatnonzero(flight.t >= done - 1e-9) if np.isfinite(done) else np.array([])
-        out.append(int(after[0]) + 1 if after.size else flight.t.size)
-    return np.asarray(out)
-
-
 def flight_record(h: HeldOut, routes: Sequence[Sequence[int]], day: Site, config: CampaignConfig
                   ) -> tuple[float | None, dict[str, Any]]:
     """Fly ``routes`` on the day; the flown completion (s, None if a UAV never landed) and
     the flight's logs as JSON-ready lists: per UAV with two fixes or more, ``t``, ``gnss``
     and ``air`` (one interval fewer), and the route it flew."""
-    from hgm.sim.demos.flight_log import fix_step, flight_logs
+    from hgm.sim.demos.flight_log import fix_step, flight_logs, landing_samples
     from hgm.sim.demos.generate import mission_streams
     from hgm.sim.flown import flown_flight
     from hgm.sim.motion import MotionConfig
@@ -190,14 +190,15 @@ def book_entries(record: dict[str, Any], mission: Mission
     return logs, tours
 
 
-def oracle_completion(h: HeldOut, day: Site) -> float | None:
-    """Flown completion (s) of GA-RF on the day's true leg times, with the mission's gusts."""
+def oracle_completion(h: HeldOut, day: Site, config: CampaignConfig) -> float | None:
+    """Flown completion (s), with the mission's gusts, of the campaign's plan search run on
+    the day's true leg times (:func:`hgm.sim.expert.oracle.refined_oracle`)."""
     from hgm.sim.demos.generate import mission_streams
-    from hgm.sim.expert.garf import GARFConfig
-    from hgm.sim.expert.oracle import solve_oracle
+    from hgm.sim.expert.oracle import refined_oracle
     from hgm.sim.flown import flown_tours
 
-    routes = solve_oracle(h.mission, day, GARFConfig(), seed=mission_streams(h.seed, h.number).garf).routes
+    routes = refined_oracle(h.mission, day, config.candidates, config.population, config.generations,
+                            seed=mission_streams(h.seed, h.number).garf)
     return flown_tours(h.mission, routes, day, seed=h.gust)["completion_time"]
 
 
@@ -254,7 +255,7 @@ def mission_record(h: HeldOut, config: CampaignConfig, model: CampaignModel, fit
     p = plan_mission(h.mission, model, config.settings(), plan_seed)
     day = wind_of_day(truth, streams.day)
     flown, logs = flight_record(h, p.routes, day, config)
-    oracle = oracle_completion(h, day)
+    oracle = oracle_completion(h, day, config)
     path = log_path(out, h.number)
     path.parent.mkdir(exist_ok=True)
     write_json_atomic(path, logs)
@@ -305,7 +306,7 @@ def run_campaign(truth: DemoSite, out: str | Path, config: CampaignConfig, wm: A
     area = missions[0].mission.area
     for h in missions[len(done):]:
         fit_seconds = None
-        if records:  # mission 0 flies on the prior or on the given model's own site level
+        if records and config.refit:  # mission 0 flies on the prior or the model's own site level
             site, fit_seconds = refit(book, area)
             model = model._replace(site=site)
         rec = mission_record(h, config, model, fit_seconds, truth.site, out)
