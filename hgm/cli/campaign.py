@@ -29,7 +29,7 @@ from hgm.errors import InputError
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
-    from hgm.inference.bench.campaign import DEFAULT_LAMBDA, MAX_MISSIONS
+    from hgm.inference.bench.campaign_defaults import DEFAULT_LAMBDA, MAX_MISSIONS
 
     p = subparsers.add_parser("campaign", help="fly missions one after another, learning the site",
                               description=__doc__.splitlines()[0])
