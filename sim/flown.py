@@ -38,6 +38,13 @@ def tour_times(mission: Mission, routes: Sequence[Sequence[int]], flight: Flight
     return out
 
 
+def flight_completion(mission: Mission, flight: Flight) -> float | None:
+    """The completion time (s) of ``flight``: the last landing counted from the first
+    take-off (:func:`hgm.sim.metrics.trajectory_metrics`); None if a UAV had not landed."""
+    c = trajectory_metrics(mission, flight.t, flight.pos, flight.done)["completion_time"]
+    return float(c) if np.isfinite(c) else None
+
+
 def flown_tours(mission: Mission, routes: Sequence[Sequence[int]], site: Site | None, seed: int,
                 config: MotionConfig | None = None) -> dict[str, Any]:
     """Fly ``routes`` in ``site`` (refused with one line if it does not cover the mission)
@@ -55,8 +62,6 @@ def flown_flight(mission: Mission, routes: Sequence[Sequence[int]], site: Site |
     routes = [list(r) for r in routes]
     flight = fly(mission, routes, config, site=site, seed=seed)
     tours = tour_times(mission, routes, flight, config)
-    completion = trajectory_metrics(mission, flight.t, flight.pos, flight.done)["completion_time"]
     limited = (np.zeros(len(routes)) if flight.wind_limited_s is None else flight.wind_limited_s)
-    return flight, {"tour_times": tours,
-                    "completion_time": float(completion) if np.isfinite(completion) else None,
+    return flight, {"tour_times": tours, "completion_time": flight_completion(mission, flight),
                     "wind_limited_s": [float(v) for v in limited]}

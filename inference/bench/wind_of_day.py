@@ -42,7 +42,7 @@ from hgm.inference.planning.model_view import PlannerModel
 from hgm.inference.planning.planner import PlannerConfig, plan
 from hgm.sim.expert.garf import GARFConfig, improve_plans, solve
 from hgm.sim.expert.oracle import oracle_cost, solve_oracle
-from hgm.sim.metrics import trajectory_metrics
+from hgm.sim.flown import flight_completion
 from hgm.sim.mission import Mission
 from hgm.sim.motion import MotionConfig, fly
 from hgm.sim.site import Site, wind_of_day
@@ -73,11 +73,6 @@ def day_of(site: Site, seed: int, number: int, min_deviation: float) -> tuple[in
             return s, m
     raise InputError(f"no day within {MAX_DAY_DRAWS} draws differs from the mean strength by "
                      f"{min_deviation:g}")
-
-
-def _completion(mission: Mission, flight: Any) -> float | None:
-    c = trajectory_metrics(mission, flight.t, flight.pos, flight.done)["completion_time"]
-    return float(c) if np.isfinite(c) else None
 
 
 def oracle_routes(mission: Mission, day: Site, starts: list[list[list[int]]],
@@ -120,10 +115,11 @@ def wind_of_day_trial(mission: Mission, wm: PlannerModel, site: Site, day_seed: 
     checks = monitor.checks
     first = next((c.surprise for c in checks if np.isfinite(c.surprise)), math.nan)
     m_true = day_multiplier(site, day_seed)
-    return {"flown": {"online": _completion(mission, flown),
-                      "replan": _completion(mission, replanned),
-                      "frozen": _completion(mission, frozen),
-                      "blind": _completion(mission, blind), "oracle": _completion(mission, oracle)},
+    return {"flown": {"online": flight_completion(mission, flown),
+                      "replan": flight_completion(mission, replanned),
+                      "frozen": flight_completion(mission, frozen),
+                      "blind": flight_completion(mission, blind),
+                      "oracle": flight_completion(mission, oracle)},
             "seconds": {"plan": t_plan, "online_flight": t_online, "blind_plan": t_blind},
             "replans": sum(c.replanned for c in checks),
             "rerouted": sum(c.rerouted for c in checks),
