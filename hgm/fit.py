@@ -25,6 +25,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from hgm.checks import check_integers
 from hgm.errors import InputError
 from hgm.sim.seeds import child_seeds
 from hgm.symbolizer import Symbolizer, SymbolizerConfig
@@ -49,10 +50,8 @@ class FitConfig:
     target_accept: float = 0.85
 
     def __post_init__(self) -> None:
-        for key in ("samples", "chains", "warmup", "draws"):
-            v = getattr(self, key)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise InputError(f"fit config {key!r} must be an integer >= 1, got {v!r}")
+        check_integers(self, "fit config", dict.fromkeys(("samples", "chains", "warmup", "draws"),
+                                                         (1, None)))
         if not (0.0 <= self.holdout < 1.0):
             raise InputError(f"fit config 'holdout' must be in [0, 1), got {self.holdout}")
         if self.chain_method not in ("parallel", "vectorized", "sequential"):

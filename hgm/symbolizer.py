@@ -34,6 +34,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from hgm.checks import check_fields, check_integers
 from hgm.errors import InputError
 from hgm.letters import CONTEXT_SHAPE, MissionGeometry, wrap_angle
 
@@ -65,21 +66,16 @@ class SymbolizerConfig:
     kmeans_max_segments: int = 200_000
 
     def __post_init__(self) -> None:
-        for key in ("n_sectors", "share_bins", "span_bins", "radial_bins", "rank_bins",
-                    "segment_steps", "attractive_letters", "repulsive_letters", "kmeans_iter",
-                    "kmeans_max_segments"):
-            v = getattr(self, key)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise InputError(f"symbolizer config {key!r} must be an integer >= 1, got {v!r}")
+        check_integers(self, "symbolizer config", dict.fromkeys(
+            ("n_sectors", "share_bins", "span_bins", "radial_bins", "rank_bins", "segment_steps",
+             "attractive_letters", "repulsive_letters", "kmeans_iter", "kmeans_max_segments"),
+            (1, None)))
         for key in ("ring_edges", "turn_edges", "remaining_edges"):
             v = tuple(getattr(self, key))
             object.__setattr__(self, key, v)
             if any(b <= a for a, b in zip(v, v[1:], strict=False)):
                 raise InputError(f"symbolizer config {key!r} must increase, got {list(v)}")
-        for key in ("rep_ratio", "threat_radius"):
-            v = getattr(self, key)
-            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
-                raise InputError(f"symbolizer config {key!r} must be a positive number, got {v!r}")
+        check_fields(self, "symbolizer config", "positive", ("rep_ratio", "threat_radius"))
 
     @property
     def n_turn(self) -> int:

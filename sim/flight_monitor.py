@@ -22,13 +22,13 @@ time). Without a monitor :func:`~hgm.sim.motion.fly` is unchanged (same code pat
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 
+from hgm.checks import check_fields
 from hgm.errors import InputError
 
 
@@ -61,11 +61,10 @@ class FlightMonitor:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.every, int | float) and math.isfinite(self.every) and self.every > 0):
-            raise InputError(f"flight monitor 'every' must be a positive number of s, got {self.every!r}")
-        if not (isinstance(self.gnss_sigma, int | float) and math.isfinite(self.gnss_sigma)
-                and self.gnss_sigma >= 0):
-            raise InputError(f"flight monitor 'gnss_sigma' must be >= 0 m, got {self.gnss_sigma!r}")
+        from hgm.sim.demos.flight_log import check_gnss_sigma
+
+        check_fields(self, "flight monitor", "positive", ("every",))
+        check_gnss_sigma(self.gnss_sigma)
 
 
 def check_remaining(new: Sequence[Sequence[int]], unvisited: set[int], landed: np.ndarray

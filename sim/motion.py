@@ -74,6 +74,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from hgm.checks import check_fields
 from hgm.errors import InputError
 from hgm.sim.flight_monitor import FlightMonitor, Monitoring
 from hgm.sim.metrics import check_routes, route_lengths
@@ -124,14 +125,10 @@ class MotionConfig:
         if self.launch_order not in LAUNCH_ORDERS:
             raise InputError(f"motion config 'launch_order' must be one of "
                              f"{', '.join(LAUNCH_ORDERS)}, got {self.launch_order!r}")
-        for key in ("dt", "gain", "acceptance_radius", "time_factor", "wind_time_constant"):
-            v = getattr(self, key)
-            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
-                raise InputError(f"motion config {key!r} must be a positive number, got {v!r}")
-        for key in ("launch_interval", "time_margin", "tangential", "min_speed", "sensing_range"):
-            v = getattr(self, key)
-            if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
-                raise InputError(f"motion config {key!r} must be a non-negative number, got {v!r}")
+        check_fields(self, "motion config", "positive",
+                     ("dt", "gain", "acceptance_radius", "time_factor", "wind_time_constant"))
+        check_fields(self, "motion config", "non-negative",
+                     ("launch_interval", "time_margin", "tangential", "min_speed", "sensing_range"))
         if isinstance(self.record_every, bool) or not isinstance(self.record_every, int) \
                 or self.record_every < 1:
             raise InputError(f"motion config 'record_every' must be an integer >= 1, "

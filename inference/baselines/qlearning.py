@@ -30,6 +30,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from hgm.checks import check_fields, check_integers
 from hgm.errors import InputError
 from hgm.inference.planning.model_view import PlannerModel
 from hgm.sim.mission import Mission
@@ -48,14 +49,9 @@ class QLConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        for key in ("alpha", "gamma", "epsilon"):
-            v = getattr(self, key)
-            if not (isinstance(v, int | float) and 0.0 <= v <= 1.0):
-                raise InputError(f"Q-learning {key} must be in [0, 1], got {v!r}")
-        for key in ("init_passes", "episodes", "seed"):
-            v = getattr(self, key)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
-                raise InputError(f"Q-learning {key} must be an integer >= 0, got {v!r}")
+        check_fields(self, "Q-learning", "unit", ("alpha", "gamma", "epsilon"))
+        check_integers(self, "Q-learning", dict.fromkeys(("init_passes", "episodes", "seed"),
+                                                         (0, None)))
 
 
 class QTable(NamedTuple):

@@ -40,6 +40,7 @@ from typing import Any
 
 import numpy as np
 
+from hgm.checks import check_fields, check_integers
 from hgm.errors import InputError
 from hgm.fileio import dumps_json, read_json, write_json_atomic
 from hgm.flight_log import FlightLog
@@ -92,16 +93,13 @@ class CampaignConfig:
     refit: bool = True
 
     def __post_init__(self) -> None:
-        for key, lo, hi in (("missions", 1, MAX_MISSIONS), ("targets", 1, 10_000), ("uavs", 1, 1000),
-                            ("obstacles", 0, 1000), ("seed", 0, 2**63 - 1), ("chains", 1, 64),
-                            ("warmup", 1, 100_000), ("samples", 1, 100_000), ("cells", 2, 100),
-                            ("basis", 2, 64), ("candidates", 1, 1000), ("site_samples", 1, 10_000),
-                            ("population", 1, 1000), ("generations", 1, 1000)):
-            v = getattr(self, key)
-            if isinstance(v, bool) or not isinstance(v, int | np.integer) or not lo <= v <= hi:
-                raise InputError(f"campaign {key} must be an integer from {lo} to {hi}, got {v!r}")
-        if not isinstance(self.refit, bool):
-            raise InputError(f"campaign refit must be true or false, got {self.refit!r}")
+        check_integers(self, "campaign", {
+            "missions": (1, MAX_MISSIONS), "targets": (1, 10_000), "uavs": (1, 1000),
+            "obstacles": (0, 1000), "seed": (0, 2**63 - 1), "chains": (1, 64),
+            "warmup": (1, 100_000), "samples": (1, 100_000), "cells": (2, 100), "basis": (2, 64),
+            "candidates": (1, 1000), "site_samples": (1, 10_000), "population": (1, 1000),
+            "generations": (1, 1000)})
+        check_fields(self, "campaign", "flag", ("refit",))
         if self.uavs > self.targets:
             raise InputError(f"campaign uavs ({self.uavs}) must not exceed targets ({self.targets})")
         if not (np.isfinite(self.lam) and abs(self.lam) <= 1e6):

@@ -33,6 +33,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from hgm.checks import check_integers
 from hgm.errors import InputError
 from hgm.flight_log import FlightLog
 from hgm.inference.planning.scoring import Weights
@@ -73,10 +74,8 @@ class PlanSettings:
     generations: int = 4
 
     def __post_init__(self) -> None:
-        for key in ("candidates", "site_samples", "population", "generations"):
-            v = getattr(self, key)
-            if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 1:
-                raise InputError(f"campaign {key} must be an integer >= 1, got {v!r}")
+        check_integers(self, "campaign", dict.fromkeys(
+            ("candidates", "site_samples", "population", "generations"), (1, None)))
 
 
 def site_plan(mission: Mission, site: SiteLevel, settings: PlanSettings, seed: int

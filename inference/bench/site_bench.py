@@ -38,6 +38,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from hgm.checks import check_integers
 from hgm.errors import InputError
 from hgm.inference.bench.bench import HELDOUT_SEED
 from hgm.sim.demos.flight_log import DemoSite
@@ -67,10 +68,8 @@ class SiteBenchConfig:
     def __post_init__(self) -> None:
         if not self.sizes or any(isinstance(n, bool) or int(n) != n or n < 1 for n in self.sizes):
             raise InputError(f"site bench sizes must be positive integers, got {self.sizes!r}")
-        for key, lo in (("missions", 1), ("seed", 0), ("ql_episodes", 0)):
-            v = getattr(self, key)
-            if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < lo:
-                raise InputError(f"site bench {key} must be an integer >= {lo}, got {v!r}")
+        check_integers(self, "site bench", {"missions": (1, None), "seed": (0, None),
+                                            "ql_episodes": (0, None)})
         if not 0 <= self.ortools_seconds < float("inf"):  # also refuses NaN
             raise InputError(f"OR-Tools time limit must be a finite number >= 0, "
                              f"got {self.ortools_seconds!r}")

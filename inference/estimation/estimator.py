@@ -30,6 +30,7 @@ from typing import NamedTuple, Protocol
 
 import numpy as np
 
+from hgm.checks import check_fields
 from hgm.errors import InputError
 from hgm.sim.mission import Mission
 
@@ -75,11 +76,9 @@ class EstimatorConfig:
     wind_sigma: float = 0.0
 
     def __post_init__(self) -> None:
-        for key in ("sigma_meas", "sigma_u", "sigma_w", "accel_sigma", "init_sigma_pos",
-                    "init_sigma_vel"):
-            v = getattr(self, key)
-            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
-                raise InputError(f"estimator {key} must be a positive finite number, got {v!r}")
+        check_fields(self, "estimator", "positive", ("sigma_meas", "sigma_u", "sigma_w",
+                                                     "accel_sigma", "init_sigma_pos",
+                                                     "init_sigma_vel"))
         if not (isinstance(self.wind_sigma, int | float) and math.isfinite(self.wind_sigma)
                 and self.wind_sigma >= 0):
             raise InputError(f"estimator wind_sigma must be a finite number >= 0, got "

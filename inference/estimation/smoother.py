@@ -36,6 +36,7 @@ from dataclasses import dataclass
 import gtsam
 import numpy as np
 
+from hgm.checks import check_fields
 from hgm.errors import InputError
 from hgm.inference.estimation.estimator import (
     Estimate,
@@ -88,11 +89,8 @@ class PlanConfig:
     d0_scale: float = 0.6
 
     def __post_init__(self) -> None:
-        for key in ("sigma_att", "sigma_kin", "accel", "k_rep", "speed_sigma", "turn_sigma",
-                    "d0_scale"):
-            v = getattr(self, key)
-            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
-                raise InputError(f"plan {key} must be a positive finite number, got {v!r}")
+        check_fields(self, "plan", "positive", ("sigma_att", "sigma_kin", "accel", "k_rep",
+                                                "speed_sigma", "turn_sigma", "d0_scale"))
         if not (isinstance(self.margin_sigmas, int | float) and 0 <= self.margin_sigmas < 100):
             raise InputError(f"plan margin_sigmas must be in [0, 100), got {self.margin_sigmas!r}")
         if not (isinstance(self.iterations, int) and 1 <= self.iterations <= 20):

@@ -42,6 +42,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from hgm.checks import check_fields, check_integers
 from hgm.errors import InputError
 from hgm.inference.planning.choice import Choice, choice_terms, merge_influence, term_influence
 from hgm.inference.planning.division import choose_division, mission_score, propose_divisions
@@ -102,15 +103,11 @@ class PlannerConfig:
     def __post_init__(self) -> None:
         if not isinstance(self.weights, Weights):
             raise InputError("planner weights must be a Weights")
-        for key in ("refine", "motion", "use_site"):
-            if not isinstance(getattr(self, key), bool | np.bool_):
-                raise InputError(f"planner {key} must be true or false, got {getattr(self, key)!r}")
-        for key, lo in (("proposals", 1), ("refine_top", 1), ("generations", 0),
-                        ("offspring", 1), ("order_samples", 0), ("seed", 0),
-                        ("site_samples", 1)):
-            v = getattr(self, key)
-            if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < lo:
-                raise InputError(f"planner {key} must be an integer >= {lo}, got {v!r}")
+        check_fields(self, "planner", "flag", ("refine", "motion", "use_site"))
+        check_integers(self, "planner", {"proposals": (1, None), "refine_top": (1, None),
+                                         "generations": (0, None), "offspring": (1, None),
+                                         "order_samples": (0, None), "seed": (0, None),
+                                         "site_samples": (1, None)})
 
 
 @dataclass

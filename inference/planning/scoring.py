@@ -41,6 +41,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from hgm import dirichlet
+from hgm.checks import check_fields
 from hgm.errors import InputError
 
 #: Default smoothing of the action's word (the reference of eq. 4).
@@ -74,13 +75,8 @@ class Weights:
     eps: float = DEFAULT_EPS
 
     def __post_init__(self) -> None:
-        for key in ("lam", "beta", "time", "distance", "clearance", "eps"):
-            v = getattr(self, key)
-            if not np.isfinite(v):
-                raise InputError(f"weight {key!r} must be finite, got {v}")
-        for key in ("beta", "time", "distance", "clearance"):
-            if getattr(self, key) < 0:
-                raise InputError(f"weight {key!r} must be non-negative, got {getattr(self, key)}")
+        check_fields(self, "weight", "finite", ("lam", "eps"))
+        check_fields(self, "weight", "non-negative", ("beta", "time", "distance", "clearance"))
         if not 0 < self.eps < 1:
             raise InputError(f"smoothing eps must be in (0, 1), got {self.eps}")
 

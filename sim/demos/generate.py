@@ -33,6 +33,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from hgm.checks import check_integers
 from hgm.errors import InputError
 from hgm.sim.demos.flight_log import (
     DEFAULT_GNSS_RATE,
@@ -85,11 +86,9 @@ class DemoConfig:
     gnss_rate: float = DEFAULT_GNSS_RATE
 
     def __post_init__(self) -> None:
-        for key, lo in (("missions", 1), ("targets", 1), ("uavs", 1), ("chunk_size", 1),
-                        ("obstacles", 0), ("seed", 0)):
-            v = getattr(self, key)
-            if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < lo:
-                raise InputError(f"demos {key} must be an integer >= {lo}, got {v!r}")
+        check_integers(self, "demos", {"missions": (1, None), "targets": (1, None),
+                                       "uavs": (1, None), "chunk_size": (1, None),
+                                       "obstacles": (0, None), "seed": (0, None)})
         if self.uavs > self.targets:
             raise InputError(f"demos uavs ({self.uavs}) must not exceed targets ({self.targets})")
         if self.distribution not in ("uniform", "clustered"):
