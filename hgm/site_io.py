@@ -10,6 +10,7 @@ their own group. ``overhead_to_dataset``: the per-leg overhead's draws
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -70,14 +71,7 @@ def site_from_dataset(ds: xr.Dataset) -> SiteLevel:
     """Inverse of :func:`site_to_dataset`; any missing or malformed part is one InputError."""
     from hgm.site_level import SCHEMA, SiteLevel
 
-    missing = [a for a in _ATTRS if a not in ds.attrs]
-    if missing:
-        raise InputError(f"site level: dataset lacks attribute {missing[0]!r}")
-    if ds.attrs["schema"] != SCHEMA:
-        raise InputError(f"site level: schema {ds.attrs['schema']!r}, expected {SCHEMA!r}")
-    for name in ("field", "mean_wind", *HYPER_NAMES):
-        if name not in ds:
-            raise InputError(f"site level: dataset lacks variable {name!r}")
+    _check_parts(ds, "site level", SCHEMA, _ATTRS, ("field", "mean_wind", *HYPER_NAMES))
     want = ("chain", "draw", "cell_y", "cell_x", "component")
     if ds["field"].dims != want:
         raise InputError(f"site level: field dims {ds['field'].dims}, expected {want}")
@@ -132,15 +126,9 @@ def overhead_from_dataset(ds: xr.Dataset) -> LegOverhead:
     """Inverse of :func:`overhead_to_dataset`; any missing or malformed part is one InputError."""
     from hgm.leg_overhead import TERMS, LegOverhead
 
-    missing = [a for a in _OVERHEAD_ATTRS if a not in ds.attrs]
-    if missing:
-        raise InputError(f"leg overhead: dataset lacks attribute {missing[0]!r}")
-    if ds.attrs["schema"] != OVERHEAD_SCHEMA:
-        raise InputError(f"leg overhead: schema {ds.attrs['schema']!r}, expected {OVERHEAD_SCHEMA!r}")
     names = [f"overhead_{k}" for k in TERMS] + ["noise_sd"]
+    _check_parts(ds, "leg overhead", OVERHEAD_SCHEMA, _OVERHEAD_ATTRS, names)
     for name in names:
-        if name not in ds:
-            raise InputError(f"leg overhead: dataset lacks variable {name!r}")
         if ds[name].dims != ("chain", "draw"):
             raise InputError(f"leg overhead: {name} dims {ds[name].dims}, expected ('chain', 'draw')")
     vals = [np.asarray(ds[n].values, dtype=np.float64).reshape(-1) for n in names]
@@ -154,3 +142,17 @@ def overhead_from_dataset(ds: xr.Dataset) -> LegOverhead:
         raise
     except (TypeError, ValueError) as exc:
         raise InputError(f"leg overhead: bad attributes ({exc})") from None
+
+
+def _check_parts(ds: xr.Dataset, what: str, schema: str, attrs: tuple[str, ...],
+                 variables: Sequence[str]) -> None:
+    """InputError naming ``what`` unless ``ds`` has every attribute of ``attrs``, the
+    schema tag ``schema`` and every variable of ``variables``."""
+    missing = [a for a in attrs if a not in ds.attrs]
+    if missing:
+        raise InputError(f"{what}: dataset lacks attribute {missing[0]!r}")
+    if ds.attrs["schema"] != schema:
+        raise InputError(f"{what}: schema {ds.attrs['schema']!r}, expected {schema!r}")
+    lacking = [v for v in variables if v not in ds]
+    if lacking:
+        raise InputError(f"{what}: dataset lacks variable {lacking[0]!r}")
