@@ -15,7 +15,7 @@ mean) and the heading change ``theta`` at the start of the leg:
     w(T) = ((T + t0) / (T_ref + t0))^2        (the noise sd grows with the leg's length;
                 T_ref the mean training T, so sigma is the sd at a leg of mean length),
 
-under the reference prior (flat on ``(a, b, c)``, ``p(sigma^2) ~ 1/sigma^2``): the
+under the reference prior (flat on ``(a, b, c)`` with ``a > -1``, ``p(sigma^2) ~ 1/sigma^2``): the
 posterior is normal-inverse-gamma in closed form (Gelman et al., BDA3 section 14.2:
 ``beta | sigma^2 ~ N(beta_wls, sigma^2 (X' W^-1 X)^-1)``, ``sigma^2 ~ IG((n - k) / 2,
 RSS / 2)``), exact draws need no sampler, and the marginal likelihood (up to the flat
@@ -204,8 +204,32 @@ def fit_overhead(straight: np.ndarray, flown: np.ndarray, theta: np.ndarray,
         res = np.bincount(ids, r - x @ mean, n_tours)
         wsum = np.bincount(ids, _noise_shape(t, t0, t_ref) ** 2, n_tours)
         shape_n, rate = n_tours / 2, float(np.sum(res**2 / wsum)) / 2
-    var = rate / rng.standard_gamma(shape_n, size=int(draws))  # sigma^2 ~ IG(shape, rate)
     chol = np.linalg.cholesky(scale + 1e-12 * np.eye(len(TERMS)) * max(np.trace(scale), 1e-300))
-    coef = mean + np.sqrt(var)[:, None] * (rng.standard_normal((int(draws), len(TERMS))) @ chol.T)
+    coef, var = _truncated_draws(mean, chol, shape_n, rate, int(draws), rng)
     return LegOverhead(coef, np.sqrt(var), float(t0), t_ref, float(turn_term(th).mean()), int(t.size),
                        log_ev, int(seed), n_tours)
+
+
+#: Rounds of redraws :func:`_truncated_draws` makes before it calls the logs unusable.
+MAX_REDRAWS = 100
+
+
+def _truncated_draws(mean: np.ndarray, chol: np.ndarray, shape_n: float, rate: float, n: int,
+                     rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """``n`` exact draws of ``(coef, sigma^2)`` from the normal-inverse-gamma posterior
+    truncated to ``a > -1`` (a leg takes time: the prior's support), by rejection: a draw
+    with ``a <= -1`` (possible when few flights leave sigma's posterior heavy-tailed) is
+    drawn again. A posterior with most of its mass below -1 is an InputError."""
+    coef = np.empty((n, len(TERMS)))
+    var = np.empty(n)
+    todo = np.arange(n)
+    for _ in range(MAX_REDRAWS):
+        v = rate / rng.standard_gamma(shape_n, size=todo.size)  # sigma^2 ~ IG(shape, rate)
+        coef[todo] = mean + np.sqrt(v)[:, None] * (rng.standard_normal((todo.size, len(TERMS)))
+                                                   @ chol.T)
+        var[todo] = v
+        todo = todo[coef[todo, 0] <= -1]
+        if todo.size == 0:
+            return coef, var
+    raise InputError("leg overhead: the logs put the scale term a at or below -1 (a leg "
+                     "taking no time) in most posterior draws: too few or inconsistent flights")

@@ -249,3 +249,33 @@ def _constant_wind_site() -> SiteLevel:
     site = _still_site()
     fld = np.broadcast_to([4.0, 0.0], site.field.shape).copy()
     return replace(site, field=fld, hyper={**site.hyper, "obs_sd": np.ones((1, 40))})
+
+
+def _two_flights(rng: np.random.Generator, a: float, b: float, noise: float
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """12 legs in two flights: straight times 1-9 s, flown ``(1 + a) T + b + noise``."""
+    t = rng.uniform(1.0, 9.0, 12)
+    y = np.maximum((1 + a) * t + b + noise * rng.standard_normal(12), 0.0)
+    return t, y, np.zeros(12), np.repeat([0, 1], 6)
+
+
+def test_draws_stay_where_a_leg_takes_time_with_two_flights(monkeypatch):
+    """With two flights sigma's posterior is heavy-tailed and some untruncated draws put the
+    scale term a at or below -1; the fit redraws them (the posterior truncated to a > -1):
+    every draw is above -1, and with a single round of draws allowed the same data is refused."""
+    import hgm.leg_overhead as lo
+
+    t, y, th, tour = _two_flights(np.random.default_rng(3), a=0.05, b=0.3, noise=1.5)
+    ov = fit_overhead(t, y, th, tour=tour, draws=2000, seed=1)
+    assert np.all(ov.coef[:, 0] > -1)
+    monkeypatch.setattr(lo, "MAX_REDRAWS", 1)
+    with pytest.raises(InputError, match="scale term a at or below -1"):
+        fit_overhead(t, y, th, tour=tour, draws=2000, seed=1)
+
+
+def test_logs_that_put_a_below_minus_one_are_refused():
+    """Flown times that shrink faster than the straight times grow (a = -1.5, well measured)
+    leave no posterior mass above -1: one InputError, not a LegOverhead that fails later."""
+    t, y, th, tour = _two_flights(np.random.default_rng(4), a=-1.5, b=6.0, noise=0.01)
+    with pytest.raises(InputError, match="scale term a at or below -1"):
+        fit_overhead(t, y, th, tour=tour, draws=200, seed=0)

@@ -343,3 +343,28 @@ def test_loading_a_site_model_imports_no_xarray_or_gtsam(files):
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
                          timeout=300)
     assert json.loads(out.stdout) == []
+
+
+def test_campaign_from_a_fitted_model_and_its_demonstrations(files, tmp_path):
+    """`hgm campaign SITE --model MODEL --demos DEMOS` end to end: both files are recorded by
+    their hashes; mission 0 flies on the model's own (posterior) site level; the refit after
+    it is over the demonstrations' logs too, so its learned mean wind differs from the
+    same campaign's refit without --demos (same seeds, same mission 0)."""
+    args = ["campaign", str(files["site"]), "--model", str(files["model"]), "--missions", "2",
+            "--targets", "8", "--uavs", "2", "--warmup", "20", "--samples", "20", "--seed", "3",
+            "--quiet"]
+    runs = {}
+    for name, extra in (("with", ["--demos", str(files["demos"])]), ("without", [])):
+        out = tmp_path / name
+        assert main([*args, *extra, "-o", str(out)]) == 0
+        runs[name] = json.loads((out / "campaign.json").read_text())
+    ident = runs["with"]["config"]
+    flat = json.dumps(ident)
+    assert "model_sha256" in flat and "demos_sha256" in flat
+    assert "demos_sha256" not in json.dumps(runs["without"]["config"])
+    recs = runs["with"]["missions"]
+    assert [r["site_level"]["kind"] for r in recs] == ["posterior", "posterior"]
+    assert all(r["flown_completion"] > 0 and r["oracle_completion"] > 0 for r in recs)
+    assert recs[0]["routes"] == runs["without"]["missions"][0]["routes"]
+    wind = [np.asarray(r["missions"][1]["site_level"]["mean_wind"]) for r in runs.values()]
+    assert not np.allclose(wind[0], wind[1], atol=1e-6), wind
