@@ -5,7 +5,11 @@ n_dynamic_obstacles=5)`` flown in closed loop (:func:`hgm.inference.control.guar
 on noisy measurements; a draw that :func:`~hgm.inference.control.guarded_motion.check_scenario`
 rejects (a dynamic obstacle parking on a target or the depot: infeasible) is replaced by
 the next seed of its stream, and the number of replacements is reported. Routes come
-from the simple sector allocation, or from GA-RF (``--routes garf``).
+from the expert planner (``--routes planner``, the default: GA-RF, :mod:`hgm.sim.expert`,
+on each scenario's mission with the small seeded budget :data:`PLANNER_GA`; blind: it
+prices legs in still air, as no site model is given to it here, and knows only the
+mission's obstacles) or from the simple sector allocation (``--routes sector``: the
+figure of the runs before the planner's routes).
 
 Modes: ``raw`` (potential field acting on raw measurements: the baseline),
 ``smoothed`` (fixed-lag smoother estimates, collision prediction, the smoother's
@@ -63,10 +67,16 @@ from hgm.inference.control.guarded_motion import (  # noqa: E402
 from hgm.inference.control.world import truth_mission  # noqa: E402
 from hgm.inference.estimation.estimator import EstimatorConfig  # noqa: E402
 from hgm.inference.estimation.sensing import SensorConfig  # noqa: E402
+from hgm.sim.expert.config import GARFConfig  # noqa: E402
 from hgm.sim.mission import DynamicObstacle, Mission, random_mission  # noqa: E402
 from hgm.sim.motion import MotionConfig, SwarmState  # noqa: E402
 from hgm.sim.motion import step as field_step  # noqa: E402
 from hgm.sim.site import SITE_KINDS, Site, check_hidden_clear, make_site  # noqa: E402
+
+#: GA-RF's budget for the benchmark's routes (``--routes planner``): about 0.05 s per
+#: scenario at Q = 10 with 25 targets, so 200 scenarios stay affordable; seeded by the
+#: scenario's mission seed.
+PLANNER_GA = GARFConfig(population=10, offspring=10, generations=30, sweep_starts=4)
 
 #: Layer counts of the loop reported per scenario (``GuardedFlight.extra["layers"]``).
 LAYERS = ("word_switches", "repulsive_steps", "plan_corrections", "filtered", "escapes",
@@ -149,16 +159,23 @@ def baseline_step_ms(mission: Mission, repeats: int = 50) -> float:
     return float(np.median(times) * 1e3)
 
 
+def scenario_routes(mission: Mission, kind: str, seed: int) -> list[list[int]]:
+    """The routes the scenario flies: ``"planner"``, GA-RF (:data:`PLANNER_GA`, seeded by
+    ``seed``, straight-line prices: blind to the site); ``"sector"``, :func:`sector_routes`."""
+    if kind == "planner":
+        from hgm.sim.expert.garf import solve
+
+        return [list(r) for r in solve(mission, PLANNER_GA, seed=seed).routes]
+    if kind == "sector":
+        return sector_routes(mission)
+    raise InputError(f"routes must be planner or sector, got {kind!r}")
+
+
 def run_scenario(job: dict[str, Any]) -> list[dict[str, Any]]:
     """Fly one scenario in every requested mode; one row of metrics per mode."""
     m, site, used, rejected = make_scenario(job["seed"], job["uavs"], job["targets"],
                                             job["dynamic"], job.get("site"))
-    if job["routes"] == "garf":
-        from hgm.sim.expert.garf import GARFConfig, solve
-
-        routes = solve(m, GARFConfig(), seed=job["seed"]).routes
-    else:
-        routes = sector_routes(m)
+    routes = scenario_routes(m, job["routes"], used)
     rows = []
     for mode in job["modes"]:
         base, _, variant = mode.partition("-")
@@ -181,7 +198,7 @@ def run_scenario(job: dict[str, Any]) -> list[dict[str, Any]]:
                    step_ms_max=float(f.step_seconds.max() * 1e3),
                    detours=int(f.extra["detours"]), filtered=int(f.extra["filtered"]),
                    flight_time=float(f.t[-1]), baseline_ms=baseline_step_ms(m),
-                   site=job.get("site") or "still air")
+                   site=job.get("site") or "still air", routes=job["routes"])
         met["step_over_baseline"] = met["step_ms_median"] / met["baseline_ms"]
         rows.append(met)
     return rows
@@ -263,7 +280,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--targets", type=int, default=0,
                    help="targets per mission (0: max(25, 2 Q))")
     p.add_argument("--modes", default="smoothed,raw")
-    p.add_argument("--routes", choices=("sector", "garf"), default="sector")
+    p.add_argument("--routes", choices=("planner", "sector"), default="planner",
+                   help="the expert planner's routes (GA-RF, blind to the site; default) or "
+                        "the simple sector allocation (the earlier runs' figure)")
     p.add_argument("--sigma", type=float, default=2.0, help="measurement noise (m)")
     p.add_argument("--max-time", type=float, default=None, help="cap of each flight (s)")
     p.add_argument("--dynamic", choices=("reject", "exit"), default="reject",

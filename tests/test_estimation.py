@@ -114,6 +114,24 @@ def test_smoother_matches_kalman_filter(mission: Mission) -> None:
         np.testing.assert_allclose(a.cov, b.cov, atol=1e-6)
 
 
+def test_smoother_matches_kalman_filter_in_the_wind_model(mission: Mission) -> None:
+    """With the wind latent on (wind_sigma > 0, commands = air velocities) the Kalman
+    filter's wind-model prediction gives the smoother's filtered estimates: means within
+    1e-6 m, covariances within 1e-6; and it differs from the still-air filter's."""
+    cfg = EstimatorConfig(wind_sigma=1.5)
+    data = _synthetic(3, True, EstimatorConfig())
+    sm, kf, still = FactorGraphSmoother(cfg), KalmanFilter(cfg), KalmanFilter(EstimatorConfig())
+    for e in (sm, kf, still):
+        e.init(mission, data["x"][0][:, :2], 0.0, data["x"][0][:, 2:])
+    for k in range(1, 30):
+        a = sm.update(data["z"][k], k * DT, command=data["u"][k])
+        b = kf.update(data["z"][k], k * DT, command=data["u"][k])
+        c = still.update(data["z"][k], k * DT, command=data["u"][k])
+        np.testing.assert_allclose(a.mean, b.mean, atol=1e-6)
+        np.testing.assert_allclose(a.cov, b.cov, atol=1e-6)
+    assert np.abs(b.cov - c.cov).max() > 1e-3
+
+
 def test_sensor_seeded_dropouts_and_latency() -> None:
     """Same seed, same measurements; the dropout rate is near the configured one
     (binomial 4 sigma) and latency delays the measurement by whole steps."""

@@ -8,6 +8,12 @@ UAVs (independent per UAV). A delayed measurement taken ``delta`` seconds before
 current time is treated as ``z = p - delta v + noise`` (back-extrapolation along the
 current velocity, a standard delayed-measurement approximation) with the position
 random walk over ``delta`` added to its noise.
+
+With ``EstimatorConfig.wind_sigma > 0`` and a command, the command is the air velocity
+flown and the prediction is the wind model the smoother uses
+(:func:`hgm.inference.estimation.estimator.wind_transition`: ``x_k = F x_{k-1} +
+G (u_k - u_{k-1}) + w``; the wind, ground minus air velocity, a latent random walk),
+with ``u_{-1} = 0`` as there.
 """
 
 from __future__ import annotations
@@ -22,6 +28,7 @@ from hgm.inference.estimation.estimator import (
     prior_estimate,
     start_mean,
     transition,
+    wind_transition,
 )
 from hgm.sim.mission import Mission
 
@@ -38,11 +45,13 @@ class KalmanFilter:
         """Start at ``pos0`` with the configured prior."""
         self._q = mission.uavs
         self._est = prior_estimate(start_mean(mission, pos0, vel0), self.config, t0)
+        self._u_prev = np.zeros((self._q, 2))
         return self._est
 
     def update(self, meas: np.ndarray, t: float, command: np.ndarray | None = None,
                meas_time: float | None = None) -> Estimate:
-        """Predict to ``t`` (with the command if given) and correct with ``meas``."""
+        """Predict to ``t`` (with the command if given; in the wind model the air
+        velocity flown) and correct with ``meas``."""
         if self._est is None:
             raise InputError("filter.update called before init")
         z, u = check_update(meas, command, self._q)
@@ -50,10 +59,15 @@ class KalmanFilter:
         dt = float(t) - est.t
         if not dt > 0:
             raise InputError(f"update time {t} must be after the previous one ({est.t})")
-        f, g, qc = transition(dt, self.config, commanded=u is not None)
+        wind = u is not None and self.config.wind_sigma > 0
+        if wind:
+            f, g, qc = wind_transition(dt, self.config)
+        else:
+            f, g, qc = transition(dt, self.config, commanded=u is not None)
         mean = est.mean @ f.T
         if u is not None:
-            mean = mean + u @ g.T
+            mean = mean + (u - self._u_prev if wind else u) @ g.T
+            self._u_prev = u.copy()
         cov = f @ est.cov @ f.T + qc
         delta = 0.0 if meas_time is None else max(float(t) - float(meas_time), 0.0)
         h = np.hstack([np.eye(2), -delta * np.eye(2)])
