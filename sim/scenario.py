@@ -7,7 +7,8 @@ A scenario is a TOML file::
     dt = 0.5                     # s: motion step
     record_every = 2             # steps between recorded samples
     seed = 0                     # sensing noise, planner randomness
-    estimator = "none"           # "none" | "kalman" | "gtsam" (owner C's estimators)
+    estimator = "none"           # "none" | "kalman" | "gtsam" (owner C's estimators), or a
+                                 # table: estimator = { kind = "gtsam", wind_sigma = 1.5 }
     site = "site.nc"             # optional, the truth the UAVs fly in: a site file
                                  # (relative to the scenario) or { kind = "breezy", seed = 3 }
 
@@ -29,6 +30,18 @@ A scenario is a TOML file::
     time = 200.0
     kind = "uav_lost"            # uav = index (0-based)
     uav = 2
+
+The estimator's wind latent (``wind_sigma``, m/s per sqrt(s), the random walk of the
+wind the estimator carries, :class:`hgm.inference.estimation.estimator.EstimatorConfig`):
+by default :data:`DEFAULT_WIND_SIGMA` when the scenario names a site that is not calm and
+its estimator is ``"kalman"`` or ``"gtsam"``, else 0 (a site-less or calm scenario flies
+in still air, as before); the table's ``wind_sigma`` overrides it, 0 switches it off
+(:attr:`Scenario.latent_wind_sigma`). Estimator ``"none"`` has no estimator to carry it:
+a ``wind_sigma`` there is refused.
+
+Obstacle events are the truth's: such an obstacle exists from its event time, but enters
+the UAVs' obstacle map only when one of them senses it within the sensing range, as
+the site's hidden obstacles (:mod:`hgm.inference.control.world`).
 
 Validation (:func:`load_scenario`): unknown keys or kinds, events out of time order,
 times outside ``[0, horizon]``, positions outside the area, an obstacle covering the
@@ -78,6 +91,11 @@ from hgm.sim.site import (
 
 KINDS = ("new_target", "obstacle", "uav_lost")
 ESTIMATORS = ("none", "kalman", "gtsam")
+#: The wind latent's random walk (m/s per sqrt(s)) by default in a scenario that names a
+#: site with wind: the OU increments of the gusty site's 3 m/s gusts over 8 s
+#: (``3 sqrt(2 / 8)``), the acceptance benchmark's setting. Fixed, not read from the
+#: site: the estimator never reads the site's truth.
+DEFAULT_WIND_SIGMA = 1.5
 _TOP = {"name", "horizon", "dt", "record_every", "seed", "estimator", "mission", "events", "site"}
 _EVENT_KEYS = {"new_target": {"position"}, "obstacle": {"center", "radius"}, "uav_lost": {"uav"}}
 #: Longest scenario horizon (s) and most simulation steps (``horizon / dt``).
@@ -126,13 +144,33 @@ class Scenario:
     estimator: str = "none"
     name: str | None = None
     site: Site | None = field(default=None, compare=False)
+    wind_sigma: float | None = None  #: the estimator table's; None: the default
 
     def __post_init__(self) -> None:
         _check(self)
+        if self.wind_sigma is not None:
+            w = self.wind_sigma
+            if isinstance(w, bool) or not isinstance(w, int | float) or not (
+                    math.isfinite(w) and w >= 0):
+                raise InputError(f"scenario estimator wind_sigma must be a finite number >= 0, "
+                                 f"got {_show(w)}")
+            if self.estimator == "none":
+                raise InputError("scenario estimator wind_sigma needs kind kalman or gtsam "
+                                 "(estimator none carries no wind)")
         if self.site is not None:
             check_covers(self.site, self.mission.area)
             check_hidden_clear(self.site, self.mission.depot, self.mission.targets)
             check_flyable(self.site, self.mission.v_max, self.mission.area)
+
+
+    @property
+    def latent_wind_sigma(self) -> float:
+        """The estimator's wind latent (module docstring): the table's ``wind_sigma``, else
+        :data:`DEFAULT_WIND_SIGMA` with a site that is not calm and an estimator, else 0."""
+        if self.wind_sigma is not None:
+            return float(self.wind_sigma)
+        windy = self.site is not None and not self.site.is_calm
+        return DEFAULT_WIND_SIGMA if windy and self.estimator != "none" else 0.0
 
 
 def _show(v: Any) -> str:
@@ -274,6 +312,21 @@ def _site(v: Any, base: Path, area: tuple[float, float]) -> Site:
     return make_site(v["kind"], _int(v.get("seed", 0), "site seed", 0, MAX_SEED), area)
 
 
+def _estimator(v: Any) -> dict[str, Any]:
+    """``estimator = "kind"`` or ``{ kind = ..., wind_sigma = ... }``: the Scenario's
+    ``estimator`` (and ``wind_sigma``) keywords."""
+    if not isinstance(v, dict):
+        return {"estimator": v}
+    bad = sorted(set(v) - {"kind", "wind_sigma"})
+    if bad or "kind" not in v:
+        raise InputError(f"scenario estimator table takes kind and wind_sigma, got "
+                         f"{', '.join(sorted(v)) or 'nothing'}")
+    out: dict[str, Any] = {"estimator": v["kind"]}
+    if "wind_sigma" in v:
+        out["wind_sigma"] = _num(v["wind_sigma"], "estimator wind_sigma")
+    return out
+
+
 def scenario_from_dict(data: Any, base: Path | str = ".") -> Scenario:
     """Build and validate a :class:`Scenario` from parsed TOML."""
     if not isinstance(data, dict):
@@ -321,7 +374,7 @@ def scenario_from_dict(data: Any, base: Path | str = ".") -> Scenario:
         if key in data:
             kw[key] = data[key]
     if "estimator" in data:
-        kw["estimator"] = data["estimator"]
+        kw.update(_estimator(data["estimator"]))
     if "name" in data:
         if not isinstance(data["name"], str):
             raise InputError("scenario name must be a string")

@@ -135,7 +135,8 @@ def test_a_lost_uavs_targets_are_all_flown_after_the_replan(aif_model, estimator
 
 def test_cli_simulate_reports_the_layer_counts(aif_model_file, tmp_path):
     """metrics.json of `hgm simulate` holds how often each layer acted (the loop's
-    counts plus the decide stage's events and world-model words), as integers."""
+    counts, obstacles sensed split into hidden and appeared ones, plus the decide stage's
+    events and world-model words), as integers."""
     scn = tmp_path / "s.toml"
     scn.write_text('horizon = 300.0\ndt = 1.0\nestimator = "gtsam"\nsite = { kind = "breezy", seed = 2 }\n'
                    '[mission]\nrandom = { seed = 4, targets = 6, uavs = 3 }\n[[events]]\n'
@@ -144,7 +145,8 @@ def test_cli_simulate_reports_the_layer_counts(aif_model_file, tmp_path):
     assert main(["simulate", str(scn), "--model", str(aif_model_file), "-o", str(out),
                  "--no-figures"]) == 0
     layers = json.loads((out / "metrics.json").read_text())["layers"]
-    assert set(layers) == {*loop.Counts._fields, "world_model_repulsive_steps", "events"}
+    assert set(layers) == {*loop.Counts._fields, "world_model_repulsive_steps", "events",
+                           "event_obstacles_sensed"}
     assert all(isinstance(v, int) and v >= 0 for v in layers.values())
     assert layers["events"] == 1
 

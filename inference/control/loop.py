@@ -10,7 +10,7 @@ split in two:
   streams. The truth only moves the UAVs (:func:`act`) and is measured (:func:`sense`);
 - :class:`Belief`: what the controller knows: the estimate (GTSAM fixed-lag smoother,
   :mod:`hgm.inference.estimation.smoother`), its obstacle map (the mission's obstacles
-  plus the hidden ones sensed so far), its own air velocity (onboard, as an autopilot
+  plus the hidden and appeared ones sensed so far), its own air velocity (onboard, as an autopilot
   measures it) and its wind estimate (the smoother's latent: estimated ground velocity
   minus air velocity, :func:`hgm.inference.estimation.estimator.wind_transition`).
 
@@ -108,8 +108,9 @@ class Progress(NamedTuple):
 class Counts(NamedTuple):
     """How often each layer acted (UAV-steps unless said): switches into a repulsive
     motion word, steps in one, plan corrections (> :data:`PLAN_TOL`), commands the
-    safety filter changed, of which for the escape look-ahead, detours planned, hidden
-    obstacles sensed, GTSAM failures (total)."""
+    safety filter changed, of which for the escape look-ahead, detours planned, obstacles
+    sensed off the map (the site's hidden ones and those appeared by an event), GTSAM
+    failures (total)."""
 
     word_switches: int = 0
     repulsive_steps: int = 0
@@ -187,11 +188,13 @@ Decide = Callable[[Belief, Progress, Course, int, float], tuple[Belief, Progress
 
 
 def init(mission: Mission, routes: list[list[int]], cfg: GuardConfig, seed: int,
-         site: Site | None = None, smoother: FactorGraphSmoother | KalmanFilter | None = None
-         ) -> LoopState:
+         site: Site | None = None, smoother: FactorGraphSmoother | KalmanFilter | None = None,
+         appearing: np.ndarray | None = None) -> LoopState:
     """Every UAV at the depot, at rest, before its launch; the estimator initialised.
     ``routes`` must be checked (:func:`hgm.sim.metrics.check_routes`); ``site`` None or
-    calm: still air (:func:`hgm.inference.control.world.init_truth`, seeded). In mode
+    calm: still air (:func:`hgm.inference.control.world.init_truth`, seeded);
+    ``appearing`` (M, 4) ``[x, y, radius, t_from]``: obstacles of the truth from
+    ``t_from`` s, on the belief's map once sensed, as hidden ones. In mode
     ``"smoothed"`` the estimator is ``smoother`` (default a new GTSAM smoother); a
     :class:`~hgm.inference.estimation.ekf.KalmanFilter` there estimates only (no plan)."""
     mcfg = replace(cfg.motion, dt=cfg.dt)
@@ -201,7 +204,7 @@ def init(mission: Mission, routes: list[list[int]], cfg: GuardConfig, seed: int,
     for i, r in enumerate(routes):
         table[i, : len(r)] = mission.targets[r]
         table[i, len(r):] = mission.depot
-    truth = init_truth(mission.depot, q, site, seed)
+    truth = init_truth(mission.depot, q, site, seed, appearing)
     zero = np.zeros((q, 2))
     sm = None
     if cfg.mode == "smoothed":

@@ -12,7 +12,7 @@ on the belief only. Inference is distributed as in the paper:
 
 - **motion level (eq. 9), per UAV, on its own beliefs**: every ``decide_every``
   seconds each UAV predicts the threat of its next seconds from its obstacle map
-  (the mission's, the events', the hidden ones sensed) and the estimated positions of
+  (the mission's, plus the hidden and appeared ones sensed) and the estimated positions of
   the others (with an estimator, also its collision prediction,
   :mod:`hgm.inference.control.collision`), and chooses its motion word. A repulsive word
   is put in force in the loop (:class:`~hgm.inference.control.loop.Progress` ``words``:
@@ -27,12 +27,17 @@ on the belief only. Inference is distributed as in the paper:
   variation on the start-node problem, warm-started from the insertion hand-out, within
   50 ms); :func:`hand_out` (eqs. 6 + 8, one city at a time) remains as the baseline.
 
-Events come from the scenario (:mod:`hgm.sim.scenario`). The *surprise* of an event
-is the abnormality increase the swarm must accept to absorb it (eq. 6 + eq. 8 for a
-new target or a lost UAV); for an obstacle the motion level's abnormality spikes
-until the UAVs switch words. The per-step abnormality of each level is recorded:
-mission (the current division's phrase), route (the remaining route words), motion
-(the words in force, scored with the current threat beliefs).
+Events come from the scenario (:mod:`hgm.sim.scenario`). New targets and lost UAVs reach
+the decide stage at their time. An obstacle event is the truth's: the obstacle exists
+from its event time (the evaluator measures it from then) but enters the UAVs' map only
+when one of them senses it within the sensing range, as the site's hidden obstacles
+(:func:`hgm.inference.control.world.sense`); its log entry records ``sensed_at`` (s, None:
+never sensed). The *surprise* of an event is the abnormality increase the swarm must
+accept to absorb it (eq. 6 + eq. 8 for a new target or a lost UAV); for an obstacle the
+motion level's abnormality spikes once it is sensed, until the UAVs switch words. The
+per-step abnormality of each level is recorded: mission (the current division's
+phrase), route (the remaining route words), motion (the words in force, scored with the
+current threat beliefs).
 """
 
 from __future__ import annotations
@@ -48,6 +53,7 @@ import numpy as np
 from hgm.errors import InputError
 from hgm.inference.control import loop
 from hgm.inference.control.guarded_motion import GuardConfig
+from hgm.inference.estimation.estimator import EstimatorConfig
 from hgm.inference.planning.division import (
     LegCost,
     lengths_without,
@@ -111,6 +117,7 @@ class SimResult:
     plan_timing: dict[str, float] = field(default_factory=dict)
     layers: dict[str, int] = field(default_factory=dict)  #: how often each layer acted
     hidden: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  #: the site's
+    wind_sigma: float = 0.0  #: the estimator's wind latent flown (0: still-air model)
 
     def metrics(self) -> dict[str, Any]:
         """Trajectory metrics plus targets reached, events and replanning times.
@@ -140,6 +147,7 @@ class SimResult:
         m["repulsive_fraction"] = float(self.repulsive[self.airborne].mean()) \
             if self.airborne.any() else 0.0
         m["layers"] = self.layers
+        m["wind_sigma"] = self.wind_sigma
         return m
 
     def separations(self) -> tuple[float, float, int, int]:
@@ -170,31 +178,35 @@ class SimResult:
         return separations(m, t, self.pos, present=air, obstacle_since=since)
 
 
-def _estimator(kind: str) -> Any:
-    """The loop's estimator for the scenario's ``estimator`` (None: GNSS fixes only)."""
+def _estimator(kind: str, config: EstimatorConfig) -> Any:
+    """The loop's estimator for the scenario's ``estimator`` with the noise model
+    ``config`` (its wind latent included; None: GNSS fixes only)."""
     if kind == "kalman":
         from hgm.inference.estimation.ekf import KalmanFilter
 
-        return KalmanFilter()
+        return KalmanFilter(config)
     if kind == "gtsam":
         from hgm.inference.estimation.smoother import FactorGraphSmoother
 
-        return FactorGraphSmoother()
+        return FactorGraphSmoother(config)
     return None
 
 
 def guard_config(scn: Scenario, config: SimConfig) -> GuardConfig:
     """The loop's settings for a scenario: its ``dt`` and horizon; mode ``"raw"`` (GNSS
     fixes, dead reckoning) for estimator ``"none"``, else ``"smoothed"`` (the smoother's
-    plan only with ``"gtsam"``); the simulation's acceptance radius, launch interval and
-    sensing range; a repulsive word's gain."""
+    plan only with ``"gtsam"``); the estimators' noise model with the scenario's wind
+    latent (:attr:`~hgm.sim.scenario.Scenario.latent_wind_sigma`: on by default in a site
+    with wind); the simulation's acceptance radius, launch interval and sensing range; a
+    repulsive word's gain."""
     d0 = scn.mission.d0
     motion = MotionConfig(dt=scn.dt, acceptance_radius=config.acceptance_radius,
                           launch_interval=config.launch_interval,
                           sensing_range=config.sensing_range * d0)
     return GuardConfig(dt=scn.dt, mode="raw" if scn.estimator == "none" else "smoothed",
                        use_plan=scn.estimator == "gtsam", motion=motion,
-                       risk_gain=max(config.repulsive_gain, 1.0), max_time=scn.horizon)
+                       risk_gain=max(config.repulsive_gain, 1.0), max_time=scn.horizon,
+                       estimator=EstimatorConfig(wind_sigma=scn.latent_wind_sigma))
 
 
 def _route_abnormality(wm: PlannerModel, g: MissionGeometry, routes: list[list[int]], ptr: list[int],
@@ -302,30 +314,64 @@ def simulate(scn: Scenario, wm: PlannerModel, planner: PlannerConfig | None = No
     run, p0 = _start(scn, wm, planner, config)
     routes_initial = [list(r) for r in run.routes]
     cfg = guard_config(scn, config)
+    appear = [e for e in scn.events if e.kind == "obstacle"]  # the truth's, from their time
     # the third child: the planner (seed scn.seed) uses the first two of the same seed
     state = loop.init(scn.mission, check_routes(scn.mission, run.routes), cfg,
                       child_seeds(scn.seed, 3)[2], site=scn.site,
-                      smoother=_estimator(scn.estimator))
+                      smoother=_estimator(scn.estimator, cfg.estimator),
+                      appearing=np.array([[*e.position, e.radius, e.time] for e in appear],
+                                         dtype=float).reshape(-1, 4))
+    appeared: list[dict[str, Any]] = []  # their log entries, in event order
     for k in range(int(math.ceil(scn.horizon / scn.dt)) + 1):
         before = state.truth.pos  # the recorder's true positions at t
+        while appear and appear[0].time <= k * scn.dt + 1e-9:
+            appeared.append(_log_appearance(run, appear.pop(0)))
         state = loop.step(state, run.decide)
         info = state.info
         assert info is not None
+        _note_sensed(appeared, state.belief.sensed, state.t)
         if k % scn.record_every == 0:
             _record(run, state, before, info.flying, k % (scn.record_every * 10) == 0)
             if callback is not None:
                 callback(state.t, scn.horizon)
-        if info.finished and not run.events:
+        if info.finished and not run.events and not appear:
             break
-    return _result(run, state, routes_initial, p0)
+    return _result(run, state, routes_initial, p0, appeared)
 
 
-def _result(run: _Run, state: loop.LoopState, routes_initial: list[list[int]], p0: Plan
-            ) -> SimResult:
-    """The recorded run as a :class:`SimResult`, with the layer counts."""
+def _log_appearance(run: _Run, ev: Any) -> dict[str, Any]:
+    """The driver's log entry of an obstacle event at its time (the truth's: the decide
+    stage is not told; the mission and route abnormality are unchanged by it)."""
+    entry: dict[str, Any] = ev.to_json()
+    entry.update(sensed_at=None, abnormality_before={"mission": run.a_msn, "route": run.a_rte},
+                 abnormality_after={"mission": run.a_msn, "route": run.a_rte})
+    run.log.append(entry)
+    return entry
+
+
+def _note_sensed(appeared: list[dict[str, Any]], sensed: np.ndarray, t: float) -> None:
+    """Each appeared obstacle's first time on the belief's map (``sensed_at``)."""
+    for e in appeared:
+        if e["sensed_at"] is None and sensed.shape[0] and np.any(
+                np.all(sensed == [*e["center"], e["radius"]], axis=1)):
+            e["sensed_at"] = float(t)
+
+
+def _result(run: _Run, state: loop.LoopState, routes_initial: list[list[int]], p0: Plan,
+            appeared: list[dict[str, Any]]) -> SimResult:
+    """The recorded run as a :class:`SimResult`, with the layer counts (the loop's count
+    of obstacles sensed split into the site's hidden ones and the ``appeared`` ones).
+    Its mission has the appeared obstacles after the static ones, in event order (what
+    :meth:`SimResult.separations` measures from their event times)."""
     rec, sm = run.rec, state.belief.smoother
     layers = state.counts._replace(failures=int(getattr(sm, "failures", 0)))._asdict()
-    layers.update(world_model_repulsive_steps=run.word_steps, events=len(run.log))
+    n_event = sum(e["sensed_at"] is not None for e in appeared)
+    layers.update(world_model_repulsive_steps=run.word_steps, events=len(run.log),
+                  hidden_sensed=layers["hidden_sensed"] - n_event,
+                  event_obstacles_sensed=n_event)
+    mission = run.mission.replace(static_obstacles=(*run.mission.static_obstacles, *(
+        StaticObstacle((float(e["center"][0]), float(e["center"][1])), float(e["radius"]))
+        for e in appeared)))
     site = state.truth.site  # the evaluator measures clearances to the hidden obstacles too
     return SimResult(
         t=np.asarray(rec["t"]), pos=np.stack(rec["pos"], 1), est=np.stack(rec["est"], 1),
@@ -333,9 +379,10 @@ def _result(run: _Run, state: loop.LoopState, routes_initial: list[list[int]], p
         abnormality={"mission": np.asarray(rec["msn"]), "route": np.asarray(rec["rte"]),
                      "motion": np.asarray(rec["mot"])},
         surprise=np.asarray(rec["surprise"]), events=run.log, routes_initial=routes_initial,
-        routes=run.routes, mission=run.mission, done=state.progress.done.copy(),
+        routes=run.routes, mission=mission, done=state.progress.done.copy(),
         arrival=state.arrival.copy(), plan_timing=p0.timing, layers=layers,
-        hidden=np.zeros((0, 3)) if site is None else site.hidden.copy())
+        hidden=np.zeros((0, 3)) if site is None else site.hidden.copy(),
+        wind_sigma=float(state.course.cfg.estimator.wind_sigma))
 
 
 def _start(scn: Scenario, wm: PlannerModel, planner: PlannerConfig, config: SimConfig
@@ -348,7 +395,8 @@ def _start(scn: Scenario, wm: PlannerModel, planner: PlannerConfig, config: SimC
     p0 = plan(mission, wm, planner)  # (mission, wm, config): experiments patch this call
     routes = [list(r) for r in p0.routes]
     g = wm.geometry(mission)
-    run = _Run(wm, tabs, w, config, mission, g, routes, list(scn.events),
+    decided = [e for e in scn.events if e.kind != "obstacle"]  # obstacles: sensed (simulate)
+    run = _Run(wm, tabs, w, config, mission, g, routes, decided,
                max(1, int(round(config.decide_every / scn.dt))), ptr=[0] * q,
                lost=np.zeros(q, bool), words=np.full((q, 4), 0, dtype=np.int64),
                word_rep=np.zeros(q, bool), word_abn=np.zeros(q),
@@ -370,10 +418,11 @@ def _start(scn: Scenario, wm: PlannerModel, planner: PlannerConfig, config: SimC
 def _apply_event(run: _Run, ev: Any, est_pos: np.ndarray, progress: loop.Progress,
                  known: Mission) -> Mission:
     """One scenario event, decided on the believed positions ``est_pos``: a new target
-    (eq. 6 + eq. 8), an obstacle (into the obstacle map), or a lost UAV (grounded; the
-    remaining targets re-planned). ``progress``'s ``launched`` / ``landed`` / ``done`` are
-    updated in place (copies made by the caller). Logs the event with its surprise and
-    the mission and route abnormality before and after; returns the obstacle map."""
+    (eq. 6 + eq. 8) or a lost UAV (grounded; the remaining targets re-planned); obstacle
+    events never come here (the truth's, sensed: module docstring). ``progress``'s
+    ``launched`` / ``landed`` / ``done`` are updated in place (copies made by the
+    caller). Logs the event with its surprise and the mission and route abnormality
+    before and after; returns the obstacle map."""
     wm, tabs, w = run.wm, run.tabs, run.w
     entry: dict[str, Any] = ev.to_json()
     t0 = time.perf_counter()
@@ -391,15 +440,13 @@ def _apply_event(run: _Run, ev: Any, est_pos: np.ndarray, progress: loop.Progres
                       entry, pricing)
         _relaunch(entry["uav"], progress)
         run.pending_surprise += inc
-    elif ev.kind == "obstacle":
-        obs = StaticObstacle(ev.position, float(ev.radius))
-        run.mission = run.mission.replace(static_obstacles=(*run.mission.static_obstacles, obs))
-        known = known.replace(static_obstacles=(*known.static_obstacles, obs))
-    else:
+    elif ev.kind == "uav_lost":
         u = int(ev.uav)
         run.lost[u] = True
         progress.launched[u], progress.landed[u], progress.done[u] = True, True, np.nan
         _replan_lost(run, entry, pos, progress)
+    else:
+        raise InputError(f"the decide stage takes new_target and uav_lost events, got {ev.kind!r}")
     if "decision_seconds" in entry:  # eqs. 6 + 8 (+ encoding the new city), or the re-plan
         entry["replan_seconds"] = entry["decision_seconds"] + entry.get("encode_seconds", 0.0)
     else:
