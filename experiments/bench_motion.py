@@ -71,6 +71,7 @@ from hgm.sim.expert.config import GARFConfig  # noqa: E402
 from hgm.sim.mission import DynamicObstacle, Mission, random_mission  # noqa: E402
 from hgm.sim.motion import MotionConfig, SwarmState  # noqa: E402
 from hgm.sim.motion import step as field_step  # noqa: E402
+from hgm.sim.scenario import DEFAULT_WIND_SIGMA  # noqa: E402
 from hgm.sim.site import SITE_KINDS, Site, check_hidden_clear, make_site  # noqa: E402
 
 #: GA-RF's budget for the benchmark's routes (``--routes planner``): about 0.05 s per
@@ -292,7 +293,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="fly every scenario in make_site(KIND, seed) (default: still air)")
     p.add_argument("--wind-sigma", type=float, default=None,
                    help="the smoother's latent-wind random walk, m/s per sqrt(s) (default "
-                        "1.5 in a site with wind, 0 in still air)")
+                        f"{DEFAULT_WIND_SIGMA:g} in a site with wind, as hgm simulate; 0 in "
+                        "still air)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--workers", type=int, default=1)
     p.add_argument("--acceptance", action="store_true",
@@ -323,7 +325,7 @@ def run(a: argparse.Namespace) -> int:
             a.scenarios = 200 if a.scenarios is None else a.scenarios
         a.scenarios = 2 if a.scenarios is None else a.scenarios
         wind_sigma = a.wind_sigma if a.wind_sigma is not None else \
-            (1.5 if a.site not in (None, "calm") else 0.0)
+            (DEFAULT_WIND_SIGMA if a.site not in (None, "calm") else 0.0)
         if a.output:
             check_writable(a.output, a.force)
         sizes = [int(x) for x in a.uavs.split(",")]
