@@ -50,6 +50,7 @@ from typing import Any
 
 import numpy as np
 
+from hgm.checks import check_fields
 from hgm.errors import InputError
 from hgm.inference.control import loop
 from hgm.inference.control.guarded_motion import GuardConfig
@@ -89,12 +90,9 @@ class SimConfig:
     acceptance_radius: float = 10.0
 
     def __post_init__(self) -> None:
-        for key in ("decide_every", "repulsive_gain", "sensing_range", "acceptance_radius"):
-            v = getattr(self, key)
-            if not (isinstance(v, int | float) and v > 0):
-                raise InputError(f"simulation {key} must be positive, got {v!r}")
-        if self.launch_interval < 0:
-            raise InputError("simulation launch_interval must be >= 0")
+        check_fields(self, "simulation", "positive",
+                     ("decide_every", "repulsive_gain", "sensing_range", "acceptance_radius"))
+        check_fields(self, "simulation", "non-negative", ("launch_interval",))
 
 
 @dataclass
