@@ -191,13 +191,12 @@ def test_wind_transition_propagates_a_constant_wind_exactly() -> None:
 
 
 def test_layer_counts_agree_with_the_recorded_flight(recorded: dict[int, GuardedFlight]) -> None:
-    """The repulsive-word count equals the airborne samples whose recorded risk exceeds the
-    threshold; switches into the word are at most that; detours and filtered commands are
-    the ones the flight reports."""
-    cfg = GuardConfig()
+    """The repulsive-word count equals the airborne samples whose recorded word (chosen by
+    expected free energy) is repulsive; switches into the word are at most that; detours
+    and filtered commands are the ones the flight reports."""
     f = recorded[2]
     layers = f.extra["layers"]
-    assert layers["repulsive_steps"] == int(np.sum((f.risk > cfg.risk_threshold) & f.airborne))
+    assert layers["repulsive_steps"] == int(np.sum(f.extra["repulsive"] & f.airborne))
     assert 0 < layers["word_switches"] <= layers["repulsive_steps"]
     assert layers["detours"] == f.extra["detours"] and layers["filtered"] == f.extra["filtered"]
     assert layers["escapes"] <= layers["filtered"]

@@ -60,11 +60,13 @@ class CollisionRisk(NamedTuple):
         return -np.log1p(-np.minimum(self.probability, 1.0 - 1e-12))
 
 
-def _propagate(est: Estimate, tau: np.ndarray, accel_sigma: float) -> tuple[np.ndarray,
-                                                                              np.ndarray]:
-    """Mean positions (Q, T, 2) and position covariances (Q, T, 2, 2) at ``t + tau``."""
+def _propagate(est: Estimate, tau: np.ndarray, accel_sigma: float,
+               vel: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Mean positions (Q, T, 2) and position covariances (Q, T, 2, 2) at ``t + tau``;
+    the means move at ``vel`` (Q, 2) (default the estimate's velocities)."""
     m = est.mean
-    pos = m[:, None, :2] + tau[None, :, None] * m[:, None, 2:]
+    v = m[:, 2:] if vel is None else vel
+    pos = m[:, None, :2] + tau[None, :, None] * v[:, None, :]
     pp = est.cov[:, None, :2, :2]
     pv = est.cov[:, None, :2, 2:]
     vv = est.cov[:, None, 2:, 2:]
@@ -124,6 +126,16 @@ def obstacle_tracks(mission: Mission, times: np.ndarray) -> np.ndarray:
     return np.stack(rows, axis=0)
 
 
+def _velocities(v: np.ndarray | None, q: int, name: str) -> np.ndarray | None:
+    """``v`` as a finite (Q, 2) float array (None stays None)."""
+    if v is None:
+        return None
+    v = np.asarray(v, dtype=float)
+    if v.shape != (q, 2) or not np.all(np.isfinite(v)):
+        raise InputError(f"{name} must be a finite ({q}, 2) array, got shape {v.shape}")
+    return v
+
+
 def _validate(est: Estimate, mission: Mission, horizon: float, n_times: int) -> None:
     q = mission.uavs
     if est.mean.shape != (q, 4) or est.cov.shape != (q, 4, 4):
@@ -150,19 +162,32 @@ def _masks(est: Estimate, mission: Mission, active: np.ndarray | None,
 
 def collision_risk(est: Estimate, mission: Mission, t: float | None = None,
                    horizon: float = 10.0, *, n_times: int = 21, accel_sigma: float = 0.0,
-                   active: np.ndarray | None = None,
-                   exclude_depot: bool = True) -> CollisionRisk:
+                   active: np.ndarray | None = None, exclude_depot: bool = True,
+                   velocity: np.ndarray | None = None,
+                   others: np.ndarray | None = None) -> CollisionRisk:
     """Closed-form collision prediction (module docstring) from ``est`` at time ``t``
-    (default ``est.t``) over ``horizon`` seconds; ``active`` masks UAVs that fly."""
+    (default ``est.t``) over ``horizon`` seconds; ``active`` masks UAVs that fly.
+
+    ``velocity`` (Q, 2): the mean velocity UAV ``q`` flies over the horizon (default its
+    estimated velocity; e.g. the command of a candidate motion word); ``others`` (Q, 2):
+    the velocity UAV ``j`` flies as the other UAV of a pair (default ``velocity``). Row
+    ``q`` of the result is then UAV ``q`` at ``velocity[q]`` against every UAV ``j`` at
+    ``others[j]`` (``pair_probability`` is not symmetric when they differ). The
+    covariances are the estimate's either way."""
     _validate(est, mission, horizon, n_times)
     t = est.t if t is None else float(t)
     q = mission.uavs
+    vel = _velocities(velocity, q, "velocity")
+    oth = _velocities(others, q, "others")
+    v_own = est.vel if vel is None else vel
+    v_oth = v_own if oth is None else oth
     tau = np.linspace(0.0, horizon, n_times)
-    pos, cov = _propagate(est, tau, accel_sigma)
+    pos, cov = _propagate(est, tau, accel_sigma, vel)
+    pos_o = pos if oth is None else _propagate(est, tau, accel_sigma, oth)[0]
     fly, pairs = _masks(est, mission, active, exclude_depot)
-    mu = pos[:, None] - pos[None, :]  # (Q, Q, T, 2)
+    mu = pos[:, None] - pos_o[None, :]  # (Q, Q, T, 2)
     s_rel = cov[:, None] + cov[None, :]
-    w = np.broadcast_to((est.vel[:, None] - est.vel[None, :])[:, :, None, :], mu.shape)
+    w = np.broadcast_to((v_own[:, None] - v_oth[None, :])[:, :, None, :], mu.shape)
     pair_p, dist, i_pair = _closest(mu, s_rel, w, float(mission.d_min))
     pair_p = np.where(pairs, pair_p, 0.0)
     min_sep = np.where(pairs, dist, np.inf).min(axis=1)
@@ -174,7 +199,7 @@ def collision_risk(est: Estimate, mission: Mission, t: float | None = None,
         circ = obstacle_tracks(mission, t + tau)  # (K, T, 3)
         c_vel = np.gradient(circ[..., :2], tau, axis=1)  # (K, T, 2)
         mu_o = pos[:, None] - circ[None, :, :, :2]  # (Q, K, T, 2)
-        w_o = est.vel[:, None, None, :] - c_vel[None]
+        w_o = v_own[:, None, None, :] - c_vel[None]
         # Distance to the boundary is what counts: search the closest approach on it.
         cov_o = np.broadcast_to(cov[:, None], mu_o.shape + (2,))
         radius = np.broadcast_to(mission.d_min + circ[None, :, :, 2], mu_o.shape[:-1])

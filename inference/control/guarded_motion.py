@@ -12,10 +12,10 @@ The controller never sees the true states. Each control step (``dt``):
    :class:`~hgm.sim.motion.MotionConfig`);
 4. the potential-field command is one :func:`hgm.sim.motion.step` from the estimate
    (gradient flow of eq. 3 with the eq. 2 limits);
-5. in mode ``"smoothed"`` the collision prediction
-   (:func:`~hgm.inference.control.collision.collision_risk`) switches UAVs whose conflict
-   probability exceeds ``risk_threshold`` to a repulsive motion word (paper eq. 9):
-   weaker attraction in the potential field, stronger repulsion factors; the
+5. in mode ``"smoothed"`` each UAV's motion word is chosen by expected free energy over
+   the conflicts predicted under each word (:mod:`hgm.inference.control.motion_choice`,
+   paper eq. 9; preference ``word_preference``): the repulsive word has weaker
+   attraction in the potential field and stronger repulsion factors; the
    smoother's prediction step
    (:meth:`~hgm.inference.estimation.smoother.FactorGraphSmoother.plan`) corrects the command
    jointly for the swarm; on a GTSAM failure the potential-field command is used;
@@ -52,6 +52,7 @@ from hgm.errors import InputError
 from hgm.inference.control.collision import obstacle_tracks
 from hgm.inference.control.detour import fixed_circles
 from hgm.inference.control.escape import REST_SPEED, escape_clearance, escape_velocities
+from hgm.inference.control.motion_choice import WordPreference
 from hgm.inference.estimation.estimator import EstimatorConfig
 from hgm.inference.estimation.sensing import SensorConfig
 from hgm.inference.estimation.smoother import FactorGraphSmoother, PlanConfig
@@ -74,9 +75,11 @@ class GuardConfig:
 
     ``dt`` control step (s); ``mode`` one of :data:`MODES`; ``use_plan``: the smoother's
     prediction step corrects the command (else the smoother only estimates);
-    ``risk_horizon`` (s), ``risk_threshold`` (probability), ``risk_gain`` (repulsion
-    multiplier of the plan's factors) and ``attraction_scale`` (multiplier of the
-    potential field's attraction) of the repulsive-word switch; ``reach_slack`` (m);
+    ``risk_horizon`` (s): the horizon of the predicted conflicts; ``word_preference``:
+    the preference ``C`` (nats) of the motion-word choice by expected free energy
+    (:class:`~hgm.inference.control.motion_choice.WordPreference`); ``risk_gain``
+    (repulsion multiplier of the plan's factors) and ``attraction_scale`` (multiplier of
+    the potential field's attraction) of the repulsive word; ``reach_slack`` (m);
     ``depot_zone`` (m): radius around the depot inside which the smoother adds no
     UAV-UAV repulsion (take-off and landing; the potential field's zone is ``d0``);
     ``launch_clearance`` (m): a UAV takes off (longest planned tour first,
@@ -106,7 +109,7 @@ class GuardConfig:
     plan: PlanConfig = field(default_factory=PlanConfig)
     motion: MotionConfig = field(default_factory=MotionConfig)
     risk_horizon: float = 5.0
-    risk_threshold: float = 0.01
+    word_preference: WordPreference = field(default_factory=WordPreference)
     risk_gain: float = 5.0
     attraction_scale: float = 0.3
     reach_slack: float = 5.0
@@ -132,8 +135,9 @@ class GuardConfig:
         if not (isinstance(self.attraction_scale, int | float) and 0 < self.attraction_scale <= 1):
             raise InputError(f"guard attraction_scale must be in (0, 1], got "
                              f"{self.attraction_scale!r}")
-        if not (isinstance(self.risk_threshold, int | float) and 0 < self.risk_threshold < 1):
-            raise InputError(f"guard risk_threshold must be in (0, 1), got {self.risk_threshold!r}")
+        if not isinstance(self.word_preference, WordPreference):
+            raise InputError(f"guard word_preference must be a WordPreference, got "
+                             f"{type(self.word_preference).__name__}")
         if not (isinstance(self.margin_sigmas, int | float) and 0 <= self.margin_sigmas < 100):
             raise InputError(f"guard margin_sigmas must be in [0, 100), got {self.margin_sigmas!r}")
         if not (isinstance(self.escape_horizon, int | float) and math.isfinite(self.escape_horizon)
@@ -163,7 +167,10 @@ class GuardedFlight:
     the estimator (update + plan); ``done`` (Q,) landing times (NaN: not landed);
     ``reached`` (N,) and ``arrival`` (N,); ``failures``: GTSAM failures caught
     (each fell back to the potential-field command); ``factors`` (T,) repulsion
-    factors in the graph."""
+    factors in the graph; ``risk`` is the chosen motion word's predicted conflict
+    probability. ``extra`` of :func:`run_guarded`: ``airborne`` (Q, T), ``detours``,
+    ``filtered``, ``layers`` (the loop's counts), ``sensed``, ``free_energy`` (Q, T): G
+    of the chosen motion word (nats) and ``repulsive`` (Q, T): the words in force."""
 
     t: np.ndarray
     pos: np.ndarray
@@ -274,7 +281,8 @@ def run_guarded(mission: Mission, routes: Sequence[Sequence[int]],
     horizon = cfg.max_time if cfg.max_time is not None \
         else state.course.mcfg.horizon(mission, checked)
     rec: dict[str, list[np.ndarray]] = {k: [] for k in ("t", "pos", "vel", "meas", "est", "sd",
-                                                        "pred", "risk", "air", "fac")}
+                                                        "pred", "risk", "air", "fac",
+                                                        "g", "rep")}
     step_s, est_s = [], []
     for _ in range(int(math.ceil(horizon / dt)) + 1):
         t0 = time.perf_counter()
@@ -296,6 +304,8 @@ def run_guarded(mission: Mission, routes: Sequence[Sequence[int]],
         rec["risk"].append(info.risk)
         rec["air"].append(info.flying)
         rec["fac"].append(np.asarray(info.factors))
+        rec["g"].append(np.zeros(q) if info.free_energy is None else info.free_energy)
+        rec["rep"].append(np.zeros(q, bool) if info.repulsive is None else info.repulsive)
         est_s.append(info.estimator_seconds)
         if info.finished:
             break
@@ -309,7 +319,8 @@ def run_guarded(mission: Mission, routes: Sequence[Sequence[int]],
         done=state.progress.done, reached=state.reached, arrival=state.arrival,
         failures=counts.failures, factors=np.asarray(rec["fac"]), mode=cfg.mode,
         extra={"airborne": st("air"), "detours": counts.detours, "filtered": counts.filtered,
-               "layers": counts._asdict(), "sensed": state.belief.sensed},
+               "layers": counts._asdict(), "sensed": state.belief.sensed,
+               "free_energy": st("g"), "repulsive": st("rep")},
     )
 
 

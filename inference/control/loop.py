@@ -19,8 +19,9 @@ split in two:
 obstacles detected within ``MotionConfig.sensing_range``), never the truth. Per step
 (the pipeline of the module docstring of :mod:`hgm.inference.control.guarded_motion`):
 launch, estimate, switch goals on the estimates, stall watch and detour, the
-potential-field command (eq. 3 with the eq. 2 limits), the collision prediction and the
-repulsive motion word (eq. 9), the smoother's plan, the wind triangle on the estimated
+potential-field command (eq. 3 with the eq. 2 limits) under the motion word chosen by
+expected free energy over the predicted conflicts (eq. 9,
+:mod:`hgm.inference.control.motion_choice`), the smoother's plan, the wind triangle on the estimated
 wind (:func:`hgm.sim.motion.wind_triangle`), the hard limits on the air velocity and the
 safety filter with its escape look-ahead as the last line.
 
@@ -40,7 +41,6 @@ from typing import NamedTuple
 
 import numpy as np
 
-from hgm.inference.control.collision import collision_risk
 from hgm.inference.control.detour import detour_path
 from hgm.inference.control.guarded_motion import (
     GuardConfig,
@@ -48,6 +48,13 @@ from hgm.inference.control.guarded_motion import (
     _goal_relief,
     _limit,
     _safety_filter,
+)
+from hgm.inference.control.motion_choice import (
+    ATTRACTIVE,
+    REPULSIVE,
+    MotionChoice,
+    choose_word,
+    word_velocities,
 )
 from hgm.inference.control.world import (
     Observation,
@@ -63,8 +70,7 @@ from hgm.inference.estimation.estimator import Estimate, prior_estimate
 from hgm.inference.estimation.sensing import Measurement
 from hgm.inference.estimation.smoother import FactorGraphSmoother
 from hgm.sim.mission import Mission, StaticObstacle
-from hgm.sim.motion import MotionConfig, SwarmState, launch_order, wind_triangle
-from hgm.sim.motion import step as field_step
+from hgm.sim.motion import MotionConfig, launch_order, wind_triangle
 
 #: A plan "corrects" a UAV's command when it moves it by more than this (m/s).
 PLAN_TOL = 0.5
@@ -136,9 +142,11 @@ class Course(NamedTuple):
 
 
 class Info(NamedTuple):
-    """Diagnostics of the last step: the GNSS ``meas``, ``risk`` (Q,), repulsion
-    ``factors`` in the plan, ``flying`` (Q,), seconds of the estimator (update + plan),
-    ``finished`` (every UAV landed: no motion this step)."""
+    """Diagnostics of the last step: the GNSS ``meas``, ``risk`` (Q,) the chosen motion
+    word's predicted conflict probability, repulsion ``factors`` in the plan, ``flying``
+    (Q,), seconds of the estimator (update + plan), ``finished`` (every UAV landed: no
+    motion this step), ``free_energy`` (Q,) G of the chosen word (nats,
+    :mod:`hgm.inference.control.motion_choice`) and ``repulsive`` (Q,) the words in force."""
 
     meas: Measurement
     risk: np.ndarray
@@ -146,6 +154,8 @@ class Info(NamedTuple):
     flying: np.ndarray
     estimator_seconds: float
     finished: bool
+    free_energy: np.ndarray | None = None
+    repulsive: np.ndarray | None = None
 
 
 class LoopState(NamedTuple):
@@ -167,8 +177,10 @@ class LoopState(NamedTuple):
 
 class Decision(NamedTuple):
     """What :func:`control` decided: the air-velocity command ``air`` (Q, 2), the legs
-    ``passed`` as ``(uav, target)`` pairs, ``risk``, plan ``factors``, ``flying``, the
-    counts of this step and the ``course`` flown from now on (None: unchanged)."""
+    ``passed`` as ``(uav, target)`` pairs, ``risk`` (the chosen word's predicted conflict
+    probability), plan ``factors``, ``flying``, the counts of this step, the ``course``
+    flown from now on (None: unchanged) and ``free_energy`` (Q,): G of the chosen word
+    (nats; 0 without a smoother)."""
 
     air: np.ndarray
     passed: tuple[tuple[int, int], ...]
@@ -178,6 +190,7 @@ class Decision(NamedTuple):
     estimator_seconds: float
     counts: Counts
     course: Course | None = None
+    free_energy: np.ndarray | None = None
 
 
 #: A driver's decide stage (:func:`step`'s ``decide``): ``(belief, progress, course, k, t)``
@@ -243,7 +256,8 @@ def step(state: LoopState, decide: Decide | None = None) -> LoopState:
     if not finished:
         truth = act(truth, dec.air, dec.flying, c.cfg.estimator, c.cfg.dt)
         belief = belief._replace(v_applied=dec.air)
-    info = Info(obs.meas, dec.risk, dec.factors, dec.flying, dec.estimator_seconds, finished)
+    info = Info(obs.meas, dec.risk, dec.factors, dec.flying, dec.estimator_seconds, finished,
+                dec.free_energy, belief.repulsive)
     return LoopState(state.k + 1, t, truth, belief, progress, reached, arrival,
                      add_counts(state.counts, dec.counts), c, info)
 
@@ -265,17 +279,17 @@ def control(belief: Belief, progress: Progress, obs: Observation, c: Course, k: 
     flying = progress.launched & ~progress.landed
     progress, goals, passed, flying = _switch_goals(belief, progress, c, t, flying)
     progress, goals, n_det = _stall_watch(belief, progress, c, t, flying, goals)
-    air, risk, n_fac, plan_pos, t_plan, acted = _command(belief, c, t, flying, goals,
-                                                         progress.words)
-    repulsive = risk > c.cfg.risk_threshold
-    if progress.words is not None:
-        repulsive = repulsive | progress.words
+    air, choice, repulsive, n_fac, plan_pos, t_plan, acted = _command(
+        belief, c, t, flying, goals, progress.words)
+    q = c.mission.uavs
+    risk = np.zeros(q) if choice is None else choice.chosen_conflict
+    free_energy = np.zeros(q) if choice is None else choice.chosen_free_energy
     counts = acted._replace(word_switches=int(np.sum(repulsive & ~belief.repulsive & flying)),
                             repulsive_steps=int(np.sum(repulsive & flying)),
                             detours=n_det, hidden_sensed=n_new)
     belief = belief._replace(pred_next=plan_pos, repulsive=repulsive)
     return belief, progress, Decision(air, passed, risk, n_fac, flying, t_est + t_plan, counts,
-                                      None if c is c0 else c)
+                                      None if c is c0 else c, free_energy)
 
 
 def with_routes(c: Course, routes: list[list[int]], mission: Mission | None = None) -> Course:
@@ -418,29 +432,30 @@ def _stall_watch(belief: Belief, progress: Progress, c: Course, t: float, flying
 
 def _command(belief: Belief, c: Course, t: float, flying: np.ndarray, goals: np.ndarray,
              words: np.ndarray | None = None
-             ) -> tuple[np.ndarray, np.ndarray, int, np.ndarray, float, Counts]:
-    """The command from the estimate: potential field with the motion word chosen on the
-    collision prediction (eq. 9) or put in force by a decide stage (``words``), the
-    smoother's plan (if any), then :func:`_to_air` (wind
-    triangle, limits, safety filter). Returns the air command, the risk, the plan's
-    factor count, the planned next positions, the plan's seconds and the counts."""
+             ) -> tuple[np.ndarray, MotionChoice | None, np.ndarray, int, np.ndarray, float,
+                        Counts]:
+    """The command from the estimate: potential field with the motion word chosen by
+    expected free energy over the predicted conflicts (eq. 9,
+    :mod:`hgm.inference.control.motion_choice`; with a smoother only) or put in force
+    by a decide stage (``words``), the smoother's plan (if any), then :func:`_to_air`
+    (wind triangle, limits, safety filter). Returns the air command, the choice (None
+    without a smoother), the repulsive words (Q,), the plan's factor count, the planned
+    next positions, the plan's seconds and the counts."""
     cfg, mcfg, known, est, sm = c.cfg, c.mcfg, belief.known, belief.est, belief.smoother
     dt, q = cfg.dt, known.uavs
-    risk = np.zeros(q)
+    extra = _goal_relief(est.pos, goals, known, t, cfg.goal_relief, flying)
+    vel = word_velocities(est, goals, known, mcfg, flying, extra, cfg.attraction_scale, t)
+    choice = None
+    repulsive = np.zeros(q, dtype=bool)
     if sm is not None:
-        risk = collision_risk(est, known, t, cfg.risk_horizon, n_times=11,
-                              active=flying).probability
-    repulsive = risk > cfg.risk_threshold
+        choice = choose_word(est, known, t, goals, vel, cfg.word_preference, cfg.risk_horizon,
+                             flying)
+        repulsive = choice.repulsive
     if words is not None:
         repulsive = repulsive | (words & flying)
-    extra = _goal_relief(est.pos, goals, known, t, cfg.goal_relief, flying)
-    if np.any(repulsive):
-        # Repulsive motion word (the eq. 9 switch): attraction scaled by
-        # attraction_scale, repulsion gain raised in the plan below.
-        damp = np.where(repulsive, cfg.attraction_scale - 1.0, 0.0)[:, None] \
-            * known.k_att * (est.pos - goals)
-        extra = damp if extra is None else extra + damp
-    u_pf = field_step(SwarmState(est.pos, est.vel, t), goals, known, mcfg, flying, extra)[0].vel
+    # The repulsive word: attraction scaled by attraction_scale (its field command),
+    # repulsion gain raised in the plan below.
+    u_pf = np.where(repulsive[:, None], vel[REPULSIVE], vel[ATTRACTIVE])
     n_fac, t_plan, n_corr = 0, 0.0, 0
     v_cmd = u_pf
     plan_pos = np.full((q, 2), np.nan)
@@ -457,8 +472,8 @@ def _command(belief: Belief, c: Course, t: float, flying: np.ndarray, goals: np.
             plan_pos = est.pos + dt * v_cmd
             n_corr = int(np.sum(flying & (np.linalg.norm(v_plan - u_pf, axis=1) > PLAN_TOL)))
     air, n_safe, n_esc = _to_air(belief, c, t, flying, v_cmd)
-    return air, risk, n_fac, plan_pos, t_plan, Counts(plan_corrections=n_corr, filtered=n_safe,
-                                                      escapes=n_esc)
+    return air, choice, repulsive, n_fac, plan_pos, t_plan, Counts(
+        plan_corrections=n_corr, filtered=n_safe, escapes=n_esc)
 
 
 def _to_air(belief: Belief, c: Course, t: float, flying: np.ndarray, v_ground: np.ndarray
