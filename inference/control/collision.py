@@ -22,6 +22,10 @@ over ``tau`` (exact for a known relative velocity, slightly low otherwise).
 Per UAV, the probability of any conflict combines its pairs as independent events,
 ``1 - prod(1 - p)``. :attr:`CollisionRisk.surprise` ``= -ln(1 - p)`` (nats) is the
 quantity the motion-level planner adds to the abnormality of attractive motion words.
+
+A candidate motion word's conflicts (:mod:`hgm.inference.control.motion_choice`) are the
+same closed form with the means moving at the word's command instead of the estimated
+velocity (``collision_risk(..., velocity=, others=)``).
 """
 
 from __future__ import annotations

@@ -39,10 +39,11 @@ DESIGN.md): it would reward uncertain conflicts and break the monotonicity of ``
 strictly with ``p_a``.
 
 Choice: ``argmin_a G(a)`` per UAV, ties to the attractive word (outside the repulsion
-range ``d0`` and away from the goal the two words command the same velocity, so the
-attractive word is flown). The repulsive word therefore wins exactly when its predicted
-drop in conflict probability is worth its time: ``(p_att - p_rep)(conflict_nats +
-ln(1 - exp(-conflict_nats))) > time_nats (tau_rep - tau_att)``.
+range ``d0`` and more than ``v_max / (attraction_scale k_att)`` from the goal the two
+words command the same velocity, so the attractive word is flown). The repulsive word
+therefore wins exactly when its predicted drop in conflict probability is worth its
+time: ``(p_att - p_rep)(conflict_nats + ln(1 - exp(-conflict_nats))) > time_nats
+(tau_rep - tau_att)``.
 
 Why the Gaussian propagation and not the smoother's predictive graph: the smoother's
 :meth:`~hgm.inference.estimation.smoother.FactorGraphSmoother.plan` adds one step to the
