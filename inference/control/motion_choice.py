@@ -180,10 +180,14 @@ def choose_word(est: Estimate, known: Mission, t: float, goals: np.ndarray,
         raise InputError(f"word velocities must have shape ({len(WORDS)}, {q}, 2), got "
                          f"{velocities.shape}")
     active = np.asarray(active, dtype=bool)
-    p = np.stack([collision_risk(est, known, t, horizon, n_times=n_times, active=active,
-                                 velocity=v, others=velocities[ATTRACTIVE]).probability
-                  for v in velocities])
-    p = np.clip(p, 0.0, 1.0)
+    p_att = collision_risk(est, known, t, horizon, n_times=n_times, active=active,
+                           velocity=velocities[ATTRACTIVE]).probability
+    p_rep = p_att  # the same command predicts the same outcome: skip the second prediction
+    if np.any(active & np.any(velocities[REPULSIVE] != velocities[ATTRACTIVE], axis=1)):
+        p_rep = collision_risk(est, known, t, horizon, n_times=n_times, active=active,
+                               velocity=velocities[REPULSIVE],
+                               others=velocities[ATTRACTIVE]).probability
+    p = np.clip(np.stack([p_att, p_rep]), 0.0, 1.0)
     lost = np.stack([time_lost(est.pos, v, goals, horizon, known.v_max) for v in velocities])
     p, lost = np.where(active, p, 0.0), np.where(active, lost, 0.0)
     g = np.where(active, expected_free_energy(p, lost, pref), 0.0)

@@ -1,6 +1,11 @@
-"""Recorded run_guarded outputs of commit cb9d754 (before the one-loop refactor), for
-tests/test_loop.py: ``python tests/data/record_guarded_reference.py`` on that commit
-(then decimated: pos, risk and estimated positions every 5th step)."""
+"""Recorded run_guarded outputs for tests/test_loop.py: ``python
+tests/data/record_guarded_reference.py`` from the repository root (pos, risk and
+estimated positions every 5th step).
+
+First recorded on commit cb9d754 (before the one-loop refactor, the loop then held
+array-equal to it); re-recorded when the motion word became the expected-free-energy
+choice of :mod:`hgm.inference.control.motion_choice` (the flights change with the words).
+"""
 
 import numpy as np
 
@@ -27,7 +32,10 @@ for seed in (1, 2, 3):
     f = run_guarded(m, sector_routes(m), GuardConfig(max_time=150.0), seed=seed)
     pre = f"s{seed}_"
     out[pre + "mission_seed"] = np.asarray(seed + 1000 * j)
-    for k in ("t", "pos", "est", "risk", "done", "reached", "arrival", "factors"):
+    out[pre + "pos"] = f.pos[:, ::5]
+    out[pre + "est"] = f.est[:, ::5, :2]
+    out[pre + "risk"] = f.risk[:, ::5]
+    for k in ("t", "done", "reached", "arrival", "factors"):
         out[pre + k] = getattr(f, k)
     for k in ("detours", "filtered"):
         out[pre + k] = np.asarray(f.extra[k])
