@@ -177,3 +177,25 @@ def test_bad_preferences_and_inputs_are_refused() -> None:
     with pytest.raises(InputError, match="word velocities"):
         choose_word(est, m, 0.0, goals, np.zeros((2, 3, 2)), WordPreference(), HORIZON,
                     np.ones(2, bool))
+
+
+def test_decide_stage_words_force_the_repulsive_word() -> None:
+    """A lone UAV in open air keeps the attractive word by G; a decide stage that puts
+    the repulsive word in force (Progress.words, hgm simulate's eq. 9 model words) makes
+    it fly the repulsive word, counted as one switch."""
+    import hgm.inference.control.loop as loop
+
+    m = Mission(depot=np.array([100.0, 500.0]), targets=np.array([[900.0, 500.0]]), uavs=1)
+    state = loop.init(m, [[0]], GuardConfig(), 0)
+    for _ in range(20):
+        state = loop.step(state)
+    assert state.info is not None and state.info.flying[0]
+    assert not state.belief.repulsive[0]
+
+    def force(belief, progress, course, k, t):  # noqa: ANN001, ANN202
+        return belief, progress._replace(words=np.array([True])), course
+
+    before = state.counts.word_switches
+    state = loop.step(state, force)
+    assert state.belief.repulsive[0]
+    assert state.counts.word_switches == before + 1
