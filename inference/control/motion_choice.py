@@ -50,7 +50,8 @@ Why the Gaussian propagation and not the smoother's predictive graph: the smooth
 ISAM2 graph in place (it can run once per update, and ISAM2 cannot be copied cheaply),
 so predicting each word with it would mean one graph per word and UAV; the closed form
 under each word's command costs two potential-field steps and two collision
-predictions per control step.
+predictions per control step (the second skipped when no flying UAV's two commands
+differ).
 """
 
 from __future__ import annotations
