@@ -48,6 +48,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from hgm.checks import check_fields
 from hgm.errors import InputError
 from hgm.inference.control.collision import obstacle_tracks
 from hgm.inference.control.detour import fixed_circles
@@ -127,11 +128,9 @@ class GuardConfig:
     def __post_init__(self) -> None:
         if self.mode not in MODES:
             raise InputError(f"guard mode must be one of {', '.join(MODES)}, got {self.mode!r}")
-        for key in ("dt", "risk_horizon", "risk_gain", "depot_zone", "launch_clearance",
-                    "stall_time", "stall_progress", "waypoint_radius"):
-            v = getattr(self, key)
-            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
-                raise InputError(f"guard {key} must be a positive finite number, got {v!r}")
+        check_fields(self, "guard", "positive", ("dt", "risk_horizon", "risk_gain", "depot_zone",
+                                                 "launch_clearance", "stall_time",
+                                                 "stall_progress", "waypoint_radius"))
         if not (isinstance(self.attraction_scale, int | float) and 0 < self.attraction_scale <= 1):
             raise InputError(f"guard attraction_scale must be in (0, 1], got "
                              f"{self.attraction_scale!r}")
