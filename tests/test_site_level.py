@@ -155,13 +155,17 @@ def _held_out_legs(n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
     return rng.uniform(0, 1000, (n, 2)), rng.uniform(0, 1000, (n, 2))
 
 
+def _long_held_out_legs(wind, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # noqa: ANN001
+    """150 random legs kept where longer than 200 m, with their flown times in ``wind``."""
+    p0, p1 = _held_out_legs(150, seed=seed)
+    keep = np.linalg.norm(p1 - p0, axis=1) > 200
+    return p0[keep], p1[keep], flown_leg_times(wind, p0[keep], p1[keep])
+
+
 def test_predictive_intervals_cover_flown_leg_times(fitted):
     """90 % posterior predictive intervals cover 75-99 % of ~130 held-out legs' flown times."""
     wind, _, site, _ = fitted
-    p0, p1 = _held_out_legs(150, seed=77)
-    keep = np.linalg.norm(p1 - p0, axis=1) > 200
-    p0, p1 = p0[keep], p1[keep]
-    flown = flown_leg_times(wind, p0, p1)
+    p0, p1, flown = _long_held_out_legs(wind, seed=77)
     lo, hi = np.percentile(site.leg_times(p0, p1), [5, 95], axis=0)
     cover = float(np.mean((flown >= lo) & (flown <= hi)))
     # measured 0.84 with 30 logs (the pass-level model ignores the smoother's spatial blur)
@@ -171,10 +175,7 @@ def test_predictive_intervals_cover_flown_leg_times(fitted):
 def test_pooled_field_beats_free_rows_and_still_air(fitted):
     """Median relative error of held-out leg times: pooled < free rows < still air."""
     wind, _, site, rows = fitted
-    p0, p1 = _held_out_legs(150, seed=78)
-    keep = np.linalg.norm(p1 - p0, axis=1) > 200
-    p0, p1 = p0[keep], p1[keep]
-    flown = flown_leg_times(wind, p0, p1)
+    p0, p1, flown = _long_held_out_legs(wind, seed=78)
     err = {name: float(np.median(np.abs(np.median(m.leg_times(p0, p1), axis=0) / flown - 1)))
            for name, m in (("pooled", site), ("free", rows), ("still", StillAir(20.0)))}
     assert err["pooled"] < err["free"] < err["still"], err
