@@ -1,7 +1,7 @@
 """The site level on the real pipeline: predicted against flown tour times in a site.
 
     python experiments/bench_site_pipeline.py [--kinds breezy valley] [--sizes 10 30 100]
-        [--targets 50] [--uavs 5] [--missions 8] [--workers 1] [--quick]
+        [--targets 50] [--uavs 5] [--missions 8] [--repeats 2] [--workers 1] [--quick]
 
 For each site kind (``make_site(kind, seed)``): ``max(--sizes)`` demonstrations in the
 site (GA-RF blind, flight logs at the default GNSS 3 m / 1 Hz, :func:`generate_demos`);
@@ -17,7 +17,14 @@ rows and still air (error only: a point prediction), the pooled level's median 9
 interval width and bias (median signed relative error), its error, coverage and bias
 without the overhead (``strt``: the straight legs of the same field), the overhead's
 posterior means, the same error for straight legs
-through the true wind (the floor of any straight-leg prediction), the wind RMSE along
+through the true wind (the floor of any straight-leg prediction) and for those legs plus
+the overhead fitted against them (``t+oh``: the site level's form with the wind known
+exactly; error and bias), the repeat-flight ``floor`` (every held-out plan flown
+``--repeats`` times with other gust seeds: one flight's error against a perfect mean
+predictor, :func:`_tour_error.repeat_floor`; the error and coverage columns score the
+first flight), then the pooled error's decomposition (bias and spread; per leg by turn
+angle, true wind speed and, in a valley, inside or outside the band:
+:func:`_tour_error.decompose`), the wind RMSE along
 the flown paths of the smoothed log winds against the truth (``wind_at`` at the smoothed
 interval midpoints, evaluation only) and of the pooled posterior mean field at the
 held-out flights' positions, the fit time (smoothing of those logs + NUTS) and NUTS r_hat / bulk ESS /
@@ -37,6 +44,7 @@ from typing import Any
 
 import numpy as np
 from _results import Recorder, add_args, fenced, finish
+from _tour_error import decompose, repeat_floor, true_overhead
 
 from hgm.fileio import atomic_path
 from hgm.flight_log import FlightLog
@@ -57,25 +65,35 @@ HELD_OUT_SEED = 10_000
 #: Columns of the table (predictor error / coverage, RMSEs, times, NUTS).
 HEAD = (f"{'kind':>6} {'demos':>5} {'logs':>5} {'pool err':>8} {'cov90':>5} {'width':>6} {'bias':>7} "
         f"{'strt err':>8} {'cov90':>5} {'bias':>7} "
-        f"{'free err':>8} {'cov90':>5} {'still err':>9} {'true err':>8} {'log rmse':>8} "
+        f"{'free err':>8} {'cov90':>5} {'still err':>9} {'true err':>8} {'t+oh err':>8} {'bias':>7} "
+        f"{'floor':>6} {'log rmse':>8} "
         f"{'map rmse':>8} {'smooth s':>8} {'nuts s':>7} {'r_hat':>6} {'ess':>6} {'div':>4}")
 
 
-def held_out(config: DemoConfig, site: Site, n: int) -> list[dict[str, Any]]:
+def held_out(config: DemoConfig, site: Site, n: int, repeats: int = 2) -> list[dict[str, Any]]:
     """``n`` missions of ``config`` (its seed: not the demonstrations'), GA-RF plans flown
-    in ``site``: mission, routes, flown tour times (Q,) and the flown positions."""
+    in ``site`` ``repeats`` times, the first with the mission's gust seed, the others with
+    seeds derived from it (same wind field, other gusts): mission, routes, the first
+    flight's tour times ``flown`` (Q,) and positions, every flight's tour times
+    ``flown_all`` (R, Q) and per flight the launch, arrival and landing times."""
     out = []
     for i in range(n):
         mission = make_mission(config, i)
         streams = mission_streams(config.seed, i)
         routes = solve(mission, config.garf, seed=streams.garf).routes
-        flight = fly(mission, routes, config.motion, site=site, seed=streams.gust)
-        if not flight.completed:
-            raise RuntimeError(f"held-out mission {i}: the flight did not complete")
         launch = launch_times(mission, routes, config.motion.launch_interval,
                               config.motion.launch_order)
-        out.append({"mission": mission, "routes": routes, "flown": flight.done - launch,
-                    "pos": flight.pos[flight.leg >= 0]})
+        flights, pos = [], None
+        for k in range(repeats):
+            gust = streams.gust if k == 0 else int(
+                np.random.SeedSequence([streams.gust, k]).generate_state(1)[0])
+            flight = fly(mission, routes, config.motion, site=site, seed=gust)
+            if not flight.completed:
+                raise RuntimeError(f"held-out mission {i}, flight {k}: the flight did not complete")
+            pos = flight.pos[flight.leg >= 0] if k == 0 else pos
+            flights.append({"done": flight.done - launch, "arrival": flight.arrival, "launch": launch})
+        out.append({"mission": mission, "routes": routes, "flown": flights[0]["done"], "pos": pos,
+                    "flown_all": np.array([f["done"] for f in flights]), "flights": flights})
     return out
 
 
@@ -151,7 +169,7 @@ def run_kind(kind: str, args: argparse.Namespace, fit: SiteFitConfig, garf: GARF
                      work / f"{kind}-demos.nc", args.workers)
     t_demos = time.perf_counter() - t0
     tests = held_out(DemoConfig(missions=args.missions, seed=args.seed + HELD_OUT_SEED, **base),
-                     site, args.missions)
+                     site, args.missions, args.repeats)
     print(f"{kind}: {max(args.sizes)} demonstrations in {t_demos:.0f} s; held-out "
           f"{args.missions} missions x {args.uavs} tours flown", flush=True)
     smoothed, seconds = [], []
@@ -163,6 +181,10 @@ def run_kind(kind: str, args: argparse.Namespace, fit: SiteFitConfig, garf: GARF
     area = (float(tests[0]["mission"].area[0]), float(tests[0]["mission"].area[1]))
     v = float(tests[0]["mission"].v_max)
     still, truth = score(StillAir(v), tests), score(TrueStraight(site, v), tests)
+    floor = repeat_floor([t["flown_all"] for t in tests])
+    print(f"{kind}: floor {floor:.4f} (each plan flown {args.repeats} times, other gusts: one "
+          f"flight against the mean of the others / sqrt(1 + 1/(R - 1)), median over tours)",
+          flush=True)
     print(f"{kind}: straight legs through the true wind: error {truth[0]:.4f}, bias "
           f"{truth[2]:+.4f} (the floor of a straight-leg prediction); still air: error "
           f"{still[0]:.4f}, bias {still[2]:+.4f}; gust sd {site.gust_sd:g} m/s per component "
@@ -181,17 +203,22 @@ def run_kind(kind: str, args: argparse.Namespace, fit: SiteFitConfig, garf: GARF
         sw = smoothed[:k]
         mids = np.concatenate([s.midpoint for s in sw])
         err = np.concatenate([s.wind for s in sw]) - wind_at(site, mids)
+        t_oh = score(true_overhead(site, v, logs, [r for p in routes[:n] for r in p],
+                                   fit.pass_radius, fit.seed), tests)
         row = {"kind": kind, "demos": n, "logs": k, "pooled": score(level, tests),
                "straight": score(replace(level, overhead=None), tests),
                "overhead": None if lo is None else (*lo.coef.mean(axis=0), float(lo.noise_sd.mean()),
                                                     lo.noise_offset),
                "free": score(free, tests), "still": still[0], "truth": truth[0],
+               "true_oh": t_oh, "floor": floor,
                "log_rmse": float(np.sqrt(np.mean(np.sum(err**2, axis=1)))),
                "map_rmse": map_rmse(level, site, tests), "smooth_s": float(np.sum(seconds[:k])),
                "nuts_s": d.nuts_seconds, "r_hat": d.r_hat_max, "ess": d.ess_bulk_min,
                "div": d.divergences}
         rows.append(row)
         print(line(row), flush=True)
+        for text in decompose(level, site, tests, kind):
+            print(text, flush=True)
         if row["overhead"] is None:
             print(f"{kind}: no overhead (fewer flown legs than it needs)", flush=True)
         else:
@@ -206,7 +233,8 @@ def line(r: dict[str, Any]) -> str:
             f"{r['pooled'][1]:>5.2f} {r['pooled'][3]:>6.4f} {r['pooled'][2]:>+7.4f} "
             f"{r['straight'][0]:>8.4f} {r['straight'][1]:>5.2f} {r['straight'][2]:>+7.4f} "
             f"{r['free'][0]:>8.4f} "
-            f"{r['free'][1]:>5.2f} {r['still']:>9.4f} {r['truth']:>8.4f} {r['log_rmse']:>8.2f} "
+            f"{r['free'][1]:>5.2f} {r['still']:>9.4f} {r['truth']:>8.4f} {r['true_oh'][0]:>8.4f} "
+            f"{r['true_oh'][2]:>+7.4f} {r['floor']:>6.4f} {r['log_rmse']:>8.2f} "
             f"{r['map_rmse']:>8.2f} {r['smooth_s']:>8.1f} {r['nuts_s']:>7.1f} {r['r_hat']:>6.3f} "
             f"{r['ess']:>6.0f} {r['div']:>4}")
 
@@ -223,6 +251,9 @@ def plot(rows: list[dict[str, Any]], path: Path) -> None:
         ax0.plot(n, [100 * r["free"][0] for r in rs], "s" + style, c="C1", label=f"free rows {kind}")
         ax0.plot(n, [100 * r["still"] for r in rs], style, c="C2", label=f"still air {kind}")
         ax0.plot(n, [100 * r["truth"] for r in rs], style, c="C3", label=f"true wind, straight {kind}")
+        ax0.plot(n, [100 * r["true_oh"][0] for r in rs], style, c="C4",
+                 label=f"true wind + overhead {kind}")
+        ax0.plot(n, [100 * r["floor"] for r in rs], style, c="k", label=f"repeat-flight floor {kind}")
         ax1.plot(n, [100 * r["pooled"][1] for r in rs], "o" + style, c="C0", label=f"pooled {kind}")
         ax1.plot(n, [100 * r["free"][1] for r in rs], "s" + style, c="C1", label=f"free rows {kind}")
     ax0.axhline(2, c="k", lw=0.8, ls=":")
@@ -246,10 +277,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--uavs", type=int, default=5)
     p.add_argument("--missions", type=int, default=8, help="held-out missions per kind")
     p.add_argument("--workers", type=int, default=1, help="processes of the demos run")
+    p.add_argument("--repeats", type=int, default=2,
+                   help="flights of each held-out plan (other gust seeds) for the floor; at least 2")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--quick", action="store_true", help="a tiny run (smoke test)")
     add_args(p)
     args = p.parse_args(argv)
+    if args.repeats < 2:
+        p.error("--repeats must be at least 2 (the floor compares flights of one plan)")
     fit = SiteFitConfig(chains=4, warmup=500, samples=500, seed=args.seed)
     garf = GARFConfig.demo_default()
     if args.quick:
