@@ -22,9 +22,11 @@ the overhead fitted against them (``t+oh``: the site level's form with the wind 
 exactly; error and bias), the repeat-flight ``floor`` (every held-out plan flown
 ``--repeats`` times with other gust seeds: one flight's error against a perfect mean
 predictor, :func:`_tour_error.repeat_floor`; the error and coverage columns score the
-first flight), then the pooled error's decomposition (bias and spread; per leg by turn
-angle, true wind speed and, in a valley, inside or outside the band:
-:func:`_tour_error.decompose`), the wind RMSE along
+first flight), ``sim``: the same plans flown (:func:`hgm.sim.motion.fly`, no gusts) in
+draws of the pooled level's learned field, calibrated on the demonstrations' logged tours
+(:mod:`hgm.tour_simulation`; error, coverage, width, bias), then the pooled error's
+decomposition (bias and spread; per leg by turn angle, true wind speed and, in a valley,
+inside or outside the band: :func:`_tour_error.decompose`), the wind RMSE along
 the flown paths of the smoothed log winds against the truth (``wind_at`` at the smoothed
 interval midpoints, evaluation only) and of the pooled posterior mean field at the
 held-out flights' positions, the fit time (smoothing of those logs + NUTS) and NUTS r_hat / bulk ESS /
@@ -38,6 +40,7 @@ import argparse
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -46,8 +49,10 @@ import numpy as np
 from _results import Recorder, add_args, fenced, finish
 from _tour_error import decompose, repeat_floor, true_overhead
 
+from hgm.errors import InputError
 from hgm.fileio import atomic_path
 from hgm.flight_log import FlightLog
+from hgm.flown_legs import flown_legs
 from hgm.sim.demos import DemoConfig, generate_demos, iter_flight_logs, load_demos
 from hgm.sim.demos.flight_log import DemoSite
 from hgm.sim.demos.generate import make_mission, mission_streams
@@ -58,12 +63,14 @@ from hgm.sim.site import Site, make_site, save_site, wind_at
 from hgm.site_demos import demos_tours
 from hgm.site_grid import sum_by_route, tour_legs
 from hgm.site_level import SiteFitConfig, StillAir, fit_site_level, free_rows
+from hgm.tour_simulation import calibrate, simulated_tours
 from hgm.wind_smoother import smooth_wind
 
 #: Offset of the held-out missions' seed from the demonstrations' seed.
 HELD_OUT_SEED = 10_000
 #: Columns of the table (predictor error / coverage, RMSEs, times, NUTS).
 HEAD = (f"{'kind':>6} {'demos':>5} {'logs':>5} {'pool err':>8} {'cov90':>5} {'width':>6} {'bias':>7} "
+        f"{'sim err':>7} {'cov90':>5} {'width':>6} {'bias':>7} "
         f"{'strt err':>8} {'cov90':>5} {'bias':>7} "
         f"{'free err':>8} {'cov90':>5} {'still err':>9} {'true err':>8} {'t+oh err':>8} {'bias':>7} "
         f"{'floor':>6} {'log rmse':>8} "
@@ -111,12 +118,16 @@ class TrueStraight:
         return sum_by_route(legs[None], owner, len(routes))
 
 
-def score(model: Any, tests: list[dict[str, Any]]) -> tuple[float, float, float, float]:
+def score(model: Any, tests: list[dict[str, Any]],
+          predict: Callable[[dict[str, Any]], np.ndarray] | None = None
+          ) -> tuple[float, float, float, float]:
     """(median |mean prediction / flown - 1|, share of flown tours in the 90 % interval,
-    median signed mean prediction / flown - 1: the bias, median interval width / flown)."""
+    median signed mean prediction / flown - 1: the bias, median interval width / flown)
+    of ``model.tour_times`` (or of ``predict(test)`` (S, Q) when given)."""
     rel, cover, width = [], [], []
     for t in tests:
-        pred = model.tour_times(t["mission"].depot, t["mission"].targets, t["routes"])
+        pred = (model.tour_times(t["mission"].depot, t["mission"].targets, t["routes"])
+                if predict is None else predict(t))
         rel.append(pred.mean(axis=0) / t["flown"] - 1)
         lo, hi = np.percentile(pred, [5, 95], axis=0)
         cover.append((t["flown"] >= lo) & (t["flown"] <= hi))
@@ -137,12 +148,15 @@ def map_rmse(level: Any, site: Site, tests: list[dict[str, Any]]) -> float:
 
 
 Tour = tuple[np.ndarray, np.ndarray]
+#: A demonstration's routes (target indices) and its UAVs' logged tour times (Q,).
+Plan = tuple[list[list[int]], np.ndarray]
 
 
 def train_logs(config: DemoConfig, path: Path, workers: int
-               ) -> tuple[list[list[FlightLog]], list[list[Tour]]]:
-    """The demonstrations of ``config`` generated into ``path``; their logs per mission
-    and the route (depot, stops) each log flew."""
+               ) -> tuple[list[list[FlightLog]], list[list[Tour]], list[Plan]]:
+    """The demonstrations of ``config`` generated into ``path``; their logs per mission,
+    the route (depot, stops) each log flew, and per mission its routes (target indices)
+    with each UAV's flown tour time from its log (:func:`flown_legs`; NaN without one)."""
     def progress(done: int, total: int) -> None:
         if done % 10 == 0 or done == total:
             print(f"  demonstrations {done}/{total}", file=sys.stderr, flush=True)
@@ -151,10 +165,29 @@ def train_logs(config: DemoConfig, path: Path, workers: int
     per: list[list[FlightLog]] = [[] for _ in range(config.missions)]
     routes: list[list[Tour]] = [[] for _ in range(config.missions)]
     ds = load_demos(path)
+    route, route_len = ds["route"].values, ds["route_len"].values
+    plans: list[Plan] = [([[int(x) for x in route[m, q, : int(route_len[m, q])]]
+                           for q in range(route.shape[1]) if q < int(ds["n_uavs"].values[m])],
+                          np.full(int(ds["n_uavs"].values[m]), np.nan))
+                         for m in range(config.missions)]
     for a, tour in zip(iter_flight_logs(ds), demos_tours(ds), strict=True):
-        per[a.mission].append(FlightLog(a.t, a.gnss, a.air, a.gnss_sigma, a.airspeed))
+        log = FlightLog(a.t, a.gnss, a.air, a.gnss_sigma, a.airspeed)
+        per[a.mission].append(log)
         routes[a.mission].append(tour)
-    return per, routes
+        try:
+            plans[a.mission][1][a.uav] = flown_legs(log, *tour).flown.sum()
+        except InputError:
+            pass  # the log does not fly its route: no calibration tour
+    return per, routes, plans
+
+
+def sim_score(level: Any, cal_flights: list[Any], tests: list[dict[str, Any]], motion: MotionConfig,
+              seed: int) -> tuple[float, float, float, float]:
+    """:func:`score` of the plans flown in the learned field (:mod:`hgm.tour_simulation`),
+    calibrated on ``cal_flights`` (mission, routes, logged tours)."""
+    cal = calibrate(level, cal_flights, motion, seed=seed)
+    return score(None, tests, lambda t: simulated_tours(level, cal, t["mission"], t["routes"],
+                                                        motion, seed=seed))
 
 
 def run_kind(kind: str, args: argparse.Namespace, fit: SiteFitConfig, garf: GARFConfig,
@@ -165,8 +198,8 @@ def run_kind(kind: str, args: argparse.Namespace, fit: SiteFitConfig, garf: GARF
     base = dict(targets=args.targets, uavs=args.uavs, garf=garf, motion=MotionConfig(),
                 site=DemoSite.load(work / f"{kind}.nc"))
     t0 = time.perf_counter()
-    per, routes = train_logs(DemoConfig(missions=max(args.sizes), seed=args.seed, **base),
-                     work / f"{kind}-demos.nc", args.workers)
+    train = DemoConfig(missions=max(args.sizes), seed=args.seed, **base)
+    per, routes, plans = train_logs(train, work / f"{kind}-demos.nc", args.workers)
     t_demos = time.perf_counter() - t0
     tests = held_out(DemoConfig(missions=args.missions, seed=args.seed + HELD_OUT_SEED, **base),
                      site, args.missions, args.repeats)
@@ -205,7 +238,9 @@ def run_kind(kind: str, args: argparse.Namespace, fit: SiteFitConfig, garf: GARF
         err = np.concatenate([s.wind for s in sw]) - wind_at(site, mids)
         t_oh = score(true_overhead(site, v, logs, [r for p in routes[:n] for r in p],
                                    fit.pass_radius, fit.seed), tests)
+        cal = [(make_mission(train, i), *plans[i]) for i in range(n)]
         row = {"kind": kind, "demos": n, "logs": k, "pooled": score(level, tests),
+               "sim": sim_score(level, cal, tests, base["motion"], fit.seed),
                "straight": score(replace(level, overhead=None), tests),
                "overhead": None if lo is None else (*lo.coef.mean(axis=0), float(lo.noise_sd.mean()),
                                                     lo.noise_offset),
@@ -231,6 +266,7 @@ def line(r: dict[str, Any]) -> str:
     """One table row."""
     return (f"{r['kind']:>6} {r['demos']:>5} {r['logs']:>5} {r['pooled'][0]:>8.4f} "
             f"{r['pooled'][1]:>5.2f} {r['pooled'][3]:>6.4f} {r['pooled'][2]:>+7.4f} "
+            f"{r['sim'][0]:>7.4f} {r['sim'][1]:>5.2f} {r['sim'][3]:>6.4f} {r['sim'][2]:>+7.4f} "
             f"{r['straight'][0]:>8.4f} {r['straight'][1]:>5.2f} {r['straight'][2]:>+7.4f} "
             f"{r['free'][0]:>8.4f} "
             f"{r['free'][1]:>5.2f} {r['still']:>9.4f} {r['truth']:>8.4f} {r['true_oh'][0]:>8.4f} "
@@ -249,6 +285,7 @@ def plot(rows: list[dict[str, Any]], path: Path) -> None:
         n = [r["demos"] for r in rs]
         ax0.plot(n, [100 * r["pooled"][0] for r in rs], "o" + style, c="C0", label=f"pooled {kind}")
         ax0.plot(n, [100 * r["free"][0] for r in rs], "s" + style, c="C1", label=f"free rows {kind}")
+        ax0.plot(n, [100 * r["sim"][0] for r in rs], "^" + style, c="C5", label=f"flown in the field {kind}")
         ax0.plot(n, [100 * r["still"] for r in rs], style, c="C2", label=f"still air {kind}")
         ax0.plot(n, [100 * r["truth"] for r in rs], style, c="C3", label=f"true wind, straight {kind}")
         ax0.plot(n, [100 * r["true_oh"][0] for r in rs], style, c="C4",
@@ -256,6 +293,7 @@ def plot(rows: list[dict[str, Any]], path: Path) -> None:
         ax0.plot(n, [100 * r["floor"] for r in rs], style, c="k", label=f"repeat-flight floor {kind}")
         ax1.plot(n, [100 * r["pooled"][1] for r in rs], "o" + style, c="C0", label=f"pooled {kind}")
         ax1.plot(n, [100 * r["free"][1] for r in rs], "s" + style, c="C1", label=f"free rows {kind}")
+        ax1.plot(n, [100 * r["sim"][1] for r in rs], "^" + style, c="C5", label=f"flown in the field {kind}")
     ax0.axhline(2, c="k", lw=0.8, ls=":")
     ax1.axhspan(85, 95, color="0.9")
     for ax, lab in ((ax0, "median tour-time error (%)"), (ax1, "90 % interval coverage (%)")):

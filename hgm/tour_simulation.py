@@ -1,0 +1,155 @@
+"""Tour times by flying the plan in the learned wind: the site level's field as a site.
+
+The straight-leg predictor (:meth:`hgm.site_level.SiteLevel.tour_times`: the wind triangle
+along each segment plus a per-leg overhead regression) cannot see what the flight does
+between targets: the potential field's slow-down and the turn under the heading-rate
+limit as they interact with the wind, the UAVs' mutual repulsion after staggered
+take-offs, a target passed wide and flown back to. The controller and the mission are
+the operator's own (:func:`hgm.sim.motion.fly` is that controller); only the wind is
+unknown. So a plan's tours are predicted by flying it, without gusts, in a site whose
+wind is a draw of the learned field (:func:`field_site`: the cell winds on the cell
+centres, bilinear, held at the edge value outside them, exactly as
+:meth:`hgm.site_grid.SiteGrid.bilinear` interpolates them). The site's truth is never
+read: the field comes from the logs.
+
+What flying without gusts leaves out (the gusts' mean cost, the field's error along a
+plan) is calibrated on the demonstrations' own flights (:func:`calibrate`): each logged
+tour's flown time ``y`` (from its log, :func:`hgm.flown_legs.flown_legs`) against the
+same plan flown in the posterior mean field, ``x``, as ``log(y / x) ~ N(mu, s^2)``
+under the reference prior (``mu | s^2 ~ N(mean, s^2 / n)``, ``s^2 ~ Inv-chi^2(n - 1,
+sample variance)``: BDA3 section 3.2, exact draws). A prediction (:func:`simulated_tours`)
+flies the plan in K posterior field draws (the field's uncertainty) and multiplies each
+by ``exp(mu_s + s_s z)`` for S / K calibration draws per field draw (the flight-to-flight
+noise and the calibration's uncertainty): (S, Q) samples, S a multiple of K.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from hgm.errors import InputError
+
+#: Posterior field draws flown per prediction (each a full flight of the plan).
+FIELD_DRAWS = 8
+#: Fewest calibration tours (a mean and a spread need a few).
+MIN_TOURS = 3
+
+
+def field_site(level: Any, draw: int | None = None) -> Any:
+    """The site level's field as a :class:`hgm.sim.site.Site` without gusts: the posterior
+    mean cell winds (``draw=None``) or draw ``draw`` of the flattened (chain, draw) axis."""
+    from hgm.sim.site import Site
+
+    grid = level.grid
+    flat = level.field.reshape((-1,) + level.field.shape[2:])
+    if draw is None:
+        wind = flat.mean(axis=0)
+    elif not 0 <= int(draw) < len(flat):
+        raise InputError(f"field draw {draw} outside 0..{len(flat) - 1}")
+    else:
+        wind = flat[int(draw)]
+    c = grid.centres()
+    xs, ys = c[: grid.nx, 0], c[:: grid.nx, 1]
+    if grid.nx < 2 or grid.ny < 2:
+        raise InputError(f"a flight in the learned field needs at least 2 x 2 cells, got "
+                         f"{grid.nx} x {grid.ny}")
+    return Site(xs, ys, wind[:, 0].reshape(grid.ny, grid.nx), wind[:, 1].reshape(grid.ny, grid.nx))
+
+
+def fly_tours(site: Any, mission: Any, routes: Sequence[Sequence[int]], motion: Any = None
+              ) -> np.ndarray:
+    """(Q,) tour times (landing - take-off, s) of ``routes`` flown in ``site`` without gusts
+    (0 for an empty route); InputError if the flight does not complete."""
+    from hgm.sim.motion import MotionConfig, fly, launch_times
+
+    motion = motion or MotionConfig()
+    rs = [list(r) for r in routes]
+    flight = fly(mission, rs, motion, site=site, seed=0)
+    if not flight.completed:
+        raise InputError("the plan does not complete when flown in the learned wind field")
+    launch = launch_times(mission, rs, motion.launch_interval, motion.launch_order)
+    return np.where([len(r) > 0 for r in rs], flight.done - launch, 0.0)
+
+
+@dataclass(frozen=True)
+class TourCalibration:
+    """Draws of (mu, s) of ``log(flown / simulated)`` per tour (module docstring):
+    ``mu`` (D,), ``sd`` (D,) > 0; ``n_tours`` the tours they were fitted on."""
+
+    mu: np.ndarray
+    sd: np.ndarray
+    n_tours: int
+
+    def __post_init__(self) -> None:
+        mu, sd = (np.asarray(getattr(self, k), dtype=np.float64).reshape(-1) for k in ("mu", "sd"))
+        if mu.size < 1 or mu.shape != sd.shape:
+            raise InputError(f"tour calibration: mu and sd must be (D,), got {mu.shape}, {sd.shape}")
+        if not (np.all(np.isfinite(mu)) and np.all(np.isfinite(sd)) and np.all(sd > 0)):
+            raise InputError("tour calibration: mu must be finite and sd positive")
+        if int(self.n_tours) != self.n_tours or self.n_tours < MIN_TOURS:
+            raise InputError(f"tour calibration: n_tours must be an integer >= {MIN_TOURS}")
+        object.__setattr__(self, "mu", mu)
+        object.__setattr__(self, "sd", sd)
+
+
+def fit_calibration(flown: np.ndarray, simulated: np.ndarray, draws: int = 1000, seed: int = 0
+                    ) -> TourCalibration:
+    """Exact posterior draws of (mu, s) of ``log(flown / simulated)`` over n tours under
+    the reference prior ``p(mu, s^2) ~ 1 / s^2``: ``s^2 = (n - 1) v / chi^2_{n-1}``,
+    ``mu ~ N(mean, s^2 / n)`` (BDA3 section 3.2)."""
+    y, x = (np.asarray(a, dtype=np.float64).reshape(-1) for a in (flown, simulated))
+    if y.shape != x.shape:
+        raise InputError(f"tour calibration: flown {y.shape} and simulated {x.shape} differ")
+    if y.size < MIN_TOURS:
+        raise InputError(f"tour calibration: {y.size} tours, at least {MIN_TOURS} needed")
+    if not (np.all(np.isfinite(y)) and np.all(np.isfinite(x)) and np.all(y > 0) and np.all(x > 0)):
+        raise InputError("tour calibration: tour times must be positive and finite")
+    r = np.log(y / x)
+    n, v = r.size, float(np.var(r, ddof=1))
+    rng = np.random.default_rng([seed, 13])
+    s2 = (n - 1) * max(v, 1e-12) / rng.chisquare(n - 1, size=int(draws))
+    mu = r.mean() + np.sqrt(s2 / n) * rng.standard_normal(int(draws))
+    return TourCalibration(mu, np.sqrt(s2), n)
+
+
+def calibrate(level: Any, flights: Sequence[tuple[Any, Sequence[Sequence[int]], np.ndarray]],
+              motion: Any = None, draws: int = 1000, seed: int = 0) -> TourCalibration:
+    """:func:`fit_calibration` on ``flights[i] = (mission, routes, flown tours (Q,))`` (the
+    flown tours from the logs; NaN or 0 where a UAV has no logged tour), each plan flown
+    once in the posterior mean field."""
+    site = field_site(level)
+    ys, xs = [], []
+    for mission, routes, flown in flights:
+        sim = fly_tours(site, mission, routes, motion)
+        f = np.asarray(flown, dtype=np.float64)
+        ok = np.isfinite(f) & (f > 0) & (sim > 0)
+        ys.append(f[ok])
+        xs.append(sim[ok])
+    return fit_calibration(np.concatenate(ys), np.concatenate(xs), draws, seed)
+
+
+def simulated_tours(level: Any, calibration: TourCalibration, mission: Any,
+                    routes: Sequence[Sequence[int]], motion: Any = None, samples: int = 200,
+                    field_draws: int = FIELD_DRAWS, seed: int = 0) -> np.ndarray:
+    """(S, Q) predictive tour times (module docstring): the plan flown in ``field_draws``
+    posterior field draws (evenly spaced over the draws), each times ``exp(mu + s z)`` for
+    ``samples // field_draws`` calibration draws (``S = field_draws * (samples //
+    field_draws)``; ``samples >= field_draws``)."""
+    if not (int(field_draws) == field_draws and field_draws >= 1 and samples >= field_draws):
+        raise InputError(f"simulated tours: need 1 <= field_draws <= samples, got {field_draws}, "
+                         f"{samples}")
+    n_flat = int(np.prod(level.field.shape[:2]))
+    picks = np.linspace(0, n_flat - 1, int(field_draws)).round().astype(int)
+    per = int(samples) // int(field_draws)
+    rng = np.random.default_rng([seed, 17])
+    out = []
+    for d in picks:
+        sim = fly_tours(field_site(level, int(d)), mission, routes, motion)
+        j = rng.integers(0, calibration.mu.size, size=per)
+        z = rng.standard_normal((per, len(sim)))  # independent per tour
+        out.append(sim[None] * np.exp(calibration.mu[j, None] + calibration.sd[j, None] * z))
+    return np.concatenate(out)
