@@ -1,7 +1,8 @@
 """The site level on the real pipeline: predicted against flown tour times in a site.
 
     python experiments/bench_site_pipeline.py [--kinds breezy valley] [--sizes 10 30 100]
-        [--targets 50] [--uavs 5] [--missions 8] [--repeats 2] [--workers 1] [--quick]
+        [--targets 50] [--uavs 5] [--missions 8] [--repeats 2] [--cells 10]
+        [--workers 1] [--quick]
 
 For each site kind (``make_site(kind, seed)``): ``max(--sizes)`` demonstrations in the
 site (GA-RF blind, flight logs at the default GNSS 3 m / 1 Hz, :func:`generate_demos`);
@@ -315,6 +316,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--uavs", type=int, default=5)
     p.add_argument("--missions", type=int, default=8, help="held-out missions per kind")
     p.add_argument("--workers", type=int, default=1, help="processes of the demos run")
+    p.add_argument("--cells", type=int, default=10, help="cells per side of the site level's grid")
     p.add_argument("--repeats", type=int, default=2,
                    help="flights of each held-out plan (other gust seeds) for the floor; at least 2")
     p.add_argument("--seed", type=int, default=0)
@@ -323,7 +325,7 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if args.repeats < 2:
         p.error("--repeats must be at least 2 (the floor compares flights of one plan)")
-    fit = SiteFitConfig(chains=4, warmup=500, samples=500, seed=args.seed)
+    fit = SiteFitConfig(nx=args.cells, ny=args.cells, chains=4, warmup=500, samples=500, seed=args.seed)
     garf = GARFConfig.demo_default()
     if args.quick:
         args.sizes, args.targets, args.uavs, args.missions = [2], 8, 2, 1
