@@ -25,7 +25,8 @@ exactly; error and bias), the repeat-flight ``floor`` (every held-out plan flown
 predictor, :func:`_tour_error.repeat_floor`; the error and coverage columns score the
 first flight), ``sim``: the same plans flown (:func:`hgm.sim.motion.fly`, no gusts) in
 draws of the pooled level's learned field, calibrated on the demonstrations' logged tours
-(:mod:`hgm.tour_simulation`; error, coverage, width, bias), then the pooled error's
+(:mod:`hgm.tour_simulation`; error, coverage, width, bias, and ``p50 err``: the error of
+the predictive median, the point forecast of an absolute error), then the pooled error's
 decomposition (bias and spread; per leg by turn angle, true wind speed and, in a valley,
 inside or outside the band: :func:`_tour_error.decompose`), the wind RMSE along
 the flown paths of the smoothed log winds against the truth (``wind_at`` at the smoothed
@@ -71,7 +72,7 @@ from hgm.wind_smoother import smooth_wind
 HELD_OUT_SEED = 10_000
 #: Columns of the table (predictor error / coverage, RMSEs, times, NUTS).
 HEAD = (f"{'kind':>6} {'demos':>5} {'logs':>5} {'pool err':>8} {'cov90':>5} {'width':>6} {'bias':>7} "
-        f"{'sim err':>7} {'cov90':>5} {'width':>6} {'bias':>7} "
+        f"{'sim err':>7} {'cov90':>5} {'width':>6} {'bias':>7} {'p50 err':>7} "
         f"{'strt err':>8} {'cov90':>5} {'bias':>7} "
         f"{'free err':>8} {'cov90':>5} {'still err':>9} {'true err':>8} {'t+oh err':>8} {'bias':>7} "
         f"{'floor':>6} {'log rmse':>8} "
@@ -121,21 +122,24 @@ class TrueStraight:
 
 def score(model: Any, tests: list[dict[str, Any]],
           predict: Callable[[dict[str, Any]], np.ndarray] | None = None
-          ) -> tuple[float, float, float, float]:
+          ) -> tuple[float, float, float, float, float]:
     """(median |mean prediction / flown - 1|, share of flown tours in the 90 % interval,
-    median signed mean prediction / flown - 1: the bias, median interval width / flown)
-    of ``model.tour_times`` (or of ``predict(test)`` (S, Q) when given)."""
-    rel, cover, width = [], [], []
+    median signed mean prediction / flown - 1: the bias, median interval width / flown,
+    median |predictive median / flown - 1|) of ``model.tour_times`` (or of
+    ``predict(test)`` (S, Q) when given)."""
+    rel, cover, width, rel50 = [], [], [], []
     for t in tests:
         pred = (model.tour_times(t["mission"].depot, t["mission"].targets, t["routes"])
                 if predict is None else predict(t))
         rel.append(pred.mean(axis=0) / t["flown"] - 1)
-        lo, hi = np.percentile(pred, [5, 95], axis=0)
+        lo, mid, hi = np.percentile(pred, [5, 50, 95], axis=0)
+        rel50.append(mid / t["flown"] - 1)
         cover.append((t["flown"] >= lo) & (t["flown"] <= hi))
         width.append((hi - lo) / t["flown"])
     r = np.concatenate(rel)
     return (float(np.median(np.abs(r))), float(np.mean(np.concatenate(cover))),
-            float(np.median(r)), float(np.median(np.concatenate(width))))
+            float(np.median(r)), float(np.median(np.concatenate(width))),
+            float(np.median(np.abs(np.concatenate(rel50)))))
 
 
 def map_rmse(level: Any, site: Site, tests: list[dict[str, Any]]) -> float:
@@ -183,7 +187,7 @@ def train_logs(config: DemoConfig, path: Path, workers: int
 
 
 def sim_score(level: Any, cal_flights: list[Any], tests: list[dict[str, Any]], motion: MotionConfig,
-              seed: int) -> tuple[float, float, float, float]:
+              seed: int) -> tuple[float, float, float, float, float]:
     """:func:`score` of the plans flown in the learned field (:mod:`hgm.tour_simulation`),
     calibrated on ``cal_flights`` (mission, routes, logged tours)."""
     cal = calibrate(level, cal_flights, motion, seed=seed)
@@ -268,6 +272,7 @@ def line(r: dict[str, Any]) -> str:
     return (f"{r['kind']:>6} {r['demos']:>5} {r['logs']:>5} {r['pooled'][0]:>8.4f} "
             f"{r['pooled'][1]:>5.2f} {r['pooled'][3]:>6.4f} {r['pooled'][2]:>+7.4f} "
             f"{r['sim'][0]:>7.4f} {r['sim'][1]:>5.2f} {r['sim'][3]:>6.4f} {r['sim'][2]:>+7.4f} "
+            f"{r['sim'][4]:>7.4f} "
             f"{r['straight'][0]:>8.4f} {r['straight'][1]:>5.2f} {r['straight'][2]:>+7.4f} "
             f"{r['free'][0]:>8.4f} "
             f"{r['free'][1]:>5.2f} {r['still']:>9.4f} {r['truth']:>8.4f} {r['true_oh'][0]:>8.4f} "

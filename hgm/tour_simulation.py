@@ -15,12 +15,17 @@ read: the field comes from the logs.
 What flying without gusts leaves out (the gusts' mean cost, the field's error along a
 plan) is calibrated on the demonstrations' own flights (:func:`calibrate`): each logged
 tour's flown time ``y`` (from its log, :func:`hgm.flown_legs.flown_legs`) against the
-same plan flown in the posterior mean field, ``x``, as ``log(y / x) ~ N(mu, s^2)``
-under the reference prior (``mu | s^2 ~ N(mean, s^2 / n)``, ``s^2 ~ Inv-chi^2(n - 1,
-sample variance)``: BDA3 section 3.2, exact draws). A prediction (:func:`simulated_tours`)
-flies the plan in K posterior field draws (the field's uncertainty) and multiplies each
-by ``exp(mu_s + s_s z)`` for S / K calibration draws per field draw (the flight-to-flight
-noise and the calibration's uncertainty): (S, Q) samples, S a multiple of K.
+same plan flown in the posterior mean field, ``x``: the log ratios ``r = log(y / x)``
+have a location ``mu`` with the reference posterior of a normal mean (``mu | s^2 ~
+N(rbar, s^2 / n)``, ``s^2 ~ Inv-chi^2(n - 1, sample variance)``: BDA3 section 3.2, exact
+draws) and a shape kept as it is: the centred residuals ``r - rbar`` (measured: the
+ratios are right-skewed, a few tours fly much longer than their plan in the mean field,
+e.g. a target passed wide and flown back to; the mean log ratio exceeds the median by
+0.3-1 %, so a normal shape would misplace the predictive median). A prediction
+(:func:`simulated_tours`) flies the plan in K posterior field draws (the field's
+uncertainty) and multiplies each by ``exp(mu_j + e_k)``, ``mu_j`` a location draw and
+``e_k`` a centred residual drawn at random, for S / K draws per field draw (the
+flight-to-flight noise and the calibration's uncertainty): (S, Q) samples, S a multiple of K.
 """
 
 from __future__ import annotations
@@ -77,30 +82,35 @@ def fly_tours(site: Any, mission: Any, routes: Sequence[Sequence[int]], motion: 
 
 @dataclass(frozen=True)
 class TourCalibration:
-    """Draws of (mu, s) of ``log(flown / simulated)`` per tour (module docstring):
-    ``mu`` (D,), ``sd`` (D,) > 0; ``n_tours`` the tours they were fitted on."""
+    """The calibration of ``log(flown / simulated)`` per tour (module docstring): ``mu``
+    (D,) draws of its location, ``residuals`` (n,) the centred log ratios of the n tours
+    it was fitted on (mean 0)."""
 
     mu: np.ndarray
-    sd: np.ndarray
-    n_tours: int
+    residuals: np.ndarray
 
     def __post_init__(self) -> None:
-        mu, sd = (np.asarray(getattr(self, k), dtype=np.float64).reshape(-1) for k in ("mu", "sd"))
-        if mu.size < 1 or mu.shape != sd.shape:
-            raise InputError(f"tour calibration: mu and sd must be (D,), got {mu.shape}, {sd.shape}")
-        if not (np.all(np.isfinite(mu)) and np.all(np.isfinite(sd)) and np.all(sd > 0)):
-            raise InputError("tour calibration: mu must be finite and sd positive")
-        if int(self.n_tours) != self.n_tours or self.n_tours < MIN_TOURS:
-            raise InputError(f"tour calibration: n_tours must be an integer >= {MIN_TOURS}")
+        mu, res = (np.asarray(getattr(self, k), dtype=np.float64).reshape(-1)
+                   for k in ("mu", "residuals"))
+        if mu.size < 1 or res.size < MIN_TOURS:
+            raise InputError(f"tour calibration: need mu draws and at least {MIN_TOURS} residuals, "
+                             f"got {mu.size}, {res.size}")
+        if not (np.all(np.isfinite(mu)) and np.all(np.isfinite(res))):
+            raise InputError("tour calibration: mu and residuals must be finite")
         object.__setattr__(self, "mu", mu)
-        object.__setattr__(self, "sd", sd)
+        object.__setattr__(self, "residuals", res)
+
+    @property
+    def n_tours(self) -> int:
+        return int(self.residuals.size)
 
 
 def fit_calibration(flown: np.ndarray, simulated: np.ndarray, draws: int = 1000, seed: int = 0
                     ) -> TourCalibration:
-    """Exact posterior draws of (mu, s) of ``log(flown / simulated)`` over n tours under
-    the reference prior ``p(mu, s^2) ~ 1 / s^2``: ``s^2 = (n - 1) v / chi^2_{n-1}``,
-    ``mu ~ N(mean, s^2 / n)`` (BDA3 section 3.2)."""
+    """The calibration of n tours: exact posterior draws of the location of ``r =
+    log(flown / simulated)`` under the reference prior ``p(mu, s^2) ~ 1 / s^2`` (``s^2 =
+    (n - 1) v / chi^2_{n-1}``, ``mu ~ N(rbar, s^2 / n)``: BDA3 section 3.2) and the
+    centred residuals ``r - rbar``."""
     y, x = (np.asarray(a, dtype=np.float64).reshape(-1) for a in (flown, simulated))
     if y.shape != x.shape:
         raise InputError(f"tour calibration: flown {y.shape} and simulated {x.shape} differ")
@@ -113,7 +123,7 @@ def fit_calibration(flown: np.ndarray, simulated: np.ndarray, draws: int = 1000,
     rng = np.random.default_rng([seed, 13])
     s2 = (n - 1) * max(v, 1e-12) / rng.chisquare(n - 1, size=int(draws))
     mu = r.mean() + np.sqrt(s2 / n) * rng.standard_normal(int(draws))
-    return TourCalibration(mu, np.sqrt(s2), n)
+    return TourCalibration(mu, r - r.mean())
 
 
 def calibrate(level: Any, flights: Sequence[tuple[Any, Sequence[Sequence[int]], np.ndarray]],
@@ -136,7 +146,7 @@ def simulated_tours(level: Any, calibration: TourCalibration, mission: Any,
                     routes: Sequence[Sequence[int]], motion: Any = None, samples: int = 200,
                     field_draws: int = FIELD_DRAWS, seed: int = 0) -> np.ndarray:
     """(S, Q) predictive tour times (module docstring): the plan flown in ``field_draws``
-    posterior field draws (evenly spaced over the draws), each times ``exp(mu + s z)`` for
+    posterior field draws (evenly spaced over the draws), each times ``exp(mu + e)`` for
     ``samples // field_draws`` calibration draws (``S = field_draws * (samples //
     field_draws)``; ``samples >= field_draws``)."""
     if not (int(field_draws) == field_draws and field_draws >= 1 and samples >= field_draws):
@@ -149,7 +159,7 @@ def simulated_tours(level: Any, calibration: TourCalibration, mission: Any,
     out = []
     for d in picks:
         sim = fly_tours(field_site(level, int(d)), mission, routes, motion)
-        j = rng.integers(0, calibration.mu.size, size=per)
-        z = rng.standard_normal((per, len(sim)))  # independent per tour
-        out.append(sim[None] * np.exp(calibration.mu[j, None] + calibration.sd[j, None] * z))
+        j = rng.integers(0, calibration.mu.size, size=(per, 1))
+        k = rng.integers(0, calibration.n_tours, size=(per, len(sim)))  # independent per tour
+        out.append(sim[None] * np.exp(calibration.mu[j] + calibration.residuals[k]))
     return np.concatenate(out)

@@ -42,8 +42,8 @@ def test_field_site_interpolates_the_cells_as_the_site_grid_does():
 
 def test_calibration_draws_match_the_reference_posterior():
     """log(flown / simulated) of n tours: the draws' mu has mean the sample mean and sd
-    sqrt(v (n - 1) / (n (n - 3))) (Student t, n - 1 dof, scale sqrt(v / n)), s^2 has mean
-    (n - 1) v / (n - 3), each within 3 % over 40000 draws."""
+    sqrt(v (n - 1) / (n (n - 3))) (Student t, n - 1 dof, scale sqrt(v / n)), within 3 %
+    over 40000 draws; the residuals are the log ratios less their mean."""
     rng = np.random.default_rng(1)
     sim = rng.uniform(60.0, 120.0, size=12)
     flown = sim * np.exp(0.02 + 0.03 * rng.standard_normal(12))
@@ -52,7 +52,7 @@ def test_calibration_draws_match_the_reference_posterior():
     n, v = r.size, r.var(ddof=1)
     assert cal.mu.mean() == pytest.approx(r.mean(), abs=0.03 * np.sqrt(v))
     assert cal.mu.std() == pytest.approx(np.sqrt(v * (n - 1) / (n * (n - 3))), rel=0.03)
-    assert np.mean(cal.sd**2) == pytest.approx((n - 1) * v / (n - 3), rel=0.03)
+    assert np.allclose(cal.residuals, r - r.mean(), atol=1e-12) and cal.n_tours == n
 
 
 def test_calibration_refuses_too_few_or_bad_tours():
@@ -93,3 +93,18 @@ def test_simulated_tours_refuses_more_field_draws_than_samples():
     m = random_mission(3, n_targets=4, uavs=2)
     with pytest.raises(InputError, match="field_draws"):
         simulated_tours(level, cal, m, [[0, 1], [2, 3]], samples=4, field_draws=8)
+
+
+def test_the_predictive_keeps_the_skew_of_the_logged_ratios():
+    """Nineteen tours flown as simulated and one 50 % longer: the predictive median stays
+    at the simulated tour (within 0.6 %; a normal shape would put it at the mean log ratio,
+    +2 %) while the predictive mean is pulled up by the long tail."""
+    m = random_mission(3, n_targets=6, uavs=2)
+    routes = [[0, 2, 4], [1, 3, 5]]
+    ratios = np.r_[np.ones(19), 1.5]
+    cal = fit_calibration(100.0 * ratios, np.full(20, 100.0), draws=4000, seed=1)
+    level = _level(np.zeros((1, 4, 20, 2)))
+    sim = fly_tours(field_site(level), m, routes)
+    pred = simulated_tours(level, cal, m, routes, samples=8000, field_draws=2, seed=3)
+    assert np.all(np.abs(np.log(np.median(pred, axis=0) / sim)) < 0.006)
+    assert np.all(pred.mean(axis=0) / sim > 1.015)
