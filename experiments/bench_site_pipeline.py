@@ -70,6 +70,9 @@ from hgm.wind_smoother import smooth_wind
 
 #: Offset of the held-out missions' seed from the demonstrations' seed.
 HELD_OUT_SEED = 10_000
+#: Demonstrations whose plans the ``sim`` predictor's calibration flies in the learned field
+#: (the first ones: one flight each, about 1 s on this machine).
+CALIBRATION_FLIGHTS = 200
 #: Columns of the table (predictor error / coverage, RMSEs, times, NUTS).
 HEAD = (f"{'kind':>6} {'demos':>5} {'logs':>5} {'pool err':>8} {'cov90':>5} {'width':>6} {'bias':>7} "
         f"{'sim err':>7} {'cov90':>5} {'width':>6} {'bias':>7} {'p50 err':>7} "
@@ -243,7 +246,7 @@ def run_kind(kind: str, args: argparse.Namespace, fit: SiteFitConfig, garf: GARF
         err = np.concatenate([s.wind for s in sw]) - wind_at(site, mids)
         t_oh = score(true_overhead(site, v, logs, [r for p in routes[:n] for r in p],
                                    fit.pass_radius, fit.seed), tests)
-        cal = [(make_mission(train, i), *plans[i]) for i in range(n)]
+        cal = [(make_mission(train, i), *plans[i]) for i in range(min(n, CALIBRATION_FLIGHTS))]
         row = {"kind": kind, "demos": n, "logs": k, "pooled": score(level, tests),
                "sim": sim_score(level, cal, tests, base["motion"], fit.seed),
                "straight": score(replace(level, overhead=None), tests),
