@@ -164,7 +164,8 @@ def train_logs(config: DemoConfig, path: Path, workers: int
                ) -> tuple[list[list[FlightLog]], list[list[Tour]], list[Plan]]:
     """The demonstrations of ``config`` generated into ``path``; their logs per mission,
     the route (depot, stops) each log flew, and per mission its routes (target indices)
-    with each UAV's flown tour time from its log (:func:`flown_legs`; NaN without one)."""
+    with each UAV's flown tour time from its log (:func:`flown_legs`, ending on the
+    controller's landing circle; NaN without one)."""
     def progress(done: int, total: int) -> None:
         if done % 10 == 0 or done == total:
             print(f"  demonstrations {done}/{total}", file=sys.stderr, flush=True)
@@ -183,7 +184,8 @@ def train_logs(config: DemoConfig, path: Path, workers: int
         per[a.mission].append(log)
         routes[a.mission].append(tour)
         try:
-            plans[a.mission][1][a.uav] = flown_legs(log, *tour).flown.sum()
+            plans[a.mission][1][a.uav] = flown_legs(
+                log, *tour, landing_radius=config.motion.acceptance_radius).flown.sum()
         except InputError:
             pass  # the log does not fly its route: no calibration tour
     return per, routes, plans

@@ -9,8 +9,11 @@ that fix and its two neighbours (a straight pass at constant speed has a quadrat
 squared distance in time; with 3 m noise and 1 Hz fixes the vertex is within a fraction
 of a second, where the nearest fix alone is up to half a fix interval off). The first leg
 starts at the first fix (take-off); the last leg ends at the last fix plus the time to
-cover the remaining distance to the depot at the last interval's ground speed. Only the
-log and the route are read: nothing of the site or of the simulator's state.
+cover the remaining distance to the landing circle (``landing_radius`` around the depot:
+the controller lands a UAV on entering it, :attr:`hgm.sim.motion.MotionConfig.acceptance_radius`;
+0 by default, the depot itself) at the last interval's ground speed, at most one fix
+interval. Only the log, the route and the controller's own landing radius are read:
+nothing of the site or of the simulator's state.
 """
 
 from __future__ import annotations
@@ -65,8 +68,9 @@ def _closest_time(t: np.ndarray, d2: np.ndarray, k: int) -> float:
 
 
 def flown_legs(log: FlightLog, depot: np.ndarray, stops: np.ndarray,
-               radius: float = PASS_RADIUS) -> FlownLegs:
-    """The K+1 legs of a flight through ``stops`` (K, 2) from and back to ``depot`` (2,).
+               radius: float = PASS_RADIUS, landing_radius: float = 0.0) -> FlownLegs:
+    """The K+1 legs of a flight through ``stops`` (K, 2) from and back to ``depot`` (2,),
+    the last ending on the ``landing_radius`` circle around the depot (module docstring).
 
     One-line InputError when the log never passes within ``radius`` of a stop after the
     previous one (the log does not fly that route)."""
@@ -74,6 +78,8 @@ def flown_legs(log: FlightLog, depot: np.ndarray, stops: np.ndarray,
     stops = np.asarray(stops, dtype=np.float64).reshape(-1, 2)
     if not (np.isfinite(radius) and radius > 0):
         raise InputError(f"flown legs: radius must be positive, got {radius}")
+    if not (np.isfinite(landing_radius) and landing_radius >= 0):
+        raise InputError(f"flown legs: landing_radius must be >= 0, got {landing_radius}")
     t, x = log.t, log.gnss
     bounds = [float(t[0])]
     k0 = 0
@@ -90,7 +96,7 @@ def flown_legs(log: FlightLog, depot: np.ndarray, stops: np.ndarray,
         bounds.append(max(_closest_time(t, d2, k), bounds[-1]))
         k0 = k
     speed = np.linalg.norm(x[-1] - x[-2]) / (t[-1] - t[-2])
-    rest = np.linalg.norm(x[-1] - depot) / max(speed, 1e-9 * log.airspeed)
+    rest = max(float(np.linalg.norm(x[-1] - depot)) - landing_radius, 0.0) / max(speed, 1e-9 * log.airspeed)
     bounds.append(float(t[-1]) + min(rest, float(t[-1] - t[-2])))
     pts = np.vstack([depot, stops, depot])
     start, end = pts[:-1], pts[1:]

@@ -14,7 +14,8 @@ read: the field comes from the logs.
 
 What flying without gusts leaves out (the gusts' mean cost, the field's error along a
 plan) is calibrated on the demonstrations' own flights (:func:`calibrate`): each logged
-tour's flown time ``y`` (from its log, :func:`hgm.flown_legs.flown_legs`) against the
+tour's flown time ``y`` (from its log: :func:`hgm.flown_legs.flown_legs` with the
+controller's landing radius, so the log's tour ends where a flight's does) against the
 same plan flown in the posterior mean field, ``x``: the log ratios ``r = log(y / x)``
 have a location ``mu`` with the reference posterior of a normal mean (``mu | s^2 ~
 N(rbar, s^2 / n)``, ``s^2 ~ Inv-chi^2(n - 1, sample variance)``: BDA3 section 3.2, exact
