@@ -85,11 +85,11 @@ class TrueOverhead:
 
 
 def true_overhead(site: Site, airspeed: float, logs: Sequence[FlightLog],
-                  tours: Sequence[tuple[np.ndarray, np.ndarray]], radius: float, seed: int = 0
-                  ) -> TrueOverhead:
+                  tours: Sequence[tuple[np.ndarray, np.ndarray]], radius: float, seed: int = 0,
+                  landing_radius: float = 0.0) -> TrueOverhead:
     """:class:`TrueOverhead` with the overhead fitted to ``logs`` flying ``tours``."""
     base = TrueOverhead(site, airspeed)
-    legs = leg_data(base, logs, tours, radius)
+    legs = leg_data(base, logs, tours, radius, landing_radius)
     ov = fit_overhead(legs.straight, legs.flown, legs.theta, legs.tour, seed=seed)
     return TrueOverhead(site, airspeed, ov)
 

@@ -247,7 +247,7 @@ def run_kind(kind: str, args: argparse.Namespace, fit: SiteFitConfig, garf: GARF
         mids = np.concatenate([s.midpoint for s in sw])
         err = np.concatenate([s.wind for s in sw]) - wind_at(site, mids)
         t_oh = score(true_overhead(site, v, logs, [r for p in routes[:n] for r in p],
-                                   fit.pass_radius, fit.seed), tests)
+                                   fit.pass_radius, fit.seed, fit.landing_radius), tests)
         cal = [(make_mission(train, i), *plans[i]) for i in range(min(n, CALIBRATION_FLIGHTS))]
         row = {"kind": kind, "demos": n, "logs": k, "pooled": score(level, tests),
                "sim": sim_score(level, cal, tests, base["motion"], fit.seed),

@@ -118,17 +118,19 @@ class LegData(NamedTuple):
 
 
 def leg_data(predictor: Any, logs: Sequence[FlightLog],
-             tours: Sequence[tuple[np.ndarray, np.ndarray]], radius: float = PASS_RADIUS) -> LegData:
+             tours: Sequence[tuple[np.ndarray, np.ndarray]], radius: float = PASS_RADIUS,
+             landing_radius: float = 0.0) -> LegData:
     """Every leg of every log, with ``predictor.leg_times`` (S, n) averaged over its samples
     as the straight time (in chunks of :data:`CHUNK_LEGS` legs); ``tours[i] = (depot,
-    stops)`` is the route log ``i`` flew.
+    stops)`` is the route log ``i`` flew; ``radius`` and ``landing_radius`` as in
+    :func:`flown_legs`.
     Zero-length legs (a stop at the depot) are left out: they have no overhead."""
     if len(tours) != len(logs):
         raise InputError(f"flown legs: {len(logs)} logs but {len(tours)} routes")
     legs, skipped = [], 0
     for i, (log, (depot, stops)) in enumerate(zip(logs, tours, strict=True)):
         try:
-            fl = flown_legs(log, depot, stops, radius)
+            fl = flown_legs(log, depot, stops, radius, landing_radius)
         except InputError:
             skipped += 1
             continue

@@ -51,8 +51,11 @@ SCHEMA = "hgm-site-level-1"
 class SiteFitConfig:
     """How the site level is fitted: grid, sectors and letters, HSGP basis functions per
     axis, NUTS chains / warmup / samples per chain, predictive samples S, seed; the
-    per-leg overhead's posterior draws and the pass radius (m) around a target in which a
-    log's closest approach ends a leg (:mod:`hgm.flown_legs`)."""
+    per-leg overhead's posterior draws, the pass radius (m) around a target in which a
+    log's closest approach ends a leg and the landing radius (m) around the depot on whose
+    circle a log's last leg ends (:mod:`hgm.flown_legs`; the controller's landing circle,
+    :attr:`hgm.sim.motion.MotionConfig.acceptance_radius`, 10 m by default: at 0 a log's
+    tour reads about 0.4 % long, measured on 30 demonstrations in each of breezy and valley)."""
 
     nx: int = 10
     ny: int = 10
@@ -68,6 +71,7 @@ class SiteFitConfig:
     target_accept: float = 0.9
     overhead_draws: int = 1000
     pass_radius: float = 60.0
+    landing_radius: float = 10.0
     # less temporal smoothing than the smoother's default: the site level averages many
     # passes itself, and a long smoothing window blurs the wind along the track (measured:
     # 90 % leg-time intervals covered 50 % of held-out legs at 0.2 m/s/sqrt(s), 84 % at 0.8)
@@ -82,6 +86,8 @@ class SiteFitConfig:
             raise InputError(f"site fit config: target_accept must be in [0.5, 1), got {self.target_accept}")
         if not (np.isfinite(self.pass_radius) and self.pass_radius > 0):
             raise InputError(f"site fit config: pass_radius must be positive, got {self.pass_radius}")
+        if not (np.isfinite(self.landing_radius) and self.landing_radius >= 0):
+            raise InputError(f"site fit config: landing_radius must be >= 0, got {self.landing_radius}")
 
     def grid(self, area: tuple[float, float]) -> SiteGrid:
         return SiteGrid(area=area, nx=self.nx, ny=self.ny, sectors=self.sectors, letters=self.letters,
@@ -348,7 +354,8 @@ def fit_leg_overhead(site: SiteLevel, logs: Sequence[FlightLog],
     than :data:`~hgm.leg_overhead.MIN_LEGS` legs there is nothing to learn it from: ``site``
     without an overhead (straight legs; the model file then has no ``site_overhead``)."""
     config = config or SiteFitConfig()
-    legs = leg_data(replace(site, overhead=None), logs, tours, config.pass_radius)
+    legs = leg_data(replace(site, overhead=None), logs, tours, config.pass_radius,
+                    config.landing_radius)
     if legs.flown.size < MIN_LEGS:
         return replace(site, overhead=None)
     ov = fit_overhead(legs.straight, legs.flown, legs.theta, legs.tour, config.overhead_draws,

@@ -15,12 +15,14 @@ from hgm.flown_legs import flown_legs, turn_angles
 from hgm.leg_overhead import NOISE_OFFSETS, LegOverhead, fit_overhead, turn_term
 from hgm.site_grid import SiteGrid
 from hgm.site_io import overhead_from_dataset, overhead_to_dataset
-from hgm.site_level import SiteLevel, fit_leg_overhead
+from hgm.site_level import SiteFitConfig, SiteLevel, fit_leg_overhead
 
 AREA = (1000.0, 1000.0)
 V = 20.0
 #: the known overhead of the synthetic flights: b + c h(theta) + N(0, SD^2) s per leg
 B, C, SD = 1.5, 0.8, 0.3
+#: The synthetic UAV (tests/synthetic_logs.py) lands on the depot itself, not on a circle.
+SYNTH = SiteFitConfig(landing_radius=0.0)
 
 
 def _calm(p: np.ndarray) -> np.ndarray:
@@ -113,7 +115,7 @@ def test_overhead_fitted_from_synthetic_logs_recovers_the_known_overhead():
     and c depends on where a pass is timed: the synthetic UAV's instant turn makes sharp
     passes late, moving time between neighbouring legs, not out of the tour.)"""
     logs, tours, _, _, _ = _flights(40, seed=11)
-    site = fit_leg_overhead(_still_site(), logs, tours)
+    site = fit_leg_overhead(_still_site(), logs, tours, config=SYNTH)
     ov = site.overhead
     assert ov is not None and ov.n_legs == 240 and ov.n_tours == 40
     a, b, c = ov.coef.mean(0)
@@ -125,8 +127,8 @@ def test_too_few_legs_give_no_overhead():
     """One flight of 5 stops (6 legs, under MIN_LEGS) leaves the site level without an
     overhead (straight legs), where 2 flights (12 legs) give one."""
     logs, tours, _, _, _ = _flights(2, seed=8)
-    assert fit_leg_overhead(_still_site(), logs[:1], tours[:1]).overhead is None
-    assert fit_leg_overhead(_still_site(), logs, tours).overhead is not None
+    assert fit_leg_overhead(_still_site(), logs[:1], tours[:1], config=SYNTH).overhead is None
+    assert fit_leg_overhead(_still_site(), logs, tours, config=SYNTH).overhead is not None
 
 
 def test_held_out_tours_are_covered_and_unbiased():
@@ -136,7 +138,7 @@ def test_held_out_tours_are_covered_and_unbiased():
     under 1 %; straight legs alone almost never reach the flown time. Their 1200 legs, each
     with its own turn, are covered 88-97 % (measured 94.7 %; binomial sd 0.9 %)."""
     logs, tours, _, _, _ = _flights(60, seed=21)
-    site = fit_leg_overhead(_still_site(200), logs, tours)
+    site = fit_leg_overhead(_still_site(200), logs, tours, config=SYNTH)
     _, _, legs, flown, wp = _flights(200, seed=99)
     theta = np.concatenate([turn_angles(w[:-1], w[1:]) for w in wp])
     leg_pred = site._leg_times(np.concatenate(wp[:, :-1]), np.concatenate(wp[:, 1:]), theta)
@@ -223,7 +225,7 @@ def test_diagnose_reports_the_overhead_and_checks_log_chunks_without_it():
 
     logs, tours, _, _, _ = _flights(12, seed=5)
     bare = _still_site()
-    site = fit_leg_overhead(bare, logs, tours)
+    site = fit_leg_overhead(bare, logs, tours, config=SYNTH)
     summary = site_summary(site)
     ov = summary["overhead"]
     assert ov["legs"] == 72 and ov["flights"] == 12
