@@ -86,6 +86,23 @@ def test_flown_legs_match_the_true_leg_times():
         flown_legs(logs[0], tours[0][0], tours[1][1])
 
 
+def test_the_last_leg_ends_on_the_landing_circle():
+    """Out 200 m and back at 20 m/s, landing on entering the 10 m circle (t = 19.5 s), the
+    log's last fix at t = 19 s, 20 m out: with the landing radius the last leg ends at
+    19.5 s exactly; without it, on the depot, one fix interval later (20 s)."""
+    t = np.arange(20.0)
+    x = np.where(t <= 10, 20.0 * t, 400.0 - 20.0 * t)
+    gnss = np.column_stack([x, np.zeros_like(x)])
+    air = np.diff(gnss, axis=0)  # still air: air velocity = ground velocity over 1 s
+    log = FlightLog(t, gnss, air, 0.01, 20.0)
+    depot, stops = np.zeros(2), np.array([[200.0, 0.0]])
+    at_circle = flown_legs(log, depot, stops, landing_radius=10.0)
+    np.testing.assert_allclose(at_circle.flown, [10.0, 9.5], atol=1e-9)
+    np.testing.assert_allclose(flown_legs(log, depot, stops).flown, [10.0, 10.0], atol=1e-9)
+    with pytest.raises(InputError, match="landing_radius"):
+        flown_legs(log, depot, stops, landing_radius=-1.0)
+
+
 def test_regression_matches_weighted_least_squares_and_recovers_known_coefficients():
     """On simulated legs y = 1.02 T + 1.5 + 0.8 h + N(0, (0.2 (T + 5) / (T_ref + 5))^2): the
     posterior mean is the weighted least squares fit (closed form), each
@@ -253,19 +270,3 @@ def _constant_wind_site() -> SiteLevel:
     fld = np.broadcast_to([4.0, 0.0], site.field.shape).copy()
     return replace(site, field=fld, hyper={**site.hyper, "obs_sd": np.ones((1, 40))})
 
-
-def test_the_last_leg_ends_on_the_landing_circle():
-    """Out 200 m and back at 20 m/s, landing on entering the 10 m circle (t = 19.5 s), the
-    log's last fix at t = 19 s, 20 m out: with the landing radius the last leg ends at
-    19.5 s exactly; without it, on the depot, one fix interval later (20 s)."""
-    t = np.arange(20.0)
-    x = np.where(t <= 10, 20.0 * t, 400.0 - 20.0 * t)
-    gnss = np.column_stack([x, np.zeros_like(x)])
-    air = np.diff(gnss, axis=0)  # still air: air velocity = ground velocity over 1 s
-    log = FlightLog(t, gnss, air, 0.01, 20.0)
-    depot, stops = np.zeros(2), np.array([[200.0, 0.0]])
-    at_circle = flown_legs(log, depot, stops, landing_radius=10.0)
-    np.testing.assert_allclose(at_circle.flown, [10.0, 9.5], atol=1e-9)
-    np.testing.assert_allclose(flown_legs(log, depot, stops).flown, [10.0, 10.0], atol=1e-9)
-    with pytest.raises(InputError, match="landing_radius"):
-        flown_legs(log, depot, stops, landing_radius=-1.0)
