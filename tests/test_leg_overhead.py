@@ -269,4 +269,3 @@ def _constant_wind_site() -> SiteLevel:
     site = _still_site()
     fld = np.broadcast_to([4.0, 0.0], site.field.shape).copy()
     return replace(site, field=fld, hyper={**site.hyper, "obs_sd": np.ones((1, 40))})
-
