@@ -10,16 +10,19 @@ import pytest
 from synthetic_logs import fly, log_from_track
 
 from hgm.errors import InputError
+from hgm.flight_log import FlightLog
 from hgm.flown_legs import flown_legs, turn_angles
 from hgm.leg_overhead import NOISE_OFFSETS, LegOverhead, fit_overhead, turn_term
 from hgm.site_grid import SiteGrid
 from hgm.site_io import overhead_from_dataset, overhead_to_dataset
-from hgm.site_level import SiteLevel, fit_leg_overhead
+from hgm.site_level import SiteFitConfig, SiteLevel, fit_leg_overhead
 
 AREA = (1000.0, 1000.0)
 V = 20.0
 #: the known overhead of the synthetic flights: b + c h(theta) + N(0, SD^2) s per leg
 B, C, SD = 1.5, 0.8, 0.3
+#: The synthetic UAV (tests/synthetic_logs.py) lands on the depot itself, not on a circle.
+SYNTH = SiteFitConfig(landing_radius=0.0)
 
 
 def _calm(p: np.ndarray) -> np.ndarray:
@@ -83,6 +86,23 @@ def test_flown_legs_match_the_true_leg_times():
         flown_legs(logs[0], tours[0][0], tours[1][1])
 
 
+def test_the_last_leg_ends_on_the_landing_circle():
+    """Out 200 m and back at 20 m/s, landing on entering the 10 m circle (t = 19.5 s), the
+    log's last fix at t = 19 s, 20 m out: with the landing radius the last leg ends at
+    19.5 s exactly; without it, on the depot, one fix interval later (20 s)."""
+    t = np.arange(20.0)
+    x = np.where(t <= 10, 20.0 * t, 400.0 - 20.0 * t)
+    gnss = np.column_stack([x, np.zeros_like(x)])
+    air = np.diff(gnss, axis=0)  # still air: air velocity = ground velocity over 1 s
+    log = FlightLog(t, gnss, air, 0.01, 20.0)
+    depot, stops = np.zeros(2), np.array([[200.0, 0.0]])
+    at_circle = flown_legs(log, depot, stops, landing_radius=10.0)
+    np.testing.assert_allclose(at_circle.flown, [10.0, 9.5], atol=1e-9)
+    np.testing.assert_allclose(flown_legs(log, depot, stops).flown, [10.0, 10.0], atol=1e-9)
+    with pytest.raises(InputError, match="landing_radius"):
+        flown_legs(log, depot, stops, landing_radius=-1.0)
+
+
 def test_regression_matches_weighted_least_squares_and_recovers_known_coefficients():
     """On simulated legs y = 1.02 T + 1.5 + 0.8 h + N(0, (0.2 (T + 5) / (T_ref + 5))^2): the
     posterior mean is the weighted least squares fit (closed form), each
@@ -112,7 +132,7 @@ def test_overhead_fitted_from_synthetic_logs_recovers_the_known_overhead():
     and c depends on where a pass is timed: the synthetic UAV's instant turn makes sharp
     passes late, moving time between neighbouring legs, not out of the tour.)"""
     logs, tours, _, _, _ = _flights(40, seed=11)
-    site = fit_leg_overhead(_still_site(), logs, tours)
+    site = fit_leg_overhead(_still_site(), logs, tours, config=SYNTH)
     ov = site.overhead
     assert ov is not None and ov.n_legs == 240 and ov.n_tours == 40
     a, b, c = ov.coef.mean(0)
@@ -124,8 +144,8 @@ def test_too_few_legs_give_no_overhead():
     """One flight of 5 stops (6 legs, under MIN_LEGS) leaves the site level without an
     overhead (straight legs), where 2 flights (12 legs) give one."""
     logs, tours, _, _, _ = _flights(2, seed=8)
-    assert fit_leg_overhead(_still_site(), logs[:1], tours[:1]).overhead is None
-    assert fit_leg_overhead(_still_site(), logs, tours).overhead is not None
+    assert fit_leg_overhead(_still_site(), logs[:1], tours[:1], config=SYNTH).overhead is None
+    assert fit_leg_overhead(_still_site(), logs, tours, config=SYNTH).overhead is not None
 
 
 def test_held_out_tours_are_covered_and_unbiased():
@@ -135,7 +155,7 @@ def test_held_out_tours_are_covered_and_unbiased():
     under 1 %; straight legs alone almost never reach the flown time. Their 1200 legs, each
     with its own turn, are covered 88-97 % (measured 94.7 %; binomial sd 0.9 %)."""
     logs, tours, _, _, _ = _flights(60, seed=21)
-    site = fit_leg_overhead(_still_site(200), logs, tours)
+    site = fit_leg_overhead(_still_site(200), logs, tours, config=SYNTH)
     _, _, legs, flown, wp = _flights(200, seed=99)
     theta = np.concatenate([turn_angles(w[:-1], w[1:]) for w in wp])
     leg_pred = site._leg_times(np.concatenate(wp[:, :-1]), np.concatenate(wp[:, 1:]), theta)
@@ -222,7 +242,7 @@ def test_diagnose_reports_the_overhead_and_checks_log_chunks_without_it():
 
     logs, tours, _, _, _ = _flights(12, seed=5)
     bare = _still_site()
-    site = fit_leg_overhead(bare, logs, tours)
+    site = fit_leg_overhead(bare, logs, tours, config=SYNTH)
     summary = site_summary(site)
     ov = summary["overhead"]
     assert ov["legs"] == 72 and ov["flights"] == 12
