@@ -119,13 +119,17 @@ def test_latency_and_dropouts_in_the_loop(head_on) -> None:  # noqa: ANN001
 
 
 def test_bad_loop_inputs() -> None:
-    """Unknown modes, sensor/estimator noise mismatches, a motion-word preference that
-    does not disprefer conflicts and parked obstacles over a target are one-line
-    InputErrors."""
+    """Unknown modes, sensor/estimator noise mismatches, a bad word rule or threshold, a
+    motion-word preference that does not disprefer conflicts and parked obstacles over a
+    target are one-line InputErrors."""
     with pytest.raises(InputError, match="mode"):
         GuardConfig(mode="magic")
     with pytest.raises(InputError, match="differ"):
         GuardConfig(sensor=SensorConfig(sigma=3.0))
+    with pytest.raises(InputError, match="risk_threshold"):
+        GuardConfig(risk_threshold=1.5)
+    with pytest.raises(InputError, match="word_rule"):
+        GuardConfig(word_rule="magic")
     with pytest.raises(InputError, match="conflict_nats"):
         GuardConfig(word_preference=WordPreference(conflict_nats=0.5))
     with pytest.raises(InputError, match="escape_horizon"):
@@ -211,15 +215,16 @@ def test_escape_clearance_sees_a_closing_pocket() -> None:
 def test_escape_look_ahead_avoids_the_pocket_a_dynamic_obstacle_closes() -> None:
     """Acceptance scenario 179 (10 UAVs, 25 targets, 10 static + 5 dynamic obstacles): a
     dynamic obstacle closes a pocket between two static ones (gap 14.5 m < 2 d_min) behind
-    a UAV. Under the old threshold word rule, without the escape look-ahead, the UAV was
-    squeezed to 6.7 m of an obstacle (d_min 10 m); under the expected-free-energy word
-    choice the flight without it no longer enters the pocket, so only the flight with the
-    look-ahead is checked: it keeps d_min and every target is still reached."""
+    a UAV. Without the escape look-ahead the UAV is squeezed to 6.7 m of an obstacle
+    (d_min 10 m); with it the UAV keeps d_min and every target is still reached (the
+    default threshold word rule)."""
     from hgm.sim.mission import random_mission
 
     m = random_mission(179, n_targets=25, uavs=10, n_static_obstacles=10, n_dynamic_obstacles=5)
     check_scenario(m)
     routes = sector_routes(m)
+    old = flight_metrics(m, run_guarded(m, routes, GuardConfig(escape_horizon=0.0), seed=179))
     new = flight_metrics(m, run_guarded(m, routes, GuardConfig(), seed=179))
+    assert old["obstacle_collisions"] > 0 and old["min_obstacle_clearance"] < m.d_min
     assert new["obstacle_collisions"] == 0 and new["min_obstacle_clearance"] >= m.d_min
     assert new["uav_collisions"] == 0 and new["targets_reached"] == m.n_targets

@@ -176,7 +176,10 @@ TRUTH_READERS = {"hgm/cli/site.py", "hgm/cli/expert.py", "hgm/cli/evaluate.py", 
                  "hgm/cli/quickstart.py", "hgm/cli/quickstart_aif.py",
                  # the closed loop's truth side (sense, act); its controller
                  # (inference/control/loop.py) receives observations only
-                 "inference/control/world.py"}
+                 "inference/control/world.py",
+                 # builds a gust-free Site from the learned field (a container for the
+                 # model's own wind, to fly a plan in it); it opens no site file
+                 "hgm/tour_simulation.py"}
 
 
 @pytest.mark.parametrize("path", sorted([*(ROOT / "hgm").rglob("*.py"), *(ROOT / "inference").rglob("*.py")]),

@@ -18,6 +18,7 @@ from hgm.inference.control.motion_choice import (
     MotionChoice,
     WordPreference,
     choose_word,
+    choose_word_by_threshold,
     expected_free_energy,
     time_lost,
     word_velocities,
@@ -43,7 +44,7 @@ def _choose(m: Mission, est: Estimate, goals: np.ndarray,
             pref: WordPreference | None = None) -> MotionChoice:
     """The loop's choice for every UAV flying (no goal relief, the default word gains)."""
     fly = np.ones(m.uavs, bool)
-    vel = word_velocities(est, goals, m, MotionConfig(dt=0.25), fly, None, 0.3, 0.0)
+    vel, _ = word_velocities(est, goals, m, MotionConfig(dt=0.25), fly, None, 0.3, 0.0)
     return choose_word(est, m, 0.0, goals, vel, pref or WordPreference(), HORIZON, fly)
 
 
@@ -152,7 +153,7 @@ def test_loop_reports_the_chosen_word_and_its_free_energy() -> None:
     and no collision happens."""
     m = Mission(depot=np.array([500.0, 100.0]),
                 targets=np.array([[200.0, 500.0], [800.0, 500.0]]), uavs=2)
-    f = run_guarded(m, [[1], [0]], GuardConfig(max_time=120.0), seed=3)
+    f = run_guarded(m, [[1], [0]], GuardConfig(max_time=120.0, word_rule="efe"), seed=3)
     rep, g, air = f.extra["repulsive"], f.extra["free_energy"], f.airborne
     assert f.extra["layers"]["repulsive_steps"] == int(np.sum(rep & air)) > 0
     assert np.all(np.isfinite(g[air])) and np.all(g[air] >= 0)
@@ -186,7 +187,7 @@ def test_decide_stage_words_force_the_repulsive_word() -> None:
     import hgm.inference.control.loop as loop
 
     m = Mission(depot=np.array([100.0, 500.0]), targets=np.array([[900.0, 500.0]]), uavs=1)
-    state = loop.init(m, [[0]], GuardConfig(), 0)
+    state = loop.init(m, [[0]], GuardConfig(word_rule="efe"), 0)
     for _ in range(20):
         state = loop.step(state)
     assert state.info is not None and state.info.flying[0]
@@ -199,3 +200,35 @@ def test_decide_stage_words_force_the_repulsive_word() -> None:
     state = loop.step(state, force)
     assert state.belief.repulsive[0]
     assert state.counts.word_switches == before + 1
+
+
+def test_the_threshold_rule_switches_on_the_conflict_at_the_estimated_velocity() -> None:
+    """The default rule: head-on UAVs 40 m apart (conflict probability near 1 at their
+    estimated velocities) take the repulsive word, UAVs 600 m apart the attractive one; its
+    probability is collision_risk's at the estimated velocity, and no G is claimed (NaN)."""
+    m, est, _ = _pair((400, 500), (20, 0), (900, 500), (440, 501), (-20, 0), (100, 500))
+    fly = np.ones(2, bool)
+    ch = choose_word_by_threshold(est, m, 0.0, 0.01, HORIZON, fly)
+    p = collision_risk(est, m, 0.0, HORIZON, n_times=11, active=fly).probability
+    assert ch.repulsive.all() and np.allclose(ch.conflict[ATTRACTIVE], p)
+    assert np.isnan(ch.free_energy).all() and np.isnan(ch.time_lost).all()
+    m, est, _ = _pair((100, 500), (20, 0), (300, 500), (700, 500), (20, 0), (900, 500))
+    assert not choose_word_by_threshold(est, m, 0.0, 0.01, HORIZON, fly).repulsive.any()
+
+
+def test_the_repulsive_words_predicted_flight_carries_the_raised_repulsion() -> None:
+    """With the plan's raised repulsion gain, the repulsive word's predicted velocity is the
+    field step with k_rep raised as much (it pushes harder from the other UAV inside d0),
+    while its command and the attractive word's are the gain-1 steps."""
+    m, est, goals = _pair((400, 500), (20, 0), (900, 500), (440, 501), (-20, 0), (100, 500))
+    fly = np.ones(2, bool)
+    cfg = MotionConfig(dt=0.25)
+    cmd1, pred1 = word_velocities(est, goals, m, cfg, fly, None, 0.3, 0.0)
+    cmd5, pred5 = word_velocities(est, goals, m, cfg, fly, None, 0.3, 0.0, repulsion_gain=5.0)
+    np.testing.assert_array_equal(cmd1, cmd5)
+    np.testing.assert_array_equal(pred1, cmd1)
+    np.testing.assert_array_equal(pred5[ATTRACTIVE], cmd1[ATTRACTIVE])
+    raised, _ = word_velocities(est, goals, m.replace(k_rep=5.0 * m.k_rep), cfg, fly, None, 0.3, 0.0)
+    np.testing.assert_allclose(pred5[REPULSIVE], raised[REPULSIVE])
+    # UAV 0 flies +x at UAV 1: the raised repulsion slows its approach more
+    assert pred5[REPULSIVE][0, 0] < cmd1[REPULSIVE][0, 0]

@@ -70,15 +70,24 @@ log = logging.getLogger(__name__)
 MODES = ("smoothed", "raw", "truth")
 
 
+#: How the loop chooses a UAV's motion word (:class:`GuardConfig` ``word_rule``).
+WORD_RULES = ("threshold", "efe")
+
+
 @dataclass(frozen=True)
 class GuardConfig:
     """Settings of the closed loop (module docstring).
 
     ``dt`` control step (s); ``mode`` one of :data:`MODES`; ``use_plan``: the smoother's
     prediction step corrects the command (else the smoother only estimates);
-    ``risk_horizon`` (s): the horizon of the predicted conflicts; ``word_preference``:
-    the preference ``C`` (nats) of the motion-word choice by expected free energy
-    (:class:`~hgm.inference.control.motion_choice.WordPreference`); ``risk_gain``
+    ``risk_horizon`` (s): the horizon of the predicted conflicts; ``word_rule``: how a
+    UAV's motion word is chosen (:data:`WORD_RULES`): ``"threshold"`` (the default), the
+    repulsive word while the conflict probability predicted at the estimated velocity
+    exceeds ``risk_threshold``; ``"efe"``, by expected free energy over the conflicts
+    predicted under each word with the preference ``word_preference`` (nats,
+    :class:`~hgm.inference.control.motion_choice.WordPreference`; opt-in: over the 200
+    acceptance scenarios it let two UAVs 0.1 and 0.5 m inside an obstacle's ``d_min``
+    that the threshold rule kept clear); ``risk_gain``
     (repulsion multiplier of the plan's factors) and ``attraction_scale`` (multiplier of
     the potential field's attraction) of the repulsive word; ``reach_slack`` (m);
     ``depot_zone`` (m): radius around the depot inside which the smoother adds no
@@ -110,6 +119,8 @@ class GuardConfig:
     plan: PlanConfig = field(default_factory=PlanConfig)
     motion: MotionConfig = field(default_factory=MotionConfig)
     risk_horizon: float = 5.0
+    word_rule: str = "threshold"
+    risk_threshold: float = 0.01
     word_preference: WordPreference = field(default_factory=WordPreference)
     risk_gain: float = 5.0
     attraction_scale: float = 0.3
@@ -134,6 +145,11 @@ class GuardConfig:
         if not (isinstance(self.attraction_scale, int | float) and 0 < self.attraction_scale <= 1):
             raise InputError(f"guard attraction_scale must be in (0, 1], got "
                              f"{self.attraction_scale!r}")
+        if self.word_rule not in WORD_RULES:
+            raise InputError(f"guard word_rule must be one of {', '.join(WORD_RULES)}, got "
+                             f"{self.word_rule!r}")
+        if not (isinstance(self.risk_threshold, int | float) and 0 < self.risk_threshold < 1):
+            raise InputError(f"guard risk_threshold must be in (0, 1), got {self.risk_threshold!r}")
         if not isinstance(self.word_preference, WordPreference):
             raise InputError(f"guard word_preference must be a WordPreference, got "
                              f"{type(self.word_preference).__name__}")

@@ -54,6 +54,7 @@ from hgm.inference.control.motion_choice import (
     REPULSIVE,
     MotionChoice,
     choose_word,
+    choose_word_by_threshold,
     word_velocities,
 )
 from hgm.inference.control.world import (
@@ -286,7 +287,8 @@ def control(belief: Belief, progress: Progress, obs: Observation, c: Course, k: 
         belief, c, t, flying, goals, progress.words)
     q = c.mission.uavs
     risk = np.zeros(q) if choice is None else choice.chosen_conflict
-    free_energy = np.zeros(q) if choice is None else choice.chosen_free_energy
+    free_energy = (None if choice is None or c.cfg.word_rule == "threshold"
+                   else choice.chosen_free_energy)
     counts = acted._replace(word_switches=int(np.sum(repulsive & ~belief.repulsive & flying)),
                             repulsive_steps=int(np.sum(repulsive & flying)),
                             detours=n_det, hidden_sensed=n_new)
@@ -447,12 +449,18 @@ def _command(belief: Belief, c: Course, t: float, flying: np.ndarray, goals: np.
     cfg, mcfg, known, est, sm = c.cfg, c.mcfg, belief.known, belief.est, belief.smoother
     dt, q = cfg.dt, known.uavs
     extra = _goal_relief(est.pos, goals, known, t, cfg.goal_relief, flying)
-    vel = word_velocities(est, goals, known, mcfg, flying, extra, cfg.attraction_scale, t)
+    gain_raised = cfg.risk_gain if isinstance(sm, FactorGraphSmoother) and cfg.use_plan else 1.0
+    vel, predicted = word_velocities(est, goals, known, mcfg, flying, extra, cfg.attraction_scale,
+                                     t, repulsion_gain=gain_raised)
     choice = None
     repulsive = np.zeros(q, dtype=bool)
-    if sm is not None:
-        choice = choose_word(est, known, t, goals, vel, cfg.word_preference, cfg.risk_horizon,
-                             flying)
+    if sm is not None and cfg.word_rule == "threshold":
+        choice = choose_word_by_threshold(est, known, t, cfg.risk_threshold, cfg.risk_horizon,
+                                          flying)
+    elif sm is not None:
+        choice = choose_word(est, known, t, goals, predicted, cfg.word_preference,
+                             cfg.risk_horizon, flying)
+    if choice is not None:
         repulsive = choice.repulsive
     if words is not None:
         repulsive = repulsive | (words & flying)

@@ -156,17 +156,27 @@ def time_lost(pos: np.ndarray, vel: np.ndarray, goals: np.ndarray, horizon: floa
 
 def word_velocities(est: Estimate, goals: np.ndarray, known: Mission, mcfg: MotionConfig,
                     flying: np.ndarray, extra: np.ndarray | None, attraction_scale: float,
-                    t: float) -> np.ndarray:
-    """The command of each word (2, Q, 2) along :data:`WORDS`: one potential-field step
-    (eq. 3, eq. 2 limits) from the estimated state toward ``goals`` with the extra
-    gradient ``extra`` (e.g. the goal relief), the repulsive word's attraction scaled by
-    ``attraction_scale`` (an extra gradient ``(scale - 1) k_att (p - goal)``)."""
+                    t: float, repulsion_gain: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """The command of each word (2, Q, 2) along :data:`WORDS`, and the velocity each word
+    is predicted to fly (2, Q, 2): one potential-field step (eq. 3, eq. 2 limits) from the
+    estimated state toward ``goals`` with the extra gradient ``extra`` (e.g. the goal
+    relief), the repulsive word's attraction scaled by ``attraction_scale`` (an extra
+    gradient ``(scale - 1) k_att (p - goal)``). The repulsive word also raises the
+    smoother plan's repulsion gain to ``repulsion_gain`` (the loop's ``risk_gain``): its
+    predicted velocity is the step with ``k_rep`` raised as much, so the prediction sees
+    what the word does (with the gain left out, both words predict the same flight until
+    the attraction scale shows, and a conflict inside ``d0`` goes unanswered)."""
     state = SwarmState(est.pos, est.vel, t)
     damp = (attraction_scale - 1.0) * known.k_att * (est.pos - goals)
-    out = []
-    for ex in (extra, damp if extra is None else extra + damp):
-        out.append(field_step(state, goals, known, mcfg, flying, ex)[0].vel)
-    return np.stack(out)
+    rep_extra = damp if extra is None else extra + damp
+    att = field_step(state, goals, known, mcfg, flying, extra)[0].vel
+    rep = field_step(state, goals, known, mcfg, flying, rep_extra)[0].vel
+    commands = np.stack([att, rep])
+    if repulsion_gain == 1.0:
+        return commands, commands
+    raised = known.replace(k_rep=known.k_rep * repulsion_gain)
+    rep_flown = field_step(state, goals, raised, mcfg, flying, rep_extra)[0].vel
+    return commands, np.stack([att, rep_flown])
 
 
 def choose_word(est: Estimate, known: Mission, t: float, goals: np.ndarray,
@@ -198,3 +208,16 @@ def choose_word(est: Estimate, known: Mission, t: float, goals: np.ndarray,
 
 __all__ = ["ATTRACTIVE", "REPULSIVE", "WORDS", "MotionChoice", "WordPreference", "choose_word",
            "expected_free_energy", "time_lost", "word_velocities"]
+
+
+def choose_word_by_threshold(est: Estimate, known: Mission, t: float, threshold: float,
+                             horizon: float, active: np.ndarray, n_times: int = 11) -> MotionChoice:
+    """The loop's default rule (``GuardConfig.word_rule = "threshold"``): the repulsive word
+    for each ``active`` UAV whose conflict probability, predicted at its estimated velocity
+    over ``horizon`` s, exceeds ``threshold`` (eq. 9's switch with a fixed bar). Both
+    words carry that probability; time lost and G are not computed (NaN)."""
+    active = np.asarray(active, dtype=bool)
+    p = collision_risk(est, known, t, horizon, n_times=n_times, active=active).probability
+    p = np.where(active, np.clip(p, 0.0, 1.0), 0.0)
+    nan = np.full((len(WORDS), known.uavs), np.nan)
+    return MotionChoice(active & (p > threshold), np.stack([p, p]), nan, nan)

@@ -2,9 +2,8 @@
 tests/data/record_guarded_reference.py`` from the repository root (pos, risk and
 estimated positions every 5th step).
 
-First recorded on commit cb9d754 (before the one-loop refactor, the loop then held
-array-equal to it); re-recorded when the motion word became the expected-free-energy
-choice of :mod:`hgm.inference.control.motion_choice` (the flights change with the words).
+Recorded on commit cb9d754 (before the one-loop refactor); the one loop, with its default
+threshold word rule (``GuardConfig.word_rule``), holds array-equal to it.
 """
 
 import numpy as np
