@@ -58,6 +58,7 @@ from _results import parse, record  # noqa: E402
 from hgm.errors import InputError  # noqa: E402
 from hgm.fileio import check_writable, write_json_atomic  # noqa: E402
 from hgm.inference.control.guarded_motion import (  # noqa: E402
+    WORD_RULES,
     GuardConfig,
     check_scenario,
     flight_metrics,
@@ -186,6 +187,7 @@ def run_scenario(job: dict[str, Any]) -> list[dict[str, Any]]:
         if variant not in extra:
             raise InputError(f"unknown mode variant {variant!r} in {mode!r}")
         cfg = GuardConfig(mode=base, max_time=job["max_time"], **extra[variant],
+                          word_rule=job.get("word_rule", "threshold"),
                           sensor=SensorConfig(sigma=job["sigma"]),
                           estimator=EstimatorConfig(sigma_meas=job["sigma"],
                                                     wind_sigma=job.get("wind_sigma", 0.0)))
@@ -284,6 +286,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--routes", choices=("planner", "sector"), default="planner",
                    help="the expert planner's routes (GA-RF, blind to the site; default) or "
                         "the simple sector allocation (the earlier runs' figure)")
+    p.add_argument("--word-rule", choices=WORD_RULES, default="threshold",
+                   help="how the loop chooses the motion word (GuardConfig.word_rule; default "
+                        "threshold)")
     p.add_argument("--sigma", type=float, default=2.0, help="measurement noise (m)")
     p.add_argument("--max-time", type=float, default=None, help="cap of each flight (s)")
     p.add_argument("--dynamic", choices=("reject", "exit"), default="reject",
@@ -333,7 +338,7 @@ def run(a: argparse.Namespace) -> int:
         if a.scenarios < 1 or a.workers < 1 or any(q < 1 for q in sizes):
             raise InputError("--scenarios, --workers and --uavs must be positive")
         common = {"modes": modes, "routes": a.routes, "sigma": a.sigma, "dynamic": a.dynamic,
-                  "site": a.site, "wind_sigma": wind_sigma}
+                  "site": a.site, "wind_sigma": wind_sigma, "word_rule": a.word_rule}
         jobs = [{"seed": a.seed + i, "uavs": q, "targets": a.targets or max(25, 2 * q),
                  "max_time": a.max_time, **common}
                 for q in sizes for i in range(a.scenarios)]
@@ -342,7 +347,8 @@ def run(a: argparse.Namespace) -> int:
                     **common, "dynamic": "exit"} for i in range(a.big_scenarios)]
         jobs += big
         print(f"site: {a.site or 'still air'}; smoother wind_sigma {wind_sigma:g} m/s per "
-              f"sqrt(s); GNSS sigma {a.sigma:g} m; routes {a.routes}; {a.scenarios} scenario(s) "
+              f"sqrt(s); GNSS sigma {a.sigma:g} m; routes {a.routes}; word rule {a.word_rule}; "
+              f"{a.scenarios} scenario(s) "
               f"per Q" + (f"; plus {len(big)} at Q = 50 (flights capped at 150 s: step time only)"
                           if big else ""))
         rows: list[dict[str, Any]] = []
