@@ -335,6 +335,8 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if args.repeats < 2:
         p.error("--repeats must be at least 2 (the floor compares flights of one plan)")
+    if args.cells < 2:
+        p.error("--cells must be at least 2 (a flight in the learned field needs 2 x 2 cells)")
     fit = SiteFitConfig(nx=args.cells, ny=args.cells, chains=4, warmup=500, samples=500, seed=args.seed)
     garf = GARFConfig.demo_default()
     if args.quick:

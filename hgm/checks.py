@@ -3,7 +3,9 @@ frozen config of the package (``"{what} {key} must be {rule}, got {value!r}"``, 
 :class:`~hgm.errors.InputError`, so the command line prints it on one line, exit 2).
 
 A number is an ``int``, ``float`` or NumPy floating/integer scalar that is finite and not
-a ``bool``; an integer is an ``int`` or NumPy integer that is not a ``bool``.
+a ``bool``; an integer is an ``int`` or NumPy integer that is not a ``bool``. A NumPy
+scalar that passes is stored back on the config as the Python scalar it equals, so
+configs stay JSON-serialisable.
 """
 
 from __future__ import annotations
@@ -18,9 +20,13 @@ from hgm.errors import InputError
 
 
 def is_number(v: Any) -> bool:
-    """A finite real scalar (``bool`` excluded)."""
-    return (isinstance(v, int | float | np.integer | np.floating) and not isinstance(v, bool)
-            and math.isfinite(v))
+    """A finite real scalar (``bool`` excluded; an int too large for a float is not)."""
+    if not isinstance(v, int | float | np.integer | np.floating) or isinstance(v, bool):
+        return False
+    try:
+        return math.isfinite(v)
+    except OverflowError:
+        return False
 
 
 def is_integer(v: Any) -> bool:
@@ -46,6 +52,7 @@ def check_fields(obj: object, what: str, rule: str, keys: Iterable[str]) -> None
         v = getattr(obj, key)
         if not ok(v):
             raise InputError(f"{what} {key} must be {phrase}, got {v!r}")
+        _as_python(obj, key, v)
 
 
 def check_integers(obj: object, what: str, bounds: Mapping[str, tuple[int, int | None]]) -> None:
@@ -56,3 +63,12 @@ def check_integers(obj: object, what: str, bounds: Mapping[str, tuple[int, int |
         if not is_integer(v) or v < lo or (hi is not None and v > hi):
             span = f">= {lo}" if hi is None else f"from {lo} to {hi}"
             raise InputError(f"{what} {key} must be an integer {span}, got {v!r}")
+        _as_python(obj, key, v)
+
+
+def _as_python(obj: object, key: str, v: Any) -> None:
+    """A NumPy scalar field stored back as the Python scalar it equals (``.item()``), so a
+    config holds JSON-serialisable values; frozen dataclasses too (``object.__setattr__``,
+    as their ``__post_init__`` may)."""
+    if isinstance(v, np.generic):
+        object.__setattr__(obj, key, v.item())

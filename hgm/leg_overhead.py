@@ -219,7 +219,10 @@ def _truncated_draws(mean: np.ndarray, chol: np.ndarray, shape_n: float, rate: f
     """``n`` exact draws of ``(coef, sigma^2)`` from the normal-inverse-gamma posterior
     truncated to ``a > -1`` (a leg takes time: the prior's support), by rejection: a draw
     with ``a <= -1`` (possible when few flights leave sigma's posterior heavy-tailed) is
-    drawn again. A posterior with most of its mass below -1 is an InputError."""
+    drawn again. A posterior with nearly all its mass below -1 (a draw still below after
+    :data:`MAX_REDRAWS` rounds) is an InputError. The evidence that chose ``t0`` is the
+    untruncated posterior's (it leaves out ``log P(a > -1 | data)``, which is 0 unless
+    the truncation bites)."""
     coef = np.empty((n, len(TERMS)))
     var = np.empty(n)
     todo = np.arange(n)
@@ -232,4 +235,5 @@ def _truncated_draws(mean: np.ndarray, chol: np.ndarray, shape_n: float, rate: f
         if todo.size == 0:
             return coef, var
     raise InputError("leg overhead: the logs put the scale term a at or below -1 (a leg "
-                     "taking no time) in most posterior draws: too few or inconsistent flights")
+                     "taking no time) in nearly all posterior draws: too few or inconsistent "
+                     "flights")

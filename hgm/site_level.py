@@ -32,6 +32,7 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
+from hgm.checks import check_fields
 from hgm.errors import InputError
 from hgm.flight_log import FlightLog
 from hgm.flown_legs import leg_data, turn_angles
@@ -86,8 +87,7 @@ class SiteFitConfig:
             raise InputError(f"site fit config: target_accept must be in [0.5, 1), got {self.target_accept}")
         if not (np.isfinite(self.pass_radius) and self.pass_radius > 0):
             raise InputError(f"site fit config: pass_radius must be positive, got {self.pass_radius}")
-        if not (np.isfinite(self.landing_radius) and self.landing_radius >= 0):
-            raise InputError(f"site fit config: landing_radius must be >= 0, got {self.landing_radius}")
+        check_fields(self, "site fit config", "non-negative", ("landing_radius",))
 
     def grid(self, area: tuple[float, float]) -> SiteGrid:
         return SiteGrid(area=area, nx=self.nx, ny=self.ny, sectors=self.sectors, letters=self.letters,

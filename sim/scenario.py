@@ -33,11 +33,12 @@ A scenario is a TOML file::
 
 The estimator's wind latent (``wind_sigma``, m/s per sqrt(s), the random walk of the
 wind the estimator carries, :class:`hgm.inference.estimation.estimator.EstimatorConfig`):
-by default :data:`DEFAULT_WIND_SIGMA` when the scenario names a site that is not calm and
-its estimator is ``"kalman"`` or ``"gtsam"``, else 0 (a site-less or calm scenario flies
-in still air, as before); the table's ``wind_sigma`` overrides it, 0 switches it off
-(:attr:`Scenario.latent_wind_sigma`). Estimator ``"none"`` has no estimator to carry it:
-a ``wind_sigma`` there is refused.
+by default :data:`DEFAULT_WIND_SIGMA` when the scenario names a site, unless it declares
+it calm (``site = { kind = "calm", ... }``: decided on the scenario's words, never on
+the site's data, so a site file counts as windy), and its estimator is ``"kalman"`` or
+``"gtsam"``, else 0 (a site-less or calm scenario flies in still air, as before); the
+table's ``wind_sigma`` overrides it, 0 switches it off (:attr:`Scenario.latent_wind_sigma`).
+Estimator ``"none"`` has no estimator to carry it: a ``wind_sigma`` there is refused.
 
 Obstacle events are the truth's: such an obstacle exists from its event time, but enters
 the UAVs' obstacle map only when one of them senses it within the sensing range, as
@@ -65,6 +66,7 @@ from typing import Any
 
 import numpy as np
 
+from hgm.checks import is_number
 from hgm.errors import InputError
 from hgm.fileio import load_structured
 from hgm.sim.mission import (
@@ -145,13 +147,14 @@ class Scenario:
     name: str | None = None
     site: Site | None = field(default=None, compare=False)
     wind_sigma: float | None = None  #: the estimator table's; None: the default
+    #: the kind the scenario declares (``site = { kind = ... }``); None for a site file
+    site_kind: str | None = None
 
     def __post_init__(self) -> None:
         _check(self)
         if self.wind_sigma is not None:
             w = self.wind_sigma
-            if isinstance(w, bool) or not isinstance(w, int | float) or not (
-                    math.isfinite(w) and w >= 0):
+            if not (is_number(w) and w >= 0):
                 raise InputError(f"scenario estimator wind_sigma must be a finite number >= 0, "
                                  f"got {_show(w)}")
             if self.estimator == "none":
@@ -166,10 +169,12 @@ class Scenario:
     @property
     def latent_wind_sigma(self) -> float:
         """The estimator's wind latent (module docstring): the table's ``wind_sigma``, else
-        :data:`DEFAULT_WIND_SIGMA` with a site that is not calm and an estimator, else 0."""
+        :data:`DEFAULT_WIND_SIGMA` with a site the scenario does not declare calm and an
+        estimator, else 0. Decided on what the scenario says (its ``site_kind``), never on
+        the site's data: a site file counts as windy."""
         if self.wind_sigma is not None:
             return float(self.wind_sigma)
-        windy = self.site is not None and not self.site.is_calm
+        windy = self.site is not None and self.site_kind != "calm"
         return DEFAULT_WIND_SIGMA if windy and self.estimator != "none" else 0.0
 
 
@@ -381,6 +386,8 @@ def scenario_from_dict(data: Any, base: Path | str = ".") -> Scenario:
         kw["name"] = data["name"]
     if "site" in data:
         kw["site"] = _site(data["site"], Path(base), mission.area)
+        if isinstance(data["site"], dict):
+            kw["site_kind"] = data["site"]["kind"]
     return Scenario(mission=mission, events=tuple(events), **kw)
 
 

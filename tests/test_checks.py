@@ -66,3 +66,19 @@ def test_configs_use_it():
         PlannerConfig(proposals=0)
     with pytest.raises(InputError, match=r"^motion config dt must be a positive finite number"):
         MotionConfig(dt=float("nan"))
+
+
+def test_numpy_scalars_are_stored_back_as_python_scalars_and_huge_ints_refused():
+    """A NumPy integer or float that passes is stored as the Python scalar it equals (a
+    config saved as JSON then serialises); an int too large for a float is refused, not an
+    OverflowError."""
+    import json
+
+    from hgm.symbolizer import SymbolizerConfig
+
+    cfg = SymbolizerConfig(n_sectors=np.int64(8), rep_ratio=np.float32(0.25))
+    assert type(cfg.n_sectors) is int and cfg.n_sectors == 8
+    assert type(cfg.rep_ratio) is float and cfg.rep_ratio == 0.25
+    json.dumps({"n": cfg.n_sectors, "r": cfg.rep_ratio})
+    with pytest.raises(InputError, match="must be a positive finite number"):
+        check_fields(SimpleNamespace(x=10**400), "cfg", "positive", ("x",))

@@ -191,11 +191,13 @@ def test_wind_transition_propagates_a_constant_wind_exactly() -> None:
 
 
 def test_layer_counts_agree_with_the_recorded_flight(recorded: dict[int, GuardedFlight]) -> None:
-    """The repulsive-word count equals the airborne samples whose recorded word (chosen by
-    expected free energy) is repulsive; switches into the word are at most that; detours
-    and filtered commands are the ones the flight reports."""
+    """The repulsive-word count equals the airborne samples whose recorded risk exceeds the
+    default threshold rule's bar (an independent record of the word); switches into the
+    word are at most that; detours and filtered commands are the ones the flight reports."""
     f = recorded[2]
     layers = f.extra["layers"]
+    bar = GuardConfig().risk_threshold
+    assert layers["repulsive_steps"] == int(np.sum((f.risk > bar) & f.airborne))
     assert layers["repulsive_steps"] == int(np.sum(f.extra["repulsive"] & f.airborne))
     assert 0 < layers["word_switches"] <= layers["repulsive_steps"]
     assert layers["detours"] == f.extra["detours"] and layers["filtered"] == f.extra["filtered"]

@@ -47,6 +47,18 @@ def test_the_wind_latent_default_and_its_overrides(estimator: Any, site: Any,
     assert _scenario(estimator, site).latent_wind_sigma == expected
 
 
+def test_a_site_file_counts_as_windy_whatever_its_data(tmp_path: Any) -> None:
+    """The default is decided on the scenario's words, not the truth: a site file whose
+    wind is calm still gets the latent (the estimator cannot know the file is calm); the
+    same site declared as { kind = "calm" } does not."""
+    from hgm.sim.site import save_site
+
+    path = tmp_path / "calm.nc"
+    save_site(make_site("calm", 1), path)
+    assert _scenario("gtsam", str(path)).latent_wind_sigma == DEFAULT_WIND_SIGMA
+    assert _scenario("gtsam", {"kind": "calm", "seed": 1}).latent_wind_sigma == 0.0
+
+
 @pytest.mark.parametrize("estimator, match", [
     ({"kind": "gtsam", "wind_sigma": -1.0}, "wind_sigma must be a finite number >= 0"),
     ({"kind": "gtsam", "wind_sigma": "big"}, "wind_sigma must be a finite number"),
@@ -76,12 +88,28 @@ def test_cli_refuses_a_bad_estimator_table(aif_model_file: Any, tmp_path: Any,
     assert len(err) == 1 and "wind_sigma" in err[0] and not out.exists()
 
 
+def test_estimator_none_on_the_command_line_drops_the_tables_wind_sigma(
+        aif_model_file: Any, tmp_path: Any) -> None:
+    """`hgm simulate --estimator none` on a scenario whose estimator table sets wind_sigma
+    flies on GNSS fixes alone (exit 0, wind_sigma 0 in metrics.json), not a refusal."""
+    import json
+
+    (tmp_path / "s.toml").write_text('horizon = 60.0\n[estimator]\nkind = "gtsam"\n'
+                                     'wind_sigma = 1.0\n'
+                                     '[mission]\nrandom = { seed = 4, targets = 6, uavs = 3 }\n')
+    out = tmp_path / "run"
+    assert main(["simulate", str(tmp_path / "s.toml"), "--model", str(aif_model_file),
+                 "--estimator", "none", "--no-figures", "--allow-unseen", "-o", str(out)]) == 0
+    assert json.loads((out / "metrics.json").read_text())["wind_sigma"] == 0.0
+
+
 def test_a_calm_site_flies_exactly_as_no_site(aif_model: Any) -> None:
     """A scenario in a calm site gives, array-equal, the true and estimated trajectories
     of the same scenario without a site (the wind latent stays off)."""
     planner = PlannerConfig(proposals=8, generations=1)
     bare = simulate(_scenario("kalman"), aif_model, planner)
-    calm = simulate(replace(_scenario("kalman"), site=make_site("calm", 1)), aif_model, planner)
+    calm = simulate(replace(_scenario("kalman"), site=make_site("calm", 1), site_kind="calm"),
+                    aif_model, planner)
     assert bare.wind_sigma == calm.wind_sigma == 0.0
     np.testing.assert_array_equal(calm.pos, bare.pos)
     np.testing.assert_array_equal(calm.est, bare.est)

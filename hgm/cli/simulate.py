@@ -71,8 +71,9 @@ def run(args: argparse.Namespace) -> int:
                    [out / name for name in OUTPUTS])
     if args.seed is not None:
         scn = replace(scn, seed=args.seed)
-    if args.estimator is not None:
-        scn = replace(scn, estimator=args.estimator)
+    if args.estimator is not None:  # estimator none carries no wind: the table's is dropped
+        scn = replace(scn, estimator=args.estimator,
+                      wind_sigma=None if args.estimator == "none" else scn.wind_sigma)
     from hgm import load_model
     from hgm.inference.control.simulator import simulate
     from hgm.inference.planning.planner import PlannerConfig, check_fits

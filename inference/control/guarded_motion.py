@@ -12,9 +12,10 @@ The controller never sees the true states. Each control step (``dt``):
    :class:`~hgm.sim.motion.MotionConfig`);
 4. the potential-field command is one :func:`hgm.sim.motion.step` from the estimate
    (gradient flow of eq. 3 with the eq. 2 limits);
-5. in mode ``"smoothed"`` each UAV's motion word is chosen by expected free energy over
-   the conflicts predicted under each word (:mod:`hgm.inference.control.motion_choice`,
-   paper eq. 9; preference ``word_preference``): the repulsive word has weaker
+5. in mode ``"smoothed"`` each UAV's motion word is chosen on the predicted conflicts
+   (:mod:`hgm.inference.control.motion_choice`, paper eq. 9; ``word_rule``: by default
+   the repulsive word while the conflict probability exceeds ``risk_threshold``, or by
+   expected free energy with preference ``word_preference``): the repulsive word has weaker
    attraction in the potential field and stronger repulsion factors; the
    smoother's prediction step
    (:meth:`~hgm.inference.estimation.smoother.FactorGraphSmoother.plan`) corrects the command
@@ -87,7 +88,9 @@ class GuardConfig:
     predicted under each word with the preference ``word_preference`` (nats,
     :class:`~hgm.inference.control.motion_choice.WordPreference`; opt-in: over the 200
     acceptance scenarios it let two UAVs 0.1 and 0.5 m inside an obstacle's ``d_min``
-    that the threshold rule kept clear); ``risk_gain``
+    that the threshold rule kept clear, and with the raised repulsion now in its
+    prediction a third 0.25 m inside: docs/methods/estimation-and-control.md);
+    ``risk_gain``
     (repulsion multiplier of the plan's factors) and ``attraction_scale`` (multiplier of
     the potential field's attraction) of the repulsive word; ``reach_slack`` (m);
     ``depot_zone`` (m): radius around the depot inside which the smoother adds no

@@ -19,9 +19,10 @@ split in two:
 obstacles detected within ``MotionConfig.sensing_range``), never the truth. Per step
 (the pipeline of the module docstring of :mod:`hgm.inference.control.guarded_motion`):
 launch, estimate, switch goals on the estimates, stall watch and detour, the
-potential-field command (eq. 3 with the eq. 2 limits) under the motion word chosen by
-expected free energy over the predicted conflicts (eq. 9,
-:mod:`hgm.inference.control.motion_choice`), the smoother's plan, the wind triangle on the estimated
+potential-field command (eq. 3 with the eq. 2 limits) under the motion word chosen on
+the predicted conflicts (eq. 9, :mod:`hgm.inference.control.motion_choice`: by default
+the threshold rule, or by expected free energy with ``GuardConfig.word_rule = "efe"``),
+the smoother's plan, the wind triangle on the estimated
 wind (:func:`hgm.sim.motion.wind_triangle`), the hard limits on the air velocity and the
 safety filter with its escape look-ahead as the last line.
 
@@ -182,7 +183,7 @@ class Decision(NamedTuple):
     ``passed`` as ``(uav, target)`` pairs, ``risk`` (the chosen word's predicted conflict
     probability), plan ``factors``, ``flying``, the counts of this step, the ``course``
     flown from now on (None: unchanged) and ``free_energy`` (Q,): G of the chosen word
-    (nats; 0 without a smoother)."""
+    (nats; None without a smoother or under the threshold rule, which computes no G)."""
 
     air: np.ndarray
     passed: tuple[tuple[int, int], ...]
@@ -449,7 +450,8 @@ def _command(belief: Belief, c: Course, t: float, flying: np.ndarray, goals: np.
     cfg, mcfg, known, est, sm = c.cfg, c.mcfg, belief.known, belief.est, belief.smoother
     dt, q = cfg.dt, known.uavs
     extra = _goal_relief(est.pos, goals, known, t, cfg.goal_relief, flying)
-    gain_raised = cfg.risk_gain if isinstance(sm, FactorGraphSmoother) and cfg.use_plan else 1.0
+    gain_raised = (cfg.risk_gain if isinstance(sm, FactorGraphSmoother) and cfg.use_plan
+                   and cfg.word_rule == "efe" else 1.0)  # only the EFE rule predicts it
     vel, predicted = word_velocities(est, goals, known, mcfg, flying, extra, cfg.attraction_scale,
                                      t, repulsion_gain=gain_raised)
     choice = None

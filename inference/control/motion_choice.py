@@ -49,9 +49,9 @@ Why the Gaussian propagation and not the smoother's predictive graph: the smooth
 :meth:`~hgm.inference.estimation.smoother.FactorGraphSmoother.plan` adds one step to the
 ISAM2 graph in place (it can run once per update, and ISAM2 cannot be copied cheaply),
 so predicting each word with it would mean one graph per word and UAV; the closed form
-under each word's command costs two potential-field steps and two collision
-predictions per control step (the second skipped when no flying UAV's two commands
-differ).
+under each word's predicted velocity costs two potential-field steps (three with the
+plan's raised repulsion) and two collision predictions per control step (the second
+skipped when no flying UAV's two predicted velocities differ).
 """
 
 from __future__ import annotations
@@ -183,7 +183,7 @@ def choose_word(est: Estimate, known: Mission, t: float, goals: np.ndarray,
                 velocities: np.ndarray, pref: WordPreference, horizon: float,
                 active: np.ndarray, n_times: int = 11) -> MotionChoice:
     """The motion word of each ``active`` UAV by expected free energy (module docstring):
-    ``velocities`` (2, Q, 2) the words' commands (:func:`word_velocities`), outcomes
+    ``velocities`` (2, Q, 2) the words' predicted velocities (:func:`word_velocities`), outcomes
     predicted from ``est`` on the obstacle map ``known`` over ``horizon`` s."""
     q = known.uavs
     velocities = np.asarray(velocities, dtype=float)
@@ -207,7 +207,7 @@ def choose_word(est: Estimate, known: Mission, t: float, goals: np.ndarray,
 
 
 __all__ = ["ATTRACTIVE", "REPULSIVE", "WORDS", "MotionChoice", "WordPreference", "choose_word",
-           "expected_free_energy", "time_lost", "word_velocities"]
+           "choose_word_by_threshold", "expected_free_energy", "time_lost", "word_velocities"]
 
 
 def choose_word_by_threshold(est: Estimate, known: Mission, t: float, threshold: float,
