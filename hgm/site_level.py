@@ -48,6 +48,14 @@ if TYPE_CHECKING:  # xarray is imported where a dataset is built (loading needs 
 SCHEMA = "hgm-site-level-1"
 
 
+def _controller_landing_radius() -> float:
+    """The controller's landing circle (m): ``MotionConfig.acceptance_radius``'s default, so
+    the fit's default follows the flight's (imported here, not at module load)."""
+    from hgm.sim.motion import MotionConfig
+
+    return float(MotionConfig().acceptance_radius)
+
+
 @dataclass(frozen=True)
 class SiteFitConfig:
     """How the site level is fitted: grid, sectors and letters, HSGP basis functions per
@@ -72,7 +80,7 @@ class SiteFitConfig:
     target_accept: float = 0.9
     overhead_draws: int = 1000
     pass_radius: float = 60.0
-    landing_radius: float = 10.0
+    landing_radius: float = field(default_factory=lambda: _controller_landing_radius())
     # less temporal smoothing than the smoother's default: the site level averages many
     # passes itself, and a long smoothing window blurs the wind along the track (measured:
     # 90 % leg-time intervals covered 50 % of held-out legs at 0.2 m/s/sqrt(s), 84 % at 0.8)
