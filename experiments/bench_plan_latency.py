@@ -13,7 +13,8 @@ wall seconds. A fourth command splits the reading of the model from the rest
 (``load_model`` alone, in a fresh process). ``--against REV`` also times another commit's
 ``load_model`` and ``hgm plan`` (exported with ``git archive``), interleaved with this
 checkout's, and checks that both write the same plans (every field but
-``timing_seconds``, the one wall-clock field of a plan file).
+``timing_seconds``, the one wall-clock field of a plan file; floats to 1e-9, see
+:func:`same_plan`).
 
     python experiments/bench_plan_latency.py --model model.nc [--missions 3] [--repeats 5]
     python experiments/bench_plan_latency.py --model model.nc --against main
@@ -149,13 +150,27 @@ def run(args: argparse.Namespace) -> None:
 
 
 def same_plan(a: Path, b: Path) -> bool:
-    """Whether two plan files hold the same JSON but for ``timing_seconds``."""
+    """Whether two plan files hold the same plan: every field but ``timing_seconds`` (the
+    one wall-clock field) equal, decisions (strings, integers, list lengths) exactly and
+    floats to ``rtol = 1e-9`` (a change of the order of floating-point sums, e.g. another
+    digamma, moves the last digits of the scores without changing any decision)."""
     import json
+    import math
+
+    def close(x: object, y: object) -> bool:
+        if isinstance(x, float) or isinstance(y, float):
+            return (isinstance(x, (int, float)) and isinstance(y, (int, float))
+                    and math.isclose(x, y, rel_tol=1e-9, abs_tol=1e-12))
+        if isinstance(x, dict) and isinstance(y, dict):
+            return x.keys() == y.keys() and all(close(x[k], y[k]) for k in x)
+        if isinstance(x, list) and isinstance(y, list):
+            return len(x) == len(y) and all(close(u, v) for u, v in zip(x, y, strict=True))
+        return type(x) is type(y) and x == y
 
     da, db = (json.loads(p.read_text()) for p in (a, b))
     da.pop("timing_seconds", None)
     db.pop("timing_seconds", None)
-    return json.dumps(da) == json.dumps(db)
+    return close(da, db)
 
 
 def describe(path: str) -> str:
@@ -195,8 +210,8 @@ def report(args: argparse.Namespace, samples: dict[str, list[tuple[float, float]
     if args.against:
         w0, c0 = med[f"hgm plan @ {args.against}"]
         print(f"\n`hgm plan` of this checkout against commit `{args.against}`, same runs interleaved: "
-              f"{w / w0:.2f} x the wall time, {c / c0:.2f} x the CPU time; plans identical to "
-              f"its (timing_seconds aside) on {sum(same)} of {len(same)} missions.")
+              f"{w / w0:.2f} x the wall time, {c / c0:.2f} x the CPU time; same plans as "
+              f"its (timing_seconds aside, floats to 1e-9) on {sum(same)} of {len(same)} missions.")
     print(f"\nTarget (issue 12): at most 1 s warm. Measured here: {w:.2f} s wall, {c:.2f} s CPU "
           f"(on a busy machine the wall time exceeds the CPU time by the waiting for a core).")
 

@@ -16,14 +16,62 @@ the row is poorly known (each summand is ``g(a_k) - g(a0)`` with ``g(x) = log x 
 digamma(x) ~ 1 / (2 x)`` decreasing, and ``a_k < a0``). The last axis is always the
 symbol axis ``K``; ``q`` and ``a`` broadcast against each other; everything is numpy
 float64.
+
+``digamma`` is computed here (recurrence + asymptotic series, :func:`digamma`) rather than
+taken from ``scipy.special``: importing ``scipy.special`` costs 0.3-0.4 s (its vendored
+``array_api_compat`` clones the whole numpy namespace), a third of the one-shot
+``hgm plan`` budget of issue 12, and this module is on that path. The series also gives
+``log x - digamma(x)`` without the cancellation of the difference for large ``x``.
+tests/test_dirichlet.py checks both against ``scipy.special.digamma``.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from scipy.special import digamma
 
 from hgm.errors import InputError
+
+# psi(z) ~ ln z - 1/(2z) - sum_k B_2k / (2k z^2k), k = 1..7 (Abramowitz & Stegun 6.3.18);
+# for z >= 10 the first omitted term is below 1e-17 relative
+_PSI_SERIES = (1 / 12, -1 / 120, 1 / 252, -1 / 240, 1 / 132, -691 / 32760, 1 / 12)
+_PSI_SHIFT = 10.0
+
+
+def _psi_parts(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(z, recurrence, tail)`` with ``digamma(x) = log z - tail - recurrence``: ``z = x + 10``
+    for ``x < 10`` (else ``z = x``) by ``digamma(x) = digamma(x + 1) - 1 / x`` ten times,
+    ``recurrence = sum_{j<10} 1 / (x + j)`` (0 for ``x >= 10``), ``tail = 1/(2z) + sum_k B_2k / (2k
+    z^2k)``."""
+    z = np.array(x, dtype=np.float64)
+    recurrence = np.zeros_like(z)
+    small = z < _PSI_SHIFT
+    if small.any():
+        xs = z[small]
+        steps = np.zeros_like(xs)
+        for j in range(int(_PSI_SHIFT)):
+            steps += 1.0 / (xs + j)
+        recurrence[small] = steps
+        z[small] = xs + _PSI_SHIFT
+    inv2 = 1.0 / (z * z)
+    series = np.zeros_like(z)
+    for c in reversed(_PSI_SERIES):
+        series = inv2 * (c + series)
+    return z, recurrence, 0.5 / z + series
+
+
+def digamma(x: np.ndarray) -> np.ndarray:
+    """The digamma function ``d/dx log Gamma(x)`` for ``x > 0`` (float64, ~1e-15 relative;
+    not defined here for ``x <= 0``, which no Dirichlet concentration is)."""
+    z, recurrence, tail = _psi_parts(x)
+    return np.log(z) - tail - recurrence
+
+
+def log_minus_digamma(x: np.ndarray) -> np.ndarray:
+    """``g(x) = log x - digamma(x)`` for ``x > 0``, ``~ 1 / (2 x)`` for large ``x`` (computed
+    from the series, not as a difference of two large numbers)."""
+    x = np.asarray(x, dtype=np.float64)
+    z, recurrence, tail = _psi_parts(x)
+    return (np.log(x) - np.log(z)) + tail + recurrence
 
 
 def count_matrix(ctx: np.ndarray, sym: np.ndarray, n_ctx: int, n_sym: int) -> np.ndarray:
@@ -77,7 +125,7 @@ def log_gap(a: np.ndarray) -> np.ndarray:
     (> 0 for ``K >= 2``; ``~ 1 / (2 a_k)`` with many counts). Same shape as ``a``."""
     a = _concentration(a)
     a0 = a.sum(-1, keepdims=True)
-    return (np.log(a) - digamma(a)) - (np.log(a0) - digamma(a0))
+    return log_minus_digamma(a) - log_minus_digamma(a0)
 
 
 def expected_kl(q: np.ndarray, a: np.ndarray) -> np.ndarray:

@@ -48,7 +48,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.special import gammaln
 
 from hgm.errors import InputError
 
@@ -82,6 +81,8 @@ def _posterior(x: np.ndarray, r: np.ndarray, shape: np.ndarray
     """Log evidence (up to the flat prior's constant), posterior mean, scale matrix (times
     sigma^2) and the inverse-gamma rate of the regression of ``r`` on ``x`` with noise sd
     ``sigma * shape`` under the reference prior; all-zero columns get a zero coefficient."""
+    from scipy.special import gammaln  # here, not at the top: the fit needs it, hgm plan does not
+
     n = len(r)
     on = np.any(x != 0, axis=0)
     k = int(on.sum())

@@ -47,6 +47,21 @@ def test_load_model_imports_no_xarray(aif_model_file):
     assert json.loads(_python(code)) == []
 
 
+def test_plan_imports_no_scipy_special(aif_model_file, tmp_path):
+    """``hgm plan`` in a fresh interpreter never imports scipy.special (0.3-0.4 s: its
+    vendored array_api_compat): the planner's digamma is hgm.dirichlet's own and the fit's
+    gammaln is imported inside the fit."""
+    from hgm.sim.mission import random_mission, save_mission
+
+    mission = tmp_path / "mission.json"
+    save_mission(random_mission(5, 10, 3), mission)
+    code = ("import sys, json; from hgm.cli import main;"
+            f"rc = main(['plan', {str(mission)!r}, '--model', {str(aif_model_file)!r},"
+            f" '-o', {str(tmp_path / 'plan.json')!r}]);"
+            "print(json.dumps([rc, 'scipy.special' in sys.modules]))")
+    assert json.loads(_python(code).splitlines()[-1]) == [0, False]
+
+
 def test_console_run_freezes_the_collector_and_library_calls_do_not(monkeypatch, capsys):
     """main() on the process's own command line (argv None, as the console script runs it)
     ends with gc.freeze, so the exit skips the final collections; main(argv) called as a
