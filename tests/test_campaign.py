@@ -148,6 +148,27 @@ def test_changed_arguments_are_refused(full_run: Path, site_file: Path, tmp_path
     assert (out / "campaign.json").read_bytes() == before
 
 
+def test_other_site_fit_settings_are_refused(full_run: Path, site_file: Path, tmp_path: Path,
+                                              monkeypatch: pytest.MonkeyPatch,
+                                              capsys: pytest.CaptureFixture[str]) -> None:
+    """The refits' settings as used are part of a campaign's identity, those no argument
+    names too (here the pass radius, as another version's default would change it): a
+    rerun that would fit the logs another way exits 2 naming the setting, and
+    campaign.json is left as it was."""
+    import dataclasses
+
+    out = tmp_path / "run"
+    shutil.copytree(full_run, out)
+    before = (out / "campaign.json").read_bytes()
+    assert _state(out)["config"]["site_fit"]["pass_radius"] == 60.0
+    real = campaign.fit_config_like
+    monkeypatch.setattr(campaign, "fit_config_like",
+                        lambda *a, **k: dataclasses.replace(real(*a, **k), pass_radius=45.0))
+    assert main(["campaign", str(site_file), *ARGS, "--quiet", "-o", str(out)]) == 2
+    assert "site_fit.pass_radius" in one_error_line(capsys)
+    assert (out / "campaign.json").read_bytes() == before
+
+
 @pytest.mark.parametrize("extra, needle", [
     (["--missions", "0"], "--missions"),
     (["--lam", "nan"], "--lam"),

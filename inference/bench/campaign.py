@@ -276,15 +276,19 @@ def run_campaign(truth: DemoSite, out: str | Path, config: CampaignConfig, wm: A
     """Run (or resume) the campaign into ``out`` (module docstring); its final state.
     ``wm``: a world model with a site level (None: from the prior); ``extra``: the logs and
     routes of the model's demonstrations, joining every refit; ``basis``: the model's HSGP
-    basis; ``config_json``: what identifies the run (default: ``config`` and the site)."""
+    basis; ``config_json``: what identifies the run (default: ``config`` and the site), to which the
+    refits' :class:`~hgm.site_level.SiteFitConfig` is added."""
     out = Path(out)
-    cfg = config_json if config_json is not None else {"campaign": asdict(config),
-                                                       "site_sha256": truth.sha256}
-    done = load_state(out, cfg)
     missions = campaign_missions(truth, config)
     check_campaign(truth.site, [h.mission for h in missions], None if wm is None else wm.site)
-    out.mkdir(parents=True, exist_ok=True)  # every input checked: nothing written before
     model, book = start_model(wm, missions, config, basis)
+    cfg = config_json if config_json is not None else {"campaign": asdict(config),
+                                                       "site_sha256": truth.sha256}
+    # the refits' settings as used (grid, basis, NUTS, smoother, radii: the model's and the
+    # code's defaults too), so that a resume never mixes logs fitted two ways
+    cfg = {**cfg, "site_fit": asdict(book.config)}
+    done = load_state(out, cfg)
+    out.mkdir(parents=True, exist_ok=True)  # every input checked: nothing written before
     book.add(*extra)
     for rec in done:
         book.add(*book_entries(read_json(log_path(out, int(rec["mission"])), "campaign log"),
