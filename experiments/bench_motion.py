@@ -26,7 +26,9 @@ hidden obstacles too.
 
 Reported per (Q, mode): collisions (UAV-UAV and UAV-obstacle below d_min, airborne),
 minimum separation and clearance, total path length, log dimensionless jerk, position
-RMSE of the controller's states over the measurement RMSE, smoothing-step time
+RMSE of the controller's states over the measurement RMSE (``rmse/z``; ``lag/z``: the same
+for the fixed-lag smoothed positions, the estimator's window - 1 steps back, which the
+controller does not act on), smoothing-step time
 (update + plan; median and max) and whole-step time, the latter also as a ratio to a
 baseline step measured in the same process (one still-air potential-field step,
 :func:`hgm.sim.motion.step`, of the same swarm), targets reached, GTSAM failures, and how
@@ -227,6 +229,8 @@ def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             "ldlj_median": float(np.nanmedian([r["log_dimensionless_jerk"] for r in rs])),
             "rmse_over_meas": float(np.mean([r["position_rmse"] / r["measurement_rmse"]
                                              for r in rs])),
+            "smoothed_rmse_over_meas": _nanmean([r["smoothed_position_rmse"] / r["measurement_rmse"]
+                                                 for r in rs]),
             "smoothing_ms_median": float(np.median([r["estimator_ms_median"] for r in rs])),
             "smoothing_ms_max": float(max(r["estimator_ms_max"] for r in rs)),
             "step_ms_median": float(np.median([r["step_ms_median"] for r in rs])),
@@ -242,13 +246,20 @@ def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return out
 
 
+def _nanmean(values: list[float]) -> float:
+    """The mean of the finite values (NaN when none: modes without a smoother)."""
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    return float(v.mean()) if v.size else float("nan")
+
+
 def _print(summary: list[dict[str, Any]]) -> None:
     cols = [("uavs", "Q", "{:>3}"), ("mode", "mode", "{:>17}"), ("scenarios", "n", "{:>4}"),
             ("uav_collisions", "c_uav", "{:>5}"), ("obstacle_collisions", "c_obs", "{:>5}"),
             ("min_separation", "min_sep", "{:>7.1f}"),
             ("min_obstacle_clearance", "min_clr", "{:>7.1f}"),
             ("path_length_median", "path_m", "{:>8.0f}"), ("ldlj_median", "ldlj", "{:>6.2f}"),
-            ("rmse_over_meas", "rmse/z", "{:>6.3f}"),
+            ("rmse_over_meas", "rmse/z", "{:>6.3f}"), ("smoothed_rmse_over_meas", "lag/z", "{:>6.3f}"),
             ("smoothing_ms_median", "sm_ms", "{:>6.1f}"), ("smoothing_ms_max", "sm_max", "{:>7.1f}"),
             ("step_ms_median", "step_ms", "{:>7.1f}"), ("targets_reached", "reached", "{:>8.4f}"),
             ("failures", "fail", "{:>4}"), ("detours", "detour", "{:>6}"),
@@ -384,7 +395,9 @@ def _verdict(summary: list[dict[str, Any]]) -> None:
     print(f"\nAcceptance (Q = 10, {a['scenarios']} scenarios): UAV-UAV collisions "
           f"{a['uav_collisions']} (target 0), UAV-obstacle {a['obstacle_collisions']} (target 0, "
           f"hidden included); targets reached {100 * a['targets_reached']:.2f} % (target >= 99); "
-          f"position RMSE / GNSS noise {a['rmse_over_meas']:.3f} (target <= 0.5); median step "
+          f"position RMSE / GNSS noise {a['rmse_over_meas']:.3f} (target <= 0.5; the filtered "
+          f"estimates the controller acts on; fixed-lag smoothed, window - 1 steps back, "
+          f"{a['smoothed_rmse_over_meas']:.3f}); median step "
           f"{a['step_ms_median']:.1f} ms (target 20) = {a['step_over_baseline']:.0f} x the "
           f"baseline step")
     if big is not None:

@@ -73,18 +73,24 @@ def field_site(level: Any, draw: int | None = None) -> Any:
     return Site(xs, ys, wind[:, 0].reshape(grid.ny, grid.nx), wind[:, 1].reshape(grid.ny, grid.nx))
 
 
-def fly_tours(site: Any, mission: Any, routes: Sequence[Sequence[int]], motion: Any = None
-              ) -> np.ndarray:
+def fly_tours(site: Any, mission: Any, routes: Sequence[Sequence[int]], motion: Any = None,
+              incomplete: str = "raise") -> np.ndarray:
     """(Q,) tour times (landing - take-off, s) of ``routes`` flown in ``site`` without gusts
-    (0 for an empty route); InputError if the flight does not complete."""
+    (0 for an empty route). A flight that does not complete (a UAV that never lands, e.g.
+    held in a potential-field minimum by an obstacle in a wind the true flight did not
+    meet): InputError with ``incomplete="raise"``, NaN for the tours not completed with
+    ``incomplete="nan"``."""
     from hgm.sim.motion import MotionConfig, fly, launch_times
 
+    if incomplete not in ("raise", "nan"):
+        raise InputError(f"fly_tours: incomplete must be 'raise' or 'nan', got {incomplete!r}")
     motion = motion or MotionConfig()
     rs = [list(r) for r in routes]
     flight = fly(mission, rs, motion, site=site, seed=0)
-    if not flight.completed:
+    if not flight.completed and incomplete == "raise":
         raise InputError("the plan does not complete when flown in the learned wind field")
     launch = launch_times(mission, rs, motion.launch_interval, motion.launch_order)
+    # done is NaN for a UAV that never landed (it lands only after its last target)
     return np.where([len(r) > 0 for r in rs], flight.done - launch, 0.0)
 
 
@@ -138,13 +144,14 @@ def calibrate(level: Any, flights: Sequence[tuple[Any, Sequence[Sequence[int]], 
               motion: Any = None, draws: int = 1000, seed: int = 0) -> TourCalibration:
     """:func:`fit_calibration` on ``flights[i] = (mission, routes, flown tours (Q,))`` (the
     flown tours from the logs; NaN or 0 where a UAV has no logged tour), each plan flown
-    once in the posterior mean field."""
+    once in the posterior mean field; a tour that does not complete there is left out
+    (it has no simulated time to compare with)."""
     site = field_site(level)
     ys, xs = [], []
     for mission, routes, flown in flights:
-        sim = fly_tours(site, mission, routes, motion)
+        sim = fly_tours(site, mission, routes, motion, incomplete="nan")
         f = np.asarray(flown, dtype=np.float64)
-        ok = np.isfinite(f) & (f > 0) & (sim > 0)
+        ok = np.isfinite(f) & (f > 0) & np.isfinite(sim) & (sim > 0)
         ys.append(f[ok])
         xs.append(sim[ok])
     return fit_calibration(np.concatenate(ys), np.concatenate(xs), draws, seed)

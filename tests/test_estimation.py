@@ -114,6 +114,37 @@ def test_smoother_matches_kalman_filter(mission: Mission) -> None:
         np.testing.assert_allclose(a.cov, b.cov, atol=1e-6)
 
 
+def test_smoother_lagged_estimate(mission: Mission) -> None:
+    """smoothed(0) is the filtered estimate just returned; smoothed(lag) is the state of
+    ``lag`` steps back (its time) and, on trajectories drawn from the model, closer to the
+    truth than the filtered estimates were (RMSE at most 0.9 x theirs over 110 steps);
+    beyond the window there is none; a negative lag is refused."""
+    cfg = EstimatorConfig()
+    data = _synthetic(5, True, cfg)
+    sm = FactorGraphSmoother(cfg)
+    sm.init(mission, data["x"][0][:, :2], 0.0, data["x"][0][:, 2:])
+    lag = cfg.window - 1
+    assert sm.smoothed(0) is None  # no update yet
+    filt, lagged = [], []
+    for k in range(1, T + 1):
+        r = sm.update(data["z"][k], k * DT, command=data["u"][k])
+        t0, p0 = sm.smoothed(0)
+        assert t0 == k * DT
+        np.testing.assert_array_equal(p0, r.mean[:, :2])
+        got = sm.smoothed(lag)
+        assert (got is None) == (k < lag)
+        if k > 10:
+            filt.append(r.mean[:, :2] - data["x"][k][:, :2])
+        if got is not None and k - lag > 10:
+            assert got[0] == pytest.approx((k - lag) * DT)
+            lagged.append(got[1] - data["x"][k - lag][:, :2])
+    assert sm.smoothed(cfg.window) is None
+    rmse = lambda e: float(np.sqrt(np.mean(np.sum(np.array(e) ** 2, -1))))  # noqa: E731
+    assert rmse(lagged) <= 0.9 * rmse(filt), (rmse(lagged), rmse(filt))
+    with pytest.raises(InputError, match="lag"):
+        sm.smoothed(-1)
+
+
 def test_smoother_matches_kalman_filter_in_the_wind_model(mission: Mission) -> None:
     """With the wind latent on (wind_sigma > 0, commands = air velocities) the Kalman
     filter's wind-model prediction gives the smoother's filtered estimates: means within

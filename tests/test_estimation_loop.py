@@ -55,6 +55,19 @@ def test_closed_loop_rmse_below_half_the_noise(head_on_flight) -> None:  # noqa:
     assert head_on_flight.failures == 0
 
 
+def test_the_loop_records_the_fixed_lag_smoothed_positions(head_on_flight) -> None:  # noqa: ANN001
+    """The flight records the smoother's positions window - 1 steps back, filed under the
+    step they belong to: none for the last steps, and closer to the truth than the
+    filtered estimates (a step's misfiling would add about 2 m, the distance flown)."""
+    f = head_on_flight
+    lag = f.extra["smoothed_lag"]
+    assert lag == GuardConfig().estimator.window - 1
+    sm = f.extra["smoothed"]
+    assert sm.shape == f.pos.shape and np.isnan(sm[:, -lag:]).all()
+    assert np.isfinite(sm[:, lag:-lag]).all()
+    assert f.smoothed_rmse() < f.position_rmse()
+
+
 def test_dynamic_obstacle_crossing_is_avoided() -> None:
     """A dynamic obstacle that crosses the straight path exactly when the UAV passes is
     avoided (clearance >= d_min) and the target is still reached."""

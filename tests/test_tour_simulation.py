@@ -108,3 +108,35 @@ def test_the_predictive_keeps_the_skew_of_the_logged_ratios():
     pred = simulated_tours(level, cal, m, routes, samples=8000, field_draws=2, seed=3)
     assert np.all(np.abs(np.log(np.median(pred, axis=0) / sim)) < 0.006)
     assert np.all(pred.mean(axis=0) / sim > 1.015)
+
+
+def test_a_tour_that_does_not_complete_is_refused_or_left_out(monkeypatch: pytest.MonkeyPatch):
+    """A flight in the learned field whose UAV 1 never lands (forced here: the real case is a
+    UAV held by an obstacle in a wind its true flight did not meet): fly_tours raises by
+    default and gives NaN for that tour with incomplete="nan"; calibrate leaves the tour
+    out (its logged time, 3 x the others', does not move the location)."""
+    import dataclasses
+
+    import hgm.sim.motion as motion_module
+
+    m = random_mission(3, n_targets=6, uavs=2)
+    routes = [[0, 2, 4], [1, 3, 5]]
+    level = _level(np.zeros((1, 4, 20, 2)))
+    full = fly_tours(field_site(level), m, routes)
+    real = motion_module.fly
+
+    def stuck(*a, **k):  # noqa: ANN002, ANN003, ANN202
+        f = real(*a, **k)
+        return dataclasses.replace(f, done=np.array([f.done[0], np.nan]))
+
+    monkeypatch.setattr(motion_module, "fly", stuck)
+    with pytest.raises(InputError, match="does not complete"):
+        fly_tours(field_site(level), m, routes)
+    got = fly_tours(field_site(level), m, routes, incomplete="nan")
+    assert got[0] == pytest.approx(full[0]) and np.isnan(got[1])
+    flights = [(m, routes, full * np.array([1.05 * s, 3.0])) for s in (1.0, 1.01, 0.99)]
+    cal = calibrate(level, flights, seed=0)
+    assert cal.n_tours == 3
+    assert np.median(cal.mu) == pytest.approx(np.log(1.05), abs=0.01)
+    with pytest.raises(InputError, match="incomplete"):
+        fly_tours(field_site(level), m, routes, incomplete="skip")

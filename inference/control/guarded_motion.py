@@ -188,7 +188,9 @@ class GuardedFlight:
     factors in the graph; ``risk`` is the chosen motion word's predicted conflict
     probability. ``extra`` of :func:`run_guarded`: ``airborne`` (Q, T), ``detours``,
     ``filtered``, ``layers`` (the loop's counts), ``sensed``, ``free_energy`` (Q, T): G
-    of the chosen motion word (nats) and ``repulsive`` (Q, T): the words in force."""
+    of the chosen motion word (nats), ``repulsive`` (Q, T): the words in force, and
+    ``smoothed`` (Q, T, 2): the fixed-lag smoothed positions (NaN where none; all NaN
+    outside mode smoothed) with their lag ``smoothed_lag`` (steps; None)."""
 
     t: np.ndarray
     pos: np.ndarray
@@ -213,6 +215,20 @@ class GuardedFlight:
         e = self.est[..., :2] - self.pos
         fly = self.airborne
         return float(np.sqrt(np.mean(np.sum(e[fly] ** 2, axis=-1))))
+
+    def smoothed_rmse(self) -> float:
+        """RMSE (m) of the fixed-lag smoothed positions (``extra["smoothed"]``: each step's
+        positions given the measurements of the ``extra["smoothed_lag"]`` steps after it,
+        :meth:`~hgm.inference.estimation.smoother.FactorGraphSmoother.smoothed`) of airborne
+        UAVs, over the steps that have one; NaN without (modes other than smoothed)."""
+        sm = self.extra.get("smoothed")
+        if sm is None:
+            return float("nan")
+        e = sm - self.pos
+        ok = self.airborne & ~np.isnan(e[..., 0])
+        if not np.any(ok):
+            return float("nan")
+        return float(np.sqrt(np.mean(np.sum(e[ok] ** 2, axis=-1))))
 
     def measurement_rmse(self) -> float:
         """RMSE of the measurements against the truth when they were taken (m); NaN if
@@ -302,6 +318,10 @@ def run_guarded(mission: Mission, routes: Sequence[Sequence[int]],
                                                         "pred", "risk", "air", "fac",
                                                         "g", "rep")}
     step_s, est_s = [], []
+    # the fixed-lag smoothed positions (window - 1 steps back), by step index; not timed
+    lag = cfg.estimator.window - 1 if isinstance(state.belief.smoother, FactorGraphSmoother) \
+        and cfg.mode == "smoothed" else None
+    lagged: dict[int, np.ndarray] = {}
     for _ in range(int(math.ceil(horizon / dt)) + 1):
         t0 = time.perf_counter()
         pred, before = state.belief.pred_next, state.truth
@@ -325,11 +345,19 @@ def run_guarded(mission: Mission, routes: Sequence[Sequence[int]],
         rec["g"].append(np.zeros(q) if info.free_energy is None else info.free_energy)
         rec["rep"].append(np.zeros(q, bool) if info.repulsive is None else info.repulsive)
         est_s.append(info.estimator_seconds)
+        if lag is not None:
+            got = state.belief.smoother.smoothed(lag)  # type: ignore[union-attr]
+            if got is not None:
+                lagged[int(round(got[0] / dt))] = got[1]
         if info.finished:
             break
     sm = state.belief.smoother
     counts = state.counts._replace(failures=sm.failures if sm is not None else 0)
     st = lambda key: np.stack(rec[key], axis=1)  # noqa: E731
+    smoothed = np.full((q, len(rec["t"]), 2), np.nan)
+    for j, p in lagged.items():
+        if 0 <= j < smoothed.shape[1]:
+            smoothed[:, j] = p
     return GuardedFlight(
         t=np.asarray(rec["t"]), pos=st("pos"), vel=st("vel"), meas=st("meas"),
         est=st("est"), est_sd=st("sd"), pred=st("pred"), risk=st("risk"),
@@ -338,7 +366,8 @@ def run_guarded(mission: Mission, routes: Sequence[Sequence[int]],
         failures=counts.failures, factors=np.asarray(rec["fac"]), mode=cfg.mode,
         extra={"airborne": st("air"), "detours": counts.detours, "filtered": counts.filtered,
                "layers": counts._asdict(), "sensed": state.belief.sensed,
-               "free_energy": st("g"), "repulsive": st("rep")},
+               "free_energy": st("g"), "repulsive": st("rep"), "smoothed": smoothed,
+               "smoothed_lag": lag},
     )
 
 
@@ -546,6 +575,7 @@ def flight_metrics(mission: Mission, flight: GuardedFlight) -> dict[str, Any]:
         "n_targets": int(flight.reached.size),
         "landed": int(np.sum(np.isfinite(flight.done))),
         "position_rmse": flight.position_rmse(),
+        "smoothed_position_rmse": flight.smoothed_rmse(),
         "measurement_rmse": flight.measurement_rmse(),
         "estimator_ms_median": float(np.median(est_ms)),
         "estimator_ms_max": float(est_ms.max()),

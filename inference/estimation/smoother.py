@@ -21,6 +21,10 @@ speed and heading-rate limits (eq. 2). Solving it gives a corrected velocity com
 for the whole swarm at once. At the next :meth:`FactorGraphSmoother.update` the temporary factors are
 removed and replaced by the motion prior of the command actually applied.
 
+:meth:`FactorGraphSmoother.smoothed` reads, from the solution the last update computed, the
+positions of a step ``lag`` steps back given every measurement since: the fixed-lag
+smoothed estimate (for the record; the controller acts on the filtered one).
+
 Numerical failures inside GTSAM (``RuntimeError``, e.g. an indeterminate system) are
 caught and logged; the smoother restarts from its last good estimate, ``update``
 returns the prediction and ``plan`` returns ``None`` (the caller falls back to the
@@ -135,6 +139,7 @@ class FactorGraphSmoother:
         self._smoother = self._new_smoother()
         self._k = k
         self._times = {k: est.t}
+        self._solution: tuple[int, gtsam.Values] | None = None
         self._temp: list[int] = []
         self._pending = False
         graph = gtsam.NonlinearFactorGraph()
@@ -150,6 +155,7 @@ class FactorGraphSmoother:
 
     def _read(self, k: int) -> Estimate:
         values = self._smoother.calculateEstimate()
+        self._solution = (k, values)
         mean = np.empty((self._q, 4))
         cov = np.empty((self._q, 4, 4))
         for q in range(self._q):
@@ -160,6 +166,7 @@ class FactorGraphSmoother:
 
     def _fail(self, what: str, err: Exception, fallback: Estimate) -> Estimate:
         self.failures += 1
+        self._solution = None
         msg = " ".join(str(err).split())[:160]
         log.warning("smoother %s failed at t=%.3f (%s: %s); restarting from the last estimate",
                     what, fallback.t, type(err).__name__, msg)
@@ -167,6 +174,25 @@ class FactorGraphSmoother:
         est = Estimate(fallback.mean, inflated, fallback.t)
         self._start(est, self._k + 2)
         return est
+
+    def smoothed(self, lag: int) -> tuple[float, np.ndarray] | None:
+        """The fixed-lag smoothed positions (Q, 2) of the step ``lag`` steps before the last
+        update, and its time: that step's states given every measurement up to the last
+        update (the window's solution the update computed; no extra solve). None when the
+        step is not in the window (``lag`` >= ``window``, the first steps, right after a
+        restart). The controller acts on the filtered estimate (lag 0); this is what the
+        smoother knows of the recent past."""
+        if not (isinstance(lag, int) and lag >= 0):
+            raise InputError(f"smoothed lag must be a non-negative integer, got {lag!r}")
+        sol = self._solution
+        if sol is None or lag >= self.config.window:
+            return None
+        k, values = sol
+        j = k - lag
+        if j not in self._times or not values.exists(self._key(0, j)):
+            return None
+        pos = np.array([values.atVector(self._key(q, j))[:2] for q in range(self._q)])
+        return self._times[j], pos
 
     def observe(self, mission: Mission) -> None:
         """Replace the obstacle map the plan's repulsion factors see (same UAVs, e.g. with
