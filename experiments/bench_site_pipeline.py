@@ -124,16 +124,18 @@ class TrueStraight:
 
 
 def score(model: Any, tests: list[dict[str, Any]],
-          predict: Callable[[dict[str, Any]], np.ndarray] | None = None
+          predict: Callable[[dict[str, Any]], np.ndarray | None] | None = None
           ) -> tuple[float, float, float, float, float]:
     """(median |mean prediction / flown - 1|, share of flown tours in the 90 % interval,
     median signed mean prediction / flown - 1: the bias, median interval width / flown,
     median |predictive median / flown - 1|) of ``model.tour_times`` (or of
-    ``predict(test)`` (S, Q) when given)."""
+    ``predict(test)`` (S, Q) when given; a test it returns None for is left out)."""
     rel, cover, width, rel50 = [], [], [], []
     for t in tests:
         pred = (model.tour_times(t["mission"].depot, t["mission"].targets, t["routes"])
                 if predict is None else predict(t))
+        if pred is None:  # the predictor could not predict this plan (it says so itself)
+            continue
         rel.append(pred.mean(axis=0) / t["flown"] - 1)
         lo, mid, hi = np.percentile(pred, [5, 50, 95], axis=0)
         rel50.append(mid / t["flown"] - 1)
@@ -196,8 +198,20 @@ def sim_score(level: Any, cal_flights: list[Any], tests: list[dict[str, Any]], m
     """:func:`score` of the plans flown in the learned field (:mod:`hgm.tour_simulation`),
     calibrated on ``cal_flights`` (mission, routes, logged tours)."""
     cal = calibrate(level, cal_flights, motion, seed=seed)
-    return score(None, tests, lambda t: simulated_tours(level, cal, t["mission"], t["routes"],
-                                                        motion, seed=seed))
+    failed = []
+
+    def predict(t: dict[str, Any]) -> np.ndarray | None:
+        try:
+            return simulated_tours(level, cal, t["mission"], t["routes"], motion, seed=seed)
+        except InputError:  # a flight in a field draw that does not complete
+            failed.append(t)
+            return None
+
+    out = score(None, tests, predict)
+    if failed:
+        print(f"sim: {len(failed)} of {len(tests)} held-out plans not predicted (a flight in a "
+              f"learned field draw does not complete); scored on the others", flush=True)
+    return out
 
 
 def run_kind(kind: str, args: argparse.Namespace, fit: SiteFitConfig, garf: GARFConfig,

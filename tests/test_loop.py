@@ -66,6 +66,33 @@ def test_run_guarded_reproduces_the_recorded_flights(recorded: dict[int, Guarded
         (int(ref[p + "detours"]), int(ref[p + "filtered"]), int(ref[p + "failures"]))
 
 
+def test_take_off_waits_for_flying_uavs_near_the_depot() -> None:
+    """The depot is clear of the flying UAVs when none is within the clearance now or on
+    its estimated course over the look-ahead; UAVs on the ground do not count."""
+    from hgm.inference.estimation.estimator import Estimate
+
+    depot = np.array([500.0, 500.0])
+
+    def est(pos: list[list[float]], vel: list[list[float]]) -> Estimate:
+        return Estimate(np.hstack([np.asarray(pos), np.asarray(vel)]),
+                        np.tile(np.eye(4), (len(pos), 1, 1)), 0.0)
+
+    clear = loop._depot_clear_of_uavs
+    flying = np.array([True, True])
+    far = est([[600.0, 500.0], [500.0, 700.0]], [[0.0, 20.0], [20.0, 0.0]])
+    assert clear(far, flying, depot, 30.0, 1.5)
+    inside = est([[520.0, 500.0], [500.0, 700.0]], [[20.0, 0.0], [0.0, 0.0]])
+    assert not clear(inside, flying, depot, 30.0, 1.5)
+    assert clear(inside, np.array([False, True]), depot, 30.0, 1.5)  # on the ground
+    # 50 m out, flying over the depot at 20 m/s: there within 1.5 s, not within 1 s
+    passing = est([[450.0, 505.0], [500.0, 700.0]], [[20.0, 0.0], [0.0, 0.0]])
+    assert not clear(passing, flying, depot, 30.0, 1.5)
+    assert clear(passing, flying, depot, 30.0, 1.0)
+    # flying away: the closest approach is now
+    leaving = est([[540.0, 500.0], [500.0, 700.0]], [[20.0, 0.0], [0.0, 0.0]])
+    assert clear(leaving, flying, depot, 30.0, 5.0)
+
+
 class _Poison:
     """A stand-in for the truth: any use raises."""
 

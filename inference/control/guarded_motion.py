@@ -98,7 +98,8 @@ class GuardConfig:
     ``launch_clearance`` (m): a UAV takes off (longest planned tour first,
     :func:`hgm.sim.motion.launch_order`; ``motion.launch_interval``
     apart) only while every obstacle keeps this clearance from the depot over the next
-    ``risk_horizon`` seconds; ``goal_relief``: the potential field's repulsion
+    ``risk_horizon`` seconds, and every flying UAV over the time the UAV needs to fly
+    that far (on its estimated position and velocity); ``goal_relief``: the potential field's repulsion
     (obstacles and UAVs) is scaled by ``min(1, (rho / d0)^2)`` with ``rho`` the distance
     to the goal (the classical fix of goals non-reachable with obstacles nearby, Ge and
     Cui 2000; it also lets two UAVs serve targets closer than ``d0`` apart); a UAV that has

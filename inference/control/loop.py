@@ -273,7 +273,7 @@ def control(belief: Belief, progress: Progress, obs: Observation, c: Course, k: 
     driver's ``decide`` stage (events, routes, motion words), goal switching, stall
     watch, command. Returns the new belief, progress and decision (its counts are this
     step's; its ``course`` the one ``decide`` returned)."""
-    progress = _launch(progress, belief.known, c, t)
+    progress = _launch(progress, belief, c, t)
     belief, n_new, t_est = _estimate(belief, obs, c, k, t)
     c0 = c
     if decide is not None:
@@ -317,16 +317,37 @@ def add_counts(a: Counts, b: Counts) -> Counts:
     return Counts(*(x + y for x, y in zip(a, b, strict=True)))
 
 
-def _launch(progress: Progress, known: Mission, c: Course, t: float) -> Progress:
+def _launch(progress: Progress, belief: Belief, c: Course, t: float) -> Progress:
     """The next UAV in launch order takes off when the interval has passed and the
-    depot is clear of the known obstacles."""
+    depot is clear of the known obstacles and of the other flying UAVs (on their
+    estimates: :func:`_depot_clear_of_uavs`)."""
     nxt = c.order[~progress.launched[c.order]]
+    flying = progress.launched & ~progress.landed
     if nxt.size and t >= progress.last_launch + c.mcfg.launch_interval - 1e-9 \
-            and _depot_clear(known, t, c.cfg.launch_clearance):
+            and _depot_clear(belief.known, t, c.cfg.launch_clearance) \
+            and _depot_clear_of_uavs(belief.est, flying, belief.known.depot,
+                                     c.cfg.launch_clearance,
+                                     c.cfg.launch_clearance / belief.known.v_max):
         launched = progress.launched.copy()
         launched[nxt[0]] = True
         return progress._replace(launched=launched, last_launch=t)
     return progress
+
+
+def _depot_clear_of_uavs(est: Estimate, flying: np.ndarray, depot: np.ndarray, clearance: float,
+                         ahead: float) -> bool:
+    """No flying UAV within ``clearance`` of the depot now or, at its estimated velocity,
+    over the next ``ahead`` seconds (the caller's: the time a UAV taking off needs to fly
+    ``clearance`` at full speed). A UAV taking off starts at rest on the depot, where the
+    smoother adds no UAV-UAV repulsion (``depot_zone``): one passing over it, or landing,
+    would meet it there. Positions and velocities are the estimates."""
+    if not np.any(flying):
+        return True
+    p, v = est.pos[flying] - depot, est.vel[flying]
+    # closest approach to the depot along p + v tau, tau in [0, ahead]
+    vv = np.sum(v * v, axis=1)
+    tau = np.clip(-np.sum(p * v, axis=1) / np.where(vv > 0, vv, 1.0), 0.0, ahead)
+    return bool(np.min(np.linalg.norm(p + v * tau[:, None], axis=1)) >= clearance)
 
 
 def _known_with(known: Mission, circles: np.ndarray, sensed: np.ndarray

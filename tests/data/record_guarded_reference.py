@@ -3,7 +3,10 @@ tests/data/record_guarded_reference.py`` from the repository root (pos, risk and
 estimated positions every 5th step).
 
 Recorded on commit cb9d754 (before the one-loop refactor); the one loop, with its default
-threshold word rule (``GuardConfig.word_rule``), holds array-equal to it.
+threshold word rule (``GuardConfig.word_rule``), held array-equal to it. Re-recorded in
+session 8 when a take-off began to wait for the other flying UAVs to keep
+``launch_clearance`` from the depot (``loop._depot_clear_of_uavs``), which delays some
+launches of these scenarios.
 """
 
 import numpy as np
