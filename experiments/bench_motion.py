@@ -84,7 +84,7 @@ PLANNER_GA = GARFConfig(population=10, offspring=10, generations=30, sweep_start
 
 #: Layer counts of the loop reported per scenario (``GuardedFlight.extra["layers"]``).
 LAYERS = ("word_switches", "repulsive_steps", "plan_corrections", "filtered", "escapes",
-          "detours", "hidden_sensed")
+          "detours", "hidden_sensed", "launch_holds")
 
 
 def _exit_area(o: DynamicObstacle, mission: Mission) -> DynamicObstacle:

@@ -65,7 +65,7 @@ from hgm.sim.site import Site, make_site, save_site, wind_at
 from hgm.site_demos import demos_tours
 from hgm.site_grid import sum_by_route, tour_legs
 from hgm.site_level import SiteFitConfig, StillAir, fit_site_level, free_rows
-from hgm.tour_simulation import calibrate, simulated_tours
+from hgm.tour_simulation import IncompleteFlight, calibrate, simulated_tours
 from hgm.wind_smoother import smooth_wind
 
 #: Offset of the held-out missions' seed from the demonstrations' seed.
@@ -141,6 +141,8 @@ def score(model: Any, tests: list[dict[str, Any]],
         rel50.append(mid / t["flown"] - 1)
         cover.append((t["flown"] >= lo) & (t["flown"] <= hi))
         width.append((hi - lo) / t["flown"])
+    if not rel:  # no test predicted
+        return (float("nan"),) * 5
     r = np.concatenate(rel)
     return (float(np.median(np.abs(r))), float(np.mean(np.concatenate(cover))),
             float(np.median(r)), float(np.median(np.concatenate(width))),
@@ -203,14 +205,15 @@ def sim_score(level: Any, cal_flights: list[Any], tests: list[dict[str, Any]], m
     def predict(t: dict[str, Any]) -> np.ndarray | None:
         try:
             return simulated_tours(level, cal, t["mission"], t["routes"], motion, seed=seed)
-        except InputError:  # a flight in a field draw that does not complete
+        except IncompleteFlight:  # a flight in a field draw that does not complete
             failed.append(t)
             return None
 
     out = score(None, tests, predict)
-    if failed:
+    if failed or cal.left_out:
         print(f"sim: {len(failed)} of {len(tests)} held-out plans not predicted (a flight in a "
-              f"learned field draw does not complete); scored on the others", flush=True)
+              f"learned field draw does not complete; the sim column is scored on the others); "
+              f"{cal.left_out} logged tours left out of the calibration (same reason)", flush=True)
     return out
 
 

@@ -48,11 +48,13 @@ def _psi_parts(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     if small.any():
         xs = z[small]
         steps = np.zeros_like(xs)
-        for j in range(int(_PSI_SHIFT)):
-            steps += 1.0 / (xs + j)
+        with np.errstate(divide="ignore", over="ignore"):  # x below ~1e-308: 1/x is inf
+            for j in range(int(_PSI_SHIFT)):
+                steps += 1.0 / (xs + j)
         recurrence[small] = steps
         z[small] = xs + _PSI_SHIFT
-    inv2 = 1.0 / (z * z)
+    inv = 1.0 / z
+    inv2 = inv * inv  # not 1 / z^2: z^2 overflows above 1.3e154
     series = np.zeros_like(z)
     for c in reversed(_PSI_SERIES):
         series = inv2 * (c + series)
@@ -60,8 +62,9 @@ def _psi_parts(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def digamma(x: np.ndarray) -> np.ndarray:
-    """The digamma function ``d/dx log Gamma(x)`` for ``x > 0`` (float64, ~1e-15 relative;
-    not defined here for ``x <= 0``, which no Dirichlet concentration is)."""
+    """The digamma function ``d/dx log Gamma(x)`` for finite ``x > 0`` (float64: ~1e-15
+    relative, absolute near the root ``x ~ 1.4616``; not defined here for ``x <= 0`` or
+    infinite ``x``, which no Dirichlet concentration is)."""
     z, recurrence, tail = _psi_parts(x)
     return np.log(z) - tail - recurrence
 
@@ -107,8 +110,8 @@ def kl(p: np.ndarray, q: np.ndarray) -> np.ndarray:
 
 def _concentration(a: np.ndarray) -> np.ndarray:
     a = np.asarray(a, dtype=np.float64)
-    if np.any(~(a > 0)):  # also catches NaN
-        raise InputError("Dirichlet concentrations must be positive")
+    if np.any(~((a > 0) & np.isfinite(a))):  # also catches NaN
+        raise InputError("Dirichlet concentrations must be positive and finite")
     return a
 
 

@@ -46,6 +46,11 @@ import numpy as np
 
 from hgm.errors import InputError
 
+
+class IncompleteFlight(InputError):
+    """A plan flown in the learned field does not complete (a UAV never lands)."""
+
+
 #: Posterior field draws flown per prediction (each a full flight of the plan).
 FIELD_DRAWS = 8
 #: Fewest calibration tours (a mean and a spread need a few).
@@ -78,8 +83,8 @@ def fly_tours(site: Any, mission: Any, routes: Sequence[Sequence[int]], motion: 
     """(Q,) tour times (landing - take-off, s) of ``routes`` flown in ``site`` without gusts
     (0 for an empty route). A flight that does not complete (a UAV that never lands, e.g.
     held in a potential-field minimum by an obstacle in a wind the true flight did not
-    meet): InputError with ``incomplete="raise"``, NaN for the tours not completed with
-    ``incomplete="nan"``."""
+    meet): :class:`IncompleteFlight` with ``incomplete="raise"``, NaN for the tours not
+    completed with ``incomplete="nan"``."""
     from hgm.sim.motion import MotionConfig, fly, launch_times
 
     if incomplete not in ("raise", "nan"):
@@ -88,7 +93,7 @@ def fly_tours(site: Any, mission: Any, routes: Sequence[Sequence[int]], motion: 
     rs = [list(r) for r in routes]
     flight = fly(mission, rs, motion, site=site, seed=0)
     if not flight.completed and incomplete == "raise":
-        raise InputError("the plan does not complete when flown in the learned wind field")
+        raise IncompleteFlight("the plan does not complete when flown in the learned wind field")
     launch = launch_times(mission, rs, motion.launch_interval, motion.launch_order)
     # done is NaN for a UAV that never landed (it lands only after its last target)
     return np.where([len(r) > 0 for r in rs], flight.done - launch, 0.0)
@@ -98,10 +103,12 @@ def fly_tours(site: Any, mission: Any, routes: Sequence[Sequence[int]], motion: 
 class TourCalibration:
     """The calibration of ``log(flown / simulated)`` per tour (module docstring): ``mu``
     (D,) draws of its location, ``residuals`` (n,) the centred log ratios of the n tours
-    it was fitted on (mean 0)."""
+    it was fitted on (mean 0); ``left_out``: logged tours that could not be used (their
+    plan did not complete in the mean field: :func:`calibrate`)."""
 
     mu: np.ndarray
     residuals: np.ndarray
+    left_out: int = 0
 
     def __post_init__(self) -> None:
         mu, res = (np.asarray(getattr(self, k), dtype=np.float64).reshape(-1)
@@ -145,16 +152,20 @@ def calibrate(level: Any, flights: Sequence[tuple[Any, Sequence[Sequence[int]], 
     """:func:`fit_calibration` on ``flights[i] = (mission, routes, flown tours (Q,))`` (the
     flown tours from the logs; NaN or 0 where a UAV has no logged tour), each plan flown
     once in the posterior mean field; a tour that does not complete there is left out
-    (it has no simulated time to compare with)."""
+    (it has no simulated time to compare with) and counted in ``left_out``: such tours
+    are likely the slow ones, so many of them bias the location low."""
     site = field_site(level)
-    ys, xs = [], []
+    ys, xs, left_out = [], [], 0
     for mission, routes, flown in flights:
         sim = fly_tours(site, mission, routes, motion, incomplete="nan")
         f = np.asarray(flown, dtype=np.float64)
-        ok = np.isfinite(f) & (f > 0) & np.isfinite(sim) & (sim > 0)
+        logged = np.isfinite(f) & (f > 0)
+        ok = logged & np.isfinite(sim) & (sim > 0)
+        left_out += int(np.sum(logged & ~np.isfinite(sim)))
         ys.append(f[ok])
         xs.append(sim[ok])
-    return fit_calibration(np.concatenate(ys), np.concatenate(xs), draws, seed)
+    cal = fit_calibration(np.concatenate(ys), np.concatenate(xs), draws, seed)
+    return TourCalibration(cal.mu, cal.residuals, left_out)
 
 
 def simulated_tours(level: Any, calibration: TourCalibration, mission: Any,

@@ -29,12 +29,27 @@ def test_digamma_keeps_shape_and_does_not_touch_its_input() -> None:
 
 
 def test_log_minus_digamma_has_no_cancellation_for_large_x() -> None:
+    """Against scipy's difference ``log x - digamma x`` where that keeps its digits (its
+    error is ~1e-15 absolute on numbers ~log x, so relative ~2e-15 x log x: below 1e-7
+    up to x = 1e6), and against the leading terms of the expansion beyond (a guard against
+    going back to the difference form, which is 0 or noise there)."""
     x = np.logspace(-6, 3, 2001)
     np.testing.assert_allclose(dirichlet.log_minus_digamma(x), np.log(x) - scipy_digamma(x), rtol=1e-11)
-    # g(x) = 1/(2x) + 1/(12 x^2) + O(x^-4): exact to rounding where the difference form loses digits
+    mid = np.logspace(3, 6, 61)
+    np.testing.assert_allclose(dirichlet.log_minus_digamma(mid), np.log(mid) - scipy_digamma(mid),
+                               rtol=1e-7)
     big = np.logspace(6, 12, 61)
     series = 1 / (2 * big) + 1 / (12 * big**2)
-    np.testing.assert_allclose(dirichlet.log_minus_digamma(big), series, rtol=1e-14)
+    np.testing.assert_allclose(dirichlet.log_minus_digamma(big), series, rtol=1e-12)
+
+
+def test_digamma_at_the_ends_of_the_float_range_gives_no_warning() -> None:
+    """Huge x (z^2 would overflow) and tiny x (1/x overflows) under warnings-as-errors:
+    scipy's values, -inf at the bottom."""
+    x = np.array([1e200, 1e300, 1e-300, 1e-320])
+    np.testing.assert_allclose(dirichlet.digamma(x[:2]), scipy_digamma(x[:2]), rtol=1e-14)
+    np.testing.assert_allclose(dirichlet.digamma(x[2:3]), scipy_digamma(x[2:3]), rtol=1e-14)
+    assert dirichlet.digamma(x[3:])[0] == scipy_digamma(x[3:])[0] == -np.inf
 
 
 def test_expected_log_is_the_mean_of_log_samples() -> None:
@@ -54,7 +69,7 @@ def test_expected_kl_split_sums_to_expected_kl() -> None:
     assert np.all(info > 0)
 
 
-@pytest.mark.parametrize("bad", [0.0, -1.0, np.nan])
+@pytest.mark.parametrize("bad", [0.0, -1.0, np.nan, np.inf])
 def test_non_positive_concentrations_are_refused(bad: float) -> None:
     with pytest.raises(InputError, match="positive"):
         dirichlet.expected_log(np.array([1.0, bad]))

@@ -213,3 +213,30 @@ def test_hand_out_orders_and_the_lost_uav_script(aif_model, aif_model_file, caps
     assert mod.main(["--model", str(aif_model_file), "--missions", "1", "--targets", "10",
                      "--uavs", "3"]) == 0
     assert "farthest first / route order" in capsys.readouterr().out
+
+
+def test_a_relaunched_uav_takes_off_through_the_launch_gate():
+    """A landed UAV given a city again is handed back to the loop's launch gate (not flying,
+    not launched): its take-off then waits like any other, here for a UAV 5 m from the depot."""
+    from hgm.inference.control import loop
+    from hgm.inference.control.guarded_motion import GuardConfig
+    from hgm.inference.control.simulator import _relaunch
+    from hgm.inference.estimation.estimator import Estimate
+    from hgm.sim.mission import random_mission
+
+    m = random_mission(5, n_targets=4, uavs=2)
+    state = loop.init(m, [[0, 1], [2, 3]], GuardConfig(), 0)
+    progress = state.progress._replace(launched=np.array([True, True]), landed=np.array([True, False]),
+                                       done=np.array([30.0, np.nan]), last_launch=3.0)
+    _relaunch(0, progress)
+    assert not progress.launched[0] and not progress.landed[0] and np.isnan(progress.done[0])
+    mean = np.zeros((2, 4))
+    mean[:, :2] = m.depot
+    mean[1, :2] += [5.0, 0.0]
+    belief = state.belief._replace(est=Estimate(mean, np.tile(np.eye(4), (2, 1, 1)), 40.0))
+    held, waited = loop._launch(progress, belief, state.course, 40.0)
+    assert waited and not held.launched[0]
+    mean[1, :2] += [200.0, 0.0]
+    gone, waited = loop._launch(held, belief._replace(est=Estimate(mean, belief.est.cov, 40.25)),
+                                state.course, 40.25)
+    assert not waited and gone.launched[0]

@@ -13,6 +13,7 @@ from hgm.sim.site import wind_at
 from hgm.site_grid import SiteGrid
 from hgm.site_level import SiteLevel
 from hgm.tour_simulation import (
+    IncompleteFlight,
     calibrate,
     field_site,
     fit_calibration,
@@ -130,13 +131,13 @@ def test_a_tour_that_does_not_complete_is_refused_or_left_out(monkeypatch: pytes
         return dataclasses.replace(f, done=np.array([f.done[0], np.nan]))
 
     monkeypatch.setattr(motion_module, "fly", stuck)
-    with pytest.raises(InputError, match="does not complete"):
+    with pytest.raises(IncompleteFlight, match="does not complete"):
         fly_tours(field_site(level), m, routes)
     got = fly_tours(field_site(level), m, routes, incomplete="nan")
     assert got[0] == pytest.approx(full[0]) and np.isnan(got[1])
     flights = [(m, routes, full * np.array([1.05 * s, 3.0])) for s in (1.0, 1.01, 0.99)]
     cal = calibrate(level, flights, seed=0)
-    assert cal.n_tours == 3
+    assert cal.n_tours == 3 and cal.left_out == 3
     assert np.median(cal.mu) == pytest.approx(np.log(1.05), abs=0.01)
     with pytest.raises(InputError, match="incomplete"):
         fly_tours(field_site(level), m, routes, incomplete="skip")

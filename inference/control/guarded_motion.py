@@ -99,7 +99,8 @@ class GuardConfig:
     :func:`hgm.sim.motion.launch_order`; ``motion.launch_interval``
     apart) only while every obstacle keeps this clearance from the depot over the next
     ``risk_horizon`` seconds, and every flying UAV over the time the UAV needs to fly
-    that far (on its estimated position and velocity); ``goal_relief``: the potential field's repulsion
+    that far (on its estimated position and velocity), this wait bounded by
+    ``launch_hold`` (s; 0: the UAVs are not waited for); ``goal_relief``: the potential field's repulsion
     (obstacles and UAVs) is scaled by ``min(1, (rho / d0)^2)`` with ``rho`` the distance
     to the goal (the classical fix of goals non-reachable with obstacles nearby, Ge and
     Cui 2000; it also lets two UAVs serve targets closer than ``d0`` apart); a UAV that has
@@ -131,6 +132,7 @@ class GuardConfig:
     reach_slack: float = 5.0
     depot_zone: float = 20.0
     launch_clearance: float = 30.0
+    launch_hold: float = 30.0
     goal_relief: bool = True
     stall_time: float = 20.0
     stall_progress: float = 5.0
@@ -165,6 +167,9 @@ class GuardConfig:
                              f"{self.escape_horizon!r}")
         if not (isinstance(self.reach_slack, int | float) and self.reach_slack >= 0):
             raise InputError(f"guard reach_slack must be non-negative, got {self.reach_slack!r}")
+        if not (isinstance(self.launch_hold, int | float) and math.isfinite(self.launch_hold)
+                and self.launch_hold >= 0):
+            raise InputError(f"guard launch_hold must be a finite number >= 0, got {self.launch_hold!r}")
         if self.max_time is not None and not (self.max_time > 0 and math.isfinite(self.max_time)):
             raise InputError(f"guard max_time must be positive or None, got {self.max_time!r}")
         if not math.isclose(self.sensor.sigma, self.estimator.sigma_meas):
@@ -320,7 +325,8 @@ def run_guarded(mission: Mission, routes: Sequence[Sequence[int]],
                                                         "g", "rep")}
     step_s, est_s = [], []
     # the fixed-lag smoothed positions (window - 1 steps back), by step index; not timed
-    lag = cfg.estimator.window - 1 if isinstance(state.belief.smoother, FactorGraphSmoother) \
+    sm0 = state.belief.smoother
+    lag = sm0.config.window - 1 if isinstance(sm0, FactorGraphSmoother) \
         and cfg.mode == "smoothed" else None
     lagged: dict[int, np.ndarray] = {}
     for _ in range(int(math.ceil(horizon / dt)) + 1):

@@ -98,7 +98,8 @@ class Belief(NamedTuple):
 class Progress(NamedTuple):
     """The controller's mission bookkeeping: ``launched``, ``landed`` (Q,), ``leg`` (Q,),
     ``done`` landing times, stall watch ``best_d``, ``best_t``, ``detours`` (waypoints
-    left per UAV), ``last_launch`` (s); ``words`` (Q,) bool: repulsive motion words a
+    left per UAV), ``last_launch`` (s), ``held_since`` (s; NaN: no take-off held for the
+    other UAVs, :func:`_launch`); ``words`` (Q,) bool: repulsive motion words a
     driver's decide stage put in force (eq. 9; None: none), on top of the collision
     prediction's."""
 
@@ -111,6 +112,7 @@ class Progress(NamedTuple):
     detours: tuple[tuple[np.ndarray, ...], ...]
     last_launch: float
     words: np.ndarray | None = None
+    held_since: float = math.nan
 
 
 class Counts(NamedTuple):
@@ -118,7 +120,7 @@ class Counts(NamedTuple):
     motion word, steps in one, plan corrections (> :data:`PLAN_TOL`), commands the
     safety filter changed, of which for the escape look-ahead, detours planned, obstacles
     sensed off the map (the site's hidden ones and those appeared by an event), GTSAM
-    failures (total)."""
+    failures (total), steps a due take-off waited for the other UAVs (:func:`_launch`)."""
 
     word_switches: int = 0
     repulsive_steps: int = 0
@@ -128,6 +130,7 @@ class Counts(NamedTuple):
     detours: int = 0
     hidden_sensed: int = 0
     failures: int = 0
+    launch_holds: int = 0
 
 
 class Course(NamedTuple):
@@ -273,7 +276,7 @@ def control(belief: Belief, progress: Progress, obs: Observation, c: Course, k: 
     driver's ``decide`` stage (events, routes, motion words), goal switching, stall
     watch, command. Returns the new belief, progress and decision (its counts are this
     step's; its ``course`` the one ``decide`` returned)."""
-    progress = _launch(progress, belief, c, t)
+    progress, held = _launch(progress, belief, c, t)
     belief, n_new, t_est = _estimate(belief, obs, c, k, t)
     c0 = c
     if decide is not None:
@@ -292,7 +295,7 @@ def control(belief: Belief, progress: Progress, obs: Observation, c: Course, k: 
                    else choice.chosen_free_energy)
     counts = acted._replace(word_switches=int(np.sum(repulsive & ~belief.repulsive & flying)),
                             repulsive_steps=int(np.sum(repulsive & flying)),
-                            detours=n_det, hidden_sensed=n_new)
+                            detours=n_det, hidden_sensed=n_new, launch_holds=int(held))
     belief = belief._replace(pred_next=plan_pos, repulsive=repulsive)
     return belief, progress, Decision(air, passed, risk, n_fac, flying, t_est + t_plan, counts,
                                       None if c is c0 else c, free_energy)
@@ -317,21 +320,26 @@ def add_counts(a: Counts, b: Counts) -> Counts:
     return Counts(*(x + y for x, y in zip(a, b, strict=True)))
 
 
-def _launch(progress: Progress, belief: Belief, c: Course, t: float) -> Progress:
-    """The next UAV in launch order takes off when the interval has passed and the
-    depot is clear of the known obstacles and of the other flying UAVs (on their
-    estimates: :func:`_depot_clear_of_uavs`)."""
+def _launch(progress: Progress, belief: Belief, c: Course, t: float) -> tuple[Progress, bool]:
+    """The next UAV in launch order takes off when the interval has passed and the depot
+    is clear of the known obstacles and of the other flying UAVs (on their estimates:
+    :func:`_depot_clear_of_uavs`). The wait for the UAVs is bounded: after
+    ``cfg.launch_hold`` s of it (a UAV stalled near the depot would otherwise ground the
+    rest of the swarm) the UAV takes off on the obstacles' clearance alone. Returns the
+    progress and whether a due take-off waited for the UAVs this step."""
     nxt = c.order[~progress.launched[c.order]]
+    if not (nxt.size and t >= progress.last_launch + c.mcfg.launch_interval - 1e-9
+            and _depot_clear(belief.known, t, c.cfg.launch_clearance)):
+        return progress, False
     flying = progress.launched & ~progress.landed
-    if nxt.size and t >= progress.last_launch + c.mcfg.launch_interval - 1e-9 \
-            and _depot_clear(belief.known, t, c.cfg.launch_clearance) \
-            and _depot_clear_of_uavs(belief.est, flying, belief.known.depot,
-                                     c.cfg.launch_clearance,
-                                     c.cfg.launch_clearance / belief.known.v_max):
-        launched = progress.launched.copy()
-        launched[nxt[0]] = True
-        return progress._replace(launched=launched, last_launch=t)
-    return progress
+    held = progress.held_since if math.isfinite(progress.held_since) else t
+    if not _depot_clear_of_uavs(belief.est, flying, belief.known.depot, c.cfg.launch_clearance,
+                                c.cfg.launch_clearance / belief.known.v_max) \
+            and t - held < c.cfg.launch_hold - 1e-9:
+        return progress._replace(held_since=held), True
+    launched = progress.launched.copy()
+    launched[nxt[0]] = True
+    return progress._replace(launched=launched, last_launch=t, held_since=math.nan), False
 
 
 def _depot_clear_of_uavs(est: Estimate, flying: np.ndarray, depot: np.ndarray, clearance: float,

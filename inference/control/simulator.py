@@ -588,10 +588,13 @@ def _record(run: _Run, state: loop.LoopState, true_pos: np.ndarray, airborne: np
 
 def _relaunch(u: int, progress: loop.Progress) -> None:
     """UAV ``u`` was just given a city (eq. 6): if it had landed, it flies again (no
-    longer landed, no landing time) so that it serves the city; ``progress``'s arrays
+    longer landed, no landing time) so that it serves the city, taking off again through
+    the loop's launch gate (:func:`hgm.inference.control.loop._launch`: the launch
+    interval, the depot clear of obstacles and of the other UAVs); ``progress``'s arrays
     are updated in place (copies)."""
     if progress.landed[u] and progress.launched[u]:
         progress.landed[u] = False
+        progress.launched[u] = False
         progress.done[u] = np.nan
 
 

@@ -182,8 +182,9 @@ class FactorGraphSmoother:
         step is not in the window (``lag`` >= ``window``, the first steps, right after a
         restart). The controller acts on the filtered estimate (lag 0); this is what the
         smoother knows of the recent past."""
-        if not (isinstance(lag, int) and lag >= 0):
+        if isinstance(lag, bool) or not isinstance(lag, int | np.integer) or lag < 0:
             raise InputError(f"smoothed lag must be a non-negative integer, got {lag!r}")
+        lag = int(lag)
         sol = self._solution
         if sol is None or lag >= self.config.window:
             return None

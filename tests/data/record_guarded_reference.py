@@ -3,10 +3,11 @@ tests/data/record_guarded_reference.py`` from the repository root (pos, risk and
 estimated positions every 5th step).
 
 Recorded on commit cb9d754 (before the one-loop refactor); the one loop, with its default
-threshold word rule (``GuardConfig.word_rule``), held array-equal to it. Re-recorded in
-session 8 when a take-off began to wait for the other flying UAVs to keep
-``launch_clearance`` from the depot (``loop._depot_clear_of_uavs``), which delays some
-launches of these scenarios.
+threshold word rule (``GuardConfig.word_rule``), held array-equal to it on the recording
+machine until the take-off gate for the other UAVs (session 8) changed the flights after
+about 9 s; tests/test_loop.py compares the first 8.75 s within 0.05 m (other CPUs drift by
+~1 cm there) and the targets reached. Do not re-record: the file is the pre-refactor
+witness.
 """
 
 import numpy as np
