@@ -28,12 +28,9 @@ uncertainty) and multiplies each by ``exp(mu_j + e_k)``, ``mu_j`` a location dra
 ``e_k`` a centred residual drawn at random, for S / K draws per field draw (the
 flight-to-flight noise and the calibration's uncertainty): (S, Q) samples, S a multiple of K.
 
-Measured (30 GA-RF demonstrations, N = 50, Q = 5; 8 held-out plans each flown 4 times with
-other gusts, 160 tours): median |predictive mean / flown - 1| 1.6 % breezy, 2.7 % valley
-at 10 x 10 cells, 2.2 % valley at 20 x 20 (the straight-leg level: 2.9 %, 4.0 %, 3.5 %),
-90 % intervals covering 86-89 %; the plan flown in the true field without gusts: 1.6 %
-and 1.9 %, the repeat-flight floor (one flight against the mean of the others) 1.65 %
-and 1.9 %. So what is left in the valley is the learned field's error in the band.
+Measured by ``experiments/bench_site_pipeline.py`` (docs/results/bench_site_pipeline.md,
+column ``sim``) against the straight-leg level, still air and the repeat-flight floor;
+the error left in the valley is the learned field's error in the band.
 """
 
 from __future__ import annotations
