@@ -328,9 +328,11 @@ def _launch(progress: Progress, belief: Belief, c: Course, t: float) -> tuple[Pr
     rest of the swarm) the UAV takes off on the obstacles' clearance alone. Returns the
     progress and whether a due take-off waited for the UAVs this step."""
     nxt = c.order[~progress.launched[c.order]]
-    if not (nxt.size and t >= progress.last_launch + c.mcfg.launch_interval - 1e-9
-            and _depot_clear(belief.known, t, c.cfg.launch_clearance)):
+    if not (nxt.size and t >= progress.last_launch + c.mcfg.launch_interval - 1e-9):
         return progress, False
+    if not _depot_clear(belief.known, t, c.cfg.launch_clearance):
+        # waiting for an obstacle does not count toward the bounded wait for the UAVs
+        return progress._replace(held_since=math.nan), False
     flying = progress.launched & ~progress.landed
     held = progress.held_since if math.isfinite(progress.held_since) else t
     if not _depot_clear_of_uavs(belief.est, flying, belief.known.depot, c.cfg.launch_clearance,
