@@ -36,7 +36,7 @@ the error left in the valley is the learned field's error in the band.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -162,7 +162,7 @@ def calibrate(level: Any, flights: Sequence[tuple[Any, Sequence[Sequence[int]], 
         ys.append(f[ok])
         xs.append(sim[ok])
     cal = fit_calibration(np.concatenate(ys), np.concatenate(xs), draws, seed)
-    return TourCalibration(cal.mu, cal.residuals, left_out)
+    return replace(cal, left_out=left_out)
 
 
 def simulated_tours(level: Any, calibration: TourCalibration, mission: Any,

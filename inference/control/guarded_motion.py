@@ -325,9 +325,10 @@ def run_guarded(mission: Mission, routes: Sequence[Sequence[int]],
                                                         "g", "rep")}
     step_s, est_s = [], []
     # the fixed-lag smoothed positions (window - 1 steps back), by step index; not timed
-    sm0 = state.belief.smoother
-    lag = sm0.config.window - 1 if isinstance(sm0, FactorGraphSmoother) \
-        and cfg.mode == "smoothed" else None
+    sm0 = state.belief.smoother  # the same estimator object for the whole flight
+    smoother_in_use = sm0 if isinstance(sm0, FactorGraphSmoother) and cfg.mode == "smoothed" \
+        else None
+    lag = None if smoother_in_use is None else smoother_in_use.config.window - 1
     lagged: dict[int, np.ndarray] = {}
     for _ in range(int(math.ceil(horizon / dt)) + 1):
         t0 = time.perf_counter()
@@ -352,8 +353,8 @@ def run_guarded(mission: Mission, routes: Sequence[Sequence[int]],
         rec["g"].append(np.zeros(q) if info.free_energy is None else info.free_energy)
         rec["rep"].append(np.zeros(q, bool) if info.repulsive is None else info.repulsive)
         est_s.append(info.estimator_seconds)
-        if lag is not None:
-            got = state.belief.smoother.smoothed(lag)  # type: ignore[union-attr]
+        if smoother_in_use is not None and lag is not None:
+            got = smoother_in_use.smoothed(lag)
             if got is not None:
                 lagged[int(round(got[0] / dt))] = got[1]
         if info.finished:

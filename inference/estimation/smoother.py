@@ -166,7 +166,6 @@ class FactorGraphSmoother:
 
     def _fail(self, what: str, err: Exception, fallback: Estimate) -> Estimate:
         self.failures += 1
-        self._solution = None
         msg = " ".join(str(err).split())[:160]
         log.warning("smoother %s failed at t=%.3f (%s: %s); restarting from the last estimate",
                     what, fallback.t, type(err).__name__, msg)
