@@ -5,7 +5,11 @@ the line to the goal).
 :func:`detour_path` runs A* on an 8-connected grid over the mission area in which the
 fixed obstacles (static, and dynamic ones parked after their last waypoint) are
 inflated by ``clearance``; the path is shortened by line-of-sight
-and returned as waypoints (the last is the goal). The closed loop
+and returned as waypoints (the last is the goal). A UAV stuck in a pocket is often
+closer than ``clearance`` to the obstacles around it, so its start cell, though kept
+free, has no free neighbour: the search is then repeated with the inflation reduced to
+what the start and the goal keep (less one cell, at least ``d_min``), so that a path
+never asks for more room than the UAV already has. The closed loop
 (:mod:`hgm.inference.control.guarded_motion`) asks for one when a UAV stops making progress
 toward its goal, and then attracts the UAV to the waypoints in turn.
 """
@@ -43,13 +47,34 @@ def _visible(circles: np.ndarray, a: np.ndarray, b: np.ndarray, clearance: float
     return not bool(_blocked(circles, pts, clearance).any())
 
 
+def _clearance_at(circles: np.ndarray, xy: np.ndarray) -> float:
+    """Distance from ``xy`` to the nearest circle's edge (inf without circles)."""
+    if circles.shape[0] == 0:
+        return math.inf
+    return float(np.min(np.linalg.norm(circles[:, :2] - xy, axis=1) - circles[:, 2]))
+
+
 def detour_path(mission: Mission, start: np.ndarray, goal: np.ndarray,
                 clearance: float = 25.0, cell: float = 10.0,
                 t: float = 0.0) -> list[np.ndarray] | None:
     """Waypoints from ``start`` to ``goal`` around the inflated obstacles that are fixed
     at time ``t`` (:func:`fixed_circles`), or ``None`` if the grid has no path. Start
-    and goal cells are always free."""
+    and goal cells are always free; where the search finds no path and the start or the
+    goal is closer than ``clearance`` to an obstacle, it is repeated with the inflation
+    reduced to ``max(d_min, min(their clearances) - cell)`` (module docstring)."""
     circles = fixed_circles(mission, t)
+    start, goal = np.asarray(start, float), np.asarray(goal, float)
+    path = _grid_path(mission, circles, start, goal, clearance, cell)
+    room = min(_clearance_at(circles, start), _clearance_at(circles, goal)) - cell
+    if path is None and room < clearance:
+        path = _grid_path(mission, circles, start, goal, max(mission.d_min, room), cell)
+    return path
+
+
+def _grid_path(mission: Mission, circles: np.ndarray, start: np.ndarray, goal: np.ndarray,
+               clearance: float, cell: float) -> list[np.ndarray] | None:
+    """A* on the grid with the circles inflated by ``clearance``, shortened by
+    line-of-sight (:func:`detour_path`)."""
     w, h = mission.area
     nx, ny = int(math.ceil(w / cell)) + 1, int(math.ceil(h / cell)) + 1
     gx, gy = np.meshgrid(np.arange(nx) * cell, np.arange(ny) * cell, indexing="ij")

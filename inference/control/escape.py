@@ -9,8 +9,13 @@ obstacle's predicted circle for ``horizon`` seconds.
 
 Escape manoeuvres respect the eq. 2 limits: a turn at a constant heading rate
 ``omega`` in ``{-phi_max, -phi_max/2, 0, phi_max/2, phi_max}`` held for a quarter, half
-or the whole horizon and then straight flight, at ``v_max`` or ``v_max / 2``, plus
-hovering; a UAV (nearly) at rest may leave in any of 16 directions. Positions are
+or the whole horizon and then straight flight, at airspeed ``v_max`` or ``v_max / 2``,
+plus hovering; a UAV (nearly) at rest may leave in any of 16 directions. The manoeuvres
+are air-velocity programmes: in a wind ``w`` (the estimate, held over the horizon) the
+ground track is the air track plus ``w t`` and hovering means holding position (air
+velocity ``-w``; into the wind at ``v_max`` where ``|w| > v_max``), so that what is
+checked is what the UAV can fly (in a 14 m/s headwind an escape "at v_max" over the
+ground does not exist). Positions are
 integrated at the control step, the obstacles' circles come from their known paths
 (:func:`hgm.inference.control.collision.obstacle_tracks`), as in the one-step safety filter.
 Other UAVs are left to the short-horizon filter: they manoeuvre too, and holding their
@@ -32,12 +37,27 @@ _SPEEDS = (1.0, 0.5)
 _FREE_DIRECTIONS = 16
 
 
+def _wind(wind: np.ndarray | None, c: int) -> np.ndarray:
+    """The wind (C, 2) per start state (None: still air; one (2,) vector: for all)."""
+    if wind is None:
+        return np.zeros((c, 2))
+    return np.broadcast_to(np.asarray(wind, dtype=float), (c, 2))
+
+
+def hover_velocity(wind: np.ndarray, v_max: float) -> np.ndarray:
+    """The air velocity (C, 2) that holds position in ``wind`` (C, 2): ``-w``, or into
+    the wind at ``v_max`` where ``|w| > v_max``."""
+    speed = np.linalg.norm(wind, axis=-1, keepdims=True)
+    return -wind * np.minimum(1.0, v_max / np.maximum(speed, 1e-12))
+
+
 def escape_paths(start: np.ndarray, velocity: np.ndarray, v_max: float, phi_max: float,
-                 dt: float, steps: int) -> np.ndarray:
+                 dt: float, steps: int, wind: np.ndarray | None = None) -> np.ndarray:
     """Positions (C, E, steps, 2) of every escape manoeuvre from each start state.
 
-    ``start`` (C, 2) positions and ``velocity`` (C, 2) velocities (the heading; free
-    when slower than :data:`REST_SPEED`); position ``j`` is ``j + 1`` control steps on.
+    ``start`` (C, 2) positions and ``velocity`` (C, 2) air velocities (the heading; free
+    when slower than :data:`REST_SPEED`); ``wind`` (C, 2) or (2,) the wind the UAV drifts
+    with (None: still air); position ``j`` is ``j + 1`` control steps on.
     """
     start = np.asarray(start, dtype=float)
     velocity = np.asarray(velocity, dtype=float)
@@ -61,34 +81,41 @@ def escape_paths(start: np.ndarray, velocity: np.ndarray, v_max: float, phi_max:
                              (c, width, steps))
     theta = np.where(at_rest[:, None, None], free_h, turn_h)
     unit = np.stack([np.cos(theta), np.sin(theta)], axis=-1)  # (C, width, S, 2)
-    paths = [start[:, None, None, :] + dt * v_max * s * np.cumsum(unit, axis=2) for s in _SPEEDS]
-    hover = np.broadcast_to(start[:, None, None, :], (c, 1, steps, 2))
+    w = _wind(wind, c)
+    drift = dt * j[None, None, :, None] * w[:, None, None, :]  # (C, 1, S, 2)
+    paths = [start[:, None, None, :] + drift + dt * v_max * s * np.cumsum(unit, axis=2)
+             for s in _SPEEDS]
+    hover = start[:, None, None, :] + dt * j[None, None, :, None] \
+        * (w + hover_velocity(w, v_max))[:, None, None, :]
     return np.concatenate([*paths, hover], axis=1)
 
 
 def escape_velocities(position: np.ndarray, velocity: np.ndarray, v_max: float,
-                      phi_max: float, dt: float) -> np.ndarray:
-    """First-step velocities (E, 2) of the escape manoeuvres from one state: the
-    commands that start them (within the heading-rate limit of ``velocity``)."""
+                      phi_max: float, dt: float, wind: np.ndarray | None = None) -> np.ndarray:
+    """First-step air velocities (E, 2) of the escape manoeuvres from one state: the
+    commands that start them (within the heading-rate limit of the air velocity
+    ``velocity``), in ``wind`` (2,) (None: still air)."""
     p = np.asarray(position, dtype=float).reshape(1, 2)
+    w = _wind(wind, 1)
     first = escape_paths(p, np.asarray(velocity, dtype=float).reshape(1, 2), v_max, phi_max,
-                         dt, 1)[0, :, 0]
-    return np.unique(np.round((first - p) / dt, 9), axis=0)
+                         dt, 1, w)[0, :, 0]
+    return np.unique(np.round((first - p) / dt - w, 9), axis=0)
 
 
 def escape_clearance(start: np.ndarray, velocity: np.ndarray, tracks: np.ndarray,
                      v_max: float, phi_max: float, dt: float, d_min: float,
-                     margin: float) -> np.ndarray:
+                     margin: float, wind: np.ndarray | None = None) -> np.ndarray:
     """Best escape's worst clearance (C,): ``max`` over manoeuvres of ``min`` over steps
     and obstacles of ``distance - radius - d_min - margin``. Viable where >= 0.
 
-    ``tracks`` (K, S, 3): obstacle circles at the ``S`` times after the start state
-    (``+inf`` when there is no obstacle).
+    ``start`` (C, 2) and ``velocity`` (C, 2) (air) the states after the candidate
+    commands; ``tracks`` (K, S, 3): obstacle circles at the ``S`` times after the start
+    state (``+inf`` when there is no obstacle); ``wind`` as in :func:`escape_paths`.
     """
     start = np.asarray(start, dtype=float)
     if tracks.shape[0] == 0:
         return np.full(start.shape[0], np.inf)
-    paths = escape_paths(start, velocity, v_max, phi_max, dt, tracks.shape[1])  # (C,E,S,2)
+    paths = escape_paths(start, velocity, v_max, phi_max, dt, tracks.shape[1], wind)  # (C,E,S,2)
     d = (np.linalg.norm(paths[:, :, None] - tracks[None, None, :, :, :2], axis=-1)
          - tracks[None, None, :, :, 2])  # (C, E, K, S)
     return (d.min(axis=(2, 3)) - d_min - margin).max(axis=1)

@@ -22,8 +22,10 @@ The controller never sees the true states. Each control step (``dt``):
    jointly for the swarm; on a GTSAM failure the potential-field command is used;
 6. the command is clipped to the hard limits (speed ``v_max``, heading change
    ``phi_max dt``) and, in mode ``"smoothed"``, passed through a safety filter
-   (:func:`_safety_filter`: the least-changed command whose next positions keep
-   ``d_min`` plus two standard deviations from obstacles and UAVs);
+   (:func:`hgm.inference.control.safety_filter.safety_filter`: the first admissible
+   command, flown as air velocity plus the estimated wind, whose next positions keep
+   ``d_min`` plus three standard deviations of their predicted error from obstacles and
+   UAVs);
 7. it is applied to the true UAVs with actuation noise and wind, the same model the
    estimators assume (:mod:`hgm.inference.estimation.estimator`).
 
@@ -39,11 +41,10 @@ position is within ``acceptance_radius + reach_slack``.
 
 from __future__ import annotations
 
-import functools
 import logging
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -53,7 +54,6 @@ from hgm.checks import check_fields
 from hgm.errors import InputError
 from hgm.inference.control.collision import obstacle_tracks
 from hgm.inference.control.detour import fixed_circles
-from hgm.inference.control.escape import REST_SPEED, escape_clearance, escape_velocities
 from hgm.inference.control.motion_choice import WordPreference
 from hgm.inference.estimation.estimator import EstimatorConfig
 from hgm.inference.estimation.sensing import SensorConfig
@@ -107,10 +107,14 @@ class GuardConfig:
     not come ``stall_progress`` m closer to its goal for ``stall_time`` s gets a detour
     path (:func:`hgm.inference.control.detour.detour_path`) whose waypoints it follows,
     switching within ``waypoint_radius`` m. ``safety_filter``: a command whose next
-    position would come closer than ``d_min + margin_sigmas * sd`` (``sd`` the
-    estimate's position standard deviation) to an obstacle or another UAV is replaced by
-    the least-changed admissible alternative (slower, turned by up to the heading-rate
-    limit, or a stop), see :func:`_safety_filter`; ``escape_horizon`` (s, 0: off): near
+    positions (air velocity plus the estimated wind) would come closer than ``d_min +
+    margin_sigmas * sd`` (``sd`` the standard deviation of the predicted position, the
+    estimate's position and velocity covariance propagated; 3 sigmas: a check binds
+    thousands of times over the 200 acceptance scenarios, and at 2 sigmas, 2.3 % one-sided
+    per check, seed 131 came 0.3 m inside ``d_min``) to an obstacle or another
+    UAV is replaced by the first admissible alternative (slower, turned by up to the
+    heading-rate limit, holding position, full airspeed), see
+    :func:`hgm.inference.control.safety_filter.safety_filter`; ``escape_horizon`` (s, 0: off): near
     a dynamic obstacle the filter also keeps a way out for that long
     (:mod:`hgm.inference.control.escape`).
     ``motion.dt`` is replaced by ``dt``.
@@ -138,7 +142,7 @@ class GuardConfig:
     stall_progress: float = 5.0
     waypoint_radius: float = 20.0
     safety_filter: bool = True
-    margin_sigmas: float = 2.0
+    margin_sigmas: float = 3.0
     escape_horizon: float = 4.0
     max_time: float | None = None
 
@@ -287,21 +291,6 @@ def sector_routes(mission: Mission) -> list[list[int]]:
     return routes
 
 
-def _limit(v_cmd: np.ndarray, v_prev: np.ndarray, v_max: float, max_turn: float) -> np.ndarray:
-    """Hard limits: heading change <= ``max_turn`` from ``v_prev`` (when moving), speed
-    <= ``v_max``."""
-    speed = np.linalg.norm(v_cmd, axis=1)
-    h_cmd = np.arctan2(v_cmd[:, 1], v_cmd[:, 0])
-    moving = np.linalg.norm(v_prev, axis=1) >= REST_SPEED
-    h_old = np.arctan2(v_prev[:, 1], v_prev[:, 0])
-    dh = np.clip(np.mod(h_cmd - h_old + np.pi, 2 * np.pi) - np.pi, -max_turn, max_turn)
-    h = np.where(moving, h_old + dh, h_cmd)
-    # Speed along the allowed heading (no faster than commanded in that direction).
-    along = np.where(moving, speed * np.cos(h - h_cmd), speed)
-    s = np.clip(along, 0.0, v_max)
-    return s[:, None] * np.stack([np.cos(h), np.sin(h)], axis=1)
-
-
 def run_guarded(mission: Mission, routes: Sequence[Sequence[int]],
                 config: GuardConfig | None = None, seed: int = 0,
                 smoother: FactorGraphSmoother | None = None,
@@ -377,144 +366,6 @@ def run_guarded(mission: Mission, routes: Sequence[Sequence[int]],
                "free_energy": st("g"), "repulsive": st("rep"), "smoothed": smoothed,
                "smoothed_lag": lag},
     )
-
-
-def _safety_filter(pos: np.ndarray, v_cmd: np.ndarray, v_prev: np.ndarray, flying: np.ndarray,
-                   mission: Mission, t_next: float, dt: float, margin: np.ndarray,
-                   depot_zone: float, steps: int = 3,
-                   escape_steps: int = 0) -> tuple[np.ndarray, int, int]:
-    """Last guard on the commands, ``steps`` control steps ahead from the estimates.
-
-    For each flying UAV (in order; earlier UAVs' filtered commands are used for the
-    later ones) the positions ``p + j dt v`` (``j = 1..steps``) must keep
-    ``d_min + margin`` from the obstacles at those times and from the other flying
-    UAVs' extrapolated positions (UAV pairs outside the depot zone only). If the command
-    fails, candidates are tried in order of preference: the command scaled by 0.5 and
-    0.25; turned by +-phi_max dt at full and half speed; a stop; and, for a UAV at rest
-    (heading free), full and half speed in 8 directions. The first admissible one is
-    taken, else the one with the largest clearance.
-
-    With ``escape_steps`` > 0, a UAV whose reach over that many steps meets a dynamic
-    obstacle must also keep a way out (:mod:`hgm.inference.control.escape`): a command passes
-    only if, after it, some escape manoeuvre keeps ``d_min + margin`` from every
-    obstacle for ``escape_steps`` steps; the first candidate passing both tests is
-    taken (the candidates then include the first steps of the escape manoeuvres), else
-    the short-horizon admissible one whose best escape comes closest.
-    Returns the commands, the number of UAVs changed and how many of those only for the
-    escape look-ahead (their command kept the short-horizon clearance).
-    """
-    v = v_cmd.copy()
-    ahead = t_next + dt * np.arange(steps)
-    tracks = obstacle_tracks(mission, ahead)  # (K, S, 3)
-    d_min = mission.d_min
-    q = pos.shape[0]
-    away = np.linalg.norm(pos - mission.depot, axis=1) >= depot_zone
-    mult = dt * np.arange(1, steps + 1)  # (S,)
-    changed = 0
-
-    def clearance(i: int, cand: np.ndarray) -> np.ndarray:
-        p = pos[i] + mult[None, :, None] * cand[:, None, :]  # (C, S, 2)
-        c = np.full(cand.shape[0], np.inf)
-        if tracks.shape[0]:
-            d = (np.linalg.norm(p[:, None] - tracks[None, :, :, :2], axis=-1)
-                 - tracks[None, :, :, 2])  # (C, K, S)
-            c = np.minimum(c, d.min(axis=(1, 2)) - d_min - margin[i])
-        if away[i]:
-            others = np.flatnonzero(flying & away & (np.arange(q) != i))
-            if others.size:
-                po = pos[others][:, None] + mult[None, :, None] * v[others][:, None]  # (O,S,2)
-                d = np.linalg.norm(p[:, None] - po[None], axis=-1).min(axis=2)  # (C, O)
-                c = np.minimum(c, (d - d_min - np.hypot(margin[i], margin[others])).min(axis=1))
-        return c
-
-    escape_at = np.zeros(q, dtype=bool)
-    long_tracks = np.zeros((0, 0, 3))
-    if escape_steps > 0 and mission.dynamic_obstacles:
-        # every obstacle from t_next on, once: the watch's reach and the escapes' tracks
-        ahead_long = obstacle_tracks(mission, t_next + dt * np.arange(0, escape_steps + 1))
-        escape_at = _escape_watch(pos, flying, mission,
-                                  ahead_long[len(mission.static_obstacles):], dt, margin)
-        long_tracks = ahead_long[:, 1:]
-
-    def viability(i: int, cand: np.ndarray) -> np.ndarray:
-        if not escape_at[i]:
-            return np.full(cand.shape[0], np.inf)
-        return escape_clearance(pos[i] + dt * cand, cand, long_tracks, mission.v_max,
-                                mission.phi_max, dt, d_min, float(margin[i]))
-
-    escaped = 0
-    for i in np.flatnonzero(flying).tolist():
-        now = clearance(i, v[i][None])[0]
-        way_out = viability(i, v[i][None])[0]
-        if now >= 0 and way_out >= 0:
-            continue
-        cand = _candidates(pos[i], v[i], v_prev[i], mission, dt, bool(escape_at[i]))
-        new = _choose(v[i], cand, now, way_out, clearance(i, cand),
-                      functools.partial(viability, i), bool(escape_at[i]))
-        if new is not None:
-            v[i] = new
-            changed += 1
-            escaped += int(now >= 0)  # admissible now: changed for the way out only
-    return v, changed, escaped
-
-
-#: Headings tried for a UAV at rest (its heading is free).
-_REST_DIRECTIONS = np.stack([np.cos(np.arange(8) * np.pi / 4), np.sin(np.arange(8) * np.pi / 4)], 1)
-
-
-def _candidates(pos: np.ndarray, v: np.ndarray, v_prev: np.ndarray, mission: Mission,
-                dt: float, escape: bool) -> np.ndarray:
-    """Alternatives to a failing command ``v``, in order of preference (see
-    :func:`_safety_filter`): slower, turned by +-phi_max dt at full and half speed, a
-    stop, at rest every heading, and the first steps of the escape manoeuvres."""
-    max_turn = mission.phi_max * dt
-    cands = [0.5 * v, 0.25 * v]
-    for ang in (max_turn, -max_turn):
-        c, s_ = np.cos(ang), np.sin(ang)
-        rot = np.array([c * v[0] - s_ * v[1], s_ * v[0] + c * v[1]])
-        cands += [rot, 0.5 * rot]
-    cands.append(np.zeros(2))
-    if np.linalg.norm(v_prev) < REST_SPEED:
-        cands += list(mission.v_max * _REST_DIRECTIONS) + list(0.5 * mission.v_max * _REST_DIRECTIONS)
-    if escape:  # the commands that start an escape manoeuvre
-        cands += list(escape_velocities(pos, v_prev, mission.v_max, mission.phi_max, dt))
-    return np.asarray(cands)
-
-
-def _choose(v: np.ndarray, cand: np.ndarray, now: float, way_out: float, cl: np.ndarray,
-            viability: Callable[[np.ndarray], np.ndarray], escape: bool) -> np.ndarray | None:
-    """The command that replaces ``v`` (clearance ``now``, escape clearance ``way_out``)
-    among ``cand`` (clearances ``cl``), or None to keep it (see :func:`_safety_filter`)."""
-    if now >= 0 and way_out < 0:  # admissible now, but heading into a trap
-        cand = np.vstack([v[None], cand])
-        cl = np.concatenate([[now], cl])
-        esc = viability(cand)
-        ok = np.flatnonzero((cl >= 0) & (esc >= 0))
-        if ok.size:
-            pick = int(ok[0])
-        else:
-            safe = np.flatnonzero(cl >= 0)
-            pick = int(safe[np.argmax(esc[safe])])
-        return cand[pick] if pick > 0 else None
-    ok = np.flatnonzero(cl >= 0)
-    if ok.size and escape:
-        esc = viability(cand[ok])
-        good = ok[esc >= 0]
-        ok = good if good.size else ok[[int(np.argmax(esc))]]
-    pick = int(ok[0]) if ok.size else int(np.argmax(cl))
-    return cand[pick] if cl[pick] > now else None
-
-
-def _escape_watch(pos: np.ndarray, flying: np.ndarray, mission: Mission, dyn: np.ndarray,
-                  dt: float, margin: np.ndarray) -> np.ndarray:
-    """(Q,) bool: flying UAVs a dynamic obstacle can meet within the look-ahead, ``dyn``
-    (D, steps + 1, 3) being the dynamic obstacles at ``t_next + dt * (0..steps)`` (the
-    escape look-ahead is needed only there; static obstacles alone cannot close a
-    pocket, hovering stays clear of them)."""
-    reach = mission.v_max * dt * dyn.shape[1] + mission.d_min + margin  # (Q,)
-    d = (np.linalg.norm(pos[:, None, None] - dyn[None, :, :, :2], axis=-1)
-         - dyn[None, :, :, 2]).min(axis=(1, 2))
-    return flying & (d < reach)
 
 
 def _depot_clear(mission: Mission, t: float, clearance: float, ahead: float = 5.0) -> bool:

@@ -43,13 +43,7 @@ from typing import NamedTuple
 import numpy as np
 
 from hgm.inference.control.detour import detour_path
-from hgm.inference.control.guarded_motion import (
-    GuardConfig,
-    _depot_clear,
-    _goal_relief,
-    _limit,
-    _safety_filter,
-)
+from hgm.inference.control.guarded_motion import GuardConfig, _depot_clear, _goal_relief
 from hgm.inference.control.motion_choice import (
     ATTRACTIVE,
     REPULSIVE,
@@ -58,6 +52,7 @@ from hgm.inference.control.motion_choice import (
     choose_word_by_threshold,
     word_velocities,
 )
+from hgm.inference.control.safety_filter import limit_command, predicted_sd, safety_filter
 from hgm.inference.control.world import (
     Observation,
     Site,
@@ -524,8 +519,8 @@ def _to_air(belief: Belief, c: Course, t: float, flying: np.ndarray, v_ground: n
             ) -> tuple[np.ndarray, int, int]:
     """The asked ground velocity as an air-velocity command: the wind triangle on the
     estimated wind (identity in still air), the hard limits on the air velocity from the
-    UAV's own air velocity, and the safety filter on the resulting ground velocity
-    (air + estimated wind), mapped back to air with the airspeed clipped to ``v_max``.
+    UAV's own air velocity, and the safety filter on that air command flown in the
+    estimated wind (:func:`hgm.inference.control.safety_filter.safety_filter`).
     Returns the command and the filter's and escape look-ahead's counts of changes."""
     cfg, known, est = c.cfg, belief.known, belief.est
     dt, v_max = cfg.dt, known.v_max
@@ -535,19 +530,16 @@ def _to_air(belief: Belief, c: Course, t: float, flying: np.ndarray, v_ground: n
         a, _ = wind_triangle(v_ground[:, 0] + 1j * v_ground[:, 1],
                              belief.wind[:, 0] + 1j * belief.wind[:, 1], v_max)
         air = np.stack([a.real, a.imag], axis=1)
-    air = _limit(air, belief.air, v_max, known.phi_max * dt)
+    air = limit_command(air, belief.air, v_max, known.phi_max * dt)
     air[~flying] = 0.0
     n_safe = n_esc = 0
     if belief.smoother is not None and cfg.safety_filter:
-        sd = np.sqrt((est.cov[:, 0, 0] + est.cov[:, 1, 1]) / 2)
-        wind = np.where(flying[:, None], belief.wind, 0.0) if wind_model else 0.0
-        ground, n_safe, n_esc = _safety_filter(
-            est.pos, air + wind, belief.air, flying, known, t + dt, dt, cfg.margin_sigmas * sd,
-            cfg.depot_zone, escape_steps=int(round(cfg.escape_horizon / dt)))
-        air = ground - wind
-        if wind_model:
-            speed = np.linalg.norm(air, axis=1)
-            air = air * np.minimum(1.0, v_max / np.maximum(speed, 1e-12))[:, None]
+        steps = 3
+        wind = np.where(flying[:, None], belief.wind, 0.0) if wind_model else None
+        margin = cfg.margin_sigmas * predicted_sd(est.cov, dt, steps)
+        air, n_safe, n_esc = safety_filter(
+            est.pos, air, belief.air, flying, known, t + dt, dt, margin, cfg.depot_zone,
+            steps=steps, escape_steps=int(round(cfg.escape_horizon / dt)), wind=wind)
     return air, n_safe, n_esc
 
 

@@ -1,0 +1,167 @@
+"""The safety filter checks what the UAV flies: air commands through the hard limits,
+integrated at air velocity plus the estimated wind."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hgm.inference.control.collision import obstacle_tracks
+from hgm.inference.control.detour import detour_path
+from hgm.inference.control.escape import escape_paths, escape_velocities
+from hgm.inference.control.safety_filter import limit_command, predicted_sd, safety_filter
+from hgm.sim.mission import DynamicObstacle, Mission, StaticObstacle
+
+DT, STEPS = 0.25, 3
+
+
+def _flown_clearance(mission: Mission, pos: np.ndarray, air: np.ndarray, wind: np.ndarray,
+                     t_next: float, margin: float) -> float:
+    """Clearance beyond ``d_min + margin`` of ``pos + j dt (air + wind)``, j = 1..STEPS,
+    from the obstacles at ``t_next + (j - 1) dt``: the filter's test, written out."""
+    tracks = obstacle_tracks(mission, t_next + DT * np.arange(STEPS))
+    p = pos + DT * np.arange(1, STEPS + 1)[:, None] * (air + wind)
+    d = np.linalg.norm(p[None] - tracks[:, :, :2], axis=-1) - tracks[:, :, 2]
+    return float(d.min() - mission.d_min - margin)
+
+
+def _fly_overtaken_in_a_headwind(frame: str, rel: tuple[float, float],
+                                 goal_dir: tuple[float, float], margin: float = 2.0,
+                                 n: int = 40) -> float:
+    """Acceptance seed 63 from t = 15 s, distilled: a UAV asking for full airspeed toward
+    ``goal_dir`` in a 13.6 m/s wind from the north-east (6-10 m/s over the ground), a
+    dynamic obstacle (radius 16.8 m, 9 m/s) ``rel`` behind it, closing. Flown ``n``
+    steps with the filter (escape look-ahead 4 s) deciding in ``frame``: "air" (the
+    filter's commands are air velocities flown in the estimated wind) or "ground" (the
+    old reasoning: the filter on ground velocities, the airspeed clipped afterwards).
+    Returns the smallest clearance from the obstacle's edge (m)."""
+    vel, pos0, t0 = np.array([8.7, 2.4]), np.array([500.0, 500.0]), 15.0
+    centre = pos0 - np.asarray(rel)
+    obstacle = DynamicObstacle(16.8, ((0.0, *(centre - t0 * vel)),
+                                      (60.0, *(centre + (60.0 - t0) * vel))))
+    m = Mission(depot=np.array([100.0, 100.0]), targets=np.array([[900.0, 900.0]]), uavs=1,
+                dynamic_obstacles=(obstacle,))
+    wind = np.array([[-11.0, -8.0]])
+    pos, prev = pos0[None].copy(), np.array([[12.9, 15.3]])
+    worst = np.inf
+    for k in range(n):
+        t = t0 + k * DT
+        cmd = limit_command(m.v_max * np.array([goal_dir]), prev, m.v_max, m.phi_max * DT)
+        args = (np.array([True]), m, t + DT, DT, np.full(1, margin), 0.0)
+        if frame == "air":
+            air, _, _ = safety_filter(pos, cmd, prev, *args, steps=STEPS, escape_steps=16,
+                                      wind=wind)
+            assert np.linalg.norm(air) <= m.v_max + 1e-9
+        else:
+            ground, _, _ = safety_filter(pos, cmd + wind, prev, *args, steps=STEPS,
+                                         escape_steps=16)
+            air = ground - wind
+            air = air * min(1.0, m.v_max / float(np.linalg.norm(air)))
+        pos, prev = pos + DT * (air + wind), air
+        worst = min(worst, float(np.linalg.norm(pos[0] - obstacle.position(t + DT))
+                                 - obstacle.radius))
+    return worst
+
+
+@pytest.mark.parametrize("rel", [(34.1, 6.5), (30.0, 10.0), (38.0, 5.0)])
+@pytest.mark.parametrize("goal_dir", [(0.5, 0.866), (0.0, 1.0), (0.7, 0.7)])
+def test_overtaken_in_a_headwind_the_filter_keeps_d_min(rel: tuple[float, float],
+                                                        goal_dir: tuple[float, float]) -> None:
+    """Deciding on what the UAV can fly keeps ``d_min + margin`` (12 m, to 0.1 m: the
+    wind is the estimate here, exactly); deciding over the ground, as before, lets the
+    obstacle come inside ``d_min`` (10 m) in every one of these cases."""
+    assert _fly_overtaken_in_a_headwind("air", rel, goal_dir) >= 12.0 - 0.1
+    assert _fly_overtaken_in_a_headwind("ground", rel, goal_dir) < 10.0
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_the_filter_never_makes_a_command_worse_and_keeps_the_limits(seed: int) -> None:
+    """Random UAVs near random static and moving obstacles in random winds: the output is
+    within the hard limits, its flown clearance is never below the command's, and where
+    the filter changed a command to an admissible one the written-out test agrees."""
+    rng = np.random.default_rng(seed)
+    static = tuple(StaticObstacle((float(x), float(y)), float(r)) for x, y, r in
+                   zip(rng.uniform(400, 600, 3), rng.uniform(400, 600, 3), rng.uniform(10, 30, 3),
+                       strict=True))
+    c0 = rng.uniform(420, 580, 2)
+    v_obs = rng.normal(0, 6, 2)
+    dynamic = (DynamicObstacle(float(rng.uniform(10, 25)),
+                               ((0.0, *(c0 - 20 * v_obs)), (40.0, *(c0 + 20 * v_obs)))),)
+    m = Mission(depot=np.array([50.0, 50.0]), targets=np.array([[950.0, 950.0]]), uavs=1,
+                static_obstacles=static, dynamic_obstacles=dynamic)
+    pos = rng.uniform(380, 620, (1, 2))
+    prev = rng.normal(0, 10, (1, 2))
+    air = limit_command(rng.normal(0, 12, (1, 2)), prev, m.v_max, m.phi_max * DT)
+    wind = rng.normal(0, 6, (1, 2))
+    margin = float(rng.uniform(0, 4))
+    t_next = 20.25
+    out, changed, _ = safety_filter(pos, air, prev, np.array([True]), m, t_next, DT,
+                                    np.full(1, margin), 0.0, steps=STEPS, wind=wind)
+    assert np.linalg.norm(out[0]) <= m.v_max + 1e-9
+    if np.linalg.norm(prev[0]) >= 0.5 and np.linalg.norm(out[0]) > 1e-9:
+        turn = abs(np.angle(complex(*out[0]) / complex(*prev[0])))
+        assert turn <= m.phi_max * DT + 1e-9
+    before = _flown_clearance(m, pos[0], air[0], wind[0], t_next, margin)
+    after = _flown_clearance(m, pos[0], out[0], wind[0], t_next, margin)
+    assert after >= before - 1e-9
+    if changed:
+        assert after > before
+    else:
+        np.testing.assert_array_equal(out, air)
+
+
+def test_in_still_air_the_filter_is_the_ground_frame_filter() -> None:
+    """Without wind a failing command is first slowed (0.5 x): the filter of still air."""
+    m = Mission(depot=np.array([50.0, 50.0]), targets=np.array([[950.0, 950.0]]), uavs=1,
+                static_obstacles=(StaticObstacle((540.0, 500.0), 20.0),))
+    pos, air = np.array([[500.0, 500.0]]), np.array([[15.0, 0.0]])
+    # 20 m from the edge: 15 m/s over 0.75 s comes 8.75 m inside d_min + 0; 7.5 m/s clears
+    out, changed, _ = safety_filter(pos, air, air, np.array([True]), m, 0.25, DT,
+                                    np.zeros(1), 0.0, steps=STEPS)
+    assert changed == 1
+    np.testing.assert_allclose(out, 0.5 * air)
+    same, _, _ = safety_filter(pos, air, air, np.array([True]), m, 0.25, DT, np.zeros(1), 0.0,
+                               steps=STEPS, wind=np.zeros((1, 2)))
+    np.testing.assert_array_equal(same, out)
+
+
+def test_escape_manoeuvres_drift_with_the_wind_and_hovering_holds_position() -> None:
+    """In a wind ``w`` every manoeuvre's ground track is its still-air track plus ``w t``,
+    except hovering, which holds position (air ``-w``); the first steps are air velocities
+    within the airspeed limit."""
+    start, vel, w = np.array([[0.0, 0.0]]), np.array([[20.0, 0.0]]), np.array([-11.0, -8.0])
+    calm = escape_paths(start, vel, 20.0, 1.0, DT, 8)
+    windy = escape_paths(start, vel, 20.0, 1.0, DT, 8, w)
+    drift = DT * np.arange(1, 9)[:, None] * w
+    np.testing.assert_allclose(windy[0, :-1], calm[0, :-1] + drift[None], atol=1e-12)
+    np.testing.assert_allclose(windy[0, -1], np.zeros((8, 2)), atol=1e-12)  # hover
+    first = escape_velocities(start[0], vel[0], 20.0, 1.0, DT, w)
+    assert np.all(np.linalg.norm(first, axis=1) <= 20.0 + 1e-9)
+    assert any(np.allclose(f, -w) for f in first)
+    strong = escape_paths(start, vel, 20.0, 1.0, DT, 4, np.array([-30.0, 0.0]))
+    np.testing.assert_allclose(strong[0, -1, :, 0], -10.0 * DT * np.arange(1, 5))  # best effort
+
+
+def test_predicted_sd_grows_with_the_velocity_covariance() -> None:
+    """Position sd ``sqrt(P_pp + 2 tau P_pv + tau^2 P_vv)`` per axis, at tau = j dt."""
+    cov = np.diag([1.0, 1.0, 4.0, 4.0])[None]
+    sd = predicted_sd(cov, DT, 3)
+    np.testing.assert_allclose(sd[0], np.sqrt(1.0 + (DT * np.arange(1, 4)) ** 2 * 4.0))
+
+
+def test_detour_leaves_a_pocket_closer_than_the_inflation() -> None:
+    """A UAV 22 m from the obstacles of a pocket (inflation 25 m) still gets a path out,
+    one that keeps at least ``d_min`` of the obstacles (acceptance-like reference seed 2:
+    three static obstacles, the gap between two of them 42 m)."""
+    obstacles = (StaticObstacle((816.3, 630.8), 47.2), StaticObstacle((800.0, 498.2), 44.5),
+                 StaticObstacle((721.6, 565.9), 57.5))
+    m = Mission(depot=np.array([500.0, 500.0]), targets=np.array([[950.0, 950.0]]), uavs=1,
+                static_obstacles=obstacles)
+    start = np.array([822.9, 562.1])
+    path = detour_path(m, start, m.depot)
+    assert path is not None and np.allclose(path[-1], m.depot)
+    pts = np.vstack([start, *path])
+    seg = np.linspace(0, 1, 50)[:, None, None]
+    dense = (pts[:-1][None] + seg * (pts[1:] - pts[:-1])[None]).reshape(-1, 2)
+    for o in obstacles:
+        assert np.min(np.linalg.norm(dense - np.asarray(o.center), axis=1)) - o.radius >= m.d_min
