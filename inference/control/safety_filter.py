@@ -84,20 +84,15 @@ def safety_filter(pos: np.ndarray, v_cmd: np.ndarray, v_prev: np.ndarray, flying
 
     For each flying UAV (in order; earlier UAVs' filtered commands are used for the
     later ones) the positions ``p + j dt (v + w)`` (``j = 1..steps``) must keep
-    ``d_min + margin`` from the obstacles at those times and from the other flying
-    UAVs' extrapolated positions (UAV pairs outside the depot zone only). If the command
-    fails, candidates are tried in order of preference (:func:`_candidates`): slower
-    over the ground, turned, holding position, full airspeed, at rest any heading, the
-    escape manoeuvres' first steps; each through :func:`limit_command`. The first
-    admissible one is taken, else the one with the largest clearance.
-
-    With ``escape_steps`` > 0, a UAV whose reach over that many steps meets a dynamic
-    obstacle must also keep a way out (:mod:`hgm.inference.control.escape`): a command passes
-    only if, after it, some escape manoeuvre keeps ``d_min + margin`` (the first step's)
-    from every obstacle for ``escape_steps`` steps; the first candidate passing both tests
-    is taken, else the short-horizon admissible one whose best escape comes closest.
-    Returns the air commands, the number of UAVs changed and how many of those only for
-    the escape look-ahead (their command kept the short-horizon clearance).
+    ``d_min + margin`` from the obstacles then and from the other flying UAVs'
+    extrapolated positions (pairs outside the depot zone). A failing command is replaced
+    by the first admissible candidate (:func:`_candidates`), else the clearest. With
+    ``escape_steps`` > 0, a UAV a dynamic obstacle can reach must also keep a way out
+    (:mod:`hgm.inference.control.escape`): some escape manoeuvre after the command keeps
+    ``d_min + margin`` (the first step's) for ``escape_steps`` steps; the first candidate
+    passing both tests is taken, else the admissible one whose best escape comes
+    closest. Returns the air commands, the number of UAVs changed and how many of those
+    only for the escape look-ahead (their command kept the short-horizon clearance).
     """
     q = pos.shape[0]
     v = v_cmd.copy()
