@@ -1,7 +1,7 @@
 """The site level on the real pipeline: predicted against flown tour times in a site.
 
     python experiments/bench_site_pipeline.py [--kinds breezy valley] [--sizes 10 30 100]
-        [--targets 50] [--uavs 5] [--missions 8] [--repeats 2] [--cells 10]
+        [--targets 50] [--uavs 5] [--missions 8] [--repeats 2] [--cells 10] [--basis 6]
         [--workers 1] [--quick]
 
 For each site kind (``make_site(kind, seed)``): ``max(--sizes)`` demonstrations in the
@@ -344,6 +344,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--missions", type=int, default=8, help="held-out missions per kind")
     p.add_argument("--workers", type=int, default=1, help="processes of the demos run")
     p.add_argument("--cells", type=int, default=10, help="cells per side of the site level's grid")
+    p.add_argument("--basis", type=int, default=SiteFitConfig.basis,
+                   help="HSGP basis functions per axis of the site level's field")
     p.add_argument("--repeats", type=int, default=2,
                    help="flights of each held-out plan (other gust seeds) for the floor; at least 2")
     p.add_argument("--seed", type=int, default=0)
@@ -354,7 +356,10 @@ def main(argv: list[str] | None = None) -> int:
         p.error("--repeats must be at least 2 (the floor compares flights of one plan)")
     if args.cells < 2:
         p.error("--cells must be at least 2 (a flight in the learned field needs 2 x 2 cells)")
-    fit = SiteFitConfig(nx=args.cells, ny=args.cells, chains=4, warmup=500, samples=500, seed=args.seed)
+    if args.basis < 1:
+        p.error("--basis must be at least 1")
+    fit = SiteFitConfig(nx=args.cells, ny=args.cells, basis=args.basis, chains=4, warmup=500,
+                        samples=500, seed=args.seed)
     garf = GARFConfig.demo_default()
     if args.quick:
         args.sizes, args.targets, args.uavs, args.missions = [2], 8, 2, 1
@@ -363,7 +368,8 @@ def main(argv: list[str] | None = None) -> int:
         garf = GARFConfig(generations=5, population=8, offspring=8)
     args.sizes = sorted(set(args.sizes))
     with Recorder() as rec, tempfile.TemporaryDirectory() as tmp:
-        print(f"N = {args.targets}, Q = {args.uavs}; fit {fit.nx} x {fit.ny} cells, {fit.chains} "
+        print(f"N = {args.targets}, Q = {args.uavs}; fit {fit.nx} x {fit.ny} cells, {fit.basis} "
+              f"basis functions per axis, {fit.chains} "
               f"chains x {fit.warmup} warmup + {fit.samples} draws; errors are fractions of the "
               f"flown tour; rmse in m/s; times in s (shared machine)")
         rows = []

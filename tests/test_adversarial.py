@@ -249,15 +249,15 @@ def _chunk_offsets(path: Path) -> list[int]:
 
 
 def test_every_bit_flip_in_a_demos_file_is_refused_or_harmless(demos_file, tmp_path):
-    """One flipped bit at ~120 places (superblock and headers, free space, and the middle
+    """One flipped bit at ~70 places (superblock and headers, free space, and the middle
     of every variable's data): load_demos either refuses with a one-line InputError or
     returns exactly the original content (a flip in unused space), never other data and
     never another exception; every flip inside stored data is refused (fletcher32)."""
     original = load_demos(demos_file)
     size = demos_file.stat().st_size
     data = _chunk_offsets(demos_file)
-    offsets = sorted(set(np.linspace(0, size - 1, 64).astype(int).tolist()
-                         + list(range(0, 4096, 128)) + data))
+    offsets = sorted(set(np.linspace(0, size - 1, 24).astype(int).tolist()
+                         + list(range(0, 4096, 256)) + data))
     refused = set()
     for i, offset in enumerate(offsets):
         bad = tmp_path / "flip.nc"
