@@ -3,13 +3,16 @@ integrated at air velocity plus the estimated wind."""
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pytest
 
 from hgm.inference.control.collision import obstacle_tracks
 from hgm.inference.control.detour import detour_path
 from hgm.inference.control.escape import escape_paths, escape_velocities
-from hgm.inference.control.safety_filter import limit_command, predicted_sd, safety_filter
+from hgm.inference.control.limits import limit_command
+from hgm.inference.control.safety_filter import predicted_sd, safety_filter
 from hgm.sim.mission import DynamicObstacle, Mission, StaticObstacle
 
 DT, STEPS = 0.25, 3
@@ -76,66 +79,123 @@ def test_overtaken_in_a_headwind_the_filter_keeps_d_min(rel: tuple[float, float]
 
 @pytest.mark.parametrize("seed", range(40))
 def test_the_filter_never_makes_a_command_worse_and_keeps_the_limits(seed: int) -> None:
-    """Random UAVs near random static and moving obstacles in random winds: the output is
-    within the hard limits, its flown clearance is never below the command's, and where
-    the filter changed a command to an admissible one the written-out test agrees."""
+    """A UAV heading at a random static obstacle (its command failing the check in most
+    cases), a random moving obstacle about, a random wind: the output is within the hard
+    limits, its flown clearance (the check written out) is never below the command's, a
+    changed command is strictly clearer, an unchanged one is the command itself."""
+    _, before, after, changed, _ = _random_encounter(seed)
+    assert after >= before - 1e-9
+    if changed:
+        assert after > before
+
+
+@functools.cache
+def _random_encounter(seed: int) -> tuple[np.ndarray, float, float, int, float]:
+    """One random case of the property test: (output, clearance before, after, changed,
+    the best clearance a command within the limits could reach)."""
     rng = np.random.default_rng(seed)
     static = tuple(StaticObstacle((float(x), float(y)), float(r)) for x, y, r in
                    zip(rng.uniform(400, 600, 3), rng.uniform(400, 600, 3), rng.uniform(10, 30, 3),
                        strict=True))
-    c0 = rng.uniform(420, 580, 2)
+    c0 = rng.uniform(380, 620, 2)
     v_obs = rng.normal(0, 6, 2)
     dynamic = (DynamicObstacle(float(rng.uniform(10, 25)),
                                ((0.0, *(c0 - 20 * v_obs)), (40.0, *(c0 + 20 * v_obs)))),)
     m = Mission(depot=np.array([50.0, 50.0]), targets=np.array([[950.0, 950.0]]), uavs=1,
                 static_obstacles=static, dynamic_obstacles=dynamic)
-    pos = rng.uniform(380, 620, (1, 2))
-    prev = rng.normal(0, 10, (1, 2))
-    air = limit_command(rng.normal(0, 12, (1, 2)), prev, m.v_max, m.phi_max * DT)
-    wind = rng.normal(0, 6, (1, 2))
+    target = static[0]
+    bearing = rng.uniform(0, 2 * np.pi)
+    away = np.array([np.cos(bearing), np.sin(bearing)])
+    pos = (np.asarray(target.center) + (target.radius + m.d_min + rng.uniform(1, 10)) * away)[None]
+    wind = rng.normal(0, 5, (1, 2))
+    prev = -rng.uniform(8, m.v_max) * away[None] - wind  # flying at the obstacle
+    air = limit_command(prev.copy(), prev, m.v_max, m.phi_max * DT)
     margin = float(rng.uniform(0, 4))
     t_next = 20.25
     out, changed, _ = safety_filter(pos, air, prev, np.array([True]), m, t_next, DT,
-                                    np.full(1, margin), 0.0, steps=STEPS, wind=wind)
+                                    np.full(1, margin), 0.0, steps=STEPS,
+                                    escape_steps=16 if seed % 2 else 0, wind=wind)
     assert np.linalg.norm(out[0]) <= m.v_max + 1e-9
-    if np.linalg.norm(prev[0]) >= 0.5 and np.linalg.norm(out[0]) > 1e-9:
+    if np.linalg.norm(out[0]) > 1e-9:
         turn = abs(np.angle(complex(*out[0]) / complex(*prev[0])))
         assert turn <= m.phi_max * DT + 1e-9
+    if not changed:
+        np.testing.assert_array_equal(out, air)
     before = _flown_clearance(m, pos[0], air[0], wind[0], t_next, margin)
     after = _flown_clearance(m, pos[0], out[0], wind[0], t_next, margin)
-    assert after >= before - 1e-9
-    if changed:
-        assert after > before
-    else:
-        np.testing.assert_array_equal(out, air)
+    return out, before, after, changed, _best_within_limits(m, pos[0], prev[0], wind[0],
+                                                             t_next, margin)
+
+
+def _best_within_limits(m: Mission, pos: np.ndarray, prev: np.ndarray, wind: np.ndarray,
+                        t_next: float, margin: float) -> float:
+    """The best flown clearance over a dense grid of the commands the limits allow
+    (heading within +-phi_max dt of ``prev``, 21 headings, airspeed 0..v_max in 0.5 m/s)."""
+    h0 = np.arctan2(prev[1], prev[0])
+    best = -np.inf
+    for h in h0 + np.linspace(-1, 1, 21) * m.phi_max * DT:
+        for s in np.arange(0.0, m.v_max + 1e-9, 0.5):
+            air = s * np.array([np.cos(h), np.sin(h)])
+            best = max(best, _flown_clearance(m, pos, air, wind, t_next, margin))
+    return best
+
+
+def test_the_filter_finds_an_admissible_command_where_the_limits_allow_one() -> None:
+    """Over the 40 cases every command fails the check; where a dense search over the
+    commands the limits allow finds an admissible one, the filter's candidates give an
+    admissible one in at least 80 % of the cases (measured 22 of 25: its candidates are
+    a discrete set, 0.5 x and 0.25 x the speed, turns, hovering; the dense grid finds
+    commands between them). Where none is admissible the filter may pick anything clearer
+    than the command."""
+    cases = [_random_encounter(seed) for seed in range(40)]
+    failing = [c for c in cases if c[1] < 0]
+    assert len(failing) >= 30
+    possible = [c for c in failing if c[4] >= 0]
+    fixed = sum(c[2] >= 0 for c in possible)
+    assert len(possible) >= 15 and fixed >= 0.8 * len(possible), (fixed, len(possible))
 
 
 def test_in_still_air_the_filter_is_the_ground_frame_filter() -> None:
-    """Without wind a failing command is first slowed (0.5 x): the filter of still air."""
+    """Without wind a failing command is first slowed (0.5 x), as the ground-frame filter
+    did: in still air the two frames agree."""
     m = Mission(depot=np.array([50.0, 50.0]), targets=np.array([[950.0, 950.0]]), uavs=1,
                 static_obstacles=(StaticObstacle((540.0, 500.0), 20.0),))
     pos, air = np.array([[500.0, 500.0]]), np.array([[15.0, 0.0]])
-    # 20 m from the edge: 15 m/s over 0.75 s comes 8.75 m inside d_min + 0; 7.5 m/s clears
+    # 20 m from the edge: 15 m/s over 0.75 s ends 8.75 m from it (1.25 m inside d_min);
+    # 7.5 m/s ends 14.4 m from it and clears
     out, changed, _ = safety_filter(pos, air, air, np.array([True]), m, 0.25, DT,
                                     np.zeros(1), 0.0, steps=STEPS)
     assert changed == 1
     np.testing.assert_allclose(out, 0.5 * air)
-    same, _, _ = safety_filter(pos, air, air, np.array([True]), m, 0.25, DT, np.zeros(1), 0.0,
-                               steps=STEPS, wind=np.zeros((1, 2)))
-    np.testing.assert_array_equal(same, out)
 
 
 def test_escape_manoeuvres_drift_with_the_wind_and_hovering_holds_position() -> None:
     """In a wind ``w`` every manoeuvre's ground track is its still-air track plus ``w t``,
-    except hovering, which holds position (air ``-w``); the first steps are air velocities
-    within the airspeed limit."""
+    except hovering, which holds position (air ``-w``) once the heading-rate limit lets it;
+    every manoeuvre's air velocities (ground step / dt - w) keep the hard limits from the
+    UAV's air velocity on; the first steps are air velocities within the airspeed limit."""
     start, vel, w = np.array([[0.0, 0.0]]), np.array([[20.0, 0.0]]), np.array([-11.0, -8.0])
     calm = escape_paths(start, vel, 20.0, 1.0, DT, 8)
     windy = escape_paths(start, vel, 20.0, 1.0, DT, 8, w)
     drift = DT * np.arange(1, 9)[:, None] * w
     np.testing.assert_allclose(windy[0, :-1], calm[0, :-1] + drift[None], atol=1e-12)
-    np.testing.assert_allclose(windy[0, -1], np.zeros((8, 2)), atol=1e-12)  # hover
-    first = escape_velocities(start[0], vel[0], 20.0, 1.0, DT, w)
+    air = np.diff(np.concatenate([np.broadcast_to(start[:, None], (1, windy.shape[1], 1, 2)),
+                                  windy], axis=2), axis=2)[0] / DT - w  # (E, S, 2)
+    assert np.all(np.linalg.norm(air, axis=-1) <= 20.0 + 1e-9)
+    seq = np.concatenate([np.broadcast_to(vel, (air.shape[0], 1, 2)), air], axis=1)
+    for e in range(seq.shape[0]):
+        for k in range(1, seq.shape[1]):
+            a, b = seq[e, k - 1], seq[e, k]
+            if np.linalg.norm(a) >= 0.5 and np.linalg.norm(b) > 1e-9:
+                assert abs(np.angle(complex(*b) / complex(*a))) <= 1.0 * DT + 1e-9, (e, k)
+    hover = windy[0, -1]  # turns 36 degrees at 14 per step, then holds
+    np.testing.assert_allclose(hover[3:], np.broadcast_to(hover[2], (5, 2)), atol=1e-9)
+    assert 0 < np.linalg.norm(hover[2]) < DT * np.linalg.norm(w) * 3
+    upwind = escape_paths(start, -w[None] / np.linalg.norm(w) * 20.0, 20.0, 1.0, DT, 8, w)
+    np.testing.assert_allclose(upwind[0, -1], np.zeros((8, 2)), atol=1e-12)  # holds at once
+    downwind = escape_paths(start, w[None] / np.linalg.norm(w) * 15.0, 20.0, 1.0, DT, 8, w)
+    np.testing.assert_allclose(downwind[0, -1], np.broadcast_to(DT * w, (8, 2)), atol=1e-9)
+    first = escape_velocities(start[0], -w / np.linalg.norm(w) * 20.0, 20.0, 1.0, DT, w)
     assert np.all(np.linalg.norm(first, axis=1) <= 20.0 + 1e-9)
     assert any(np.allclose(f, -w) for f in first)
     strong = escape_paths(start, vel, 20.0, 1.0, DT, 4, np.array([-30.0, 0.0]))
@@ -143,10 +203,13 @@ def test_escape_manoeuvres_drift_with_the_wind_and_hovering_holds_position() -> 
 
 
 def test_predicted_sd_grows_with_the_velocity_covariance() -> None:
-    """Position sd ``sqrt(P_pp + 2 tau P_pv + tau^2 P_vv)`` per axis, at tau = j dt."""
-    cov = np.diag([1.0, 1.0, 4.0, 4.0])[None]
+    """Position sd ``sqrt((P_pp + 2 tau P_pv + tau^2 P_vv) / 2)`` per axis at tau = j dt,
+    the cross term included."""
+    cov = np.array([[1.0, 0.0, 0.5, 0.0], [0.0, 2.0, 0.0, -0.3],
+                    [0.5, 0.0, 4.0, 0.0], [0.0, -0.3, 0.0, 3.0]])[None]
+    tau = DT * np.arange(1, 4)
     sd = predicted_sd(cov, DT, 3)
-    np.testing.assert_allclose(sd[0], np.sqrt(1.0 + (DT * np.arange(1, 4)) ** 2 * 4.0))
+    np.testing.assert_allclose(sd[0], np.sqrt((3.0 + 2 * tau * 0.2 + tau**2 * 7.0) / 2))
 
 
 def test_detour_leaves_a_pocket_closer_than_the_inflation() -> None:

@@ -7,11 +7,11 @@ fixed obstacles (static, and dynamic ones parked after their last waypoint) are
 inflated by ``clearance``; the path is shortened by line-of-sight
 and returned as waypoints (the last is the goal). A UAV stuck in a pocket is often
 closer than ``clearance`` to the obstacles around it, so its start cell, though kept
-free, has no free neighbour: the search is then repeated with the inflation reduced to
-what the start and the goal keep (less one cell, at least ``d_min``), so that a path
-never asks for more room than the UAV already has. The closed loop
-(:mod:`hgm.inference.control.guarded_motion`) asks for one when a UAV stops making progress
-toward its goal, and then attracts the UAV to the waypoints in turn.
+free, has no free neighbour: the search is then repeated once with the inflation
+reduced to what the start and the goal keep, less one cell (the grid's resolution), but
+never below ``d_min``. The closed loop (:mod:`hgm.inference.control.loop`) asks for a
+detour when a UAV stops making progress toward its goal, and then attracts the UAV to
+the waypoints in turn.
 """
 
 from __future__ import annotations
@@ -59,14 +59,15 @@ def detour_path(mission: Mission, start: np.ndarray, goal: np.ndarray,
                 t: float = 0.0) -> list[np.ndarray] | None:
     """Waypoints from ``start`` to ``goal`` around the inflated obstacles that are fixed
     at time ``t`` (:func:`fixed_circles`), or ``None`` if the grid has no path. Start
-    and goal cells are always free; where the search finds no path and the start or the
-    goal is closer than ``clearance`` to an obstacle, it is repeated with the inflation
-    reduced to ``max(d_min, min(their clearances) - cell)`` (module docstring)."""
+    and goal cells are always free; where the search finds no path and
+    ``room = min(start's, goal's clearance) - cell`` is below ``clearance``, it is
+    repeated once with the inflation ``max(d_min, room)`` (module docstring; not when
+    ``d_min >= clearance``, where that is the same search)."""
     circles = fixed_circles(mission, t)
     start, goal = np.asarray(start, float), np.asarray(goal, float)
     path = _grid_path(mission, circles, start, goal, clearance, cell)
     room = min(_clearance_at(circles, start), _clearance_at(circles, goal)) - cell
-    if path is None and room < clearance:
+    if path is None and room < clearance and mission.d_min < clearance:
         path = _grid_path(mission, circles, start, goal, max(mission.d_min, room), cell)
     return path
 

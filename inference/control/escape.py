@@ -12,12 +12,15 @@ Escape manoeuvres respect the eq. 2 limits: a turn at a constant heading rate
 or the whole horizon and then straight flight, at airspeed ``v_max`` or ``v_max / 2``,
 plus hovering; a UAV (nearly) at rest may leave in any of 16 directions. The manoeuvres
 are air-velocity programmes: in a wind ``w`` (the estimate, held over the horizon) the
-ground track is the air track plus ``w t`` and hovering means holding position (air
-velocity ``-w``; into the wind at ``v_max`` where ``|w| > v_max``), so that what is
-checked is what the UAV can fly (in a 14 m/s headwind an escape "at v_max" over the
-ground does not exist). Positions are
+ground track is the air track plus ``w t``, and hovering commands the air velocity that
+holds position (``-w``; into the wind at ``v_max`` where ``|w| > v_max``) through the
+heading-rate limit (:func:`hgm.inference.control.limits.limit_command`), step by step
+from the UAV's air velocity: a UAV flying downwind first stops its airspeed and drifts
+one step with the wind before it holds. So what is checked is what the UAV can fly (in
+a 14 m/s headwind an escape "at v_max" over the ground does not exist). Positions are
 integrated at the control step, the obstacles' circles come from their known paths
-(:func:`hgm.inference.control.collision.obstacle_tracks`), as in the one-step safety filter.
+(:func:`hgm.inference.control.collision.obstacle_tracks`), as in the short-horizon
+safety filter.
 Other UAVs are left to the short-horizon filter: they manoeuvre too, and holding their
 velocity for seconds would see conflicts that never happen.
 """
@@ -26,8 +29,8 @@ from __future__ import annotations
 
 import numpy as np
 
-#: Below this speed (m/s) a UAV's heading is free (it can turn on the spot).
-REST_SPEED = 0.5
+from hgm.inference.control.limits import REST_SPEED, limit_command
+
 #: Heading rates as fractions of ``phi_max``.
 _RATES = (-1.0, -0.5, 0.0, 0.5, 1.0)
 #: How long the turn is held, as fractions of the horizon (straight flight after).
@@ -56,8 +59,9 @@ def escape_paths(start: np.ndarray, velocity: np.ndarray, v_max: float, phi_max:
     """Positions (C, E, steps, 2) of every escape manoeuvre from each start state.
 
     ``start`` (C, 2) positions and ``velocity`` (C, 2) air velocities (the heading; free
-    when slower than :data:`REST_SPEED`); ``wind`` (C, 2) or (2,) the wind the UAV drifts
-    with (None: still air); position ``j`` is ``j + 1`` control steps on.
+    when slower than :data:`~hgm.inference.control.limits.REST_SPEED`); ``wind`` (C, 2)
+    or (2,) the wind the UAV drifts with (None: still air); position ``j`` is ``j + 1``
+    control steps on.
     """
     start = np.asarray(start, dtype=float)
     velocity = np.asarray(velocity, dtype=float)
@@ -85,9 +89,23 @@ def escape_paths(start: np.ndarray, velocity: np.ndarray, v_max: float, phi_max:
     drift = dt * j[None, None, :, None] * w[:, None, None, :]  # (C, 1, S, 2)
     paths = [start[:, None, None, :] + drift + dt * v_max * s * np.cumsum(unit, axis=2)
              for s in _SPEEDS]
-    hover = start[:, None, None, :] + dt * j[None, None, :, None] \
-        * (w + hover_velocity(w, v_max))[:, None, None, :]
-    return np.concatenate([*paths, hover], axis=1)
+    hover = _hover_path(start, velocity, w, v_max, phi_max * dt, dt, steps)
+    return np.concatenate([*paths, hover[:, None]], axis=1)
+
+
+def _hover_path(start: np.ndarray, velocity: np.ndarray, wind: np.ndarray, v_max: float,
+                max_turn: float, dt: float, steps: int) -> np.ndarray:
+    """Positions (C, steps, 2) of hovering: each step the hover command
+    (:func:`hover_velocity`) through the heading-rate limit from the air velocity flown
+    the step before, integrated at air + ``wind``."""
+    target = hover_velocity(wind, v_max)
+    v, p = velocity, start
+    out = np.empty((start.shape[0], steps, 2))
+    for k in range(steps):
+        v = limit_command(target, v, v_max, max_turn)
+        p = p + dt * (v + wind)
+        out[:, k] = p
+    return out
 
 
 def escape_velocities(position: np.ndarray, velocity: np.ndarray, v_max: float,

@@ -109,9 +109,10 @@ class GuardConfig:
     switching within ``waypoint_radius`` m. ``safety_filter``: a command whose next
     positions (air velocity plus the estimated wind) would come closer than ``d_min +
     margin_sigmas * sd`` (``sd`` the standard deviation of the predicted position, the
-    estimate's position and velocity covariance propagated; 3 sigmas: a check binds
-    thousands of times over the 200 acceptance scenarios, and at 2 sigmas, 2.3 % one-sided
-    per check, seed 131 came 0.3 m inside ``d_min``) to an obstacle or another
+    estimate's position and velocity covariance propagated; 3 sigmas: the check runs at
+    every flying UAV-step, near a million over the 200 acceptance scenarios, and at 2
+    sigmas, 2.3 % one-sided per check, seed 131 came 0.65 m inside ``d_min``; it changed
+    288 commands there at 2 sigmas, 1191 at 3) to an obstacle or another
     UAV is replaced by the first admissible alternative (slower, turned by up to the
     heading-rate limit, holding position, full airspeed), see
     :func:`hgm.inference.control.safety_filter.safety_filter`; ``escape_horizon`` (s, 0: off): near

@@ -44,6 +44,7 @@ import numpy as np
 
 from hgm.inference.control.detour import detour_path
 from hgm.inference.control.guarded_motion import GuardConfig, _depot_clear, _goal_relief
+from hgm.inference.control.limits import limit_command
 from hgm.inference.control.motion_choice import (
     ATTRACTIVE,
     REPULSIVE,
@@ -52,7 +53,7 @@ from hgm.inference.control.motion_choice import (
     choose_word_by_threshold,
     word_velocities,
 )
-from hgm.inference.control.safety_filter import limit_command, predicted_sd, safety_filter
+from hgm.inference.control.safety_filter import predicted_sd, safety_filter
 from hgm.inference.control.world import (
     Observation,
     Site,

@@ -1,14 +1,11 @@
-"""The last line of the closed loop: the hard limits and the safety filter on a command.
-
-:func:`limit_command` clips an air-velocity command to the eq. 2 limits (heading change
-at most ``phi_max dt`` from the UAV's air velocity when it moves, airspeed at most
-``v_max``).
+"""The last line of the closed loop: the safety filter on a limited air command.
 
 :func:`safety_filter` checks, for each flying UAV, the positions its command reaches
 over the next few control steps against the obstacles' known paths and the other UAVs'
 extrapolated positions, and replaces a failing command by the first admissible
 alternative. It works in the frame the UAV flies in: commands and alternatives are air
-velocities, each alternative is passed through :func:`limit_command`, and the positions
+velocities, each alternative is passed through the eq. 2 limits
+(:func:`hgm.inference.control.limits.limit_command`), and the positions
 checked are integrated at ground velocity = air + the estimated wind. So what is
 checked is what the UAV can fly: a candidate "away at full speed over the ground" that
 a headwind makes impossible is never taken for a way out (before, the filter reasoned
@@ -20,7 +17,9 @@ The clearance demanded at the ``j``-th step ahead is ``d_min + margin_j``, where
 caller's ``margin`` holds ``margin_sigmas`` standard deviations of the predicted
 position error at that step (:func:`predicted_sd`: the estimate's position and
 ground-velocity covariance propagated at constant velocity; the ground-velocity part
-is the wind's uncertainty, since the air velocity is the UAV's own).
+is the wind's uncertainty, since the air velocity is the UAV's own; without a wind
+model it stands for the unmodelled disturbance of the ground velocity around the
+command, which the positions are then predicted at).
 """
 
 from __future__ import annotations
@@ -31,32 +30,12 @@ from collections.abc import Callable
 import numpy as np
 
 from hgm.inference.control.collision import obstacle_tracks
-from hgm.inference.control.escape import (
-    REST_SPEED,
-    escape_clearance,
-    escape_velocities,
-    hover_velocity,
-)
+from hgm.inference.control.escape import escape_clearance, escape_velocities, hover_velocity
+from hgm.inference.control.limits import REST_SPEED, limit_command
 from hgm.sim.mission import Mission
 
 #: Headings tried for a UAV at rest (its heading is free).
 _REST_DIRECTIONS = np.stack([np.cos(np.arange(8) * np.pi / 4), np.sin(np.arange(8) * np.pi / 4)], 1)
-
-
-def limit_command(v_cmd: np.ndarray, v_prev: np.ndarray, v_max: float,
-                  max_turn: float) -> np.ndarray:
-    """Hard limits (eq. 2) on air-velocity commands (N, 2): heading change <= ``max_turn``
-    from ``v_prev`` (N, 2) (when moving), speed <= ``v_max``."""
-    speed = np.linalg.norm(v_cmd, axis=1)
-    h_cmd = np.arctan2(v_cmd[:, 1], v_cmd[:, 0])
-    moving = np.linalg.norm(v_prev, axis=1) >= REST_SPEED
-    h_old = np.arctan2(v_prev[:, 1], v_prev[:, 0])
-    dh = np.clip(np.mod(h_cmd - h_old + np.pi, 2 * np.pi) - np.pi, -max_turn, max_turn)
-    h = np.where(moving, h_old + dh, h_cmd)
-    # Speed along the allowed heading (no faster than commanded in that direction).
-    along = np.where(moving, speed * np.cos(h - h_cmd), speed)
-    s = np.clip(along, 0.0, v_max)
-    return s[:, None] * np.stack([np.cos(h), np.sin(h)], axis=1)
 
 
 def predicted_sd(cov: np.ndarray, dt: float, steps: int) -> np.ndarray:
@@ -211,8 +190,9 @@ def _escape_watch(pos: np.ndarray, flying: np.ndarray, mission: Mission, dyn: np
                   dt: float, margin: np.ndarray, wind: np.ndarray) -> np.ndarray:
     """(Q,) bool: flying UAVs a dynamic obstacle can meet within the look-ahead, ``dyn``
     (D, steps + 1, 3) being the dynamic obstacles at ``t_next + dt * (0..steps)`` (the
-    escape look-ahead is needed only there; static obstacles alone cannot close a
-    pocket, hovering stays clear of them). A UAV's reach is at its top ground speed
+    escape look-ahead is needed only there; static obstacles close no pocket behind a
+    UAV, and the short-horizon check sees them every step). A UAV's reach is at its top
+    ground speed
     ``v_max + |wind|``."""
     top = mission.v_max + np.linalg.norm(wind, axis=1)
     reach = top * dt * dyn.shape[1] + mission.d_min + margin  # (Q,)
@@ -221,4 +201,4 @@ def _escape_watch(pos: np.ndarray, flying: np.ndarray, mission: Mission, dyn: np
     return flying & (d < reach)
 
 
-__all__ = ["limit_command", "predicted_sd", "safety_filter"]
+__all__ = ["predicted_sd", "safety_filter"]
