@@ -112,7 +112,7 @@ class GuardConfig:
     estimate's position and velocity covariance propagated; 3 sigmas: the check runs at
     every flying UAV-step, near a million over the 200 acceptance scenarios, and at 2
     sigmas, 2.3 % one-sided per check, seed 131 came 0.65 m inside ``d_min``; it changed
-    288 commands there at 2 sigmas, 1191 at 3) to an obstacle or another
+    288 commands there at 2 sigmas, 1157 at 3) to an obstacle or another
     UAV is replaced by the first admissible alternative (slower, turned by up to the
     heading-rate limit, holding position, full airspeed), see
     :func:`hgm.inference.control.safety_filter.safety_filter`; ``escape_horizon`` (s, 0: off): near
