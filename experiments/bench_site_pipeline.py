@@ -349,7 +349,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--repeats", type=int, default=2,
                    help="flights of each held-out plan (other gust seeds) for the floor; at least 2")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--quick", action="store_true", help="a tiny run (smoke test)")
+    p.add_argument("--quick", action="store_true",
+                   help="a tiny run (smoke test): its own sizes and fit (4 x 4 cells, 3 basis functions)")
     add_args(p)
     args = p.parse_args(argv)
     if args.repeats < 2:

@@ -529,7 +529,10 @@ def _umask() -> int:
 # ---- JSON writing ------------------------------------------------------------------------
 
 def _finite(data: Any) -> Any:
-    """``data`` with every non-finite float replaced by None (JSON ``null``)."""
+    """``data`` with every non-finite float replaced by None (JSON ``null``) and every
+    path (``os.PathLike``, e.g. a parsed ``--results-dir``) by its string."""
+    if isinstance(data, os.PathLike):
+        return os.fspath(data)
     if isinstance(data, float):
         return data if math.isfinite(data) else None
     if isinstance(data, dict):

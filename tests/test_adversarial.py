@@ -504,6 +504,15 @@ def test_json_writer_never_writes_bare_infinity():
     assert json.loads(text) == {"a": None, "b": [None, 1.5], "c": [None]}
 
 
+def test_json_writer_writes_paths_as_strings():
+    """Parsed options hold paths (``--results-dir``); a script writing its arguments into
+    its JSON output once died there with a TypeError traceback after a 9-minute run."""
+    import json
+
+    assert json.loads(dumps_json({"args": {"results_dir": Path("docs/r"), "n": 2}})) == \
+        {"args": {"results_dir": "docs/r", "n": 2}}
+
+
 # ---- workers, dangling symlinks --------------------------------------------------------
 
 @pytest.mark.parametrize("command", ["demos", "quickstart"])
