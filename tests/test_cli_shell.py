@@ -141,3 +141,27 @@ def test_interrupt_stops_demo_workers(tmp_path):
     assert parts.is_dir() and not (run / "d.nc").exists()
     assert any(parts.glob("chunk-*.nc")), "the completed chunk is kept"
     assert not alive, f"processes left running: {alive}"
+
+
+def _sigint_disposition() -> str:
+    import signal as _signal
+
+    return "ignored" if _signal.getsignal(_signal.SIGINT) == _signal.SIG_IGN else "handled"
+
+
+def test_demo_workers_ignore_sigint():
+    """The demos pool's workers ignore SIGINT, from their start on: Ctrl-C reaches the
+    whole process group, and a worker that took it while waiting for work printed
+    "Process SpawnProcess-1:" above the parent's one line (seen once in CI) before the
+    parent killed it."""
+    import os
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+
+    from hgm.sim.demos import runner
+
+    with ProcessPoolExecutor(1, mp_context=get_context("spawn"), initializer=runner._die_with_parent,
+                             initargs=(os.getpid(),)) as pool:
+        assert pool.submit(_sigint_disposition).result(timeout=120) == "ignored"
+    with ProcessPoolExecutor(1, mp_context=get_context("spawn")) as pool:  # the control
+        assert pool.submit(_sigint_disposition).result(timeout=120) == "handled"

@@ -13,6 +13,7 @@ die with their parent (``PR_SET_PDEATHSIG`` on Linux, and a parent-pid check).
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import hashlib
 import json
@@ -20,6 +21,7 @@ import math
 import os
 import shutil
 import signal
+import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
@@ -115,7 +117,10 @@ def _chunk_path(parts: Path, c: int) -> Path:
 
 def _die_with_parent(parent: int) -> None:
     """Pool initializer: the worker is killed when its parent dies (Linux
-    ``prctl(PR_SET_PDEATHSIG, SIGKILL)``) and exits if the parent is already gone."""
+    ``prctl(PR_SET_PDEATHSIG, SIGKILL)``) and exits if the parent is already gone; it
+    ignores SIGINT (Ctrl-C reaches the whole process group: the parent handles it and
+    kills its workers, which must not print a KeyboardInterrupt traceback first)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         libc = ctypes.CDLL(None, use_errno=True)
         libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG = 1
@@ -132,6 +137,23 @@ def _checked_demonstrate(parent: int, config: DemoConfig, index: int) -> dict[st
     return demonstrate(config, index)
 
 
+@contextlib.contextmanager
+def _workers_start_ignoring_sigint() -> Iterator[None]:
+    """While the pool starts its workers (at the submissions): SIGINT ignored in this
+    process, so the spawned workers start with it ignored (an ignored signal stays
+    ignored across exec, and Python then installs no KeyboardInterrupt handler) and a
+    Ctrl-C during their start-up cannot make one print "Process SpawnProcess-1:" and
+    a traceback before the parent kills it. Main thread only (elsewhere a no-op)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def _local_results(config: DemoConfig, indices: Sequence[int], workers: int
                    ) -> Iterator[dict[str, Any]]:
     """Records of ``indices`` in order, computed in a process pool (or in-process)."""
@@ -144,7 +166,8 @@ def _local_results(config: DemoConfig, indices: Sequence[int], workers: int
                                initializer=_die_with_parent, initargs=(parent,))
     futures: list[Future[dict[str, Any]]] = []
     try:
-        futures = [pool.submit(_checked_demonstrate, parent, config, m) for m in indices]
+        with _workers_start_ignoring_sigint():
+            futures = [pool.submit(_checked_demonstrate, parent, config, m) for m in indices]
         for f in futures:
             yield f.result()
     finally:
