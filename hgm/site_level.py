@@ -289,14 +289,15 @@ def smooth_logs(logs: Sequence[FlightLog], config: SiteFitConfig, workers: int =
         raise InputError("site fit: no flight logs")
     if workers <= 1 or len(logs) < 2 * workers:
         return [smooth_wind(lg, config.smoother) for lg in logs]
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
     from functools import partial
 
-    # spawn, not fork: the parent may already run JAX's threads
-    with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-        return list(pool.map(partial(smooth_wind, config=config.smoother), logs,
-                             chunksize=max(1, len(logs) // (8 * workers))))
+    from hgm.worker_pool import process_pool, workers_start_ignoring_sigint
+
+    with process_pool(workers) as pool:
+        with workers_start_ignoring_sigint():
+            results = pool.map(partial(smooth_wind, config=config.smoother), logs,
+                               chunksize=max(1, len(logs) // (8 * workers)))
+        return list(results)
 
 
 def free_rows(logs: Sequence[FlightLog], area: tuple[float, float], config: SiteFitConfig,

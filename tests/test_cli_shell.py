@@ -150,18 +150,20 @@ def _sigint_disposition() -> str:
 
 
 def test_demo_workers_ignore_sigint():
-    """The demos pool's workers ignore SIGINT, from their start on: Ctrl-C reaches the
+    """The pools' workers (demos, the site level's smoothing) ignore SIGINT from their
+    start on: Ctrl-C reaches the
     whole process group, and a worker that took it while waiting for work printed
     "Process SpawnProcess-1:" above the parent's one line (seen once in CI) before the
     parent killed it."""
-    import os
     from concurrent.futures import ProcessPoolExecutor
     from multiprocessing import get_context
 
-    from hgm.sim.demos import runner
+    from hgm.worker_pool import process_pool, workers_start_ignoring_sigint
 
-    with ProcessPoolExecutor(1, mp_context=get_context("spawn"), initializer=runner._die_with_parent,
-                             initargs=(os.getpid(),)) as pool:
+    with process_pool(1) as pool:
         assert pool.submit(_sigint_disposition).result(timeout=120) == "ignored"
+    with process_pool(1) as pool, workers_start_ignoring_sigint():  # started ignoring it
+        future = pool.submit(_sigint_disposition)
+    assert future.result(timeout=120) == "ignored"
     with ProcessPoolExecutor(1, mp_context=get_context("spawn")) as pool:  # the control
         assert pool.submit(_sigint_disposition).result(timeout=120) == "handled"

@@ -30,9 +30,9 @@ def _hgm_imports(path: Path) -> set[str]:
 
 @pytest.mark.parametrize("path", sorted((ROOT / "sim").rglob("*.py")), ids=lambda p: p.name)
 def test_sim_knows_nothing_of_the_model(path):
-    """sim/ imports only the base utilities (hgm.errors, hgm.checks, hgm.fileio) and
-    hgm.sim.*."""
-    allowed = ("hgm.errors", "hgm.checks", "hgm.fileio", "hgm.sim")
+    """sim/ imports only the base utilities (hgm.errors, hgm.checks, hgm.fileio,
+    hgm.worker_pool) and hgm.sim.*."""
+    allowed = ("hgm.errors", "hgm.checks", "hgm.fileio", "hgm.worker_pool", "hgm.sim")
     bad = [n for n in _hgm_imports(path) if not n.startswith(allowed)]
     assert not bad, f"{path.name} imports {bad}"
 

@@ -13,20 +13,15 @@ die with their parent (``PR_SET_PDEATHSIG`` on Linux, and a parent-pid check).
 
 from __future__ import annotations
 
-import contextlib
-import ctypes
 import hashlib
 import json
 import math
 import os
 import shutil
-import signal
-import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures import Future
 from dataclasses import dataclass
-from multiprocessing import get_context
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -51,6 +46,7 @@ from hgm.sim.demos.schema import (
     write_dataset,
 )
 from hgm.sim.mission import MAX_WORKERS
+from hgm.worker_pool import process_pool, workers_start_ignoring_sigint
 
 if TYPE_CHECKING:
     import xarray as xr
@@ -115,43 +111,11 @@ def _chunk_path(parts: Path, c: int) -> Path:
 
 
 
-def _die_with_parent(parent: int) -> None:
-    """Pool initializer: the worker is killed when its parent dies (Linux
-    ``prctl(PR_SET_PDEATHSIG, SIGKILL)``) and exits if the parent is already gone; it
-    ignores SIGINT (Ctrl-C reaches the whole process group: the parent handles it and
-    kills its workers, which must not print a KeyboardInterrupt traceback first)."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG = 1
-    except (OSError, AttributeError):  # not Linux: the pid check below still runs
-        pass
-    if os.getppid() != parent:
-        os._exit(1)
-
-
 def _checked_demonstrate(parent: int, config: DemoConfig, index: int) -> dict[str, Any]:
     """:func:`demonstrate` in a worker that first checks its parent is still alive."""
     if os.getppid() != parent:
         os._exit(1)
     return demonstrate(config, index)
-
-
-@contextlib.contextmanager
-def _workers_start_ignoring_sigint() -> Iterator[None]:
-    """While the pool starts its workers (at the submissions): SIGINT ignored in this
-    process, so the spawned workers start with it ignored (an ignored signal stays
-    ignored across exec, and Python then installs no KeyboardInterrupt handler) and a
-    Ctrl-C during their start-up cannot make one print "Process SpawnProcess-1:" and
-    a traceback before the parent kills it. Main thread only (elsewhere a no-op)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
 
 
 def _local_results(config: DemoConfig, indices: Sequence[int], workers: int
@@ -162,11 +126,10 @@ def _local_results(config: DemoConfig, indices: Sequence[int], workers: int
             yield demonstrate(config, m)
         return
     parent = os.getpid()
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"),
-                               initializer=_die_with_parent, initargs=(parent,))
+    pool = process_pool(workers)
     futures: list[Future[dict[str, Any]]] = []
     try:
-        with _workers_start_ignoring_sigint():
+        with workers_start_ignoring_sigint():
             futures = [pool.submit(_checked_demonstrate, parent, config, m) for m in indices]
         for f in futures:
             yield f.result()
