@@ -62,7 +62,8 @@ def detour_path(mission: Mission, start: np.ndarray, goal: np.ndarray,
     and goal cells are always free; where the search finds no path and
     ``room = min(start's, goal's clearance) - cell`` is below ``clearance``, it is
     repeated once with the inflation ``max(d_min, room)`` (module docstring; not when
-    ``d_min >= clearance``, where that is the same search)."""
+    ``d_min >= clearance``, where the retry would inflate no less than the search that
+    failed)."""
     circles = fixed_circles(mission, t)
     start, goal = np.asarray(start, float), np.asarray(goal, float)
     path = _grid_path(mission, circles, start, goal, clearance, cell)
