@@ -142,17 +142,17 @@ def _best_within_limits(m: Mission, pos: np.ndarray, prev: np.ndarray, wind: np.
 
 def test_the_filter_finds_an_admissible_command_where_the_limits_allow_one() -> None:
     """Over the 40 cases every command fails the check; where a dense search over the
-    commands the limits allow finds an admissible one, the filter's candidates give an
-    admissible one in at least 80 % of the cases (measured 22 of 25: its candidates are
-    a discrete set, 0.5 x and 0.25 x the speed, turns, hovering; the dense grid finds
-    commands between them). Where none is admissible the filter may pick anything clearer
-    than the command."""
+    commands the limits allow (21 headings, 0.5 m/s steps) finds an admissible one, so do
+    the filter's candidates, whose last ones are a coarser grid over the same set (5
+    headings, 5 airspeeds; 25 of 25 cases; with the discrete set before it alone, 0.5 x
+    and 0.25 x the speed, turns, hovering, 22 of 25). Where none is admissible the filter
+    may pick anything clearer than the command."""
     cases = [_random_encounter(seed) for seed in range(40)]
     failing = [c for c in cases if c[1] < 0]
     assert len(failing) >= 30
     possible = [c for c in failing if c[4] >= 0]
     fixed = sum(c[2] >= 0 for c in possible)
-    assert len(possible) >= 15 and fixed >= 0.8 * len(possible), (fixed, len(possible))
+    assert len(possible) >= 15 and fixed == len(possible), (fixed, len(possible))
 
 
 def test_in_still_air_the_filter_is_the_ground_frame_filter() -> None:

@@ -36,6 +36,10 @@ from hgm.sim.mission import Mission
 
 #: Headings tried for a UAV at rest (its heading is free).
 _REST_DIRECTIONS = np.stack([np.cos(np.arange(8) * np.pi / 4), np.sin(np.arange(8) * np.pi / 4)], 1)
+#: The last candidates' grid (:func:`_reachable_grid`): turns (x ``phi_max dt``) and
+#: airspeeds (x ``v_max``).
+_GRID_TURNS = np.linspace(-1.0, 1.0, 5)
+_GRID_SPEEDS = np.linspace(0.0, 1.0, 5)
 
 
 def predicted_sd(cov: np.ndarray, dt: float, steps: int) -> np.ndarray:
@@ -139,7 +143,8 @@ def _candidates(pos: np.ndarray, v: np.ndarray, v_prev: np.ndarray, wind: np.nda
     velocity scaled by 0.5 and 0.25; the command turned by +-phi_max dt at full and half
     speed; holding position; full airspeed along the command and turned (after every
     slower one: a UAV speeds up only when nothing slower is admissible); at rest every
-    heading; the first steps of the escape manoeuvres."""
+    heading; the first steps of the escape manoeuvres; last, a grid over what the limits
+    allow (:func:`_reachable_grid`, slowest first, zero airspeed among it)."""
     max_turn = mission.phi_max * dt
     v_max = mission.v_max
     ground = v + wind
@@ -158,8 +163,26 @@ def _candidates(pos: np.ndarray, v: np.ndarray, v_prev: np.ndarray, wind: np.nda
         cands += list(v_max * _REST_DIRECTIONS) + list(0.5 * v_max * _REST_DIRECTIONS)
     if escape:  # the commands that start an escape manoeuvre
         cands += list(escape_velocities(pos, v_prev, v_max, mission.phi_max, dt, wind))
+    cands += list(_reachable_grid(v_prev, v_max, max_turn))
     cands_arr = np.asarray(cands)
     return limit_command(cands_arr, np.broadcast_to(v_prev, cands_arr.shape), v_max, max_turn)
+
+
+def _reachable_grid(v_prev: np.ndarray, v_max: float, max_turn: float) -> np.ndarray:
+    """(G, 2): a grid over the air velocities the limits allow next step from ``v_prev``
+    (:data:`_GRID_TURNS` x ``max_turn`` about its heading, or every :data:`_REST_DIRECTIONS`
+    heading from rest; airspeeds :data:`_GRID_SPEEDS` x ``v_max``, zero among them: the
+    UAV stops flying and drifts with the wind, which may carry it clear when every
+    heading it can still fly leads in)."""
+    speed = float(np.linalg.norm(v_prev))
+    if speed < REST_SPEED:
+        heads = _REST_DIRECTIONS
+    else:
+        h = np.arctan2(v_prev[1], v_prev[0]) + _GRID_TURNS * max_turn
+        heads = np.stack([np.cos(h), np.sin(h)], axis=1)
+    s = _GRID_SPEEDS[_GRID_SPEEDS > 0]
+    grid = (v_max * s[:, None, None] * heads[None, :, :]).reshape(-1, 2)  # slowest first
+    return np.vstack([np.zeros((1, 2)), grid])
 
 
 def _choose(v: np.ndarray, cand: np.ndarray, now: float, way_out: float, cl: np.ndarray,
