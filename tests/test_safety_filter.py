@@ -8,9 +8,11 @@ import functools
 import numpy as np
 import pytest
 
+import hgm.inference.control.loop as loop
 from hgm.inference.control.collision import obstacle_tracks
-from hgm.inference.control.detour import detour_path
+from hgm.inference.control.detour import detour_path, fixed_circles, waypoints_clear
 from hgm.inference.control.escape import escape_paths, escape_velocities
+from hgm.inference.control.guarded_motion import GuardConfig
 from hgm.inference.control.limits import limit_command
 from hgm.inference.control.safety_filter import predicted_sd, safety_filter
 from hgm.sim.mission import DynamicObstacle, Mission, StaticObstacle
@@ -228,3 +230,43 @@ def test_detour_leaves_a_pocket_closer_than_the_inflation() -> None:
     dense = (pts[:-1][None] + seg * (pts[1:] - pts[:-1])[None]).reshape(-1, 2)
     for o in obstacles:
         assert np.min(np.linalg.norm(dense - np.asarray(o.center), axis=1)) - o.radius >= m.d_min
+
+
+def test_waypoints_clear_finds_a_waypoint_or_leg_an_obstacle_blocks() -> None:
+    """A detour's waypoints and the legs between them are checked against the circles:
+    a waypoint inside one or a leg through one (inflated by the clearance) is blocked;
+    waypoints around it are clear; no circles or no waypoints: clear."""
+    circles = np.array([[500.0, 500.0, 30.0]])
+    around = [np.array([450.0, 560.0]), np.array([560.0, 560.0])]
+    assert waypoints_clear(circles, around, 10.0)
+    assert not waypoints_clear(circles, around, 40.0)  # 450, 560 is 78 m from the centre
+    assert not waypoints_clear(circles, [np.array([510.0, 520.0])], 10.0)
+    assert not waypoints_clear(circles, [np.array([400.0, 500.0]), np.array([600.0, 500.0])],
+                               10.0)
+    assert waypoints_clear(np.zeros((0, 3)), around, 10.0) and waypoints_clear(circles, [], 10.0)
+
+
+def test_a_detour_an_obstacle_sensed_since_blocks_is_planned_again() -> None:
+    """A detour whose waypoint lies in an obstacle the controller knows now (a hidden one
+    sensed after the detour was planned: acceptance seed 13 held a UAV at its edge for
+    240 s) is replaced at once, without waiting for a stall, by one that keeps clear of
+    it; a clear detour is kept until the UAV stalls on it, and is then planned again."""
+    m = Mission(depot=np.array([100.0, 100.0]), targets=np.array([[900.0, 900.0]]), uavs=1,
+                static_obstacles=(StaticObstacle((500.0, 500.0), 30.0),))
+    state = loop.init(m, [[0]], GuardConfig(), 0)
+    flying, goals = np.array([True]), m.targets[:1].copy()
+    circles = fixed_circles(m, 0.0)
+    blocked = (np.array([505.0, 500.0]),)
+    progress = state.progress._replace(detours=(blocked,), best_t=np.array([0.0]))
+    out, new_goals, n = loop._stall_watch(state.belief, progress, state.course, 1.0, flying,
+                                          goals)
+    assert n == 1 and out.detours[0] and waypoints_clear(circles, out.detours[0], m.d_min)
+    np.testing.assert_allclose(new_goals[0], out.detours[0][0])
+    clear = (np.array([100.0, 700.0]),)
+    progress = state.progress._replace(detours=(clear,), best_t=np.array([0.0]),
+                                       best_d=np.array([10.0]))
+    kept, _, n = loop._stall_watch(state.belief, progress, state.course, 1.0, flying, goals)
+    assert n == 0 and kept.detours[0] == clear
+    stalled, _, n = loop._stall_watch(state.belief, progress, state.course,
+                                      1.0 + GuardConfig().stall_time, flying, goals)
+    assert n == 1 and not np.allclose(stalled.detours[0][0], clear[0])

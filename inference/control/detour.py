@@ -10,8 +10,9 @@ closer than ``clearance`` to the obstacles around it, so its start cell, though 
 free, has no free neighbour: the search is then repeated once with the inflation
 reduced to what the start and the goal keep, less one cell (the grid's resolution), but
 never below ``d_min``. The closed loop (:mod:`hgm.inference.control.loop`) asks for a
-detour when a UAV stops making progress toward its goal, and then attracts the UAV to
-the waypoints in turn.
+detour when a UAV stops making progress toward its goal (again when it stalls on a
+detour, and at once when an obstacle sensed since blocks the detour:
+:func:`waypoints_clear`), and then attracts the UAV to the waypoints in turn.
 """
 
 from __future__ import annotations
@@ -52,6 +53,19 @@ def _clearance_at(circles: np.ndarray, xy: np.ndarray) -> float:
     if circles.shape[0] == 0:
         return math.inf
     return float(np.min(np.linalg.norm(circles[:, :2] - xy, axis=1) - circles[:, 2]))
+
+
+def waypoints_clear(circles: np.ndarray, waypoints: list[np.ndarray] | tuple[np.ndarray, ...],
+                    clearance: float) -> bool:
+    """Whether a detour's remaining ``waypoints`` and the straight legs between them keep
+    ``clearance`` from the ``circles`` (rows ``[x, y, r]``, :func:`fixed_circles`): False
+    once an obstacle sensed after the detour was planned (a hidden one) blocks it."""
+    pts = np.asarray(waypoints, dtype=float).reshape(-1, 2)
+    if circles.shape[0] == 0 or pts.shape[0] == 0:
+        return True
+    if _blocked(circles, pts, clearance).any():
+        return False
+    return all(_visible(circles, a, b, clearance) for a, b in zip(pts[:-1], pts[1:], strict=True))
 
 
 def detour_path(mission: Mission, start: np.ndarray, goal: np.ndarray,

@@ -42,7 +42,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from hgm.inference.control.detour import detour_path
+from hgm.inference.control.detour import detour_path, fixed_circles, waypoints_clear
 from hgm.inference.control.guarded_motion import GuardConfig, _depot_clear, _goal_relief
 from hgm.inference.control.limits import limit_command
 from hgm.inference.control.motion_choice import (
@@ -434,8 +434,12 @@ def _switch_goals(belief: Belief, progress: Progress, c: Course, t: float, flyin
 def _stall_watch(belief: Belief, progress: Progress, c: Course, t: float, flying: np.ndarray,
                  goals: np.ndarray) -> tuple[Progress, np.ndarray, int]:
     """No progress toward the goal for ``stall_time`` -> a detour path on the known
-    obstacles, whose next waypoint replaces the goal. Returns the progress, the goals
-    and the number of detours planned."""
+    obstacles, whose next waypoint replaces the goal; planned again from where the UAV
+    is when it stalls on a detour or when an obstacle sensed since blocks it
+    (:func:`~hgm.inference.control.detour.waypoints_clear`; a detour planned before a
+    hidden obstacle was sensed could lead into it and hold the UAV at its edge for the
+    rest of the flight, acceptance seed 13). Returns the progress, the goals and the
+    number of detours planned."""
     cfg, pos = c.cfg, belief.est.pos
     goals = goals.copy()
     best_d, best_t = progress.best_d.copy(), progress.best_t.copy()
@@ -445,12 +449,16 @@ def _stall_watch(belief: Belief, progress: Progress, c: Course, t: float, flying
     best_d[better] = dist[better]
     best_t[better | ~flying] = t
     n_det = 0
-    for i in np.flatnonzero(flying & (t - best_t > cfg.stall_time)).tolist():
-        if not detours[i]:
-            path = detour_path(belief.known, pos[i], goals[i], t=t)
-            if path is not None and len(path) > 1:
-                detours[i] = list(path[:-1])
-                n_det += 1
+    stalled = flying & (t - best_t > cfg.stall_time)
+    with_detour = [i for i in np.flatnonzero(flying).tolist() if detours[i]]
+    circles = fixed_circles(belief.known, t) if with_detour else np.zeros((0, 3))
+    for i in with_detour:  # blocked by an obstacle sensed since it was planned: plan again
+        stalled[i] |= not waypoints_clear(circles, detours[i], belief.known.d_min)
+    for i in np.flatnonzero(stalled).tolist():
+        path = detour_path(belief.known, pos[i], goals[i], t=t)
+        if path is not None:  # [goal]: in sight, the stale detour is dropped
+            detours[i] = list(path[:-1])
+            n_det += int(len(path) > 1)
         best_t[i] = t
     for i in np.flatnonzero(flying).tolist():
         while detours[i] and np.linalg.norm(pos[i] - detours[i][0]) < cfg.waypoint_radius:
