@@ -15,6 +15,7 @@ from hgm.site_level import SiteLevel
 from hgm.tour_simulation import (
     IncompleteFlight,
     calibrate,
+    centred_draw_flights,
     field_site,
     fit_calibration,
     fly_tours,
@@ -141,3 +142,16 @@ def test_a_tour_that_does_not_complete_is_refused_or_left_out(monkeypatch: pytes
     assert np.median(cal.mu) == pytest.approx(np.log(1.05), abs=0.01)
     with pytest.raises(InputError, match="incomplete"):
         fly_tours(field_site(level), m, routes, incomplete="skip")
+
+
+def test_field_draw_flights_are_centred_on_the_mean_field_flight():
+    """The draws' tours keep their ratios to one another, their geometric mean per tour
+    becomes the mean-field flight (the calibration's reference), and an empty route's 0
+    stays 0: rougher draws flying longer on average no longer shift the prediction."""
+    mean = np.array([100.0, 0.0, 250.0])
+    draws = np.array([[104.0, 0.0, 251.0], [110.0, 0.0, 262.0], [101.0, 0.0, 255.0]])
+    out = centred_draw_flights(mean, draws)
+    np.testing.assert_allclose(np.exp(np.log(out[:, [0, 2]]).mean(axis=0)), mean[[0, 2]])
+    np.testing.assert_allclose(out[:, [0, 2]] / out[0, [0, 2]], draws[:, [0, 2]] / draws[0, [0, 2]])
+    assert np.all(out[:, 1] == 0.0)
+    assert np.all(out[:, 0] < draws[:, 0])  # every draw flew longer than the mean field
