@@ -173,7 +173,8 @@ def simulated_tours(level: Any, calibration: TourCalibration, mission: Any,
     posterior field draws (evenly spaced over the draws) centred on the mean-field flight
     (:func:`centred_draw_flights`), each times ``exp(mu + e)`` for
     ``samples // field_draws`` calibration draws (``S = field_draws * (samples //
-    field_draws)``; ``samples >= field_draws``)."""
+    field_draws)``; ``samples >= field_draws``). :class:`IncompleteFlight` where the
+    plan does not complete in the mean field or in a draw."""
     if not (int(field_draws) == field_draws and field_draws >= 1 and samples >= field_draws):
         raise InputError(f"simulated tours: need 1 <= field_draws <= samples, got {field_draws}, "
                          f"{samples}")
@@ -204,10 +205,17 @@ def centred_draw_flights(mean_field: np.ndarray, draws: np.ndarray) -> np.ndarra
     +0.45 % in the breezy site, experiments/bench_site_pipeline.py). The
     calibration's location already carries what separates the logged tours from the
     mean-field flights, that gap included, so centring the draws on the mean-field
-    flight keeps the field's spread without counting the gap twice."""
+    flight keeps the field's spread without counting the gap twice (the spread about the
+    K draws' own centre: with K = 1 none is left, and K = 8 keeps sqrt(7/8) of the log
+    spread on average)."""
     mean_field = np.asarray(mean_field, dtype=np.float64)
     draws = np.asarray(draws, dtype=np.float64)
+    if not (np.isfinite(mean_field).all() and np.isfinite(draws).all()):
+        raise InputError("centred draw flights: a tour time is not finite")
     flown = mean_field > 0
+    if np.any((draws > 0) != flown[None]):
+        raise InputError("centred draw flights: a tour flown in some field draws is empty in "
+                         "others or in the mean field")
     out = np.zeros_like(draws)
     logs = np.log(draws[:, flown])
     out[:, flown] = mean_field[flown] * np.exp(logs - logs.mean(axis=0))

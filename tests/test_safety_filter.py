@@ -266,7 +266,24 @@ def test_a_detour_an_obstacle_sensed_since_blocks_is_planned_again() -> None:
     progress = state.progress._replace(detours=(clear,), best_t=np.array([0.0]),
                                        best_d=np.array([10.0]))
     kept, _, n = loop._stall_watch(state.belief, progress, state.course, 1.0, flying, goals)
-    assert n == 0 and kept.detours[0] == clear
+    assert n == 0 and len(kept.detours[0]) == 1
+    np.testing.assert_array_equal(kept.detours[0][0], clear[0])
     stalled, _, n = loop._stall_watch(state.belief, progress, state.course,
                                       1.0 + GuardConfig().stall_time, flying, goals)
     assert n == 1 and not np.allclose(stalled.detours[0][0], clear[0])
+
+
+def test_a_blocked_detour_without_a_new_path_is_dropped(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Where no new path is found for a blocked detour, the detour is dropped (the UAV
+    aims at its goal again and the stall watch takes over), not kept to be searched again
+    at every step."""
+    m = Mission(depot=np.array([100.0, 100.0]), targets=np.array([[900.0, 900.0]]), uavs=1,
+                static_obstacles=(StaticObstacle((500.0, 500.0), 30.0),))
+    state = loop.init(m, [[0]], GuardConfig(), 0)
+    monkeypatch.setattr(loop, "detour_path", lambda *a, **k: None)
+    progress = state.progress._replace(detours=((np.array([505.0, 500.0]),),),
+                                       best_t=np.array([0.0]))
+    out, goals, n = loop._stall_watch(state.belief, progress, state.course, 1.0,
+                                      np.array([True]), m.targets[:1].copy())
+    assert n == 0 and out.detours[0] == ()
+    np.testing.assert_allclose(goals[0], m.targets[0])

@@ -433,33 +433,40 @@ def _switch_goals(belief: Belief, progress: Progress, c: Course, t: float, flyin
 
 def _stall_watch(belief: Belief, progress: Progress, c: Course, t: float, flying: np.ndarray,
                  goals: np.ndarray) -> tuple[Progress, np.ndarray, int]:
-    """No progress toward the goal for ``stall_time`` -> a detour path on the known
-    obstacles, whose next waypoint replaces the goal; planned again from where the UAV
-    is when it stalls on a detour or when an obstacle sensed since blocks it
-    (:func:`~hgm.inference.control.detour.waypoints_clear`; a detour planned before a
-    hidden obstacle was sensed could lead into it and hold the UAV at its edge for the
-    rest of the flight, acceptance seed 13). Returns the progress, the goals and the
-    number of detours planned."""
+    """No progress toward the goal (a detour's next waypoint while it has one) for
+    ``stall_time`` -> a detour path on the known obstacles, whose next waypoint replaces
+    the goal; planned again from where the UAV is when it stalls on a detour, or at once
+    when an obstacle sensed since blocks it (a waypoint or leg within ``d_min / 2`` of it,
+    :func:`~hgm.inference.control.detour.waypoints_clear`; a path is planned with at
+    least ``d_min`` of inflation, so a fresh one passes: its grid legs cut corners by
+    about a metre). A detour planned before a hidden obstacle was sensed could lead into
+    it and hold the UAV at its edge for the rest of the flight (acceptance seed 13). A
+    blocked detour with no path found is dropped. Returns the progress, the goals and
+    the number of detours planned."""
     cfg, pos = c.cfg, belief.est.pos
     goals = goals.copy()
     best_d, best_t = progress.best_d.copy(), progress.best_t.copy()
     detours = [list(d) for d in progress.detours]
-    dist = np.linalg.norm(pos - goals, axis=1)
+    aim = np.array([d[0] if d else g for d, g in zip(detours, goals, strict=True)]).reshape(-1, 2)
+    dist = np.linalg.norm(pos - aim, axis=1)
     better = dist < best_d - cfg.stall_progress
     best_d[better] = dist[better]
     best_t[better | ~flying] = t
     n_det = 0
     stalled = flying & (t - best_t > cfg.stall_time)
+    blocked = np.zeros_like(stalled)
     with_detour = [i for i in np.flatnonzero(flying).tolist() if detours[i]]
     circles = fixed_circles(belief.known, t) if with_detour else np.zeros((0, 3))
-    for i in with_detour:  # blocked by an obstacle sensed since it was planned: plan again
-        stalled[i] |= not waypoints_clear(circles, detours[i], belief.known.d_min)
-    for i in np.flatnonzero(stalled).tolist():
+    for i in with_detour:
+        blocked[i] = not waypoints_clear(circles, detours[i], 0.5 * belief.known.d_min)
+    for i in np.flatnonzero(stalled | blocked).tolist():
         path = detour_path(belief.known, pos[i], goals[i], t=t)
         if path is not None:  # [goal]: in sight, the stale detour is dropped
             detours[i] = list(path[:-1])
             n_det += int(len(path) > 1)
-        best_t[i] = t
+        elif blocked[i]:
+            detours[i] = []
+        best_d[i], best_t[i] = np.inf, t
     for i in np.flatnonzero(flying).tolist():
         while detours[i] and np.linalg.norm(pos[i] - detours[i][0]) < cfg.waypoint_radius:
             detours[i].pop(0)

@@ -142,9 +142,10 @@ def _candidates(pos: np.ndarray, v: np.ndarray, v_prev: np.ndarray, wind: np.nda
     :func:`safety_filter`), each through :func:`limit_command` from ``v_prev``: the ground
     velocity scaled by 0.5 and 0.25; the command turned by +-phi_max dt at full and half
     speed; holding position; full airspeed along the command and turned (after every
-    slower one: a UAV speeds up only when nothing slower is admissible); at rest every
-    heading; the first steps of the escape manoeuvres; last, a grid over what the limits
-    allow (:func:`_reachable_grid`, slowest first, zero airspeed among it)."""
+    slower one but the grid's: a UAV speeds up only when nothing slower is admissible);
+    at rest every heading; the first steps of the escape manoeuvres; last, a grid over
+    what the limits allow (:func:`_reachable_grid`, slowest first, zero airspeed among
+    it)."""
     max_turn = mission.phi_max * dt
     v_max = mission.v_max
     ground = v + wind
