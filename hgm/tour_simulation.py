@@ -24,14 +24,19 @@ ratios are right-skewed, a few tours fly much longer than their plan in the mean
 e.g. a target passed wide and flown back to; the mean log ratio exceeds the median by
 0.3-1 %, so a normal shape would misplace the predictive median). A prediction
 (:func:`simulated_tours`) flies the plan in K posterior field draws (the field's
-uncertainty), centred on the plan flown in the posterior mean field as the calibration
-was (:func:`centred_draw_flights`), and multiplies each by ``exp(mu_j + e_k)``, ``mu_j`` a location draw and
+uncertainty) and multiplies each by ``exp(mu_j + e_k)``, ``mu_j`` a location draw and
 ``e_k`` a centred residual drawn at random, for S / K draws per field draw (the
 flight-to-flight noise and the calibration's uncertainty): (S, Q) samples, S a multiple of K.
 
 Measured by ``experiments/bench_site_pipeline.py`` (docs/results/bench_site_pipeline.md,
 column ``sim``) against the straight-leg level, still air and the repeat-flight floor;
-the error left in the valley is the learned field's error in the band.
+the error left in the valley is the learned field's error in the band. The calibration
+compares the logs with the mean-field flight while a prediction flies field draws, and
+a tour's time is convex in the wind, so the draws could count the field's uncertainty
+twice; centring the draws' flights on the mean-field flight was measured (the
+same command and seeds) and moved the ``sim`` error and bias by at most 0.2 % of the
+tour (breezy 1.85 -> 1.87 %, valley 3.40 -> 3.35 %, valley bias +2.1 % either way), so
+it was left out: the valley's bias is not the draws'.
 """
 
 from __future__ import annotations
@@ -170,11 +175,9 @@ def simulated_tours(level: Any, calibration: TourCalibration, mission: Any,
                     routes: Sequence[Sequence[int]], motion: Any = None, samples: int = 200,
                     field_draws: int = FIELD_DRAWS, seed: int = 0) -> np.ndarray:
     """(S, Q) predictive tour times (module docstring): the plan flown in ``field_draws``
-    posterior field draws (evenly spaced over the draws) centred on the mean-field flight
-    (:func:`centred_draw_flights`), each times ``exp(mu + e)`` for
+    posterior field draws (evenly spaced over the draws), each times ``exp(mu + e)`` for
     ``samples // field_draws`` calibration draws (``S = field_draws * (samples //
-    field_draws)``; ``samples >= field_draws``). :class:`IncompleteFlight` where the
-    plan does not complete in the mean field or in a draw."""
+    field_draws)``; ``samples >= field_draws``)."""
     if not (int(field_draws) == field_draws and field_draws >= 1 and samples >= field_draws):
         raise InputError(f"simulated tours: need 1 <= field_draws <= samples, got {field_draws}, "
                          f"{samples}")
@@ -182,41 +185,10 @@ def simulated_tours(level: Any, calibration: TourCalibration, mission: Any,
     picks = np.linspace(0, n_flat - 1, int(field_draws)).round().astype(int)
     per = int(samples) // int(field_draws)
     rng = np.random.default_rng([seed, 17])
-    centred = centred_draw_flights(
-        fly_tours(field_site(level), mission, routes, motion),
-        np.stack([fly_tours(field_site(level, int(d)), mission, routes, motion) for d in picks]))
     out = []
-    for sim in centred:
+    for d in picks:
+        sim = fly_tours(field_site(level, int(d)), mission, routes, motion)
         j = rng.integers(0, calibration.mu.size, size=(per, 1))
         k = rng.integers(0, calibration.n_tours, size=(per, len(sim)))  # independent per tour
         out.append(sim[None] * np.exp(calibration.mu[j] + calibration.residuals[k]))
     return np.concatenate(out)
-
-
-def centred_draw_flights(mean_field: np.ndarray, draws: np.ndarray) -> np.ndarray:
-    """(K, Q): the tours flown in K field draws ``draws`` (K, Q) rescaled so their
-    geometric mean per tour is the tour flown in the posterior mean field ``mean_field``
-    (Q,), the flight :func:`calibrate` compares the logs with; an empty route's 0 stays 0.
-
-    A tour's time is convex in the wind along it (a headwind costs more than a tailwind
-    of the same speed gives back), so a rougher field than the mean flies longer: the
-    draws' mean sits above the mean-field flight by the field's uncertainty (uncentred,
-    the predictions' median bias over held-out tours was +1.6 % in the valley and
-    +0.45 % in the breezy site, experiments/bench_site_pipeline.py). The
-    calibration's location already carries what separates the logged tours from the
-    mean-field flights, that gap included, so centring the draws on the mean-field
-    flight keeps the field's spread without counting the gap twice (the spread about the
-    K draws' own centre: with K = 1 none is left, and K = 8 keeps sqrt(7/8) of the log
-    spread on average)."""
-    mean_field = np.asarray(mean_field, dtype=np.float64)
-    draws = np.asarray(draws, dtype=np.float64)
-    if not (np.isfinite(mean_field).all() and np.isfinite(draws).all()):
-        raise InputError("centred draw flights: a tour time is not finite")
-    flown = mean_field > 0
-    if np.any((draws > 0) != flown[None]):
-        raise InputError("centred draw flights: a tour flown in some field draws is empty in "
-                         "others or in the mean field")
-    out = np.zeros_like(draws)
-    logs = np.log(draws[:, flown])
-    out[:, flown] = mean_field[flown] * np.exp(logs - logs.mean(axis=0))
-    return out

@@ -15,7 +15,6 @@ from hgm.site_level import SiteLevel
 from hgm.tour_simulation import (
     IncompleteFlight,
     calibrate,
-    centred_draw_flights,
     field_site,
     fit_calibration,
     fly_tours,
@@ -142,36 +141,3 @@ def test_a_tour_that_does_not_complete_is_refused_or_left_out(monkeypatch: pytes
     assert np.median(cal.mu) == pytest.approx(np.log(1.05), abs=0.01)
     with pytest.raises(InputError, match="incomplete"):
         fly_tours(field_site(level), m, routes, incomplete="skip")
-
-
-def test_field_draw_flights_are_centred_on_the_mean_field_flight():
-    """The draws' tours keep their ratios to one another, their geometric mean per tour
-    becomes the mean-field flight (the calibration's reference), and an empty route's 0
-    stays 0: rougher draws flying longer on average no longer shift the prediction."""
-    mean = np.array([100.0, 0.0, 250.0])
-    draws = np.array([[104.0, 0.0, 251.0], [110.0, 0.0, 262.0], [101.0, 0.0, 255.0]])
-    out = centred_draw_flights(mean, draws)
-    np.testing.assert_allclose(np.exp(np.log(out[:, [0, 2]]).mean(axis=0)), mean[[0, 2]])
-    np.testing.assert_allclose(out[:, [0, 2]] / out[0, [0, 2]], draws[:, [0, 2]] / draws[0, [0, 2]])
-    assert np.all(out[:, 1] == 0.0)
-    assert np.all(out[:, 0] < draws[:, 0])  # every draw flew longer than the mean field
-
-
-def test_simulated_tours_centre_on_the_mean_field_flight():
-    """Four field draws of a uniform 5 m/s wind from the four compass points (mean field:
-    still air): each draw flies the tours longer than still air (a tour's time is convex
-    in the wind), yet the predictive geometric mean per tour is the still-air flight
-    times the calibration's exp(mu) (within 0.5 %; uncentred it would sit 2-7 % above)."""
-    m = random_mission(3, n_targets=6, uavs=2)
-    routes = [[0, 2, 4], [1, 3, 5]]
-    winds = np.array([[5.0, 0.0], [-5.0, 0.0], [0.0, 5.0], [0.0, -5.0]])
-    field = np.broadcast_to(winds[None, :, None, :], (1, 4, 20, 2)).copy()
-    level = _level(field)
-    still = fly_tours(field_site(level), m, routes)
-    draws = np.stack([fly_tours(field_site(level, d), m, routes) for d in range(4)])
-    assert np.all(np.exp(np.log(draws / still).mean(axis=0)) > 1.02)
-    cal = fit_calibration(np.array([100.0, 101.0, 99.0, 100.0]), np.full(4, 100.0), draws=4000,
-                          seed=2)
-    pred = simulated_tours(level, cal, m, routes, samples=4000, field_draws=4, seed=5)
-    centre = np.exp(np.log(pred / still).mean(axis=0))
-    np.testing.assert_allclose(centre, np.exp(np.mean(cal.mu)), rtol=0.005)
