@@ -1,7 +1,7 @@
 """The site level on the real pipeline: predicted against flown tour times in a site.
 
     python experiments/bench_site_pipeline.py [--kinds breezy valley] [--sizes 10 30 100]
-        [--targets 50] [--uavs 5] [--missions 8] [--repeats 2] [--cells 10] [--basis 6]
+        [--targets 50] [--uavs 5] [--missions 24] [--repeats 2] [--cells 10] [--basis 6]
         [--workers 1] [--quick]
 
 For each site kind (``make_site(kind, seed)``): ``max(--sizes)`` demonstrations in the
@@ -341,7 +341,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--sizes", type=int, nargs="+", default=[10, 30, 100])
     p.add_argument("--targets", type=int, default=50)
     p.add_argument("--uavs", type=int, default=5)
-    p.add_argument("--missions", type=int, default=8, help="held-out missions per kind")
+    p.add_argument("--missions", type=int, default=24,
+                   help="held-out missions per kind (8 left a median bias of +2 %% in the "
+                        "valley that 24 do not: +0.1 to +0.5 %%)")
     p.add_argument("--workers", type=int, default=1, help="processes of the demos run")
     p.add_argument("--cells", type=int, default=10, help="cells per side of the site level's grid")
     p.add_argument("--basis", type=int, default=SiteFitConfig.basis,

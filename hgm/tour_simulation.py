@@ -35,8 +35,9 @@ compares the logs with the mean-field flight while a prediction flies field draw
 a tour's time is convex in the wind, so the draws could count the field's uncertainty
 twice; centring the draws' flights on the mean-field flight was measured (the
 same command and seeds) and moved the ``sim`` error and bias by at most 0.2 % of the
-tour (breezy 1.85 -> 1.87 %, valley 3.40 -> 3.35 %, valley bias +2.1 % either way), so
-it was left out: the valley's bias is not the draws'.
+tour (8 held-out missions: breezy 1.85 -> 1.87 %, valley 3.40 -> 3.35 %, valley bias
++2.1 % either way), so it was left out. That bias was the 8 missions' sample: over 24
+the valley's is +0.1 to +0.5 %.
 """
 
 from __future__ import annotations
