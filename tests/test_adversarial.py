@@ -606,7 +606,8 @@ def test_kill_9_of_demos_takes_its_workers_along(tmp_path):
 
 def test_ctrl_c_while_the_commands_load_exits_130(tmp_path):
     """A SIGINT delivered while the subcommand modules import (the first moments of a
-    run) exits 130 with one line, no traceback."""
+    run) exits 130 with one line, no traceback (the child's SIGINT at its default, so
+    that holds in a suite started in the background, which inherits it ignored)."""
     code = ("import importlib, os, signal, sys\nimport hgm.cli as cli\n"
             "real = importlib.import_module\n"
             "def hooked(name, *a, **k):\n"
@@ -616,7 +617,8 @@ def test_ctrl_c_while_the_commands_load_exits_130(tmp_path):
             "importlib.import_module = hooked\n"
             "sys.exit(cli.main(['demos', '--missions', '1', '-o', sys.argv[1]]))\n")
     proc = subprocess.run([sys.executable, "-c", code, str(tmp_path / "d.nc")],
-                          capture_output=True, text=True, timeout=DEADLINE)
+                          capture_output=True, text=True, timeout=DEADLINE,
+                          preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     err = proc.stderr.strip().splitlines()
     assert proc.returncode == 130, (proc.returncode, err)
     assert len(err) == 1 and err[0].startswith("hgm: interrupted;"), err
