@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from child_signals import sigint_handled
 
 from hgm.cli import main
 from hgm.errors import InputError
@@ -616,9 +617,9 @@ def test_ctrl_c_while_the_commands_load_exits_130(tmp_path):
             "    return real(name, *a, **k)\n"
             "importlib.import_module = hooked\n"
             "sys.exit(cli.main(['demos', '--missions', '1', '-o', sys.argv[1]]))\n")
-    proc = subprocess.run([sys.executable, "-c", code, str(tmp_path / "d.nc")],
-                          capture_output=True, text=True, timeout=DEADLINE,
-                          preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    with sigint_handled():
+        proc = subprocess.run([sys.executable, "-c", code, str(tmp_path / "d.nc")],
+                              capture_output=True, text=True, timeout=DEADLINE)
     err = proc.stderr.strip().splitlines()
     assert proc.returncode == 130, (proc.returncode, err)
     assert len(err) == 1 and err[0].startswith("hgm: interrupted;"), err

@@ -12,6 +12,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
+from child_signals import sigint_handled
 
 from hgm.cli import COMMANDS, build_parser, main
 
@@ -73,15 +74,6 @@ def _wait_for(what: str, done: Callable[[], bool], p: subprocess.Popen) -> None:
         time.sleep(0.05)
 
 
-def _default_sigint() -> None:
-    """In the child before exec: SIGINT back to its default, so the interpreter installs
-    its Ctrl-C handler. A suite started in the background by a shell without job control
-    (``cmd &`` in a script) inherits SIGINT ignored, which Python then keeps: the command
-    would ignore the test's Ctrl-C, as a background job should (measured: a run of the
-    suite so started hung here until the 300 s bound)."""
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
-
-
 def _interrupt(cmd: list[str], cwd: Path, ready: Callable[[], bool] = lambda: True,
                ) -> tuple[int, str, list[int]]:
     """Run ``python -m hgm cmd`` in a new session, wait until it has touched its
@@ -91,9 +83,10 @@ def _interrupt(cmd: list[str], cwd: Path, ready: Callable[[], bool] = lambda: Tr
     and the pipes closed, whatever happens."""
     flag = cwd.parent / f"{cwd.name}.ready"
     env = {**os.environ, "HGM_READY_FILE": str(flag)}
-    p = subprocess.Popen([sys.executable, "-m", "hgm", *cmd], cwd=cwd, stdin=subprocess.DEVNULL,
-                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env,
-                         start_new_session=True, preexec_fn=_default_sigint)
+    with sigint_handled():
+        p = subprocess.Popen([sys.executable, "-m", "hgm", *cmd], cwd=cwd,
+                             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                             stderr=subprocess.PIPE, text=True, env=env, start_new_session=True)
     try:
         _wait_for("readiness signal", lambda: flag.exists() and ready(), p)
         os.killpg(p.pid, signal.SIGINT)
@@ -174,11 +167,5 @@ def test_demo_workers_ignore_sigint():
     with process_pool(1) as pool, workers_start_ignoring_sigint():  # started ignoring it
         future = pool.submit(_sigint_disposition)
     assert future.result(timeout=120) == "ignored"
-    # the control; SIGINT handled here first, as in a terminal (a suite started in the
-    # background without job control inherits it ignored, and so would this pool)
-    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
-    try:
-        with ProcessPoolExecutor(1, mp_context=get_context("spawn")) as pool:
-            assert pool.submit(_sigint_disposition).result(timeout=120) == "handled"
-    finally:
-        signal.signal(signal.SIGINT, previous)
+    with sigint_handled(), ProcessPoolExecutor(1, mp_context=get_context("spawn")) as pool:
+        assert pool.submit(_sigint_disposition).result(timeout=120) == "handled"  # the control
