@@ -20,6 +20,7 @@ import threading
 from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
 from multiprocessing import get_context
+from typing import Any
 
 
 def die_with_parent(parent: int) -> None:
@@ -41,20 +42,27 @@ def process_pool(workers: int) -> ProcessPoolExecutor:
 
 
 @contextlib.contextmanager
-def workers_start_ignoring_sigint() -> Iterator[None]:
-    """While a pool starts its workers (at the submissions): SIGINT ignored in this
-    process, so that spawned workers start with it ignored (an ignored signal stays
-    ignored across exec, and Python then installs no KeyboardInterrupt handler) and a
-    Ctrl-C during their start-up cannot reach them before the initializer runs. Main
-    thread only (elsewhere a no-op); keep the block to the submissions."""
+def sigint_disposition(handler: Any) -> Iterator[None]:
+    """SIGINT set to ``handler`` in this process for the block, then restored: what the
+    processes started inside it begin with (exec keeps an ignored signal ignored and
+    resets a handled one to its default, where Python installs its KeyboardInterrupt
+    handler). Main thread only (elsewhere a no-op)."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    previous = signal.signal(signal.SIGINT, handler)
     try:
         yield
     finally:
         signal.signal(signal.SIGINT, previous)
 
 
-__all__ = ["die_with_parent", "process_pool", "workers_start_ignoring_sigint"]
+def workers_start_ignoring_sigint() -> contextlib.AbstractContextManager[None]:
+    """While a pool starts its workers (at the submissions): SIGINT ignored in this
+    process (:func:`sigint_disposition`), so that spawned workers start with it ignored
+    and a Ctrl-C during their start-up cannot reach them before the initializer runs.
+    Keep the block to the submissions."""
+    return sigint_disposition(signal.SIG_IGN)
+
+
+__all__ = ["die_with_parent", "process_pool", "sigint_disposition", "workers_start_ignoring_sigint"]

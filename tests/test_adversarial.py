@@ -20,7 +20,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from child_signals import sigint_handled
 
 from hgm.cli import main
 from hgm.errors import InputError
@@ -28,6 +27,7 @@ from hgm.fileio import MAX_DEPTH, MAX_INPUT_BYTES, dumps_json, output_lock
 from hgm.sim.demos import DemoConfig, generate_demos, load_demos, parts_dir
 from hgm.sim.expert.garf import GARFConfig
 from hgm.sim.mission import MAX_OBSTACLES, MAX_TARGETS, MAX_WORKERS, random_mission, save_mission
+from hgm.worker_pool import sigint_disposition
 
 ROOT = Path(__file__).resolve().parents[1]
 #: A tiny, fast GA-RF for generated demonstrations.
@@ -617,7 +617,7 @@ def test_ctrl_c_while_the_commands_load_exits_130(tmp_path):
             "    return real(name, *a, **k)\n"
             "importlib.import_module = hooked\n"
             "sys.exit(cli.main(['demos', '--missions', '1', '-o', sys.argv[1]]))\n")
-    with sigint_handled():
+    with sigint_disposition(signal.default_int_handler):
         proc = subprocess.run([sys.executable, "-c", code, str(tmp_path / "d.nc")],
                               capture_output=True, text=True, timeout=DEADLINE)
     err = proc.stderr.strip().splitlines()

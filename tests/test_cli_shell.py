@@ -12,9 +12,9 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
-from child_signals import sigint_handled
 
 from hgm.cli import COMMANDS, build_parser, main
+from hgm.worker_pool import sigint_disposition
 
 
 def test_every_registered_command_has_help():
@@ -83,7 +83,13 @@ def _interrupt(cmd: list[str], cwd: Path, ready: Callable[[], bool] = lambda: Tr
     and the pipes closed, whatever happens."""
     flag = cwd.parent / f"{cwd.name}.ready"
     env = {**os.environ, "HGM_READY_FILE": str(flag)}
-    with sigint_handled():
+    # SIGINT handled in the test process while a child starts (exec resets a handled signal
+    # to its default): a suite started in the background by a shell without job control
+    # (``cmd &`` in a script) inherits SIGINT ignored, which Python keeps, and a child would
+    # then ignore the test's Ctrl-C as a background job should (such a run hung here until
+    # the 300 s bound). Not ``preexec_fn``: it runs the fork hooks, and JAX's warns of a
+    # fork (an error under the suite's filters).
+    with sigint_disposition(signal.default_int_handler):
         p = subprocess.Popen([sys.executable, "-m", "hgm", *cmd], cwd=cwd,
                              stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                              stderr=subprocess.PIPE, text=True, env=env, start_new_session=True)
@@ -145,10 +151,8 @@ def test_interrupt_stops_demo_workers(tmp_path):
     assert not alive, f"processes left running: {alive}"
 
 
-def _sigint_disposition() -> str:
-    import signal as _signal
-
-    return "ignored" if _signal.getsignal(_signal.SIGINT) == _signal.SIG_IGN else "handled"
+def _worker_sigint() -> str:
+    return "ignored" if signal.getsignal(signal.SIGINT) == signal.SIG_IGN else "handled"
 
 
 def test_demo_workers_ignore_sigint():
@@ -163,9 +167,10 @@ def test_demo_workers_ignore_sigint():
     from hgm.worker_pool import process_pool, workers_start_ignoring_sigint
 
     with process_pool(1) as pool:
-        assert pool.submit(_sigint_disposition).result(timeout=120) == "ignored"
+        assert pool.submit(_worker_sigint).result(timeout=120) == "ignored"
     with process_pool(1) as pool, workers_start_ignoring_sigint():  # started ignoring it
-        future = pool.submit(_sigint_disposition)
+        future = pool.submit(_worker_sigint)
     assert future.result(timeout=120) == "ignored"
-    with sigint_handled(), ProcessPoolExecutor(1, mp_context=get_context("spawn")) as pool:
-        assert pool.submit(_sigint_disposition).result(timeout=120) == "handled"  # the control
+    handled = sigint_disposition(signal.default_int_handler)  # as in a terminal
+    with handled, ProcessPoolExecutor(1, mp_context=get_context("spawn")) as pool:
+        assert pool.submit(_worker_sigint).result(timeout=120) == "handled"  # the control
