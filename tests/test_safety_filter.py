@@ -68,15 +68,26 @@ def _fly_overtaken_in_a_headwind(frame: str, rel: tuple[float, float],
     return worst
 
 
-@pytest.mark.parametrize("rel", [(34.1, 6.5), (30.0, 10.0), (38.0, 5.0)])
-@pytest.mark.parametrize("goal_dir", [(0.5, 0.866), (0.0, 1.0), (0.7, 0.7)])
+_OVERTAKEN_RELS = [(34.1, 6.5), (30.0, 10.0), (38.0, 5.0)]
+_OVERTAKEN_GOALS = [(0.5, 0.866), (0.0, 1.0), (0.7, 0.7)]
+
+
+@pytest.mark.parametrize("rel", _OVERTAKEN_RELS)
+@pytest.mark.parametrize("goal_dir", _OVERTAKEN_GOALS)
 def test_overtaken_in_a_headwind_the_filter_keeps_d_min(rel: tuple[float, float],
                                                         goal_dir: tuple[float, float]) -> None:
     """Deciding on what the UAV can fly keeps ``d_min + margin`` (12 m, to 0.1 m: the
-    wind is the estimate here, exactly); deciding over the ground, as before, lets the
-    obstacle come inside ``d_min`` (10 m) in every one of these cases."""
+    wind is the estimate here, exactly)."""
     assert _fly_overtaken_in_a_headwind("air", rel, goal_dir) >= 12.0 - 0.1
-    assert _fly_overtaken_in_a_headwind("ground", rel, goal_dir) < 10.0
+
+
+def test_overtaken_in_a_headwind_deciding_over_the_ground_lets_the_obstacle_in() -> None:
+    """The control: deciding over the ground, as before (the airspeed clipped afterwards),
+    lets the obstacle come inside ``d_min`` (10 m) in most of the same cases: 6 of 9
+    measured (9 of 9 before the filter took the widest way out when a command fails)."""
+    inside = sum(_fly_overtaken_in_a_headwind("ground", rel, goal) < 10.0
+                 for rel in _OVERTAKEN_RELS for goal in _OVERTAKEN_GOALS)
+    assert inside >= 6
 
 
 @pytest.mark.parametrize("seed", range(40))

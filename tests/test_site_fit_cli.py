@@ -368,3 +368,20 @@ def test_campaign_from_a_fitted_model_and_its_demonstrations(files, tmp_path):
     assert recs[0]["routes"] == runs["without"]["missions"][0]["routes"]
     wind = [np.asarray(r["missions"][1]["site_level"]["mean_wind"]) for r in runs.values()]
     assert not np.allclose(wind[0], wind[1], atol=1e-6), wind
+
+
+def test_site_options_reach_the_site_fit_config():
+    """--site-cells and --site-basis set the grid and the HSGP basis of the fitted level;
+    a basis out of range is refused with one line, exit 2."""
+    from hgm.cli import build_parser
+    from hgm.cli.fit import _site_config
+
+    args = build_parser().parse_args(["fit", "d.nc", "-o", "m.nc", "--site-cells", "16x12",
+                                      "--site-basis", "10"])
+    cfg = _site_config(args)
+    assert (cfg.nx, cfg.ny, cfg.basis) == (16, 12, 10)
+    assert _site_config(build_parser().parse_args(["fit", "d.nc", "-o", "m.nc"])).basis == 6
+    for bad in ("0", "41", "x"):
+        with pytest.raises(SystemExit) as info:
+            build_parser().parse_args(["fit", "d.nc", "-o", "m.nc", "--site-basis", bad])
+        assert info.value.code == 2

@@ -12,9 +12,12 @@ from hgm.cli.common import add_output, add_seed, int_range
 
 #: The defaults of :class:`hgm.site_level.SiteFitConfig` the site options show (written out
 #: so the CLI does not import the site level, and GTSAM, to print its help; a test checks them).
-SITE_DEFAULTS = {"nx": 10, "ny": 10, "chains": 4, "warmup": 500, "samples": 500}
+SITE_DEFAULTS = {"nx": 10, "ny": 10, "basis": 6, "chains": 4, "warmup": 500, "samples": 500}
 #: Largest site grid side (cells) the option accepts.
 MAX_CELLS = 100
+#: Most HSGP basis functions per axis the option accepts (NUTS factorises a matrix of
+#: basis^2 + 1 rows at every step: 40 per axis is 1601 rows).
+MAX_BASIS = 40
 
 #: Upper limits of the options (larger values only exhaust memory or time).
 MAX_SAMPLES = 10_000
@@ -72,6 +75,9 @@ def _add_site_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--site-cells", type=_cells, default=(d["nx"], d["ny"]), metavar="N|NXxNY",
                    help=f"site grid cells over the mission area, N x N or NX x NY, each side at "
                         f"most {MAX_CELLS} (default {d['nx']}x{d['ny']})")
+    g.add_argument("--site-basis", type=int_range(1, MAX_BASIS), default=d["basis"], metavar="M",
+                   help=f"HSGP basis functions per axis of the wind field, at most {MAX_BASIS} "
+                        f"(default {d['basis']}; finer cells want more, e.g. 10 at 16x16)")
     g.add_argument("--site-chains", type=int_range(1, MAX_CHAINS), default=d["chains"],
                    help=f"NUTS chains of the wind field (default {d['chains']})")
     g.add_argument("--site-warmup", type=int_range(1, MAX_STEPS), default=d["warmup"],
@@ -89,8 +95,8 @@ def _site_config(args: argparse.Namespace) -> Any:
     from hgm.site_level import SiteFitConfig
 
     nx, ny = args.site_cells
-    return SiteFitConfig(nx=nx, ny=ny, chains=args.site_chains, warmup=args.site_warmup,
-                         samples=args.site_samples, seed=args.seed)
+    return SiteFitConfig(nx=nx, ny=ny, basis=args.site_basis, chains=args.site_chains,
+                         warmup=args.site_warmup, samples=args.site_samples, seed=args.seed)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -72,10 +72,16 @@ def safety_filter(pos: np.ndarray, v_cmd: np.ndarray, v_prev: np.ndarray, flying
     by the first admissible candidate (:func:`_candidates`), else the clearest. With
     ``escape_steps`` > 0, a UAV a dynamic obstacle can reach must also keep a way out
     (:mod:`hgm.inference.control.escape`): some escape manoeuvre after the command keeps
-    ``d_min + margin`` (the first step's) for ``escape_steps`` steps; the first candidate
-    passing both tests is taken, else the admissible one whose best escape comes
-    closest. Returns the air commands, the number of UAVs changed and how many of those
-    only for the escape look-ahead (their command kept the short-horizon clearance).
+    ``d_min + margin`` (the first step's) for ``escape_steps`` steps. There the
+    admissible candidate with the widest way out (the largest escape clearance) is
+    taken, and when no candidate is admissible, the one whose worse of the two
+    clearances is largest. (Before, the first candidate passing both tests was taken,
+    the slowest, and the clearest on the short horizon alone when none was admissible:
+    a UAV between two dynamic obstacles closing in held on barely viable commands until
+    no way out was left, then dashed out 2.4 m from one, acceptance seed 2081; taking
+    the widest way out it keeps 19.8 m.) Returns the air commands, the number of UAVs
+    changed and how many of those only for the escape look-ahead (their command kept
+    the short-horizon clearance).
     """
     q = pos.shape[0]
     v = v_cmd.copy()
@@ -194,18 +200,16 @@ def _choose(v: np.ndarray, cand: np.ndarray, now: float, way_out: float, cl: np.
         cand = np.vstack([v[None], cand])
         cl = np.concatenate([[now], cl])
         esc = viability(cand)
-        ok = np.flatnonzero((cl >= 0) & (esc >= 0))
-        if ok.size:
-            pick = int(ok[0])
-        else:
-            safe = np.flatnonzero(cl >= 0)
-            pick = int(safe[np.argmax(esc[safe])])
+        safe = np.flatnonzero(cl >= 0)
+        pick = int(safe[np.argmax(esc[safe])])
         return cand[pick] if pick > 0 else None
     ok = np.flatnonzero(cl >= 0)
+    if not ok.size and escape:  # cornered: the best worst clearance, the way out included
+        worst = np.minimum(cl, viability(cand))
+        pick = int(np.argmax(worst))
+        return cand[pick] if worst[pick] > min(now, way_out) else None
     if ok.size and escape:
-        esc = viability(cand[ok])
-        good = ok[esc >= 0]
-        ok = good if good.size else ok[[int(np.argmax(esc))]]
+        ok = ok[[int(np.argmax(viability(cand[ok])))]]
     pick = int(ok[0]) if ok.size else int(np.argmax(cl))
     return cand[pick] if cl[pick] > now else None
 
