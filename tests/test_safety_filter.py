@@ -4,6 +4,9 @@ integrated at air velocity plus the estimated wind."""
 from __future__ import annotations
 
 import functools
+import importlib.util
+from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,10 +14,13 @@ import pytest
 import hgm.inference.control.loop as loop
 from hgm.inference.control.collision import obstacle_tracks
 from hgm.inference.control.detour import detour_path, fixed_circles, waypoints_clear
-from hgm.inference.control.escape import escape_paths, escape_velocities
-from hgm.inference.control.guarded_motion import GuardConfig
+from hgm.inference.control.escape import escape_clearance, escape_paths, escape_velocities
+from hgm.inference.control.guarded_motion import GuardConfig, flight_metrics, run_guarded
 from hgm.inference.control.limits import limit_command
-from hgm.inference.control.safety_filter import predicted_sd, safety_filter
+from hgm.inference.control.safety_filter import _escape_watch, predicted_sd, safety_filter
+from hgm.inference.control.world import truth_mission
+from hgm.inference.estimation.estimator import EstimatorConfig
+from hgm.inference.estimation.sensing import SensorConfig
 from hgm.sim.mission import DynamicObstacle, Mission, StaticObstacle
 
 DT, STEPS = 0.25, 3
@@ -95,17 +101,70 @@ def test_the_filter_never_makes_a_command_worse_and_keeps_the_limits(seed: int) 
     """A UAV heading at a random static obstacle (its command failing the check in most
     cases), a random moving obstacle about, a random wind: the output is within the hard
     limits, its flown clearance (the check written out) is never below the command's, a
-    changed command is strictly clearer, an unchanged one is the command itself."""
+    changed command is strictly clearer, an unchanged one is the command itself. Where
+    the escape look-ahead watches (odd seeds, a dynamic obstacle in reach) clearer means
+    the worse of the flown clearance and the best escape's (both written out)."""
     _, before, after, changed, _ = _random_encounter(seed)
-    assert after >= before - 1e-9
+    wob_before, wob_after = _worse_of_both_clearances(seed)
+    assert wob_after >= wob_before - 1e-9
     if changed:
-        assert after > before
+        assert wob_after > wob_before
+    if seed % 2 == 0:  # no look-ahead: the worse of both is the flown clearance
+        assert (wob_before, wob_after) == (before, after)
 
 
 @functools.cache
 def _random_encounter(seed: int) -> tuple[np.ndarray, float, float, int, float]:
     """One random case of the property test: (output, clearance before, after, changed,
     the best clearance a command within the limits could reach)."""
+    m, pos, wind, prev, air, margin, t_next = _encounter(seed)
+    out, changed, _ = safety_filter(pos, air, prev, np.array([True]), m, t_next, DT,
+                                    np.full(1, margin), 0.0, steps=STEPS,
+                                    escape_steps=_escape_steps(seed), wind=wind)
+    assert np.linalg.norm(out[0]) <= m.v_max + 1e-9
+    if np.linalg.norm(out[0]) > 1e-9:
+        turn = abs(np.angle(complex(*out[0]) / complex(*prev[0])))
+        assert turn <= m.phi_max * DT + 1e-9
+    if not changed:
+        np.testing.assert_array_equal(out, air)
+    before = _flown_clearance(m, pos[0], air[0], wind[0], t_next, margin)
+    after = _flown_clearance(m, pos[0], out[0], wind[0], t_next, margin)
+    return out, before, after, changed, _best_within_limits(m, pos[0], prev[0], wind[0],
+                                                             t_next, margin)
+
+
+def _escape_steps(seed: int) -> int:
+    """The escape look-ahead of a random encounter: 16 steps (4 s) on odd seeds, none on even."""
+    return 16 if seed % 2 else 0
+
+
+def _worse_of_both_clearances(seed: int) -> tuple[float, float]:
+    """(before, after) of a random encounter: the worse of the flown clearance and, where
+    the escape look-ahead watches the UAV, the best escape's clearance after one step with
+    the command (:func:`escape_clearance` from the obstacles' known paths)."""
+    m, pos, wind, _, air, margin, t_next = _encounter(seed)
+    out = _random_encounter(seed)[0]
+    steps = _escape_steps(seed)
+    ahead = obstacle_tracks(m, t_next + DT * np.arange(0, steps + 1))
+    watched = steps > 0 and bool(_escape_watch(pos, np.array([True]), m,
+                                               ahead[len(m.static_obstacles):], DT,
+                                               np.full(1, margin), wind)[0])
+    res = []
+    for cmd in (air[0], out[0]):
+        c = _flown_clearance(m, pos[0], cmd, wind[0], t_next, margin)
+        if watched:
+            c = min(c, float(escape_clearance((pos[0] + DT * (cmd + wind[0]))[None], cmd[None],
+                                              ahead[:, 1:], m.v_max, m.phi_max, DT, m.d_min,
+                                              margin, wind[0])[0]))
+        res.append(c)
+    return res[0], res[1]
+
+
+def _encounter(seed: int) -> tuple[Mission, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                   float, float]:
+    """A random encounter's (mission, position (1, 2), wind (1, 2), air velocity flown
+    (1, 2), the command (1, 2), margin, t_next): a UAV flying at a random static obstacle
+    it is 1-10 m beyond ``d_min`` of, a random moving obstacle about, a random wind."""
     rng = np.random.default_rng(seed)
     static = tuple(StaticObstacle((float(x), float(y)), float(r)) for x, y, r in
                    zip(rng.uniform(400, 600, 3), rng.uniform(400, 600, 3), rng.uniform(10, 30, 3),
@@ -124,20 +183,7 @@ def _random_encounter(seed: int) -> tuple[np.ndarray, float, float, int, float]:
     prev = -rng.uniform(8, m.v_max) * away[None] - wind  # flying at the obstacle
     air = limit_command(prev.copy(), prev, m.v_max, m.phi_max * DT)
     margin = float(rng.uniform(0, 4))
-    t_next = 20.25
-    out, changed, _ = safety_filter(pos, air, prev, np.array([True]), m, t_next, DT,
-                                    np.full(1, margin), 0.0, steps=STEPS,
-                                    escape_steps=16 if seed % 2 else 0, wind=wind)
-    assert np.linalg.norm(out[0]) <= m.v_max + 1e-9
-    if np.linalg.norm(out[0]) > 1e-9:
-        turn = abs(np.angle(complex(*out[0]) / complex(*prev[0])))
-        assert turn <= m.phi_max * DT + 1e-9
-    if not changed:
-        np.testing.assert_array_equal(out, air)
-    before = _flown_clearance(m, pos[0], air[0], wind[0], t_next, margin)
-    after = _flown_clearance(m, pos[0], out[0], wind[0], t_next, margin)
-    return out, before, after, changed, _best_within_limits(m, pos[0], prev[0], wind[0],
-                                                             t_next, margin)
+    return m, pos, wind, prev, air, margin, 20.25
 
 
 def _best_within_limits(m: Mission, pos: np.ndarray, prev: np.ndarray, wind: np.ndarray,
@@ -298,3 +344,54 @@ def test_a_blocked_detour_without_a_new_path_is_dropped(monkeypatch: pytest.Monk
                                       np.array([True]), m.targets[:1].copy())
     assert n == 0 and out.detours[0] == ()
     np.testing.assert_allclose(goals[0], m.targets[0])
+
+
+def _first_viable_choice(v: np.ndarray, cand: np.ndarray, now: float, way_out: float,
+                         cl: np.ndarray, viability: Callable[[np.ndarray], np.ndarray],
+                         escape: bool) -> np.ndarray | None:
+    """The filter's choice before the widest way out (the control of the test below): the
+    first candidate passing both tests, else the admissible one whose escape comes closest,
+    else the clearest on the short horizon alone."""
+    if now >= 0 and way_out < 0:
+        cand = np.vstack([v[None], cand])
+        cl = np.concatenate([[now], cl])
+        esc = viability(cand)
+        ok = np.flatnonzero((cl >= 0) & (esc >= 0))
+        safe = np.flatnonzero(cl >= 0)
+        pick = int(ok[0]) if ok.size else int(safe[np.argmax(esc[safe])])
+        return cand[pick] if pick > 0 else None
+    ok = np.flatnonzero(cl >= 0)
+    if ok.size and escape:
+        esc = viability(cand[ok])
+        good = ok[esc >= 0]
+        ok = good if good.size else ok[[int(np.argmax(esc))]]
+    pick = int(ok[0]) if ok.size else int(np.argmax(cl))
+    return cand[pick] if cl[pick] > now else None
+
+
+def test_between_two_closing_dynamic_obstacles_the_widest_way_out_keeps_d_min(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Acceptance seed 2081 (the benchmark's scenario and configuration: 10 UAVs, 25
+    targets, 10 static + 5 dynamic obstacles, gusty site, GNSS 2 m): at t = 63-68 s a UAV
+    is between two dynamic obstacles closing in. Taking the first (slowest) command with a
+    way out, it held on barely viable commands until none was left and dashed out 2.4 m
+    from one (d_min 10 m); taking the widest way out it keeps d_min (19.8 m measured) and
+    every target is still reached."""
+    import hgm.inference.control.safety_filter as sf
+
+    path = Path(__file__).resolve().parents[1] / "experiments" / "bench_motion.py"
+    spec = importlib.util.spec_from_file_location("bench_motion_2081", path)
+    assert spec is not None and spec.loader is not None
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    m, site, used, _ = bench.make_scenario(2081, 10, 25, "reject", "gusty")
+    routes = bench.scenario_routes(m, "planner", used)
+    cfg = GuardConfig(mode="smoothed", sensor=SensorConfig(sigma=2.0),
+                      estimator=EstimatorConfig(sigma_meas=2.0, wind_sigma=1.5))
+    truth = truth_mission(m, site)
+    new = flight_metrics(truth, run_guarded(m, routes, cfg, seed=2081, site=site))
+    monkeypatch.setattr(sf, "_choose", _first_viable_choice)
+    old = flight_metrics(truth, run_guarded(m, routes, cfg, seed=2081, site=site))
+    assert old["min_obstacle_clearance"] < m.d_min
+    assert new["obstacle_collisions"] == 0 and new["min_obstacle_clearance"] >= m.d_min
+    assert new["uav_collisions"] == 0 and new["targets_reached"] == m.n_targets

@@ -71,6 +71,7 @@ def test_model_file_has_the_site_groups_and_az_summary_works(files):
     assert (post.attrs["area_width"], post.attrs["area_height"]) == (1000.0, 1000.0)
     cfg = json.loads(post.attrs["site_fit_config"])
     assert (cfg["nx"], cfg["ny"], cfg["chains"], cfg["warmup"], cfg["samples"]) == (6, 6, 2, 80, 80)
+    assert cfg["basis"] == 6  # --site-basis's default, stored
     assert idata.site_operators["letter_concentration"].shape == (6, 6, 8, 7)
     assert json.loads(idata.constant_data.attrs["info"])["demos_expert"] == "blind"
 
@@ -370,18 +371,29 @@ def test_campaign_from_a_fitted_model_and_its_demonstrations(files, tmp_path):
     assert not np.allclose(wind[0], wind[1], atol=1e-6), wind
 
 
-def test_site_options_reach_the_site_fit_config():
-    """--site-cells and --site-basis set the grid and the HSGP basis of the fitted level;
-    a basis out of range is refused with one line, exit 2."""
+def test_site_options_reach_the_site_fit_config(capsys):
+    """--site-cells and --site-basis set the grid and the HSGP basis of the fitted level
+    (the fixture's model file stores the default basis); a basis out of range is refused
+    with one line, exit 2; the range is hgm campaign's."""
     from hgm.cli import build_parser
-    from hgm.cli.fit import _site_config
+    from hgm.cli.fit import BASIS_RANGE, _site_config
+    from hgm.errors import InputError
+    from hgm.inference.bench.campaign import CampaignConfig
 
     args = build_parser().parse_args(["fit", "d.nc", "-o", "m.nc", "--site-cells", "16x12",
                                       "--site-basis", "10"])
     cfg = _site_config(args)
     assert (cfg.nx, cfg.ny, cfg.basis) == (16, 12, 10)
     assert _site_config(build_parser().parse_args(["fit", "d.nc", "-o", "m.nc"])).basis == 6
-    for bad in ("0", "41", "x"):
+    for bad in ("1", "65", "x"):
+        capsys.readouterr()
         with pytest.raises(SystemExit) as info:
             build_parser().parse_args(["fit", "d.nc", "-o", "m.nc", "--site-basis", bad])
         assert info.value.code == 2
+        assert "--site-basis" in one_error_line(capsys)
+    lo, hi = BASIS_RANGE
+    CampaignConfig(basis=lo)
+    CampaignConfig(basis=hi)
+    for bad in (lo - 1, hi + 1):
+        with pytest.raises(InputError):
+            CampaignConfig(basis=bad)

@@ -15,9 +15,9 @@ from hgm.cli.common import add_output, add_seed, int_range
 SITE_DEFAULTS = {"nx": 10, "ny": 10, "basis": 6, "chains": 4, "warmup": 500, "samples": 500}
 #: Largest site grid side (cells) the option accepts.
 MAX_CELLS = 100
-#: Most HSGP basis functions per axis the option accepts (NUTS factorises a matrix of
-#: basis^2 + 1 rows at every step: 40 per axis is 1601 rows).
-MAX_BASIS = 40
+#: HSGP basis functions per axis the option accepts, as ``hgm campaign``'s config (NUTS
+#: factorises a matrix of basis^2 + 1 rows at every step: 12 per axis took 952 s).
+BASIS_RANGE = (2, 64)
 
 #: Upper limits of the options (larger values only exhaust memory or time).
 MAX_SAMPLES = 10_000
@@ -75,9 +75,10 @@ def _add_site_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--site-cells", type=_cells, default=(d["nx"], d["ny"]), metavar="N|NXxNY",
                    help=f"site grid cells over the mission area, N x N or NX x NY, each side at "
                         f"most {MAX_CELLS} (default {d['nx']}x{d['ny']})")
-    g.add_argument("--site-basis", type=int_range(1, MAX_BASIS), default=d["basis"], metavar="M",
-                   help=f"HSGP basis functions per axis of the wind field, at most {MAX_BASIS} "
-                        f"(default {d['basis']}; finer cells want more, e.g. 10 at 16x16)")
+    g.add_argument("--site-basis", type=int_range(*BASIS_RANGE), default=d["basis"], metavar="M",
+                   help=f"HSGP basis functions per axis of the wind field, {BASIS_RANGE[0]} to "
+                        f"{BASIS_RANGE[1]} (default {d['basis']}; finer cells want more, e.g. 10 "
+                        f"at 16x16)")
     g.add_argument("--site-chains", type=int_range(1, MAX_CHAINS), default=d["chains"],
                    help=f"NUTS chains of the wind field (default {d['chains']})")
     g.add_argument("--site-warmup", type=int_range(1, MAX_STEPS), default=d["warmup"],

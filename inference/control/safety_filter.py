@@ -2,11 +2,12 @@
 
 :func:`safety_filter` checks, for each flying UAV, the positions its command reaches
 over the next few control steps against the obstacles' known paths and the other UAVs'
-extrapolated positions, and replaces a failing command by the first admissible
-alternative. It works in the frame the UAV flies in: commands and alternatives are air
-velocities, each alternative is passed through the eq. 2 limits
-(:func:`hgm.inference.control.limits.limit_command`), and the positions
-checked are integrated at ground velocity = air + the estimated wind. So what is
+extrapolated positions, and replaces a failing command by an admissible alternative
+(the first; near a dynamic obstacle the one with the widest way out). It works in
+the frame the UAV flies in: commands and alternatives are air velocities, each
+alternative is passed through the eq. 2 limits
+(:func:`hgm.inference.control.limits.limit_command`), and the positions checked are
+integrated at ground velocity = air + the estimated wind. So what is
 checked is what the UAV can fly: a candidate "away at full speed over the ground" that
 a headwind makes impossible is never taken for a way out (before, the filter reasoned
 on ground velocities and the airspeed was clipped afterwards; in a 14 m/s headwind a
@@ -72,16 +73,10 @@ def safety_filter(pos: np.ndarray, v_cmd: np.ndarray, v_prev: np.ndarray, flying
     by the first admissible candidate (:func:`_candidates`), else the clearest. With
     ``escape_steps`` > 0, a UAV a dynamic obstacle can reach must also keep a way out
     (:mod:`hgm.inference.control.escape`): some escape manoeuvre after the command keeps
-    ``d_min + margin`` (the first step's) for ``escape_steps`` steps. There the
-    admissible candidate with the widest way out (the largest escape clearance) is
-    taken, and when no candidate is admissible, the one whose worse of the two
-    clearances is largest. (Before, the first candidate passing both tests was taken,
-    the slowest, and the clearest on the short horizon alone when none was admissible:
-    a UAV between two dynamic obstacles closing in held on barely viable commands until
-    no way out was left, then dashed out 2.4 m from one, acceptance seed 2081; taking
-    the widest way out it keeps 19.8 m.) Returns the air commands, the number of UAVs
-    changed and how many of those only for the escape look-ahead (their command kept
-    the short-horizon clearance).
+    ``d_min + margin`` (the first step's) for ``escape_steps`` steps: the widest way out
+    of the candidates passing both tests is taken, else the best worse of the two
+    (:func:`_choose`). Returns the air commands, the number of UAVs changed and how many
+    of those only for the escape look-ahead (their command kept the short-horizon test).
     """
     q = pos.shape[0]
     v = v_cmd.copy()
@@ -144,8 +139,9 @@ def safety_filter(pos: np.ndarray, v_cmd: np.ndarray, v_prev: np.ndarray, flying
 
 def _candidates(pos: np.ndarray, v: np.ndarray, v_prev: np.ndarray, wind: np.ndarray,
                 mission: Mission, dt: float, escape: bool) -> np.ndarray:
-    """Air-velocity alternatives to a failing command ``v``, in order of preference (see
-    :func:`safety_filter`), each through :func:`limit_command` from ``v_prev``: the ground
+    """Air-velocity alternatives to a failing command ``v``, in order of preference
+    without the escape look-ahead (with it the order only breaks ties, :func:`_choose`),
+    each through :func:`limit_command` from ``v_prev``: the ground
     velocity scaled by 0.5 and 0.25; the command turned by +-phi_max dt at full and half
     speed; holding position; full airspeed along the command and turned (after every
     slower one but the grid's: a UAV speeds up only when nothing slower is admissible);
@@ -195,23 +191,24 @@ def _reachable_grid(v_prev: np.ndarray, v_max: float, max_turn: float) -> np.nda
 def _choose(v: np.ndarray, cand: np.ndarray, now: float, way_out: float, cl: np.ndarray,
             viability: Callable[[np.ndarray], np.ndarray], escape: bool) -> np.ndarray | None:
     """The command that replaces ``v`` (clearance ``now``, escape clearance ``way_out``)
-    among ``cand`` (clearances ``cl``), or None to keep it (see :func:`safety_filter`)."""
-    if now >= 0 and way_out < 0:  # admissible now, but heading into a trap
-        cand = np.vstack([v[None], cand])
-        cl = np.concatenate([[now], cl])
-        esc = viability(cand)
-        safe = np.flatnonzero(cl >= 0)
-        pick = int(safe[np.argmax(esc[safe])])
-        return cand[pick] if pick > 0 else None
-    ok = np.flatnonzero(cl >= 0)
-    if not ok.size and escape:  # cornered: the best worst clearance, the way out included
-        worst = np.minimum(cl, viability(cand))
-        pick = int(np.argmax(worst))
-        return cand[pick] if worst[pick] > min(now, way_out) else None
-    if ok.size and escape:
-        ok = ok[[int(np.argmax(viability(cand[ok])))]]
-    pick = int(ok[0]) if ok.size else int(np.argmax(cl))
-    return cand[pick] if cl[pick] > now else None
+    among ``cand`` (clearances ``cl``), or None to keep it (see :func:`safety_filter`).
+    Taking the widest way out, not the first: with the first (slowest) viable command,
+    a UAV between two dynamic obstacles closing in held on barely viable commands until
+    none was left, then dashed out 2.4 m from one (acceptance seed 2081; now 19.8 m).
+
+    Without the escape look-ahead: the first admissible candidate, else the clearest, if
+    clearer than ``v``. With it (``v`` and every candidate scored on both tests): of those
+    passing both, the widest way out; if none does, the largest worse-of-both clearance,
+    ``v`` kept on a tie."""
+    if not escape:
+        ok = np.flatnonzero(cl >= 0)
+        pick = int(ok[0]) if ok.size else int(np.argmax(cl))
+        return cand[pick] if cl[pick] > now else None
+    esc = np.concatenate([[way_out], viability(cand)])
+    cl = np.concatenate([[now], cl])
+    both = np.flatnonzero((cl >= 0) & (esc >= 0))
+    pick = int(both[np.argmax(esc[both])]) if both.size else int(np.argmax(np.minimum(cl, esc)))
+    return cand[pick - 1] if pick > 0 else None
 
 
 def _escape_watch(pos: np.ndarray, flying: np.ndarray, mission: Mission, dyn: np.ndarray,
