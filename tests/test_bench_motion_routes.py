@@ -3,24 +3,19 @@ the site, small seeded budget), the sector allocation on request."""
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 from types import ModuleType
 
 import numpy as np
 import pytest
+from experiment_scripts import load_script
 
 from hgm.errors import InputError
 from hgm.inference.control.guarded_motion import sector_routes
 
 
 def _bench() -> ModuleType:
-    path = Path(__file__).resolve().parents[1] / "experiments" / "bench_motion.py"
-    spec = importlib.util.spec_from_file_location("bench_motion_routes", path)
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("bench_motion")
 
 
 def _makespan(m, routes) -> float:  # noqa: ANN001

@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import importlib.util
 import logging
-from pathlib import Path
 
 import numpy as np
 import pytest
+from experiment_scripts import load_script
 
 from hgm.errors import InputError
 from hgm.inference.control.guarded_motion import (
@@ -165,11 +164,7 @@ def test_sector_routes_cover_every_target(small_mission: Mission) -> None:
 
 def test_bench_motion_smoke(capsys: pytest.CaptureFixture[str]) -> None:
     """The benchmark script runs end to end on a tiny case and prints both modes."""
-    path = Path(__file__).resolve().parents[1] / "experiments" / "bench_motion.py"
-    spec = importlib.util.spec_from_file_location("bench_motion", path)
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = load_script("bench_motion")
     assert mod.main(["--uavs", "2", "--scenarios", "1", "--targets", "4",
                      "--max-time", "15"]) == 0
     out = capsys.readouterr().out

@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 import pytest
+from experiment_scripts import load_script
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -273,14 +274,7 @@ def test_bad_seed_and_mission_rejected() -> None:
 
 def test_benchmark_script_smoke(capsys: pytest.CaptureFixture[str]) -> None:
     """experiments/bench_expert.py --quick runs end to end and prints both tables."""
-    import importlib.util
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parents[1] / "experiments" / "bench_expert.py"
-    spec = importlib.util.spec_from_file_location("bench_expert", path)
-    assert spec is not None and spec.loader is not None
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
+    bench = load_script("bench_expert")
     assert bench.main(["--quick", "--missions", "1", "--ortools-seconds", "0.5"]) == 0
     out = capsys.readouterr().out
     assert "| 0 |" in out and "GA-RF / OR-Tools: completion time" in out

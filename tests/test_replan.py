@@ -6,6 +6,7 @@ import itertools
 
 import numpy as np
 import pytest
+from experiment_scripts import load_script
 
 from hgm.errors import InputError
 from hgm.inference.planning.replan import Replan, replan_remaining
@@ -208,14 +209,7 @@ def test_the_simulators_lost_uav_event_is_replanned_from_mid_flight(aif_model, m
 def test_bench_replan_script_smoke_run(aif_model_file, tmp_path, capsys):
     """experiments/bench_replan.py --quick runs end to end, prints the ratios to the
     re-solve and writes its result page (to the test's directory)."""
-    import importlib.util
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parents[1] / "experiments" / "bench_replan.py"
-    spec = importlib.util.spec_from_file_location("bench_replan", path)
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = load_script("bench_replan")
     assert mod.main(["--quick", "--model", str(aif_model_file),
                      "--results-dir", str(tmp_path)]) == 0
     out = capsys.readouterr().out

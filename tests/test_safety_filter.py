@@ -4,12 +4,11 @@ integrated at air velocity plus the estimated wind."""
 from __future__ import annotations
 
 import functools
-import importlib.util
 from collections.abc import Callable
-from pathlib import Path
 
 import numpy as np
 import pytest
+from experiment_scripts import load_script
 
 import hgm.inference.control.loop as loop
 from hgm.inference.control.collision import obstacle_tracks
@@ -379,11 +378,7 @@ def test_between_two_closing_dynamic_obstacles_the_widest_way_out_keeps_d_min(
     every target is still reached."""
     import hgm.inference.control.safety_filter as sf
 
-    path = Path(__file__).resolve().parents[1] / "experiments" / "bench_motion.py"
-    spec = importlib.util.spec_from_file_location("bench_motion_2081", path)
-    assert spec is not None and spec.loader is not None
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
+    bench = load_script("bench_motion")
     m, site, used, _ = bench.make_scenario(2081, 10, 25, "reject", "gusty")
     routes = bench.scenario_routes(m, "planner", used)
     cfg = GuardConfig(mode="smoothed", sensor=SensorConfig(sigma=2.0),

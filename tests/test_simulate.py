@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from experiment_scripts import load_script
 
 from hgm.cli import main
 from hgm.errors import InputError
@@ -183,8 +184,6 @@ def test_grounded_and_lost_uavs_do_not_collide(aif_model, monkeypatch):
 def test_hand_out_orders_and_the_lost_uav_script(aif_model, aif_model_file, capsys):
     """hand_out keeps the route order on request, refuses an unknown order, and
     experiments/bench_lost_uav.py runs end to end on a tiny case."""
-    import importlib.util
-
     from hgm.inference.control.simulator import hand_out
     from hgm.inference.planning.planner import tables_for
     from hgm.inference.planning.scoring import Weights
@@ -205,11 +204,7 @@ def test_hand_out_orders_and_the_lost_uav_script(aif_model, aif_model_file, caps
     with pytest.raises(InputError, match="hand-out order"):
         hand_out(*args, r, [0, 0, 0], [], avail, pos, tables_for(aif_model, w.eps), w,
                  order="random")
-    path = Path(__file__).resolve().parents[1] / "experiments" / "bench_lost_uav.py"
-    spec = importlib.util.spec_from_file_location("bench_lost_uav", path)
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = load_script("bench_lost_uav")
     assert mod.main(["--model", str(aif_model_file), "--missions", "1", "--targets", "10",
                      "--uavs", "3"]) == 0
     assert "farthest first / route order" in capsys.readouterr().out
