@@ -34,6 +34,8 @@ from hgm.site_grid import sum_by_route, tour_legs
 #: Turn-angle bin edges (rad) and wind-speed bin edges (m/s) of :func:`decompose`.
 TURN_EDGES = (0.5, 1.0, 1.5, 2.0, 2.5)
 WIND_EDGES = (2.0, 4.0, 6.0, 8.0, 10.0)
+#: Points along a leg whose mean true wind gives :meth:`TrueOverhead.leg_wind`.
+WIND_POINTS = 32
 
 
 def repeat_floor(flown: Sequence[np.ndarray]) -> float:
@@ -73,6 +75,14 @@ class TrueOverhead:
         """(1, n) true straight leg times (what :func:`hgm.flown_legs.leg_data` regresses on)."""
         return leg_times(lambda p: wind_at(self.site, p), p0, p1, self.airspeed)[None]
 
+    def leg_wind(self, p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
+        """(n,) wind ratio of each leg in the true mean wind: the speed of its mean over
+        :data:`WIND_POINTS` evenly spaced points along the leg, over the airspeed."""
+        f = (np.arange(WIND_POINTS) + 0.5) / WIND_POINTS
+        pts = p0[:, None, :] + f[None, :, None] * (p1 - p0)[:, None, :]
+        w = np.asarray(wind_at(self.site, pts.reshape(-1, 2))).reshape(pts.shape)
+        return np.linalg.norm(w.mean(axis=1), axis=1) / self.airspeed
+
     def tour_times(self, depot: np.ndarray, targets: np.ndarray, routes: list[list[int]]
                    ) -> np.ndarray:
         """(S, Q) tour times: the overhead's draws and noise on the true straight legs."""
@@ -80,7 +90,8 @@ class TrueOverhead:
         straight = self.leg_times(p0, p1)
         if self.overhead is not None:
             straight = self.overhead.apply(np.repeat(straight, self.predictive, axis=0),
-                                           np.linalg.norm(p1 - p0, axis=1), tour_turns(p0, p1, owner))
+                                           np.linalg.norm(p1 - p0, axis=1), tour_turns(p0, p1, owner),
+                                           wind=self.leg_wind(p0, p1))
         return sum_by_route(straight, owner, len(routes))
 
 
@@ -90,7 +101,7 @@ def true_overhead(site: Site, airspeed: float, logs: Sequence[FlightLog],
     """:class:`TrueOverhead` with the overhead fitted to ``logs`` flying ``tours``."""
     base = TrueOverhead(site, airspeed)
     legs = leg_data(base, logs, tours, radius, landing_radius)
-    ov = fit_overhead(legs.straight, legs.flown, legs.theta, legs.tour, seed=seed)
+    ov = fit_overhead(legs.straight, legs.flown, legs.theta, legs.tour, seed=seed, wind=legs.wind)
     return TrueOverhead(site, airspeed, ov)
 
 
@@ -115,6 +126,57 @@ def _bins(name: str, x: np.ndarray, d: np.ndarray, edges: Sequence[float]) -> st
     parts = [f"{lab} {np.mean(d[idx == b]):+.2f} ({np.sum(idx == b)})"
              for b, lab in enumerate(labels) if np.any(idx == b)]
     return f"{name}: " + ", ".join(parts)
+
+
+#: Leg residual models :func:`overhead_cv` compares: name -> design columns of (T, h, r,
+#: L / v) (straight time, turn term, wind ratio, still-air time); the first is the form of
+#: :mod:`hgm.leg_overhead` before its wind term, the second its form now.
+OVERHEAD_MODELS = {
+    "a T + b + c h": lambda t, h, r, s: [t, np.ones_like(t), h],
+    "+ d r": lambda t, h, r, s: [t, np.ones_like(t), h, r],
+    "+ d (T - L/v)": lambda t, h, r, s: [t, np.ones_like(t), h, t - s],
+    "+ d h r": lambda t, h, r, s: [t, np.ones_like(t), h, h * r],
+    "+ d r + e h r": lambda t, h, r, s: [t, np.ones_like(t), h, r, h * r],
+}
+
+
+def overhead_cv(level: Any, logs: Sequence[FlightLog], tours: Sequence[tuple[np.ndarray, np.ndarray]],
+                mission: np.ndarray, radius: float, landing_radius: float = 0.0, folds: int = 5,
+                seed: int = 0) -> dict[str, tuple[float, float]]:
+    """Per leg residual model of :data:`OVERHEAD_MODELS`: (median tour-time error, mean of the
+    last column's coefficient) by ``folds``-fold cross-validation over the missions
+    (``mission[i]`` of log ``i``): weighted least squares of flown - T on the model's
+    columns on the legs of the other folds' missions (``level``'s straight legs and wind
+    ratios, its overhead's noise shape), each held-out log's tour predicted as the sum of
+    its legs against its flown legs' sum (legs cut as :func:`hgm.flown_legs.leg_data` with
+    ``radius`` and ``landing_radius``). Evaluation only: the logs are the demonstrations'."""
+    from dataclasses import replace
+
+    from hgm.leg_overhead import _noise_shape, turn_term
+
+    ov = level.overhead
+    legs = leg_data(replace(level, overhead=None), logs, tours, radius, landing_radius)
+    t, y, h, r = legs.straight, legs.flown, turn_term(legs.theta), legs.wind
+    still = legs.length / level.airspeed
+    shape = _noise_shape(t, ov.noise_offset, ov.t_ref)
+    ms = np.unique(mission)
+    fold_of = dict(zip(ms, np.random.default_rng(seed).permutation(len(ms)) % folds, strict=True))
+    leg_fold = np.array([fold_of[m] for m in np.asarray(mission)[legs.tour]])
+    out = {}
+    for name, cols in OVERHEAD_MODELS.items():
+        x = np.column_stack(cols(t, h, r, still))
+        errs, last = [], []
+        for f in range(folds):
+            test = leg_fold == f
+            beta = np.linalg.lstsq(x[~test] / shape[~test, None], (y - t)[~test] / shape[~test],
+                                   rcond=None)[0]
+            ids, tour = np.unique(legs.tour[test], return_inverse=True)
+            pred = np.bincount(tour, (t + x @ beta)[test], len(ids))
+            flown = np.bincount(tour, y[test], len(ids))
+            errs.append(np.abs(pred / flown - 1))
+            last.append(beta[-1])
+        out[name] = (float(np.median(np.concatenate(errs))), float(np.mean(last)))
+    return out
 
 
 def decompose(level: Any, site: Site, tests: Sequence[dict[str, Any]], kind: str) -> list[str]:

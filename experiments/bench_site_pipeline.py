@@ -49,7 +49,7 @@ from typing import Any
 
 import numpy as np
 from _results import Recorder, add_args, fenced, finish
-from _tour_error import decompose, repeat_floor, true_overhead
+from _tour_error import decompose, overhead_cv, repeat_floor, true_overhead
 
 from hgm.errors import InputError
 from hgm.fileio import atomic_path
@@ -283,9 +283,15 @@ def run_kind(kind: str, args: argparse.Namespace, fit: SiteFitConfig, garf: GARF
             print(text, flush=True)
         if row["overhead"] is None:
             print(f"{kind}: no overhead (fewer flown legs than it needs)", flush=True)
-        else:
-            print("{}: overhead a {:+.4f}, b {:+.3f} s, c {:+.3f} s/rad, noise sd {:.3f} s, t0 {:g} s"
-                  .format(kind, *row["overhead"]), flush=True)
+            continue
+        print("{}: overhead a {:+.4f}, b {:+.3f} s, c {:+.3f} s/rad, d {:+.3f} s, noise sd {:.3f} s, "
+              "t0 {:g} s".format(kind, *row["overhead"]), flush=True)
+        mission = np.repeat(np.arange(n), [len(p) for p in per[:n]])
+        cv = overhead_cv(level, logs, [r for p in routes[:n] for r in p], mission, fit.pass_radius,
+                         fit.landing_radius, seed=fit.seed)
+        print(f"{kind}: leg residual models, 5-fold cross-validation over the {n} missions (median "
+              f"error of the logs' tours; last coefficient): "
+              + "; ".join(f"{k} {e:.4f} ({c:+.3f})" for k, (e, c) in cv.items()), flush=True)
     return rows
 
 

@@ -107,7 +107,8 @@ class LegData(NamedTuple):
     """The legs of many flights for the overhead regression: predicted straight time
     ``straight`` (n,) s, ``flown`` (n,) s, starting heading change ``theta`` (n,) rad,
     ``length`` (n,) m, ``tour`` (n,) index of the flight of each leg; ``skipped`` logs
-    whose route the log does not fly (:func:`flown_legs` refused them)."""
+    whose route the log does not fly (:func:`flown_legs` refused them); ``wind`` (n,) the
+    predictor's wind ratio of each leg (mean wind speed along it over the airspeed)."""
 
     straight: np.ndarray
     flown: np.ndarray
@@ -115,13 +116,15 @@ class LegData(NamedTuple):
     length: np.ndarray
     tour: np.ndarray
     skipped: int
+    wind: np.ndarray
 
 
 def leg_data(predictor: Any, logs: Sequence[FlightLog],
              tours: Sequence[tuple[np.ndarray, np.ndarray]], radius: float = PASS_RADIUS,
              landing_radius: float = 0.0) -> LegData:
     """Every leg of every log, with ``predictor.leg_times`` (S, n) averaged over its samples
-    as the straight time (in chunks of :data:`CHUNK_LEGS` legs); ``tours[i] = (depot,
+    as the straight time and ``predictor.leg_wind`` (n,) as its wind ratio (in chunks of
+    :data:`CHUNK_LEGS` legs); ``tours[i] = (depot,
     stops)`` is the route log ``i`` flew; ``radius`` and ``landing_radius`` as in
     :func:`flown_legs`.
     Zero-length legs (a stop at the depot) are left out: they have no overhead."""
@@ -142,6 +145,9 @@ def leg_data(predictor: Any, logs: Sequence[FlightLog],
     length = np.linalg.norm(end - start, axis=1)
     keep = length > 0
     p0, p1 = start[keep], end[keep]
+    chunks = range(0, len(p0), CHUNK_LEGS)
     straight = np.concatenate([np.asarray(predictor.leg_times(p0[i:i + CHUNK_LEGS], p1[i:i + CHUNK_LEGS]))
-                               .mean(axis=0) for i in range(0, len(p0), CHUNK_LEGS)])
-    return LegData(straight, flown[keep], theta[keep], length[keep], tour[keep], skipped)
+                               .mean(axis=0) for i in chunks])
+    wind = np.concatenate([np.asarray(predictor.leg_wind(p0[i:i + CHUNK_LEGS], p1[i:i + CHUNK_LEGS]))
+                           for i in chunks])
+    return LegData(straight, flown[keep], theta[keep], length[keep], tour[keep], skipped, wind)

@@ -203,6 +203,19 @@ def _leg_times_kernel(corners, weights, lengths, unit, field, airspeed, floor): 
     return out
 
 
+def leg_wind_ratio(seg: LegSegments, field: np.ndarray, airspeed: float) -> np.ndarray:
+    """(n,) wind ratio of each segmented leg under one cell wind field ``field (C, 2)``:
+    the speed of the length-weighted mean wind along the leg (interpolated as in
+    :func:`wind_leg_times`) over ``airspeed``; 0 for a zero-length leg (the regressor of
+    the overhead's wind term, :mod:`hgm.leg_overhead`)."""
+    f = np.asarray(field, dtype=np.float64)
+    if f.ndim != 2 or f.shape[1] != 2:
+        raise InputError(f"cell winds must be (cells, 2), got shape {f.shape}")
+    w = np.einsum("nmk,nmkd->nmd", seg.weights, f[seg.corners])
+    mean = np.einsum("nm,nmd->nd", seg.lengths, w) / np.where(seg.length > 0, seg.length, 1.0)[:, None]
+    return np.linalg.norm(mean, axis=1) / float(airspeed)
+
+
 def tour_legs(depot: np.ndarray, targets: np.ndarray,
               routes: list[list[int]] | list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The legs of closed tours depot -> targets[route] -> depot, concatenated.

@@ -38,7 +38,7 @@ from hgm.flight_log import FlightLog
 from hgm.flown_legs import leg_data, turn_angles
 from hgm.leg_overhead import MIN_LEGS, LegOverhead, fit_overhead
 from hgm.site_field import HYPER_NAMES, CellData, aggregate, draw_fields, run_nuts, sample_prior
-from hgm.site_grid import SiteGrid, segment_legs, sum_by_route, tour_legs, wind_leg_times
+from hgm.site_grid import SiteGrid, leg_wind_ratio, segment_legs, sum_by_route, tour_legs, wind_leg_times
 from hgm.wind_smoother import SmoothedWind, SmootherConfig, smooth_wind
 
 if TYPE_CHECKING:  # xarray is imported where a dataset is built (loading needs none)
@@ -173,13 +173,21 @@ class SiteLevel:
         draws, one per position in the call; zeros: the expected overhead)."""
         return self._leg_times(points_from, points_to, None, eps)
 
+    def leg_wind(self, points_from: np.ndarray, points_to: np.ndarray) -> np.ndarray:
+        """(n,) wind ratio of each leg (:func:`hgm.site_grid.leg_wind_ratio`) under the mean
+        of the predictive fields: the regressor of the overhead's wind term."""
+        seg = segment_legs(self.grid, points_from, points_to)
+        return leg_wind_ratio(seg, self.predictive_fields().mean(axis=0), self.airspeed)
+
     def _leg_times(self, points_from: np.ndarray, points_to: np.ndarray,
                    theta: np.ndarray | None, eps: np.ndarray | None = None) -> np.ndarray:
         seg = segment_legs(self.grid, points_from, points_to)
-        straight = wind_leg_times(seg, self.predictive_fields(), self.airspeed)
+        fields = self.predictive_fields()
+        straight = wind_leg_times(seg, fields, self.airspeed)
         if self.overhead is None:
             return straight
-        return self.overhead.apply(straight, seg.length, theta, eps)
+        wind = leg_wind_ratio(seg, fields.mean(axis=0), self.airspeed)
+        return self.overhead.apply(straight, seg.length, theta, eps, wind)
 
     def tour_times(self, depot: np.ndarray, targets: np.ndarray, routes: Sequence[Sequence[int]]
                    ) -> np.ndarray:
@@ -368,7 +376,7 @@ def fit_leg_overhead(site: SiteLevel, logs: Sequence[FlightLog],
     if legs.flown.size < MIN_LEGS:
         return replace(site, overhead=None)
     ov = fit_overhead(legs.straight, legs.flown, legs.theta, legs.tour, config.overhead_draws,
-                      config.seed)
+                      config.seed, wind=legs.wind)
     return replace(site, overhead=ov)
 
 

@@ -104,25 +104,58 @@ def test_the_last_leg_ends_on_the_landing_circle():
 
 
 def test_regression_matches_weighted_least_squares_and_recovers_known_coefficients():
-    """On simulated legs y = 1.02 T + 1.5 + 0.8 h + N(0, (0.2 (T + 5) / (T_ref + 5))^2): the
-    posterior mean is the weighted least squares fit (closed form), each
-    coefficient within 3 posterior sd of the truth, the noise sd within 5 %, t0 = 5 chosen."""
+    """On simulated legs y = 1.02 T + 1.5 + 0.8 h + 0.6 r + N(0, (0.2 (T + 5) / (T_ref + 5))^2)
+    (r the wind ratio): the posterior mean is the weighted least squares fit (closed
+    form), each coefficient within 3 posterior sd of the truth, the noise sd within 5 %,
+    t0 = 5 chosen, mean_wind the legs' mean r."""
     rng = np.random.default_rng(0)
     n = 3000
     t = rng.uniform(2, 30, n)
     th = rng.uniform(0, np.pi, n)
+    r = rng.uniform(0, 0.6, n)
     shape = (t + 5) / (t.mean() + 5)
-    y = 1.02 * t + 1.5 + 0.8 * turn_term(th) + 0.2 * shape * rng.standard_normal(n)
-    ov = fit_overhead(t, y, th, draws=4000, seed=1)
-    assert ov.noise_offset == 5.0
-    x = np.column_stack([t, np.ones(n), turn_term(th)]) / shape[:, None]
+    y = 1.02 * t + 1.5 + 0.8 * turn_term(th) + 0.6 * r + 0.2 * shape * rng.standard_normal(n)
+    ov = fit_overhead(t, y, th, draws=4000, seed=1, wind=r)
+    assert ov.noise_offset == 5.0 and ov.mean_wind == pytest.approx(r.mean())
+    x = np.column_stack([t, np.ones(n), turn_term(th), r]) / shape[:, None]
     wls = np.linalg.lstsq(x, (y - t) / shape, rcond=None)[0]
     # Monte Carlo error of the mean of 4000 exact draws: 4 sd of it
     mc = 4 * ov.coef.std(0) / np.sqrt(4000)
     assert np.all(np.abs(ov.coef.mean(0) - wls) < mc), (ov.coef.mean(0), wls, mc)
-    truth = np.array([0.02, 1.5, 0.8])
+    truth = np.array([0.02, 1.5, 0.8, 0.6])
     assert np.all(np.abs(ov.coef.mean(0) - truth) < 3 * ov.coef.std(0)), (ov.coef.mean(0), ov.coef.std(0))
     assert abs(ov.noise_sd.mean() / 0.2 - 1) < 0.05
+
+
+def test_a_term_the_legs_never_exercise_stays_out():
+    """Without wind ratios (or with all of them 0) the wind coefficient is 0 in every draw,
+    and the other coefficients are those of the three-term fit; a negative or non-finite
+    wind ratio is refused."""
+    rng = np.random.default_rng(5)
+    t = rng.uniform(2, 30, 500)
+    th = rng.uniform(0, np.pi, 500)
+    y = 1.01 * t + 1.0 + 0.5 * turn_term(th) + 0.3 * rng.standard_normal(500)
+    bare, zeros = fit_overhead(t, y, th, seed=2), fit_overhead(t, y, th, seed=2, wind=np.zeros(500))
+    assert np.all(bare.coef[:, 3] == 0) and bare.mean_wind == 0.0
+    np.testing.assert_array_equal(bare.coef, zeros.coef)
+    for bad in (np.full(500, -0.1), np.full(500, np.nan)):
+        with pytest.raises(InputError, match="wind"):
+            fit_overhead(t, y, th, wind=bad)
+
+
+def test_apply_adds_the_wind_term_per_leg():
+    """apply: (1 + a) T + b + c h + d r per leg without noise; r defaults to mean_wind."""
+    ov = LegOverhead(np.array([[0.1, 2.0, 1.0, 5.0]]), np.array([0.5]), np.inf, 10.0, 0.3, 100,
+                     mean_wind=0.25)
+    t, length = np.array([[10.0, 20.0]]), np.array([200.0, 400.0])
+    theta, r = np.array([0.0, np.pi / 2]), np.array([0.1, 0.4])
+    h = turn_term(theta)
+    np.testing.assert_allclose(ov.apply(t, length, theta, np.zeros((1, 2)), r)[0],
+                               1.1 * t[0] + 2.0 + h + 5.0 * r)
+    np.testing.assert_allclose(ov.apply(t, length, theta, np.zeros((1, 2)))[0],
+                               1.1 * t[0] + 2.0 + h + 5.0 * 0.25)
+    with pytest.raises(InputError, match="wind must be"):
+        ov.apply(t, length, theta, np.zeros((1, 2)), np.zeros(3))
 
 
 def test_overhead_fitted_from_synthetic_logs_recovers_the_known_overhead():
@@ -135,7 +168,8 @@ def test_overhead_fitted_from_synthetic_logs_recovers_the_known_overhead():
     site = fit_leg_overhead(_still_site(), logs, tours, config=SYNTH)
     ov = site.overhead
     assert ov is not None and ov.n_legs == 240 and ov.n_tours == 40
-    a, b, c = ov.coef.mean(0)
+    a, b, c, d = ov.coef.mean(0)
+    assert d == 0.0  # still air: no leg has wind, the term stays out
     assert abs(a) < 0.01 and c > 0 and abs(b + c * ov.mean_turn - (B + C * ov.mean_turn)) < 0.1, (a, b, c)
     assert abs(ov.noise_sd.mean() - SD) < 0.15, ov.noise_sd.mean()
 
@@ -176,7 +210,7 @@ def test_leg_times_carry_the_per_leg_constant_and_tours_their_turns():
     """leg_times adds (1 + a) T + b + c mean_h per leg (mean over samples, to 3 sd of the
     noise mean); tour_times adds each leg's own turn; a zero-length leg costs nothing."""
     draws = 4000
-    ov = LegOverhead(np.tile([0.1, 2.0, 1.0], (draws, 1)), np.full(draws, 0.5), np.inf, 10.0, 0.3, 100)
+    ov = LegOverhead(np.tile([0.1, 2.0, 1.0, 5.0], (draws, 1)), np.full(draws, 0.5), np.inf, 10.0, 0.3, 100)
     site = replace(_still_site(draws), overhead=ov)
     p0, p1 = np.array([[0.0, 0.0], [100.0, 100.0]]), np.array([[400.0, 0.0], [100.0, 100.0]])
     legs = site.leg_times(p0, p1)
@@ -188,6 +222,10 @@ def test_leg_times_carry_the_per_leg_constant_and_tours_their_turns():
     h = turn_term(np.array([0.0, np.pi / 2, np.pi - np.arctan(4 / 3)]))
     want = 1.1 * 60.0 + 3 * 2.0 + h.sum()
     assert abs(tour[:, 0].mean() - want) < 3 * 0.5 * np.sqrt(3 / draws) and np.all(tour[:, 1] == 0)
+    # still air: the wind term adds nothing; in a 4 m/s wind at airspeed 20 the ratio is 0.2
+    np.testing.assert_array_equal(site.leg_wind(p0, p1), [0.0, 0.0])
+    windy = _constant_wind_site()
+    np.testing.assert_allclose(windy.leg_wind(p0, p1), [0.2, 0.0], atol=0.01)
 
 
 def test_round_trip_and_bad_overhead_datasets():
@@ -195,17 +233,24 @@ def test_round_trip_and_bad_overhead_datasets():
     noise sd included); a missing variable, wrong schema or negative noise is one InputError."""
     rng = np.random.default_rng(4)
     for offset in (5.0, np.inf):
-        ov = LegOverhead(rng.normal(0, 0.1, (50, 3)), rng.uniform(0.1, 1, 50), offset, 8.0, 0.4, 300,
-                         -12.5, 7, 30)
+        ov = LegOverhead(rng.normal(0, 0.1, (50, 4)), rng.uniform(0.1, 1, 50), offset, 8.0, 0.4, 300,
+                         -12.5, 7, 30, 0.35)
         back = overhead_from_dataset(overhead_to_dataset(ov))
         np.testing.assert_array_equal(back.coef, ov.coef)
         np.testing.assert_array_equal(back.noise_sd, ov.noise_sd)
         assert (back.noise_offset, back.t_ref, back.mean_turn, back.n_legs, back.log_evidence,
-                back.seed, back.n_tours) == (offset, 8.0, 0.4, 300, -12.5, 7, 30)
+                back.seed, back.n_tours, back.mean_wind) == (offset, 8.0, 0.4, 300, -12.5, 7, 30, 0.35)
     ds = overhead_to_dataset(ov)
+    # a file written before the wind term: schema 1, no overhead_wind, no mean_wind: d = 0
+    old = ds.drop_vars("overhead_wind").assign_attrs(schema="hgm-leg-overhead-1")
+    del old.attrs["mean_wind"]
+    back = overhead_from_dataset(old)
+    np.testing.assert_array_equal(back.coef[:, :3], ov.coef[:, :3])
+    assert np.all(back.coef[:, 3] == 0) and back.mean_wind == 0.0
     bad = ds.copy(deep=True)
     bad["noise_sd"].values[0, 3] = -1.0
     for broken, match in ((ds.drop_vars("overhead_turn"), "lacks variable"),
+                          (ds.drop_vars("overhead_wind"), "lacks variable"),
                           (ds.assign_attrs(schema="x"), "schema"), (bad, "noise_sd")):
         with pytest.raises(InputError, match="leg overhead") as info:
             overhead_from_dataset(broken)
@@ -261,7 +306,10 @@ def test_leg_data_in_chunks_is_the_same(monkeypatch):
     site = _constant_wind_site()
     whole = fl.leg_data(site, logs, tours)
     monkeypatch.setattr(fl, "CHUNK_LEGS", 7)
-    np.testing.assert_array_equal(fl.leg_data(site, logs, tours).straight, whole.straight)
+    chunked = fl.leg_data(site, logs, tours)
+    np.testing.assert_array_equal(chunked.straight, whole.straight)
+    np.testing.assert_array_equal(chunked.wind, whole.wind)
+    assert np.all(whole.wind > 0)
 
 
 def _constant_wind_site() -> SiteLevel:

@@ -231,7 +231,8 @@ def test_overhead_is_stored_and_old_files_load_without_it(files, tmp_path):
 
     az = _az()
     summ = az.summary(az.from_netcdf(files["model"]), group="site_overhead", kind="stats")
-    assert {"overhead_scale", "overhead_constant", "overhead_turn", "noise_sd"} <= set(summ.index)
+    assert {"overhead_scale", "overhead_constant", "overhead_turn", "overhead_wind",
+            "noise_sd"} <= set(summ.index)
     site = hgm.load_model(files["model"]).site
     assert site.overhead is not None and site.overhead.n_legs >= 10 and site.overhead.n_tours >= 2
     groups = arviz_io.read_netcdf(files["model"])

@@ -196,7 +196,7 @@ def overhead_site(noise_sd: float = 0.8) -> SiteLevel:
     (a = 2 %, b = 0.5 s, c = 0.3 s/rad) and noise."""
     from hgm.leg_overhead import LegOverhead
 
-    ov = LegOverhead(coef=np.tile([0.02, 0.5, 0.3], (6, 1)), noise_sd=np.full(6, noise_sd),
+    ov = LegOverhead(coef=np.tile([0.02, 0.5, 0.3, 0.0], (6, 1)), noise_sd=np.full(6, noise_sd),
                      noise_offset=5.0, t_ref=20.0, mean_turn=0.5, n_legs=100, seed=3)
     return replace(uniform_site(spread=1.0, obs_sd=0.3), overhead=ov)
 
