@@ -268,7 +268,7 @@ def format_site(site: dict[str, Any]) -> str:
     if ov is not None:
         text += (f"\n  per-leg overhead ({ov['legs']} legs, {ov['flights']} flights): scale "
                  f"{ov['scale']:+.3f}, constant {ov['constant']:+.2f} s, turn {ov['turn']:+.2f} s/rad, "
-                 f"noise sd {ov['noise_sd']:.2f} s")
+                 f"wind {ov['wind']:+.2f} s, noise sd {ov['noise_sd']:.2f} s")
     if "leg_check" in site:
         lc = site["leg_check"]
         text += (f"\n  held-out legs: {lc['n_legs']}, {lc['coverage_90']:.0%} inside the 90 % "
