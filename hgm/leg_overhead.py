@@ -10,7 +10,7 @@ mean), the heading change ``theta`` at the start of the leg and the leg's wind r
 ``r = |w| / v`` (the length-weighted mean of the site level's posterior mean wind along
 the leg over the airspeed):
 
-    y - T = a T + b + c h(theta) + d r + eps,   eps ~ N(0, sigma^2 w(T)),
+    y - T = a T + b + c h(theta) + d (r - rbar) + eps,   eps ~ N(0, sigma^2 w(T)),
     h(theta) = theta - sin(min(theta, pi/2))   (rad: the heading error integrated over a
                 turn at the heading-rate limit, the speed along the new heading being
                 v cos(error) and floored beyond pi/2),
@@ -29,28 +29,31 @@ the breezy site (1650 legs of mean 7.5 s, against straight legs through the true
 residual sd 0.44 s on legs under 8 s, 1.2 s on legs of 12-20 s; a BIC-style log score
 with sd ~ T + 5 s beats a constant sd by about 280 and the turn term adds about 20;
 summed over a flight, the residuals' variance is 1.03 (breezy) and 1.25 (valley) times
-the sum of the legs' (lag-1 correlation 0.12-0.13). The wind term: each leg's slow-down
-at its target and its turn take longer the stronger the wind the controller corrects for
-(the crab angle changes through the turn under the heading-rate limit). It came from
-the valley's per-leg errors (legs in its channel flown longer than predicted, legs
-outside shorter); ``experiments/bench_site_pipeline.py`` measures it against the
-three-term form and other wind terms by cross-validation over the demonstrations'
-missions (its "leg residual models" lines). So sigma is then calibrated on whole
+the sum of the legs' (lag-1 correlation 0.12-0.13). So sigma is then calibrated on whole
 flights (``tour`` in :func:`fit_overhead`): the residuals of the posterior mean summed
 per flight, ``R_f ~ N(0, sigma^2 W_f)`` with ``W_f`` the flight's summed ``w(T)``, give
 ``sigma^2 ~ IG(F / 2, sum_f R_f^2 / (2 W_f))`` over F flights; tour intervals are honest
 whatever the legs' correlation, and the noise of the leg boundaries (which only moves
 time between neighbouring legs) does not widen them.
 
+The wind term (centred on the training legs' mean ratio ``rbar``, so ``b`` stays the
+overhead of a leg at the mean wind, and legs all of one ratio leave it out): each leg's
+slow-down at its target and its turn take longer the stronger the wind the controller
+corrects for (the crab angle changes through the turn under the heading-rate limit). It
+came from the valley's per-leg errors (legs in its channel flown longer than predicted, legs
+outside shorter); ``experiments/bench_site_pipeline.py`` measures it against the
+three-term form and other wind terms by cross-validation over the demonstrations'
+missions (its "leg residual models" lines).
+
 :meth:`LegOverhead.apply` maps predictive straight-leg samples (S, n) to flown-leg samples:
 sample ``s`` takes posterior draw ``s`` (evenly spaced over the draws), its mean
-``T (1 + a) + b + c h + d r`` and its own independent noise per leg. Without the turn
+``T (1 + a) + b + c h + d (r - rbar)`` and its own independent noise per leg. Without the turn
 angle (a bare leg, :meth:`hgm.site_level.SiteLevel.leg_times`) ``h`` is the training
 legs' mean ``h``, so the sum of leg times over a typical tour stays unbiased; a tour
 (:meth:`~hgm.site_level.SiteLevel.tour_times`) knows its turns. The site level gives
 every leg its wind ratio (:meth:`~hgm.site_level.SiteLevel.leg_wind`); without one
-``r`` is the training legs' mean. A zero-length leg has no
-overhead; a leg time is floored at 0.
+``r`` is the training legs' mean. A zero-length leg has no overhead; a leg time is
+floored at 0.
 """
 
 from __future__ import annotations
@@ -116,8 +119,8 @@ class LegOverhead:
     noise_offset: t0 (s, inf for a constant sd); t_ref: mean straight time of the training
     legs (s); mean_turn: their mean h(theta); n_legs: legs fitted; log_evidence: log
     marginal likelihood of the chosen t0; seed: of the per-leg noise in :meth:`apply`;
-    n_tours: flights sigma was calibrated on (0: on the legs); mean_wind: the training
-    legs' mean wind ratio r.
+    n_tours: flights sigma was calibrated on (0: on the legs); mean_wind_ratio: the
+    training legs' mean wind ratio ``rbar`` (the wind term is centred on it).
     """
 
     coef: np.ndarray
@@ -129,7 +132,7 @@ class LegOverhead:
     log_evidence: float = 0.0
     seed: int = 0
     n_tours: int = 0
-    mean_wind: float = 0.0
+    mean_wind_ratio: float = 0.0
 
     def __post_init__(self) -> None:
         coef = np.asarray(self.coef, dtype=np.float64)
@@ -144,9 +147,10 @@ class LegOverhead:
             raise InputError("leg overhead: the scale term a must exceed -1 (a leg takes time)")
         if not (self.noise_offset > 0 and self.t_ref >= 0 and np.isfinite(self.t_ref)
                 and np.isfinite(self.mean_turn) and self.mean_turn >= 0
-                and np.isfinite(self.mean_wind) and self.mean_wind >= 0):
+                and np.isfinite(self.mean_wind_ratio) and self.mean_wind_ratio >= 0):
             raise InputError(f"leg overhead: bad noise_offset {self.noise_offset}, t_ref "
-                             f"{self.t_ref}, mean_turn {self.mean_turn} or mean_wind {self.mean_wind}")
+                             f"{self.t_ref}, mean_turn {self.mean_turn} or mean_wind_ratio "
+                             f"{self.mean_wind_ratio}")
         for name in ("n_legs", "seed", "n_tours"):
             val = getattr(self, name)
             if isinstance(val, bool) or not isinstance(val, int | np.integer) or val < 0:
@@ -173,7 +177,7 @@ class LegOverhead:
         h = np.full(n, self.mean_turn) if theta is None else turn_term(theta)
         if h.shape != (n,):
             raise InputError(f"leg overhead: theta must be ({n},), got {h.shape}")
-        r = np.full(n, self.mean_wind) if wind is None else np.asarray(wind, dtype=np.float64)
+        r = np.full(n, self.mean_wind_ratio) if wind is None else np.asarray(wind, dtype=np.float64)
         if r.shape != (n,):
             raise InputError(f"leg overhead: wind must be ({n},), got {r.shape}")
         sd = self.noise_sd[pick][:, None] * _noise_shape(straight, self.noise_offset, self.t_ref)
@@ -181,7 +185,8 @@ class LegOverhead:
             eps = np.random.default_rng([self.seed, 7]).standard_normal((n_s, n))
         elif np.shape(eps) != (n_s, n):
             raise InputError(f"leg overhead: eps must be ({n_s}, {n}), got {np.shape(eps)}")
-        flown = np.maximum(straight * (1 + a) + b + c * h[None] + d * r[None] + sd * eps, 0.0)
+        mean = straight * (1 + a) + b + c * h[None] + d * (r - self.mean_wind_ratio)[None]
+        flown = np.maximum(mean + sd * eps, 0.0)
         return np.where(np.asarray(length)[None] > 0, flown, straight)
 
 
@@ -211,7 +216,11 @@ def fit_overhead(straight: np.ndarray, flown: np.ndarray, theta: np.ndarray,
                          "ratios >= 0, all finite")
     if int(draws) != draws or draws < 1:
         raise InputError(f"leg overhead: draws must be a positive integer, got {draws}")
-    x, r, t_ref = _design(t, th, wr), y - t, float(t.mean())
+    # centred on the legs' mean: b stays the overhead of a leg at the mean wind, and legs of
+    # one wind ratio (a uniform field) leave the term out instead of duplicating b
+    rbar = float(wr.mean())
+    centred = wr - rbar if np.ptp(wr) > 1e-9 else np.zeros_like(wr)
+    x, r, t_ref = _design(t, th, centred), y - t, float(t.mean())
     active = np.any(x != 0, axis=0)
     fits = [(_posterior(x, r, _noise_shape(t, t0, t_ref)), t0) for t0 in offsets]
     (log_ev, mean, scale, rate), t0 = max(fits, key=lambda f: f[0][0])
@@ -231,7 +240,7 @@ def fit_overhead(straight: np.ndarray, flown: np.ndarray, theta: np.ndarray,
     coef, var = _truncated_draws(mean, chol, shape_n, rate, int(draws), rng)
     coef[:, ~active] = 0.0  # a term the legs never exercise (no turns, no wind) stays out
     return LegOverhead(coef, np.sqrt(var), float(t0), t_ref, float(turn_term(th).mean()), int(t.size),
-                       log_ev, int(seed), n_tours, float(wr.mean()))
+                       log_ev, int(seed), n_tours, rbar)
 
 
 #: Rounds of redraws :func:`_truncated_draws` makes before it calls the logs unusable.

@@ -44,7 +44,7 @@ two more groups:
   overhead (:mod:`hgm.leg_overhead`), exact posterior draws as one chain:
   ``overhead_scale``, ``overhead_constant`` (s), ``overhead_turn`` (s/rad),
   ``overhead_wind`` (s) and ``noise_sd`` (s) on (chain, draw); attrs ``noise_offset`` (s,
-  -1 for a constant noise sd), ``t_ref`` (s), ``mean_turn``, ``mean_wind``, ``n_legs``,
+  -1 for a constant noise sd), ``t_ref`` (s), ``mean_turn``, ``mean_wind_ratio``, ``n_legs``,
   ``log_evidence``, ``seed``, ``schema = "hgm-leg-overhead-2"`` (``-1``: written before
   the wind term, loads with it 0). A file without it (written before the overhead
   existed) loads with no overhead: straight-leg predictions, as when it was written.

@@ -97,7 +97,7 @@ def site_from_dataset(ds: xr.Dataset) -> SiteLevel:
 
 #: Schema tag of the serialised per-leg overhead (group ``site_overhead`` of the model file).
 OVERHEAD_SCHEMA = "hgm-leg-overhead-2"
-#: The schema before the wind term (no ``overhead_wind``, no ``mean_wind``): loads with d = 0,
+#: The schema before the wind term (no ``overhead_wind``, no ``mean_wind_ratio``): loads with d = 0,
 #: predicting as it did when it was written.
 OVERHEAD_SCHEMA_NO_WIND = "hgm-leg-overhead-1"
 _OVERHEAD_ATTRS = ("noise_offset", "t_ref", "mean_turn", "n_legs", "log_evidence", "seed", "n_tours",
@@ -117,7 +117,7 @@ def overhead_to_dataset(ov: LegOverhead) -> xr.Dataset:
     attrs = {"noise_offset": -1.0 if np.isinf(ov.noise_offset) else ov.noise_offset,
              "t_ref": ov.t_ref, "mean_turn": ov.mean_turn, "n_legs": ov.n_legs,
              "log_evidence": ov.log_evidence, "seed": ov.seed, "n_tours": ov.n_tours,
-             "mean_wind": ov.mean_wind, "schema": OVERHEAD_SCHEMA}
+             "mean_wind_ratio": ov.mean_wind_ratio, "schema": OVERHEAD_SCHEMA}
     ds = xr.Dataset(data, coords={"chain": [0], "draw": np.arange(ov.draws)}, attrs=attrs)
     for k, unit in (("scale", "1"), ("constant", "s"), ("turn", "s rad-1"), ("wind", "s")):
         ds[f"overhead_{k}"].attrs["units"] = unit
@@ -133,7 +133,7 @@ def overhead_from_dataset(ds: xr.Dataset) -> LegOverhead:
     terms = [k for k in TERMS if not (no_wind and k == "wind")]
     names = [f"overhead_{k}" for k in terms] + ["noise_sd"]
     _check_parts(ds, "leg overhead", OVERHEAD_SCHEMA_NO_WIND if no_wind else OVERHEAD_SCHEMA,
-                 _OVERHEAD_ATTRS + (() if no_wind else ("mean_wind",)), names)
+                 _OVERHEAD_ATTRS + (() if no_wind else ("mean_wind_ratio",)), names)
     for name in names:
         if ds[name].dims != ("chain", "draw"):
             raise InputError(f"leg overhead: {name} dims {ds[name].dims}, expected ('chain', 'draw')")
@@ -146,7 +146,7 @@ def overhead_from_dataset(ds: xr.Dataset) -> LegOverhead:
         return LegOverhead(np.column_stack(vals[:-1]), vals[-1], np.inf if offset == -1 else offset,
                            float(a["t_ref"]), float(a["mean_turn"]), int(a["n_legs"]),
                            float(a["log_evidence"]), int(a["seed"]), int(a["n_tours"]),
-                           0.0 if no_wind else float(a["mean_wind"]))
+                           0.0 if no_wind else float(a["mean_wind_ratio"]))
     except InputError:
         raise
     except (TypeError, ValueError) as exc:

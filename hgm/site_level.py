@@ -173,20 +173,24 @@ class SiteLevel:
         draws, one per position in the call; zeros: the expected overhead)."""
         return self._leg_times(points_from, points_to, None, eps)
 
+    def mean_field(self) -> np.ndarray:
+        """(C, 2) posterior mean of the cell winds (over every chain and draw)."""
+        return self.field.reshape((-1,) + self.field.shape[2:]).mean(axis=0)
+
     def leg_wind(self, points_from: np.ndarray, points_to: np.ndarray) -> np.ndarray:
-        """(n,) wind ratio of each leg (:func:`hgm.site_grid.leg_wind_ratio`) under the mean
-        of the predictive fields: the regressor of the overhead's wind term."""
+        """(n,) wind ratio of each leg (:func:`hgm.site_grid.leg_wind_ratio`) under the
+        posterior mean field (:meth:`mean_field`: the same whatever the number of predictive
+        samples): the regressor of the overhead's wind term, at the fit as in a prediction."""
         seg = segment_legs(self.grid, points_from, points_to)
-        return leg_wind_ratio(seg, self.predictive_fields().mean(axis=0), self.airspeed)
+        return leg_wind_ratio(seg, self.mean_field(), self.airspeed)
 
     def _leg_times(self, points_from: np.ndarray, points_to: np.ndarray,
                    theta: np.ndarray | None, eps: np.ndarray | None = None) -> np.ndarray:
         seg = segment_legs(self.grid, points_from, points_to)
-        fields = self.predictive_fields()
-        straight = wind_leg_times(seg, fields, self.airspeed)
+        straight = wind_leg_times(seg, self.predictive_fields(), self.airspeed)
         if self.overhead is None:
             return straight
-        wind = leg_wind_ratio(seg, fields.mean(axis=0), self.airspeed)
+        wind = leg_wind_ratio(seg, self.mean_field(), self.airspeed)
         return self.overhead.apply(straight, seg.length, theta, eps, wind)
 
     def tour_times(self, depot: np.ndarray, targets: np.ndarray, routes: Sequence[Sequence[int]]

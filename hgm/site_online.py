@@ -183,10 +183,7 @@ class OnlineSite:
 
     def cell_winds(self) -> np.ndarray:
         """(C, 2) posterior mean of the day's cell winds ``m fbar + r``."""
-        a, b = self.mean[:2]
-        f = self.fbar
-        return np.stack([a * f[:, 0] - b * f[:, 1], a * f[:, 1] + b * f[:, 0]], -1) \
-            + self.residuals()[0]
+        return day_winds(self.mean, self.fbar)
 
     def level(self) -> OnlineSiteLevel:
         """The site level of the day as the planner reads it (module docstring)."""
@@ -217,12 +214,23 @@ class OnlineSiteLevel(SiteLevel):
                              f"({d},), post_chol ({d}, {d}); got {self.fbar.shape}, "
                              f"{self.post_mean.shape}, {self.post_chol.shape}")
 
+    def mean_field(self) -> np.ndarray:
+        """(C, 2) posterior mean of the day's cell winds ``m fbar + r`` (the overhead's wind
+        ratios are taken in it)."""
+        return day_winds(self.post_mean, self.fbar)
+
     def predictive_fields(self) -> np.ndarray:
         """(S, C, 2) draws of the day's cell winds from the online posterior (seeded)."""
         rng = np.random.default_rng([self.seed, 23])
         x = self.post_mean + rng.standard_normal((self.predictive, self.post_mean.size)) \
             @ self.post_chol.T
-        a, b = x[:, :1], x[:, 1:2]
-        f = self.fbar[None]
-        mf = np.stack([a * f[..., 0] - b * f[..., 1], a * f[..., 1] + b * f[..., 0]], -1)
-        return mf + x[:, 2:].reshape(self.predictive, -1, 2)
+        return day_winds(x, self.fbar)
+
+
+def day_winds(x: np.ndarray, fbar: np.ndarray) -> np.ndarray:
+    """(..., C, 2) cell winds ``m fbar + r`` of online states ``x`` (..., 2 + 2 C): the
+    multiplier ``m = a + i b`` (complex) turning the mean field ``fbar`` (C, 2), plus the
+    cells' residuals ``r``."""
+    a, b = x[..., :1], x[..., 1:2]
+    mf = np.stack([a * fbar[:, 0] - b * fbar[:, 1], a * fbar[:, 1] + b * fbar[:, 0]], -1)
+    return mf + x[..., 2:].reshape(x.shape[:-1] + (-1, 2))

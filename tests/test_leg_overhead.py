@@ -107,7 +107,8 @@ def test_regression_matches_weighted_least_squares_and_recovers_known_coefficien
     """On simulated legs y = 1.02 T + 1.5 + 0.8 h + 0.6 r + N(0, (0.2 (T + 5) / (T_ref + 5))^2)
     (r the wind ratio): the posterior mean is the weighted least squares fit (closed
     form), each coefficient within 3 posterior sd of the truth, the noise sd within 5 %,
-    t0 = 5 chosen, mean_wind the legs' mean r."""
+    t0 = 5 chosen, mean_wind_ratio the legs' mean r (the term is centred on it, so the
+    constant b is the truth's 1.5 + 0.6 mean r)."""
     rng = np.random.default_rng(0)
     n = 3000
     t = rng.uniform(2, 30, n)
@@ -116,44 +117,56 @@ def test_regression_matches_weighted_least_squares_and_recovers_known_coefficien
     shape = (t + 5) / (t.mean() + 5)
     y = 1.02 * t + 1.5 + 0.8 * turn_term(th) + 0.6 * r + 0.2 * shape * rng.standard_normal(n)
     ov = fit_overhead(t, y, th, draws=4000, seed=1, wind=r)
-    assert ov.noise_offset == 5.0 and ov.mean_wind == pytest.approx(r.mean())
-    x = np.column_stack([t, np.ones(n), turn_term(th), r]) / shape[:, None]
+    assert ov.noise_offset == 5.0 and ov.mean_wind_ratio == pytest.approx(r.mean())
+    x = np.column_stack([t, np.ones(n), turn_term(th), r - r.mean()]) / shape[:, None]
     wls = np.linalg.lstsq(x, (y - t) / shape, rcond=None)[0]
     # Monte Carlo error of the mean of 4000 exact draws: 4 sd of it
     mc = 4 * ov.coef.std(0) / np.sqrt(4000)
     assert np.all(np.abs(ov.coef.mean(0) - wls) < mc), (ov.coef.mean(0), wls, mc)
-    truth = np.array([0.02, 1.5, 0.8, 0.6])
+    truth = np.array([0.02, 1.5 + 0.6 * r.mean(), 0.8, 0.6])
     assert np.all(np.abs(ov.coef.mean(0) - truth) < 3 * ov.coef.std(0)), (ov.coef.mean(0), ov.coef.std(0))
     assert abs(ov.noise_sd.mean() / 0.2 - 1) < 0.05
 
 
 def test_a_term_the_legs_never_exercise_stays_out():
-    """Without wind ratios (or with all of them 0) the wind coefficient is 0 in every draw,
-    and the other coefficients are those of the three-term fit; a negative or non-finite
-    wind ratio is refused."""
+    """Without wind ratios the wind coefficient is 0 in every draw and the others are the
+    three-term regression's (posterior mean = its weighted least squares, to the Monte
+    Carlo error); legs all of one wind ratio (a uniform field) give the same draws, with
+    that ratio as the centre, instead of a singular fit; a negative or non-finite wind
+    ratio is refused."""
     rng = np.random.default_rng(5)
-    t = rng.uniform(2, 30, 500)
-    th = rng.uniform(0, np.pi, 500)
-    y = 1.01 * t + 1.0 + 0.5 * turn_term(th) + 0.3 * rng.standard_normal(500)
-    bare, zeros = fit_overhead(t, y, th, seed=2), fit_overhead(t, y, th, seed=2, wind=np.zeros(500))
-    assert np.all(bare.coef[:, 3] == 0) and bare.mean_wind == 0.0
-    np.testing.assert_array_equal(bare.coef, zeros.coef)
+    n = 500
+    t = rng.uniform(2, 30, n)
+    th = rng.uniform(0, np.pi, n)
+    y = 1.01 * t + 1.0 + 0.5 * turn_term(th) + 0.3 * rng.standard_normal(n)
+    bare = fit_overhead(t, y, th, draws=4000, seed=2)
+    assert np.all(bare.coef[:, 3] == 0) and bare.mean_wind_ratio == 0.0
+    shape = (t + bare.noise_offset) / (t.mean() + bare.noise_offset) if np.isfinite(bare.noise_offset) \
+        else np.ones(n)
+    x = np.column_stack([t, np.ones(n), turn_term(th)]) / shape[:, None]
+    wls = np.linalg.lstsq(x, (y - t) / shape, rcond=None)[0]
+    mc = 4 * bare.coef[:, :3].std(0) / np.sqrt(4000)
+    assert np.all(np.abs(bare.coef[:, :3].mean(0) - wls) < mc), (bare.coef.mean(0), wls, mc)
+    uniform = fit_overhead(t, y, th, draws=4000, seed=2, wind=np.full(n, 0.3))
+    np.testing.assert_array_equal(uniform.coef, bare.coef)
+    assert uniform.mean_wind_ratio == pytest.approx(0.3)
     for bad in (np.full(500, -0.1), np.full(500, np.nan)):
         with pytest.raises(InputError, match="wind"):
             fit_overhead(t, y, th, wind=bad)
 
 
 def test_apply_adds_the_wind_term_per_leg():
-    """apply: (1 + a) T + b + c h + d r per leg without noise; r defaults to mean_wind."""
+    """apply: (1 + a) T + b + c h + d (r - rbar) per leg without noise; r defaults to rbar
+    (mean_wind_ratio), which adds nothing."""
     ov = LegOverhead(np.array([[0.1, 2.0, 1.0, 5.0]]), np.array([0.5]), np.inf, 10.0, 0.3, 100,
-                     mean_wind=0.25)
+                     mean_wind_ratio=0.25)
     t, length = np.array([[10.0, 20.0]]), np.array([200.0, 400.0])
     theta, r = np.array([0.0, np.pi / 2]), np.array([0.1, 0.4])
     h = turn_term(theta)
     np.testing.assert_allclose(ov.apply(t, length, theta, np.zeros((1, 2)), r)[0],
-                               1.1 * t[0] + 2.0 + h + 5.0 * r)
+                               1.1 * t[0] + 2.0 + h + 5.0 * (r - 0.25))
     np.testing.assert_allclose(ov.apply(t, length, theta, np.zeros((1, 2)))[0],
-                               1.1 * t[0] + 2.0 + h + 5.0 * 0.25)
+                               1.1 * t[0] + 2.0 + h)
     with pytest.raises(InputError, match="wind must be"):
         ov.apply(t, length, theta, np.zeros((1, 2)), np.zeros(3))
 
@@ -223,9 +236,17 @@ def test_leg_times_carry_the_per_leg_constant_and_tours_their_turns():
     want = 1.1 * 60.0 + 3 * 2.0 + h.sum()
     assert abs(tour[:, 0].mean() - want) < 3 * 0.5 * np.sqrt(3 / draws) and np.all(tour[:, 1] == 0)
     # still air: the wind term adds nothing; in a 4 m/s wind at airspeed 20 the ratio is 0.2
+    # (the posterior mean field's), and the site level's leg times carry d (0.2 - rbar)
     np.testing.assert_array_equal(site.leg_wind(p0, p1), [0.0, 0.0])
     windy = _constant_wind_site()
-    np.testing.assert_allclose(windy.leg_wind(p0, p1), [0.2, 0.0], atol=0.01)
+    np.testing.assert_allclose(windy.leg_wind(p0, p1), [0.2, 0.0], atol=1e-12)
+    flat = LegOverhead(np.tile([0.1, 2.0, 1.0, 0.0], (5, 1)), np.zeros(5), np.inf, 10.0, 0.3, 100,
+                       mean_wind_ratio=0.05)
+    steep = replace(flat, coef=np.tile([0.1, 2.0, 1.0, 5.0], (5, 1)))
+    quiet = np.zeros((windy.predictive, 2))
+    gap = (replace(windy, overhead=steep).leg_times(p0, p1, quiet)
+           - replace(windy, overhead=flat).leg_times(p0, p1, quiet))
+    np.testing.assert_allclose(gap, np.tile([5.0 * (0.2 - 0.05), 0.0], (windy.predictive, 1)), atol=1e-9)
 
 
 def test_round_trip_and_bad_overhead_datasets():
@@ -239,14 +260,14 @@ def test_round_trip_and_bad_overhead_datasets():
         np.testing.assert_array_equal(back.coef, ov.coef)
         np.testing.assert_array_equal(back.noise_sd, ov.noise_sd)
         assert (back.noise_offset, back.t_ref, back.mean_turn, back.n_legs, back.log_evidence,
-                back.seed, back.n_tours, back.mean_wind) == (offset, 8.0, 0.4, 300, -12.5, 7, 30, 0.35)
+                back.seed, back.n_tours, back.mean_wind_ratio) == (offset, 8.0, 0.4, 300, -12.5, 7, 30, 0.35)
     ds = overhead_to_dataset(ov)
-    # a file written before the wind term: schema 1, no overhead_wind, no mean_wind: d = 0
+    # a file written before the wind term: schema 1, no overhead_wind, no mean_wind_ratio: d = 0
     old = ds.drop_vars("overhead_wind").assign_attrs(schema="hgm-leg-overhead-1")
-    del old.attrs["mean_wind"]
+    del old.attrs["mean_wind_ratio"]
     back = overhead_from_dataset(old)
     np.testing.assert_array_equal(back.coef[:, :3], ov.coef[:, :3])
-    assert np.all(back.coef[:, 3] == 0) and back.mean_wind == 0.0
+    assert np.all(back.coef[:, 3] == 0) and back.mean_wind_ratio == 0.0
     bad = ds.copy(deep=True)
     bad["noise_sd"].values[0, 3] = -1.0
     for broken, match in ((ds.drop_vars("overhead_turn"), "lacks variable"),

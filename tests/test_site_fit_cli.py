@@ -244,6 +244,19 @@ def test_overhead_is_stored_and_old_files_load_without_it(files, tmp_path):
     np.testing.assert_array_equal(site.leg_times(p0, p1),
                                   replace(straight, overhead=site.overhead).leg_times(p0, p1))
     assert not np.array_equal(site.leg_times(p0, p1), straight.leg_times(p0, p1))
+    # an overhead written before its wind term (schema 1: no overhead_wind, no
+    # mean_wind_ratio) loads through either reader with d = 0 and its other draws as stored
+    from hgm.model_file import read_idata, site_from_idata
+
+    ov1 = groups["site_overhead"].drop_vars("overhead_wind")
+    ov1.attrs = ({k: v for k, v in ov1.attrs.items() if k != "mean_wind_ratio"}
+                 | {"schema": "hgm-leg-overhead-1"})
+    older = tmp_path / "older.nc"
+    arviz_io.write_netcdf(arviz_io.build({**groups, "site_overhead": ov1}), older)
+    for level in (hgm.load_model(older).site, site_from_idata(read_idata(older))):
+        assert level.overhead is not None and np.all(level.overhead.coef[:, 3] == 0)
+        np.testing.assert_array_equal(level.overhead.coef[:, :3], site.overhead.coef[:, :3])
+        assert level.overhead.mean_wind_ratio == 0.0
     lone, bad = tmp_path / "lone.nc", tmp_path / "bad.nc"
     arviz_io.write_netcdf(arviz_io.build({k: v for k, v in groups.items()
                                           if k not in ("site_posterior", "site_operators")}), lone)
