@@ -31,6 +31,26 @@ away-direction: both UAVs of a head-on pair keep right); around obstacles it is
 the side on which the goal lies. The guard is not a potential: recorded
 ``U_rep`` is eq. 3 exactly.
 
+Stall escape: between two obstacles closer than about ``2 d0`` with the goal beyond
+the gap, the goal-side senses point into the gap from both sides and cancel, the
+repulsion outweighs the attraction, and the field holds the UAV still (measured: a
+valley-site flight hovering 130 m short of its target for 340 s, 32 m from each
+obstacle edge of a 40 m gap). A UAV that has come no closer than
+:data:`STALL_PROGRESS` m to its goal for :data:`STALL_SECONDS` s (while flying,
+outside the acceptance radius) turns every obstacle in one sense, counter-clockwise,
+with :data:`ESCAPE_GAIN` times the usual tangential push (so it slides along the gap and
+round one of the obstacles instead of into the gap), and in the other sense each time it
+stalls again, until it is :data:`STALL_PROGRESS` m closer than where it first stalled,
+or its goal changes. Only the obstacles' tangential guard changes, so a UAV stalled for
+any other reason (a headwind beyond ``v_max``, far from obstacles) flies as before, and
+a flight in which no UAV stalls is exactly the flight without the rule. Measured by
+flying the GA-RF demonstrations' routes again (150 missions each, 3 static obstacles,
+N = 50, Q = 5, same gusts): breezy site, 2 UAVs that never landed now land and no other
+flight changes; valley site, 1 of 2 now lands (the other still hovers 33 m from the edge
+of a single obstacle between it and its target: a minimum the rule does not leave), and
+the valley-site hover above lands 155 s after take-off. A target within ``d0`` of the
+obstacles around it stays unreachable for the field, with the rule as without it.
+
 Flight (:func:`fly`): all UAVs start at the depot and take off one every
 ``launch_interval`` seconds (staggered launches, so the UAV-UAV repulsion is never
 singular at the depot), the longest planned route first (:func:`launch_order`: the
@@ -84,6 +104,12 @@ from hgm.sim.site import Site, check_hidden_clear, gust_init, gust_step, wind_at
 
 #: Take-off orders of :class:`MotionConfig` (see :func:`launch_order`).
 LAUNCH_ORDERS = ("longest_first", "index")
+#: Stall escape (module docstring): seconds without :data:`STALL_PROGRESS` m of progress.
+STALL_SECONDS = 10.0
+#: Stall escape: metres closer to the goal that count as progress.
+STALL_PROGRESS = 5.0
+#: Stall escape: the obstacles' tangential guard of an escaping UAV, times its usual one.
+ESCAPE_GAIN = 3.0
 
 
 @dataclass(frozen=True)
@@ -209,13 +235,16 @@ def _field_velocity(
     p: _Params,
     extra: np.ndarray | None,
     seen: np.ndarray | None = None,
+    escape: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The velocity the potential field asks for, ``-K grad(U_att + U_rep)`` plus the
     local-minimum guard, on complex coordinates; see :func:`step`.
 
     ``z``, ``g`` (Q,) positions and goals; ``cz``, ``cr`` (K,) obstacle centres and
     radii; ``extra`` (Q,) extra gradient or None; ``seen`` (K,) bool: obstacles that
-    repel (None: all). Returns ``v_cmd``, ``U_att`` and ``U_rep`` (Q,).
+    repel (None: all); ``escape`` (Q,) +1 / -1: the UAV's obstacle guard turns every
+    obstacle counter-clockwise / clockwise (the stall escape of the module docstring),
+    0 or None: the goal side. Returns ``v_cmd``, ``U_att`` and ``U_rep`` (Q,).
     """
     q = z.shape[0]
     # Attraction toward the goals.
@@ -238,9 +267,13 @@ def _field_velocity(
     # Local-minimum guard: push along 1j * e (CCW of the away-direction) around UAVs,
     # toward the goal's side around obstacles.
     if cz.shape[0]:
+        sense = escape[:, None] if escape is not None and escape.any() else None
+        plain = fe[:, q:].copy()
         toward = (1j * fe[:, q:]).real * to_goal.real[:, None] \
             + (1j * fe[:, q:]).imag * to_goal.imag[:, None]
         fe[:, q:] = np.where(toward >= 0.0, fe[:, q:], -fe[:, q:])
+        if sense is not None:
+            fe[:, q:] = np.where(sense != 0, ESCAPE_GAIN * sense * plain, fe[:, q:])
     force = force + (p.tangential * 1j) * np.sum(fe, axis=1)
     v_cmd = p.gain * (p.k_att * to_goal + force)
     if extra is not None:
@@ -275,11 +308,12 @@ def _step_complex(
     depot: complex,
     p: _Params,
     extra: np.ndarray | None,
+    escape: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The vectorised still-air step kernel on complex coordinates (``x + iy``); see
     :func:`step`. Returns new positions, new velocities, ``U_att`` and ``U_rep`` (Q,).
     """
-    v_cmd, u_att, u_rep = _field_velocity(z, g, active, cz, cr, depot, p, extra)
+    v_cmd, u_att, u_rep = _field_velocity(z, g, active, cz, cr, depot, p, extra, escape=escape)
     w_new = _limit(w, v_cmd, active, p)
     return z + p.dt * w_new, w_new, u_att, u_rep
 
@@ -487,16 +521,17 @@ class _WindFlight:
         self.range = float(config.sensing_range)
 
     def step(self, z: np.ndarray, a: np.ndarray, goals: np.ndarray, flying: np.ndarray,
-             c: _Course, p: _Params, depot: complex, t: float
+             c: _Course, p: _Params, depot: complex, t: float, escape: np.ndarray | None = None
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """One step: new positions, air velocities, ground velocities, ``U_att``, ``U_rep``."""
+        """One step: new positions, air velocities, ground velocities, ``U_att``, ``U_rep``
+        (``escape``: the stall escape's senses, :func:`_field_velocity`)."""
         if self.hr.size and not self.seen[self.seen.size - self.hr.size:].all():
             near = np.abs(z[flying][:, None] - self.hz[None, :]) - self.hr[None, :] <= self.range
             new = near.any(axis=0) & np.isnan(self.sensed)
             self.sensed[new] = t
             self.seen[self.seen.size - self.hr.size:] = np.isfinite(self.sensed)
         v_des, u_att, u_rep = _field_velocity(z, goals, flying, c.cz, c.cr, depot, p, None,
-                                              self.seen)
+                                              self.seen, escape)
         air_cmd, limited = wind_triangle(v_des, self.est, p.v_max)
         a_new = _limit(a, air_cmd, flying, p)
         true = wind_at_complex(self.site, z.real, z.imag) + self.gust.view(np.complex128)[:, 0]
@@ -505,6 +540,38 @@ class _WindFlight:
         self.gust = gust_step(self.gust, p.dt, self.site, self.rng)
         self.limited_s += p.dt * (limited & flying)
         return z + p.dt * g_new, a_new, g_new, u_att, u_rep
+
+
+class _StallEscape:
+    """The stall escape's state per UAV (module docstring): the closest it has come to its
+    goal, since when, and its escape sense (0: none) with the distance that ends it."""
+
+    def __init__(self, q: int) -> None:
+        self.best = np.full(q, np.inf)
+        self.since = np.zeros(q)
+        self.sense = np.zeros(q)
+        self.until = np.full(q, -np.inf)
+        self.leg = np.full(q, -1)
+
+    def update(self, z: np.ndarray, goals: np.ndarray, leg: np.ndarray, flying: np.ndarray,
+               t: float, radius: float) -> np.ndarray | None:
+        """Advance to time ``t`` (positions ``z``, goals, legs, who flies); the senses to fly
+        the next step with, None while no UAV escapes (the field exactly as without it)."""
+        d = np.abs(z - goals)
+        reset = (leg != self.leg) | ~flying
+        self.leg = leg.copy()
+        self.best[reset], self.since[reset], self.sense[reset] = np.inf, t, 0.0
+        closer = d < self.best - STALL_PROGRESS
+        self.best[closer], self.since[closer] = d[closer], t
+        done = (self.sense != 0) & (d < self.until)
+        self.sense[done] = 0.0
+        stalled = flying & (d > radius) & (t - self.since >= STALL_SECONDS)
+        again = stalled & (self.sense != 0)  # stalled in the escape too: the other sense
+        first = stalled & (self.sense == 0)
+        self.sense[again] = -self.sense[again]
+        self.sense[first], self.until[first] = 1.0, self.best[first] - STALL_PROGRESS
+        self.since[stalled] = t
+        return self.sense if self.sense.any() else None
 
 
 def fly(
@@ -573,6 +640,7 @@ def _fly(mission: Mission, routes: list[list[int]], config: MotionConfig,
     wind = None if site is None else _WindFlight(site, q, c.cz.size - site.hidden.shape[0],
                                                  config, seed)
     depot, rows = complex(*mission.depot), np.arange(q)
+    stall = _StallEscape(q)
     z = np.full(q, depot, dtype=complex)
     a = np.zeros(q, dtype=complex)  # air velocity (the state the limits act on)
     g, acc = a.copy(), a.copy()  # ground velocity; air velocity summed over the interval
@@ -590,12 +658,14 @@ def _fly(mission: Mission, routes: list[list[int]], config: MotionConfig,
             c.cz[c.n_static + j] = complex(np.interp(t, wp[:, 0], wp[:, 1]),
                                            np.interp(t, wp[:, 0], wp[:, 2]))
         goals = c.table[rows, leg]
+        escape = stall.update(z, goals, leg, flying, t, config.acceptance_radius)
         if wind is None:
             z_new, a_new, u_att, u_rep = _step_complex(z, a, goals, flying, c.cz, c.cr, depot, p,
-                                                       None)
+                                                       None, escape)
             g_new = a_new
         else:
-            z_new, a_new, g_new, u_att, u_rep = wind.step(z, a, goals, flying, c, p, depot, t)
+            z_new, a_new, g_new, u_att, u_rep = wind.step(z, a, goals, flying, c, p, depot, t,
+                                                          escape)
         if k % every == 0:
             a_mean = acc / every
             rec.append((z, g, a, a_mean, u_att * flying, u_rep * flying,

@@ -284,3 +284,47 @@ def test_extra_grad_adds_to_the_potential_gradient():
     np.testing.assert_allclose(a.vel, b.vel, rtol=1e-12, atol=1e-9)
     with pytest.raises(InputError, match="extra_grad"):
         step(state, goals, mission, MotionConfig(), active, extra_grad=np.zeros((2, 2)))
+
+
+def _gap_mission(gap: float, target_x: float) -> Mission:
+    """One UAV from (100, 500) to a target at (target_x, 500) through the ``gap`` m between
+    two obstacles of radius 30 m centred on x = 400 (edges within 2 d0 of each other)."""
+    r = 30.0
+    obstacles = (StaticObstacle((400.0, 500.0 + gap / 2 + r), r),
+                 StaticObstacle((400.0, 500.0 - gap / 2 - r), r))
+    return Mission(depot=np.array([100.0, 500.0]), targets=np.array([[target_x, 500.0]]), uavs=1,
+                   area=(1000.0, 1000.0), static_obstacles=obstacles)
+
+
+def _clearance(flight, mission: Mission) -> float:
+    return float(min(np.min(np.linalg.norm(flight.pos[0] - np.asarray(o.center), axis=1)) - o.radius
+                     for o in mission.static_obstacles))
+
+
+def test_stall_escape_flies_out_of_a_narrow_gap(monkeypatch):
+    """A target 100 m beyond a 30 m gap between two obstacles: the field alone holds the UAV
+    in front of the gap until the time cap (its control, the rule switched off); with the
+    stall escape it reaches the target, lands, and keeps d_min from both obstacles."""
+    import hgm.sim.motion as motion
+
+    mission = _gap_mission(30.0, 500.0)
+    escaped = fly(mission, [[0]])
+    assert np.isfinite(escaped.done[0]) and escaped.reached[0]
+    assert _clearance(escaped, mission) >= mission.d_min
+    monkeypatch.setattr(motion, "STALL_SECONDS", float("inf"))
+    held = fly(mission, [[0]])
+    assert not np.isfinite(held.done[0]) and not held.reached[0]
+
+
+def test_flight_without_a_stall_is_the_flight_without_the_rule(monkeypatch):
+    """Through a 40 m gap the UAV never stalls: the flight is the same, sample for sample,
+    with the stall escape switched off (the rule changes only stalled UAVs)."""
+    import hgm.sim.motion as motion
+
+    mission = _gap_mission(40.0, 500.0)
+    with_rule = fly(mission, [[0]])
+    monkeypatch.setattr(motion, "STALL_SECONDS", float("inf"))
+    without = fly(mission, [[0]])
+    assert np.isfinite(with_rule.done[0])
+    np.testing.assert_array_equal(with_rule.pos, without.pos)
+    np.testing.assert_array_equal(with_rule.done, without.done)
