@@ -543,23 +543,25 @@ class _WindFlight:
 
 
 class _StallEscape:
-    """The stall escape's state per UAV (module docstring): the closest it has come to its
-    goal, since when, and its escape sense (0: none) with the distance that ends it."""
+    """The stall escape's state per UAV (module docstring): its goal, the closest it has
+    come to it (in steps of :data:`STALL_PROGRESS`), since when, and its escape sense (0:
+    none) with the distance that ends it."""
 
     def __init__(self, q: int) -> None:
         self.best = np.full(q, np.inf)
         self.since = np.zeros(q)
         self.sense = np.zeros(q)
         self.until = np.full(q, -np.inf)
-        self.leg = np.full(q, -1)
+        self.goal = np.full(q, np.nan, dtype=complex)
 
-    def update(self, z: np.ndarray, goals: np.ndarray, leg: np.ndarray, flying: np.ndarray,
-               t: float, radius: float) -> np.ndarray | None:
+    def update(self, z: np.ndarray, goals: np.ndarray, flying: np.ndarray, t: float,
+               radius: float) -> np.ndarray | None:
         """Advance to time ``t`` (positions ``z``, goals, legs, who flies); the senses to fly
-        the next step with, None while no UAV escapes (the field exactly as without it)."""
+        the next step with, None while no UAV escapes (the field exactly as without it).
+        A new goal (the next leg, or a monitor's new route) starts the UAV afresh."""
         d = np.abs(z - goals)
-        reset = (leg != self.leg) | ~flying
-        self.leg = leg.copy()
+        reset = (goals != self.goal) | ~flying
+        self.goal = goals.copy()
         self.best[reset], self.since[reset], self.sense[reset] = np.inf, t, 0.0
         closer = d < self.best - STALL_PROGRESS
         self.best[closer], self.since[closer] = d[closer], t
@@ -658,7 +660,7 @@ def _fly(mission: Mission, routes: list[list[int]], config: MotionConfig,
             c.cz[c.n_static + j] = complex(np.interp(t, wp[:, 0], wp[:, 1]),
                                            np.interp(t, wp[:, 0], wp[:, 2]))
         goals = c.table[rows, leg]
-        escape = stall.update(z, goals, leg, flying, t, config.acceptance_radius)
+        escape = stall.update(z, goals, flying, t, config.acceptance_radius)
         if wind is None:
             z_new, a_new, u_att, u_rep = _step_complex(z, a, goals, flying, c.cz, c.cr, depot, p,
                                                        None, escape)

@@ -316,15 +316,54 @@ def test_stall_escape_flies_out_of_a_narrow_gap(monkeypatch):
     assert not np.isfinite(held.done[0]) and not held.reached[0]
 
 
-def test_flight_without_a_stall_is_the_flight_without_the_rule(monkeypatch):
-    """Through a 40 m gap the UAV never stalls: the flight is the same, sample for sample,
-    with the stall escape switched off (the rule changes only stalled UAVs)."""
+def _escapes(monkeypatch) -> list[float]:
+    """Record the times at which the stall escape is on for some UAV."""
     import hgm.sim.motion as motion
 
+    on: list[float] = []
+    update = motion._StallEscape.update
+
+    def spy(self, z, goals, flying, t, radius):  # noqa: ANN001, ANN202
+        out = update(self, z, goals, flying, t, radius)
+        if out is not None:
+            on.append(t)
+        return out
+
+    monkeypatch.setattr(motion._StallEscape, "update", spy)
+    return on
+
+
+def test_flight_without_a_stall_is_the_flight_without_the_rule(monkeypatch):
+    """Through a 40 m gap the UAV never stalls: the escape is never on, and the flight is
+    the same, sample for sample, with the rule switched off."""
+    import hgm.sim.motion as motion
+
+    on = _escapes(monkeypatch)
     mission = _gap_mission(40.0, 500.0)
     with_rule = fly(mission, [[0]])
+    assert on == [] and np.isfinite(with_rule.done[0])
     monkeypatch.setattr(motion, "STALL_SECONDS", float("inf"))
     without = fly(mission, [[0]])
-    assert np.isfinite(with_rule.done[0])
     np.testing.assert_array_equal(with_rule.pos, without.pos)
     np.testing.assert_array_equal(with_rule.done, without.done)
+
+
+def test_a_new_route_from_a_monitor_is_a_new_goal_not_a_stall(monkeypatch):
+    """A monitor swaps the UAV's two targets at 10 s (same leg index, a farther goal): the
+    UAV flies freely to it, so the escape never comes on and the flight equals the one
+    with the rule switched off (a stall measured against the old goal would)."""
+    import hgm.sim.motion as motion
+    from hgm.sim.flight_monitor import FlightMonitor
+
+    mission = Mission(depot=np.array([100.0, 500.0]), targets=np.array([[400.0, 500.0], [900.0, 900.0]]),
+                      uavs=1, area=(1000.0, 1000.0), static_obstacles=(StaticObstacle((575.0, 737.0), 30.0),))
+
+    def swap(state):  # noqa: ANN001, ANN202
+        return [[1, 0]] if state.remaining[0] == [0, 1] else None
+
+    on = _escapes(monkeypatch)
+    with_rule = fly(mission, [[0, 1]], monitor=FlightMonitor(swap, 10.0, gnss_sigma=0.0))
+    assert on == [] and np.isfinite(with_rule.done[0])
+    monkeypatch.setattr(motion, "STALL_SECONDS", float("inf"))
+    without = fly(mission, [[0, 1]], monitor=FlightMonitor(swap, 10.0, gnss_sigma=0.0))
+    np.testing.assert_array_equal(with_rule.pos, without.pos)
