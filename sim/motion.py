@@ -40,10 +40,11 @@ obstacle edge of a 40 m gap). A UAV that has come no closer than
 outside the acceptance radius) turns every obstacle in one sense, counter-clockwise,
 with :data:`ESCAPE_GAIN` times the usual tangential push (so it slides along the gap and
 round one of the obstacles instead of into the gap), and in the other sense each time it
-stalls again, until it is :data:`STALL_PROGRESS` m closer than where it first stalled,
-or its goal changes. Only the obstacles' tangential guard changes, so a UAV stalled for
-any other reason (a headwind beyond ``v_max``, far from obstacles) flies as before, and
-a flight in which no UAV stalls is exactly the flight without the rule. Measured by
+stalls again, until it has come :data:`STALL_PROGRESS` m closer than its best before the
+stall, or its goal changes (the next leg, or a monitor's new route). Only the obstacles'
+tangential guard changes, so a UAV stalled for any other reason (a headwind beyond
+``v_max``, far from obstacles) flies as before, and a flight in which no UAV stalls is
+exactly the flight without the rule. Measured by
 flying the GA-RF demonstrations' routes again (150 missions each, 3 static obstacles,
 N = 50, Q = 5, same gusts): breezy site, 2 UAVs that never landed now land and no other
 flight changes; valley site, 1 of 2 now lands (the other still hovers 33 m from the edge
