@@ -41,6 +41,7 @@ SMOKE: dict[str, tuple[list[str], str]] = {
                                  "bench_site_new_target"),
     "bench_site_pipeline.py": (["--quick"], "bench_site_pipeline"),
     "bench_site_planning.py": (["--quick"], "bench_site_planning"),
+    "bench_stall_escape.py": (["--quick", "--demos", "{demos}"], "bench_stall_escape"),
     "bench_wind_of_day.py": (["--quick", "--model", "{model}"], "bench_wind_of_day"),
     "fig_completion_distance.py": (["--quick", "--model", "{model}", "--demos", "{demos}",
                                     "--workdir", "{tmp}"], "fig_completion_distance"),
