@@ -20,6 +20,7 @@ import numpy as np
 from _results import parse, record
 
 import hgm.sim.motion as motion
+from hgm.inference.bench.site_bench import demos_settings
 from hgm.sim.demos import load_demos
 from hgm.sim.demos.flight_log import DemoSite
 from hgm.sim.demos.generate import DemoConfig, day_site, make_mission, mission_streams
@@ -35,12 +36,16 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def demo_config(ds: object) -> DemoConfig:
-    """The DemoConfig a demonstrations file was made with (its ``config`` attribute)."""
+    """The DemoConfig a demonstrations file was made with: how its missions were drawn
+    (:func:`hgm.inference.bench.site_bench.demos_settings`), their number and size, and
+    its site (the ``config`` attribute)."""
+    settings = demos_settings(ds)
     cfg = json.loads(ds.attrs["config"])  # type: ignore[attr-defined]
     site = DemoSite.load(cfg["site"]["path"]) if cfg.get("site") else None
-    return DemoConfig(missions=cfg["missions"], targets=cfg["targets"], uavs=cfg["uavs"],
-                      seed=cfg["seed"], obstacles=cfg["obstacles"], distribution=cfg["distribution"],
-                      mission_params=cfg["mission_params"], site=site)
+    return DemoConfig(missions=cfg["missions"], targets=cfg["targets"], uavs=int(settings["uavs"]),
+                      seed=int(settings["seed"]), obstacles=int(settings["obstacles"]),
+                      distribution=settings["distribution"],
+                      mission_params=dict(settings["mission_params"]), site=site)
 
 
 def flights(config: DemoConfig, routes: list[list[int]], index: int) -> tuple[motion.Flight, ...]:

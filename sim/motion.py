@@ -269,11 +269,11 @@ def _field_velocity(
     # toward the goal's side around obstacles.
     if cz.shape[0]:
         sense = escape[:, None] if escape is not None and escape.any() else None
-        plain = fe[:, q:].copy()
+        plain = fe[:, q:].copy() if sense is not None else None
         toward = (1j * fe[:, q:]).real * to_goal.real[:, None] \
             + (1j * fe[:, q:]).imag * to_goal.imag[:, None]
         fe[:, q:] = np.where(toward >= 0.0, fe[:, q:], -fe[:, q:])
-        if sense is not None:
+        if sense is not None and plain is not None:
             fe[:, q:] = np.where(sense != 0, ESCAPE_GAIN * sense * plain, fe[:, q:])
     force = force + (p.tangential * 1j) * np.sum(fe, axis=1)
     v_cmd = p.gain * (p.k_att * to_goal + force)
@@ -557,7 +557,7 @@ class _StallEscape:
 
     def update(self, z: np.ndarray, goals: np.ndarray, flying: np.ndarray, t: float,
                radius: float) -> np.ndarray | None:
-        """Advance to time ``t`` (positions ``z``, goals, legs, who flies); the senses to fly
+        """Advance to time ``t`` (positions ``z``, goals, who flies); the senses to fly
         the next step with, None while no UAV escapes (the field exactly as without it).
         A new goal (the next leg, or a monitor's new route) starts the UAV afresh."""
         d = np.abs(z - goals)
